@@ -1,0 +1,804 @@
+//! Behavioural descriptors computed from recorded episodes.
+//!
+//! * [`DescriptorKind::OccupancyL1`]: the occupancy measure of the thesis (Definition 29).
+//!   Every recorded state-action pair `(s_t, a_t)` is squashed coordinate-wise with `tanh`
+//!   into `[-1, 1]^(ds + da)` and assigned to the nearest of `M_occ` occupancy centroids
+//!   under the Euclidean distance, ties to the lowest index; the descriptor is the vector of
+//!   counts divided by the number of pairs. With several episodes the pairs of all episodes
+//!   are pooled. The archive compares these histograms with the L1 distance.
+//! * [`DescriptorKind::FinalXy`]: the environment's position after the last step, averaged
+//!   over episodes.
+//! * [`DescriptorKind::LastStateAction`]: `(tanh(s_m), tanh(a_m))` of the last recorded step
+//!   `m`. Following the last-state descriptor `phi_ls(tau) = s_|tau|` of the thesis
+//!   (Definition 19, `tau = (s_i, a_i)`), `s_m` is the state in which the last action was
+//!   taken, not the observation that followed it. Averaged over episodes.
+//! * [`DescriptorKind::Random`]: `random_dim` values uniform in `[0, 1)`, drawn from
+//!   `seed::rng(seed::derive(task_seed, Stream::Task, &[u64::MAX]))`; a baseline that
+//!   ignores behaviour.
+//!
+//! Means over episodes are accumulated in `f64` in episode order and then rounded to `f32`.
+
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::cvt::{Centroids, Metric};
+use crate::env::Environment;
+use crate::rollout::Episode;
+use crate::seed::{self, Stream};
+
+/// Which behavioural descriptor to compute.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DescriptorKind {
+    /// Occupancy histogram over state-action centroids, compared with L1.
+    #[default]
+    OccupancyL1,
+    /// Final planar position.
+    FinalXy,
+    /// `tanh`-squashed state and action of the last step.
+    LastStateAction,
+    /// Uniform noise derived from the task seed.
+    Random,
+}
+
+/// Descriptor choice and its parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DescriptorConfig {
+    /// The descriptor.
+    pub kind: DescriptorKind,
+    /// Number of occupancy centroids `M_occ` (the occupancy descriptor's dimension).
+    pub occupancy_centroids: usize,
+    /// Samples drawn uniformly in `[-1, 1]^(ds + da)` for the k-means of the occupancy
+    /// centroids.
+    pub occupancy_cvt_samples: usize,
+    /// Dimension of the random descriptor.
+    pub random_dim: usize,
+}
+
+impl Default for DescriptorConfig {
+    fn default() -> Self {
+        Self {
+            kind: DescriptorKind::OccupancyL1,
+            occupancy_centroids: 500,
+            occupancy_cvt_samples: 50_000,
+            random_dim: 2,
+        }
+    }
+}
+
+/// The set descriptors live in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DescriptorSpace {
+    /// The box `[low, high]`.
+    Box {
+        /// Lower corner.
+        low: Vec<f32>,
+        /// Upper corner.
+        high: Vec<f32>,
+    },
+    /// The probability simplex of `dim` non-negative entries summing to one.
+    Simplex {
+        /// Number of entries.
+        dim: usize,
+    },
+}
+
+impl DescriptorSpace {
+    /// Dimension of the space.
+    pub fn dim(&self) -> usize {
+        match self {
+            DescriptorSpace::Box { low, .. } => low.len(),
+            DescriptorSpace::Simplex { dim } => *dim,
+        }
+    }
+}
+
+/// Errors of descriptor configuration and computation.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DescriptorError {
+    /// The occupancy descriptor needs at least one centroid.
+    #[error("occupancy_centroids must be at least 1")]
+    ZeroCentroids,
+    /// k-means cannot place more centroids than it has samples.
+    #[error("occupancy_cvt_samples ({samples}) must be at least occupancy_centroids ({centroids})")]
+    TooFewCvtSamples {
+        /// Configured samples.
+        samples: usize,
+        /// Configured centroids.
+        centroids: usize,
+    },
+    /// The random descriptor needs at least one dimension.
+    #[error("random_dim must be at least 1")]
+    ZeroRandomDim,
+    /// `final_xy` on an environment without a position.
+    #[error("descriptor final_xy needs a planar position, which environment {env:?} does not have")]
+    NoPosition {
+        /// The environment name.
+        env: &'static str,
+    },
+    /// The occupancy descriptor was requested without its centroids.
+    #[error("the occupancy descriptor needs occupancy centroids, none were given")]
+    MissingOccupancy,
+    /// The occupancy centroids do not match the configuration or the environment.
+    #[error(
+        "occupancy centroids must be {expected_len} points of dimension {expected_dim}, got {got_len} of dimension {got_dim}"
+    )]
+    OccupancyShape {
+        /// `occupancy_centroids`.
+        expected_len: usize,
+        /// `obs_dim + action_dim`.
+        expected_dim: usize,
+        /// Given number of centroids.
+        got_len: usize,
+        /// Given dimension.
+        got_dim: usize,
+    },
+    /// An episode with no step has no descriptor.
+    #[error("cannot describe an episode with no steps")]
+    EmptyEpisode,
+    /// An episode's shapes differ from the environment the descriptor was built for.
+    #[error(
+        "episode has obs_dim {got_obs} and action_dim {got_action}, expected {obs} and {action}"
+    )]
+    EpisodeShape {
+        /// Expected observation length.
+        obs: usize,
+        /// Expected action length.
+        action: usize,
+        /// Episode observation length.
+        got_obs: usize,
+        /// Episode action length.
+        got_action: usize,
+    },
+    /// No episode was added before finishing.
+    #[error("no episode was added")]
+    NoEpisodes,
+}
+
+impl DescriptorConfig {
+    /// Dimension of the descriptor in `env`.
+    pub fn dim(&self, env: &dyn Environment) -> usize {
+        match self.kind {
+            DescriptorKind::OccupancyL1 => self.occupancy_centroids,
+            DescriptorKind::FinalXy => 2,
+            DescriptorKind::LastStateAction => env.obs_dim() + env.action_dim(),
+            DescriptorKind::Random => self.random_dim,
+        }
+    }
+
+    /// The set the descriptor takes values in.
+    pub fn space(&self, env: &dyn Environment) -> Result<DescriptorSpace, DescriptorError> {
+        self.validate()?;
+        Ok(match self.kind {
+            DescriptorKind::OccupancyL1 => DescriptorSpace::Simplex {
+                dim: self.occupancy_centroids,
+            },
+            DescriptorKind::FinalXy => {
+                let (low, high) = env
+                    .position_bounds()
+                    .ok_or(DescriptorError::NoPosition { env: env.name() })?;
+                DescriptorSpace::Box {
+                    low: low.to_vec(),
+                    high: high.to_vec(),
+                }
+            }
+            DescriptorKind::LastStateAction => {
+                let d = env.obs_dim() + env.action_dim();
+                DescriptorSpace::Box {
+                    low: vec![-1.0; d],
+                    high: vec![1.0; d],
+                }
+            }
+            DescriptorKind::Random => DescriptorSpace::Box {
+                low: vec![0.0; self.random_dim],
+                high: vec![1.0; self.random_dim],
+            },
+        })
+    }
+
+    /// Distance the archive uses between descriptors: L1 for occupancy, L2 otherwise.
+    pub fn archive_metric(&self) -> Metric {
+        match self.kind {
+            DescriptorKind::OccupancyL1 => Metric::L1,
+            _ => Metric::L2,
+        }
+    }
+
+    /// Dimension `ds + da` of the state-action space `[-1, 1]^(ds + da)` of the occupancy
+    /// centroids.
+    pub fn occupancy_dim(env: &dyn Environment) -> usize {
+        env.obs_dim() + env.action_dim()
+    }
+
+    /// True when the descriptor needs occupancy centroids.
+    pub fn needs_occupancy_centroids(&self) -> bool {
+        self.kind == DescriptorKind::OccupancyL1
+    }
+
+    /// Checks the parameters of the configured kind.
+    pub fn validate(&self) -> Result<(), DescriptorError> {
+        match self.kind {
+            DescriptorKind::OccupancyL1 => {
+                if self.occupancy_centroids == 0 {
+                    return Err(DescriptorError::ZeroCentroids);
+                }
+                if self.occupancy_cvt_samples < self.occupancy_centroids {
+                    return Err(DescriptorError::TooFewCvtSamples {
+                        samples: self.occupancy_cvt_samples,
+                        centroids: self.occupancy_centroids,
+                    });
+                }
+            }
+            DescriptorKind::Random if self.random_dim == 0 => {
+                return Err(DescriptorError::ZeroRandomDim);
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// Lanes of the blocked nearest-centroid search.
+const LANES: usize = 8;
+
+/// Occupancy centroids laid out for a fast exact nearest-centroid search.
+///
+/// Centroids are stored in blocks of [`LANES`]: block `b` holds, for each coordinate `k`,
+/// the `k`-th coordinates of centroids `b * LANES .. (b + 1) * LANES` contiguously, so the
+/// squared distances of a block are computed with lane-wise arithmetic. The last block is
+/// padded with centroids at infinity, which are never nearest. Squared distances are summed
+/// over coordinates in increasing order from zero, exactly like
+/// [`crate::cvt::distance`], so [`Occupancy::nearest`] returns the same index as
+/// `Centroids::nearest(x, Metric::L2)`, ties to the lowest index included.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Occupancy {
+    dim: usize,
+    len: usize,
+    blocks: Vec<f32>,
+}
+
+impl Occupancy {
+    /// Lays out `centroids`.
+    pub fn new(centroids: &Centroids) -> Self {
+        let dim = centroids.dim();
+        let len = centroids.len();
+        let n_blocks = len.div_ceil(LANES);
+        let mut blocks = vec![f32::INFINITY; n_blocks * dim * LANES];
+        for i in 0..len {
+            let (b, j) = (i / LANES, i % LANES);
+            for (k, &c) in centroids.row(i).iter().enumerate() {
+                blocks[(b * dim + k) * LANES + j] = c;
+            }
+        }
+        Self { dim, len, blocks }
+    }
+
+    /// Number of centroids.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Always false: there is at least one centroid.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Dimension of the centroids.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// Index of the centroid nearest to `x` in Euclidean distance, ties to the lowest index;
+    /// 0 when every distance is NaN. `x.len()` must equal [`Occupancy::dim`].
+    pub fn nearest(&self, x: &[f32]) -> usize {
+        debug_assert_eq!(x.len(), self.dim);
+        let mut best = [f32::INFINITY; LANES];
+        let mut best_index = [0u32; LANES];
+        let mut base = [0u32; LANES];
+        for (j, b) in base.iter_mut().enumerate() {
+            *b = j as u32;
+        }
+        for block in self.blocks.chunks_exact(self.dim * LANES) {
+            let mut d = [0.0f32; LANES];
+            for (&xk, coords) in x.iter().zip(block.chunks_exact(LANES)) {
+                for (dj, &c) in d.iter_mut().zip(coords) {
+                    let diff = xk - c;
+                    *dj += diff * diff;
+                }
+            }
+            for j in 0..LANES {
+                if d[j] < best[j] {
+                    best[j] = d[j];
+                    best_index[j] = base[j];
+                }
+                base[j] += LANES as u32;
+            }
+        }
+        let mut min = f32::INFINITY;
+        let mut index = u32::MAX;
+        for j in 0..LANES {
+            if best[j] < min || (best[j] == min && best_index[j] < index) {
+                min = best[j];
+                index = best_index[j];
+            }
+        }
+        index as usize
+    }
+}
+
+/// Per-kind state of a [`DescriptorAccumulator`].
+#[derive(Debug, Clone)]
+enum State {
+    Occupancy {
+        occupancy: Occupancy,
+        counts: Vec<u32>,
+        pairs: u64,
+        point: Vec<f32>,
+    },
+    /// Sums of the per-episode descriptors.
+    Mean {
+        sums: Vec<f64>,
+    },
+    Random {
+        dim: usize,
+    },
+}
+
+/// Computes the configured descriptor of a task from its episodes, without allocating once
+/// built.
+#[derive(Debug, Clone)]
+pub struct DescriptorAccumulator {
+    kind: DescriptorKind,
+    env: &'static str,
+    obs_dim: usize,
+    action_dim: usize,
+    episodes: u32,
+    state: State,
+}
+
+impl DescriptorAccumulator {
+    /// An accumulator for `config` in `env`. The occupancy descriptor needs `occupancy`:
+    /// `occupancy_centroids` points of dimension [`DescriptorConfig::occupancy_dim`]; other
+    /// descriptors ignore it.
+    pub fn new(
+        config: &DescriptorConfig,
+        env: &dyn Environment,
+        occupancy: Option<&Centroids>,
+    ) -> Result<Self, DescriptorError> {
+        config.space(env)?;
+        let (obs_dim, action_dim) = (env.obs_dim(), env.action_dim());
+        let state = match config.kind {
+            DescriptorKind::OccupancyL1 => {
+                let centroids = occupancy.ok_or(DescriptorError::MissingOccupancy)?;
+                let expected_dim = DescriptorConfig::occupancy_dim(env);
+                if centroids.dim() != expected_dim || centroids.len() != config.occupancy_centroids
+                {
+                    return Err(DescriptorError::OccupancyShape {
+                        expected_len: config.occupancy_centroids,
+                        expected_dim,
+                        got_len: centroids.len(),
+                        got_dim: centroids.dim(),
+                    });
+                }
+                State::Occupancy {
+                    occupancy: Occupancy::new(centroids),
+                    counts: vec![0; centroids.len()],
+                    pairs: 0,
+                    point: vec![0.0; expected_dim],
+                }
+            }
+            DescriptorKind::FinalXy | DescriptorKind::LastStateAction => State::Mean {
+                sums: vec![0.0; config.dim(env)],
+            },
+            DescriptorKind::Random => State::Random {
+                dim: config.random_dim,
+            },
+        };
+        Ok(Self {
+            kind: config.kind,
+            env: env.name(),
+            obs_dim,
+            action_dim,
+            episodes: 0,
+            state,
+        })
+    }
+
+    /// Dimension of the descriptor.
+    pub fn dim(&self) -> usize {
+        match &self.state {
+            State::Occupancy { counts, .. } => counts.len(),
+            State::Mean { sums } => sums.len(),
+            State::Random { dim } => *dim,
+        }
+    }
+
+    /// Forgets the episodes added so far.
+    pub fn reset(&mut self) {
+        self.episodes = 0;
+        match &mut self.state {
+            State::Occupancy { counts, pairs, .. } => {
+                counts.fill(0);
+                *pairs = 0;
+            }
+            State::Mean { sums } => sums.fill(0.0),
+            State::Random { .. } => {}
+        }
+    }
+
+    /// Adds one episode of the task.
+    pub fn add_episode(&mut self, episode: &Episode) -> Result<(), DescriptorError> {
+        if episode.obs_dim != self.obs_dim || episode.action_dim != self.action_dim {
+            return Err(DescriptorError::EpisodeShape {
+                obs: self.obs_dim,
+                action: self.action_dim,
+                got_obs: episode.obs_dim,
+                got_action: episode.action_dim,
+            });
+        }
+        if episode.is_empty() {
+            return Err(DescriptorError::EmptyEpisode);
+        }
+        let od = self.obs_dim;
+        match &mut self.state {
+            State::Occupancy {
+                occupancy,
+                counts,
+                pairs,
+                point,
+            } => {
+                for t in 0..episode.len() {
+                    squash_pair(episode.observation(t), episode.action(t), point);
+                    counts[occupancy.nearest(point)] += 1;
+                }
+                *pairs += episode.len() as u64;
+            }
+            State::Mean { sums } => match self.kind {
+                DescriptorKind::FinalXy => {
+                    let xy = episode
+                        .final_position
+                        .ok_or(DescriptorError::NoPosition { env: self.env })?;
+                    for (s, &v) in sums.iter_mut().zip(&xy) {
+                        *s += f64::from(v);
+                    }
+                }
+                _ => {
+                    let last = episode.len() - 1;
+                    let (s_part, a_part) = sums.split_at_mut(od);
+                    for (s, &v) in s_part.iter_mut().zip(episode.observation(last)) {
+                        *s += f64::from(libm::tanhf(v));
+                    }
+                    for (s, &v) in a_part.iter_mut().zip(episode.action(last)) {
+                        *s += f64::from(libm::tanhf(v));
+                    }
+                }
+            },
+            State::Random { .. } => {}
+        }
+        self.episodes += 1;
+        Ok(())
+    }
+
+    /// Writes the descriptor of the episodes added since the last reset into `out`.
+    pub fn finish(&self, task_seed: u64, out: &mut Vec<f32>) -> Result<(), DescriptorError> {
+        if self.episodes == 0 {
+            return Err(DescriptorError::NoEpisodes);
+        }
+        out.clear();
+        match &self.state {
+            State::Occupancy { counts, pairs, .. } => {
+                let n = *pairs as f64;
+                out.extend(counts.iter().map(|&c| (f64::from(c) / n) as f32));
+            }
+            State::Mean { sums } => {
+                let n = f64::from(self.episodes);
+                out.extend(sums.iter().map(|&s| (s / n) as f32));
+            }
+            State::Random { dim } => {
+                let mut rng = seed::rng(random_descriptor_seed(task_seed));
+                out.extend((0..*dim).map(|_| rng.random::<f32>()));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Seed of the random descriptor of the task with seed `task_seed`.
+pub fn random_descriptor_seed(task_seed: u64) -> u64 {
+    seed::derive(task_seed, Stream::Task, &[u64::MAX])
+}
+
+/// Writes `(tanh(s), tanh(a))` into `out` (`s.len() + a.len()` values).
+#[inline]
+pub fn squash_pair(s: &[f32], a: &[f32], out: &mut [f32]) {
+    let (os, oa) = out.split_at_mut(s.len());
+    for (o, &v) in os.iter_mut().zip(s) {
+        *o = libm::tanhf(v);
+    }
+    for (o, &v) in oa.iter_mut().zip(a) {
+        *o = libm::tanhf(v);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{EnvConfig, make};
+    use proptest::prelude::{any, prop_assert, prop_assert_eq, proptest};
+
+    fn random_centroids(k: usize, dim: usize, seed: u64) -> Centroids {
+        let mut rng = seed::rng(seed);
+        Centroids::new(
+            dim,
+            (0..k * dim)
+                .map(|_| rng.random_range(-1.0f32..1.0))
+                .collect(),
+        )
+        .unwrap()
+    }
+
+    /// The occupancy of Definition 29 written out directly.
+    fn naive_occupancy(centroids: &Centroids, episodes: &[Episode]) -> Vec<f32> {
+        let mut counts = vec![0u64; centroids.len()];
+        let mut n = 0u64;
+        for ep in episodes {
+            for t in 0..ep.len() {
+                let x: Vec<f32> = ep
+                    .observation(t)
+                    .iter()
+                    .chain(ep.action(t))
+                    .map(|&v| libm::tanhf(v))
+                    .collect();
+                let mut best = 0;
+                let mut best_d = f32::INFINITY;
+                for i in 0..centroids.len() {
+                    let d: f32 = x
+                        .iter()
+                        .zip(centroids.row(i))
+                        .map(|(a, b)| (a - b) * (a - b))
+                        .sum();
+                    if d < best_d {
+                        best_d = d;
+                        best = i;
+                    }
+                }
+                counts[best] += 1;
+                n += 1;
+            }
+        }
+        counts
+            .iter()
+            .map(|&c| (c as f64 / n as f64) as f32)
+            .collect()
+    }
+
+    fn episode_from(obs_dim: usize, action_dim: usize, values: &[f32], steps: usize) -> Episode {
+        let mut ep = Episode {
+            obs_dim,
+            action_dim,
+            ..Default::default()
+        };
+        let w = obs_dim + action_dim;
+        for t in 0..steps {
+            let row = &values[t * w..(t + 1) * w];
+            ep.observations.extend_from_slice(&row[..obs_dim]);
+            ep.actions.extend_from_slice(&row[obs_dim..]);
+            ep.rewards.push(0.0);
+            ep.dones.push(false);
+        }
+        ep.final_observation = vec![0.0; obs_dim];
+        ep.final_position = Some([values[0], values[1 % values.len()]]);
+        ep
+    }
+
+    #[test]
+    fn fast_nearest_equals_cvt_nearest_including_ties() {
+        for &(k, dim) in &[(1, 1), (7, 2), (8, 4), (9, 3), (500, 4), (33, 5)] {
+            let c = random_centroids(k, dim, k as u64);
+            let occ = Occupancy::new(&c);
+            let mut rng = seed::rng(99);
+            for _ in 0..500 {
+                let x: Vec<f32> = (0..dim).map(|_| rng.random_range(-1.2f32..1.2)).collect();
+                assert_eq!(occ.nearest(&x), c.nearest(&x, Metric::L2));
+            }
+            // Exact ties: duplicated centroids and a centroid itself as query.
+            let mut data = c.as_slice().to_vec();
+            data.extend_from_slice(c.as_slice());
+            let dup = Centroids::new(dim, data).unwrap();
+            let occ = Occupancy::new(&dup);
+            for i in 0..k {
+                assert_eq!(occ.nearest(dup.row(i)), dup.nearest(dup.row(i), Metric::L2));
+                assert!(occ.nearest(dup.row(k + i)) < k);
+            }
+        }
+        let c = Centroids::new(1, vec![1.0, -1.0, 0.5, -0.5, 0.0]).unwrap();
+        let occ = Occupancy::new(&c);
+        assert_eq!(occ.nearest(&[0.25]), 2);
+        assert_eq!(occ.nearest(&[-0.75]), 1);
+        assert_eq!(occ.nearest(&[f32::NAN]), 0);
+    }
+
+    proptest! {
+        #[test]
+        fn occupancy_matches_naive_and_sums_to_one(
+            k in 1usize..40,
+            values in proptest::collection::vec(-3.0f32..3.0, 4..400),
+            split in 1usize..4,
+            seed in any::<u64>(),
+        ) {
+            let env = make(&EnvConfig::default()).unwrap();
+            let centroids = random_centroids(k, 4, seed);
+            let config = DescriptorConfig { occupancy_centroids: k, ..Default::default() };
+            let mut acc = DescriptorAccumulator::new(&config, env.as_ref(), Some(&centroids)).unwrap();
+            let steps = values.len() / 4;
+            let per = steps.div_ceil(split);
+            let mut episodes = Vec::new();
+            for chunk in values[..steps * 4].chunks(per * 4) {
+                let ep = episode_from(2, 2, chunk, chunk.len() / 4);
+                acc.add_episode(&ep).unwrap();
+                episodes.push(ep);
+            }
+            let mut out = Vec::new();
+            acc.finish(seed, &mut out).unwrap();
+            prop_assert_eq!(&out, &naive_occupancy(&centroids, &episodes));
+            let total: f64 = out.iter().map(|&v| f64::from(v)).sum();
+            prop_assert!((total - 1.0).abs() < 1e-5, "sum {}", total);
+            prop_assert!(out.iter().all(|&v| v >= 0.0));
+        }
+    }
+
+    #[test]
+    fn dims_spaces_and_metrics() {
+        let env = make(&EnvConfig::default()).unwrap();
+        let env = env.as_ref();
+        let occ = DescriptorConfig::default();
+        assert_eq!(occ.dim(env), 500);
+        assert_eq!(
+            occ.space(env).unwrap(),
+            DescriptorSpace::Simplex { dim: 500 }
+        );
+        assert_eq!(occ.archive_metric(), Metric::L1);
+        assert!(occ.needs_occupancy_centroids());
+        assert_eq!(DescriptorConfig::occupancy_dim(env), 4);
+        let xy = DescriptorConfig {
+            kind: DescriptorKind::FinalXy,
+            ..Default::default()
+        };
+        assert_eq!(xy.dim(env), 2);
+        assert_eq!(
+            xy.space(env).unwrap(),
+            DescriptorSpace::Box {
+                low: vec![-1.0, -1.0],
+                high: vec![1.0, 1.0]
+            }
+        );
+        assert_eq!(xy.archive_metric(), Metric::L2);
+        assert!(!xy.needs_occupancy_centroids());
+        let lsa = DescriptorConfig {
+            kind: DescriptorKind::LastStateAction,
+            ..Default::default()
+        };
+        assert_eq!(lsa.dim(env), 4);
+        assert_eq!(lsa.space(env).unwrap().dim(), 4);
+        let rnd = DescriptorConfig {
+            kind: DescriptorKind::Random,
+            random_dim: 3,
+            ..Default::default()
+        };
+        assert_eq!(rnd.dim(env), 3);
+        assert_eq!(rnd.space(env).unwrap().dim(), 3);
+    }
+
+    #[test]
+    fn validation_errors() {
+        let zero = DescriptorConfig {
+            occupancy_centroids: 0,
+            ..Default::default()
+        };
+        assert_eq!(zero.validate(), Err(DescriptorError::ZeroCentroids));
+        let few = DescriptorConfig {
+            occupancy_cvt_samples: 10,
+            ..Default::default()
+        };
+        assert!(matches!(
+            few.validate(),
+            Err(DescriptorError::TooFewCvtSamples { .. })
+        ));
+        let rnd = DescriptorConfig {
+            kind: DescriptorKind::Random,
+            random_dim: 0,
+            ..Default::default()
+        };
+        assert_eq!(rnd.validate(), Err(DescriptorError::ZeroRandomDim));
+        let ok = DescriptorConfig {
+            kind: DescriptorKind::FinalXy,
+            occupancy_centroids: 0,
+            ..Default::default()
+        };
+        assert!(ok.validate().is_ok());
+
+        let env = make(&EnvConfig::default()).unwrap();
+        let occ = DescriptorConfig {
+            occupancy_centroids: 5,
+            ..Default::default()
+        };
+        assert_eq!(
+            DescriptorAccumulator::new(&occ, env.as_ref(), None).err(),
+            Some(DescriptorError::MissingOccupancy)
+        );
+        let wrong_dim = random_centroids(5, 3, 0);
+        assert!(matches!(
+            DescriptorAccumulator::new(&occ, env.as_ref(), Some(&wrong_dim)),
+            Err(DescriptorError::OccupancyShape { .. })
+        ));
+        let wrong_len = random_centroids(6, 4, 0);
+        assert!(DescriptorAccumulator::new(&occ, env.as_ref(), Some(&wrong_len)).is_err());
+        let acc = DescriptorAccumulator::new(&occ, env.as_ref(), Some(&random_centroids(5, 4, 0)))
+            .unwrap();
+        assert_eq!(
+            acc.finish(0, &mut Vec::new()),
+            Err(DescriptorError::NoEpisodes)
+        );
+    }
+
+    #[test]
+    fn final_xy_and_last_state_action_average_over_episodes() {
+        let env = make(&EnvConfig::default()).unwrap();
+        let a = episode_from(2, 2, &[0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8], 2);
+        let mut b = episode_from(2, 2, &[-0.5, 0.1, 0.0, 1.0], 1);
+        b.final_position = Some([0.3, -0.2]);
+        let xy = DescriptorConfig {
+            kind: DescriptorKind::FinalXy,
+            ..Default::default()
+        };
+        let mut acc = DescriptorAccumulator::new(&xy, env.as_ref(), None).unwrap();
+        acc.add_episode(&a).unwrap();
+        acc.add_episode(&b).unwrap();
+        let mut out = Vec::new();
+        acc.finish(0, &mut out).unwrap();
+        let mean = |p: f32, q: f32| ((f64::from(p) + f64::from(q)) / 2.0) as f32;
+        assert_eq!(out, [mean(0.1, 0.3), mean(0.2, -0.2)]);
+
+        let lsa = DescriptorConfig {
+            kind: DescriptorKind::LastStateAction,
+            ..Default::default()
+        };
+        let mut acc = DescriptorAccumulator::new(&lsa, env.as_ref(), None).unwrap();
+        acc.add_episode(&a).unwrap();
+        acc.finish(0, &mut out).unwrap();
+        let expected: Vec<f32> = [0.5f32, 0.6, 0.7, 0.8]
+            .iter()
+            .map(|&v| libm::tanhf(v))
+            .collect();
+        assert_eq!(out, expected);
+        acc.reset();
+        acc.add_episode(&b).unwrap();
+        acc.finish(0, &mut out).unwrap();
+        assert_eq!(out[0], libm::tanhf(-0.5));
+    }
+
+    #[test]
+    fn random_descriptor_depends_on_task_seed_only() {
+        let env = make(&EnvConfig::default()).unwrap();
+        let cfg = DescriptorConfig {
+            kind: DescriptorKind::Random,
+            random_dim: 4,
+            ..Default::default()
+        };
+        let mut acc = DescriptorAccumulator::new(&cfg, env.as_ref(), None).unwrap();
+        let a = episode_from(2, 2, &[0.1, 0.2, 0.3, 0.4], 1);
+        acc.add_episode(&a).unwrap();
+        let (mut x, mut y, mut z) = (Vec::new(), Vec::new(), Vec::new());
+        acc.finish(7, &mut x).unwrap();
+        acc.add_episode(&episode_from(2, 2, &[0.9, 0.9, 0.9, 0.9], 1))
+            .unwrap();
+        acc.finish(7, &mut y).unwrap();
+        acc.finish(8, &mut z).unwrap();
+        assert_eq!(x, y);
+        assert_ne!(x, z);
+        assert_eq!(x.len(), 4);
+        assert!(x.iter().all(|v| (0.0..1.0).contains(v)));
+    }
+}

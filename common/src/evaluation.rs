@@ -1,0 +1,384 @@
+//! Evaluation of a genome: episodes, fitness and descriptor of one task.
+//!
+//! Episode `e` of a task with seed `task_seed` resets the environment with
+//! `seed::derive(task_seed, Stream::Episode, &[e])`. The fitness is the undiscounted return,
+//! averaged over episodes (returns summed in `f64` in step order, averaged in episode order,
+//! then rounded to `f32`). The result is a pure function of the spec, the occupancy
+//! centroids, the genome and the task seed.
+
+use serde::{Deserialize, Serialize};
+
+use crate::cvt::Centroids;
+use crate::descriptor::{DescriptorAccumulator, DescriptorConfig, DescriptorError};
+use crate::env::{self, EnvConfig, EnvError, Environment};
+use crate::policy::{MlpLayout, Policy, PolicyConfig, PolicyError};
+use crate::rollout::{Episode, rollout};
+use crate::seed::{self, Stream};
+
+/// Everything that defines how a genome is evaluated.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationSpec {
+    /// The environment.
+    pub env: EnvConfig,
+    /// The policy network.
+    pub policy: PolicyConfig,
+    /// The behavioural descriptor.
+    pub descriptor: DescriptorConfig,
+    /// Episodes per evaluation (at least 1).
+    pub episodes: u32,
+}
+
+impl Default for EvaluationSpec {
+    fn default() -> Self {
+        Self {
+            env: EnvConfig::default(),
+            policy: PolicyConfig::default(),
+            descriptor: DescriptorConfig::default(),
+            episodes: 1,
+        }
+    }
+}
+
+/// Errors of evaluation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EvalError {
+    /// The environment could not be built.
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    /// The policy is misconfigured or does not fit the environment.
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+    /// The descriptor is misconfigured or lacks its occupancy centroids.
+    #[error(transparent)]
+    Descriptor(#[from] DescriptorError),
+    /// An evaluation needs at least one episode.
+    #[error("episodes must be at least 1")]
+    ZeroEpisodes,
+    /// The genome does not fit the policy layout.
+    #[error("genome has {got} values, the policy layout needs {expected}")]
+    GenomeLength {
+        /// Required length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+}
+
+impl EvaluationSpec {
+    /// The policy layout: environment observation -> hidden layers -> environment action.
+    pub fn layout(&self) -> Result<MlpLayout, EvalError> {
+        let env = env::make(&self.env)?;
+        Ok(MlpLayout::new(
+            env.obs_dim(),
+            &self.policy.hidden,
+            env.action_dim(),
+        )?)
+    }
+
+    /// Length of a genome.
+    pub fn genome_len(&self) -> Result<usize, EvalError> {
+        Ok(self.layout()?.num_params())
+    }
+
+    /// Dimension of the descriptor.
+    pub fn descriptor_dim(&self) -> Result<usize, EvalError> {
+        let env = env::make(&self.env)?;
+        Ok(self.descriptor.dim(env.as_ref()))
+    }
+
+    /// Lowest possible fitness: the minimum reward per step times the episode length
+    /// (`-2.3431 * 200` for the default PointMaze). Minus this is the QD-score offset.
+    pub fn min_fitness(&self) -> Result<f32, EvalError> {
+        let env = env::make(&self.env)?;
+        Ok(env.min_reward_per_step() * env.episode_length() as f32)
+    }
+
+    /// Checks the whole spec against the environment it names.
+    pub fn validate(&self) -> Result<(), EvalError> {
+        if self.episodes == 0 {
+            return Err(EvalError::ZeroEpisodes);
+        }
+        self.policy.validate()?;
+        let env = env::make(&self.env)?;
+        MlpLayout::new(env.obs_dim(), &self.policy.hidden, env.action_dim())?;
+        self.descriptor.space(env.as_ref())?;
+        Ok(())
+    }
+}
+
+/// Result of evaluating one genome on one task.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    /// Mean undiscounted return over the episodes.
+    pub fitness: f32,
+    /// The behavioural descriptor.
+    pub descriptor: Vec<f32>,
+    /// For environments with a goal: true only if every episode ended in the goal.
+    pub reached_goal: Option<bool>,
+    /// Environment steps taken, summed over episodes.
+    pub steps: u32,
+}
+
+/// Evaluates genomes for one [`EvaluationSpec`], reusing its environment, policy scratch,
+/// episode buffers and descriptor accumulator across calls.
+#[derive(Debug)]
+pub struct Evaluator {
+    episodes: u32,
+    env: Box<dyn Environment>,
+    policy: Policy,
+    descriptor: DescriptorAccumulator,
+    buffers: Vec<Episode>,
+}
+
+impl Evaluator {
+    /// An evaluator for `spec`. The occupancy descriptor needs `occupancy`, the occupancy
+    /// centroids (`occupancy_centroids` points in `[-1, 1]^(obs_dim + action_dim)`); other
+    /// descriptors ignore it.
+    pub fn new(spec: &EvaluationSpec, occupancy: Option<Centroids>) -> Result<Self, EvalError> {
+        spec.validate()?;
+        let env = env::make(&spec.env)?;
+        let layout = MlpLayout::new(env.obs_dim(), &spec.policy.hidden, env.action_dim())?;
+        let policy = Policy::new(layout, env.action_low(), env.action_high())?;
+        let descriptor =
+            DescriptorAccumulator::new(&spec.descriptor, env.as_ref(), occupancy.as_ref())?;
+        Ok(Self {
+            episodes: spec.episodes,
+            env,
+            policy,
+            descriptor,
+            buffers: Vec::new(),
+        })
+    }
+
+    /// Length of the genomes this evaluator takes.
+    pub fn genome_len(&self) -> usize {
+        self.policy.layout().num_params()
+    }
+
+    /// Dimension of the descriptors it produces.
+    pub fn descriptor_dim(&self) -> usize {
+        self.descriptor.dim()
+    }
+
+    /// The environment (in the state the last episode left it).
+    pub fn env(&self) -> &dyn Environment {
+        self.env.as_ref()
+    }
+
+    /// Evaluates `genome` on the task with seed `task_seed`.
+    pub fn evaluate(&mut self, genome: &[f32], task_seed: u64) -> Result<Evaluation, EvalError> {
+        let mut buffers = std::mem::take(&mut self.buffers);
+        let result = self.evaluate_with_episodes(genome, task_seed, &mut buffers);
+        self.buffers = buffers;
+        result
+    }
+
+    /// Like [`Evaluator::evaluate`], and leaves the recorded episodes in `episodes` (resized
+    /// to the number of episodes, its buffers reused).
+    pub fn evaluate_with_episodes(
+        &mut self,
+        genome: &[f32],
+        task_seed: u64,
+        episodes: &mut Vec<Episode>,
+    ) -> Result<Evaluation, EvalError> {
+        let expected = self.genome_len();
+        if genome.len() != expected {
+            return Err(EvalError::GenomeLength {
+                expected,
+                got: genome.len(),
+            });
+        }
+        episodes.resize_with(self.episodes as usize, Episode::default);
+        self.descriptor.reset();
+        let mut returns = 0.0f64;
+        let mut steps = 0u32;
+        let mut reached_goal: Option<bool> = None;
+        for (e, episode) in episodes.iter_mut().enumerate() {
+            let seed = seed::derive(task_seed, Stream::Episode, &[e as u64]);
+            rollout(self.env.as_mut(), &mut self.policy, genome, seed, episode)?;
+            self.descriptor.add_episode(episode)?;
+            returns += episode.total_reward();
+            steps = steps.saturating_add(u32::try_from(episode.len()).unwrap_or(u32::MAX));
+            reached_goal = match (e, reached_goal, episode.reached_goal) {
+                (0, _, r) => r,
+                (_, Some(all), Some(r)) => Some(all && r),
+                _ => None,
+            };
+        }
+        let fitness = (returns / f64::from(self.episodes)) as f32;
+        let mut descriptor = Vec::with_capacity(self.descriptor.dim());
+        self.descriptor.finish(task_seed, &mut descriptor)?;
+        Ok(Evaluation {
+            fitness,
+            descriptor,
+            reached_goal,
+            steps,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::descriptor::DescriptorKind;
+    use crate::policy::init_genome;
+    use rand::Rng;
+
+    fn occupancy(k: usize) -> Centroids {
+        let mut rng = seed::rng(11);
+        Centroids::new(
+            4,
+            (0..k * 4).map(|_| rng.random_range(-1.0f32..1.0)).collect(),
+        )
+        .unwrap()
+    }
+
+    fn genome(spec: &EvaluationSpec, s: u64) -> Vec<f32> {
+        init_genome(&spec.layout().unwrap(), &spec.policy, &mut seed::rng(s))
+    }
+
+    fn bits(e: &Evaluation) -> (u32, Vec<u32>, Option<bool>, u32) {
+        (
+            e.fitness.to_bits(),
+            e.descriptor.iter().map(|v| v.to_bits()).collect(),
+            e.reached_goal,
+            e.steps,
+        )
+    }
+
+    #[test]
+    fn evaluation_is_deterministic_and_seed_dependent() {
+        let spec = EvaluationSpec {
+            episodes: 2,
+            ..Default::default()
+        };
+        let g = genome(&spec, 1);
+        let mut a = Evaluator::new(&spec, Some(occupancy(500))).unwrap();
+        let mut b = Evaluator::new(&spec, Some(occupancy(500))).unwrap();
+        let x = a.evaluate(&g, 42).unwrap();
+        // A different genome in between must not leak state.
+        a.evaluate(&genome(&spec, 2), 7).unwrap();
+        let y = a.evaluate(&g, 42).unwrap();
+        let z = b.evaluate(&g, 42).unwrap();
+        assert_eq!(bits(&x), bits(&y));
+        assert_eq!(bits(&x), bits(&z));
+        let w = a.evaluate(&g, 43).unwrap();
+        assert_ne!(bits(&x), bits(&w));
+        assert_eq!(x.descriptor.len(), 500);
+        assert_eq!(x.steps, 400);
+        assert_eq!(x.reached_goal, Some(false));
+        let total: f32 = x.descriptor.iter().sum();
+        assert!((total - 1.0).abs() < 1e-4);
+        assert!(x.fitness < 0.0 && x.fitness >= spec.min_fitness().unwrap());
+    }
+
+    #[test]
+    fn fitness_is_the_mean_return_and_episodes_are_handed_back() {
+        let spec = EvaluationSpec {
+            episodes: 3,
+            ..Default::default()
+        };
+        let g = genome(&spec, 4);
+        let mut ev = Evaluator::new(&spec, Some(occupancy(500))).unwrap();
+        let mut episodes = Vec::new();
+        let r = ev.evaluate_with_episodes(&g, 5, &mut episodes).unwrap();
+        assert_eq!(episodes.len(), 3);
+        let mean = episodes.iter().map(Episode::total_reward).sum::<f64>() / 3.0;
+        assert_eq!(r.fitness, mean as f32);
+        // Each episode uses its own derived seed.
+        assert_ne!(episodes[0].observations[..2], episodes[1].observations[..2]);
+        assert_eq!(r, ev.evaluate(&g, 5).unwrap());
+    }
+
+    #[test]
+    fn errors_on_wrong_genome_and_missing_occupancy() {
+        let spec = EvaluationSpec::default();
+        assert_eq!(
+            spec.genome_len().unwrap(),
+            2 * 16 + 16 + 16 * 16 + 16 + 16 * 2 + 2
+        );
+        assert_eq!(spec.descriptor_dim().unwrap(), 500);
+        assert!(matches!(
+            Evaluator::new(&spec, None),
+            Err(EvalError::Descriptor(DescriptorError::MissingOccupancy))
+        ));
+        assert!(matches!(
+            Evaluator::new(&spec, Some(occupancy(10))),
+            Err(EvalError::Descriptor(
+                DescriptorError::OccupancyShape { .. }
+            ))
+        ));
+        let mut ev = Evaluator::new(&spec, Some(occupancy(500))).unwrap();
+        let n = ev.genome_len();
+        assert_eq!(
+            ev.evaluate(&vec![0.0; n - 1], 0),
+            Err(EvalError::GenomeLength {
+                expected: n,
+                got: n - 1
+            })
+        );
+        let zero = EvaluationSpec {
+            episodes: 0,
+            ..Default::default()
+        };
+        assert_eq!(zero.validate(), Err(EvalError::ZeroEpisodes));
+        let unknown = EvaluationSpec {
+            env: EnvConfig {
+                name: "nope".into(),
+                episode_length: None,
+            },
+            ..Default::default()
+        };
+        assert!(matches!(unknown.validate(), Err(EvalError::Env(_))));
+    }
+
+    #[test]
+    fn other_descriptors_need_no_centroids() {
+        for kind in [
+            DescriptorKind::FinalXy,
+            DescriptorKind::LastStateAction,
+            DescriptorKind::Random,
+        ] {
+            let spec = EvaluationSpec {
+                descriptor: DescriptorConfig {
+                    kind,
+                    ..Default::default()
+                },
+                ..Default::default()
+            };
+            let mut ev = Evaluator::new(&spec, None).unwrap();
+            let r = ev.evaluate(&genome(&spec, 3), 1).unwrap();
+            assert_eq!(r.descriptor.len(), spec.descriptor_dim().unwrap());
+            assert_eq!(ev.descriptor_dim(), r.descriptor.len());
+        }
+        let spec = EvaluationSpec {
+            descriptor: DescriptorConfig {
+                kind: DescriptorKind::FinalXy,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut ev = Evaluator::new(&spec, None).unwrap();
+        let mut eps = Vec::new();
+        let r = ev
+            .evaluate_with_episodes(&genome(&spec, 3), 1, &mut eps)
+            .unwrap();
+        assert_eq!(r.descriptor, eps[0].final_observation);
+    }
+
+    #[test]
+    fn spec_serde_defaults() {
+        let spec: EvaluationSpec = serde_json::from_str("{}").unwrap();
+        assert_eq!(spec, EvaluationSpec::default());
+        let json = serde_json::to_string(&spec).unwrap();
+        assert_eq!(serde_json::from_str::<EvaluationSpec>(&json).unwrap(), spec);
+        assert!(serde_json::from_str::<EvaluationSpec>(r#"{"episode":2}"#).is_err());
+    }
+
+    #[test]
+    fn evaluator_is_send() {
+        fn assert_send<T: Send>() {}
+        assert_send::<Evaluator>();
+    }
+}

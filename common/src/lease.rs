@@ -1,0 +1,456 @@
+//! The lease table: which worker holds which task of the current generation.
+//!
+//! A pure state machine driven by its caller, with time passed in as milliseconds
+//! on any monotonic clock (the caller's). It follows the pull protocol:
+//!
+//! - a worker's poll is its heartbeat and takes up to its free slots of pending tasks,
+//!   in task order;
+//! - a lease is a (task, attempt) pair with a deadline; only the current attempt's
+//!   result is accepted, late or duplicate results are reported as stale;
+//! - an expired lease, or every lease of a worker that stopped polling or said
+//!   goodbye, goes back to pending with a new attempt number and does not count
+//!   as a failure;
+//! - a failure reported by a worker counts toward `max_failures`; past it, the
+//!   task is exhausted and the caller decides what to do (stop the run).
+//!
+//! Nothing here reaches the results of a run: results are told in task order once
+//! every task is done, whoever computed them.
+
+use crate::ids::{TaskId, WorkerId};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+
+/// Timing and retry parameters of the lease table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LeaseConfig {
+    /// How long a worker may hold a lease before it goes back to pending.
+    pub lease_timeout_ms: u64,
+    /// A worker not heard from for this long is considered lost.
+    pub worker_timeout_ms: u64,
+    /// Failures reported by workers before a task is exhausted.
+    pub max_failures: u32,
+}
+
+impl Default for LeaseConfig {
+    fn default() -> Self {
+        Self {
+            lease_timeout_ms: 60_000,
+            worker_timeout_ms: 15_000,
+            max_failures: 3,
+        }
+    }
+}
+
+/// A task handed to a worker: the task and the attempt whose result will be accepted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Lease {
+    /// The leased task.
+    pub task: TaskId,
+    /// Attempt number (1 for the first lease of the task).
+    pub attempt: u32,
+    /// Deadline of the lease on the caller's clock.
+    pub deadline_ms: u64,
+}
+
+/// What became of a reported result.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Completion {
+    /// The result of the current attempt: accept it.
+    Accepted,
+    /// An older attempt, a duplicate, or a task of another generation: drop it.
+    Stale,
+}
+
+/// What became of a reported failure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FailureOutcome {
+    /// The task went back to pending.
+    Retried {
+        /// Failures counted so far.
+        failures: u32,
+    },
+    /// The task failed `max_failures` times.
+    Exhausted,
+    /// Not the current attempt: ignored.
+    Stale,
+}
+
+/// Leases returned to pending by a [`LeaseTable::tick`].
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct TickReport {
+    /// Tasks whose lease passed its deadline.
+    pub expired: Vec<TaskId>,
+    /// Workers considered lost (not heard from within the worker timeout).
+    pub lost_workers: Vec<WorkerId>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Slot {
+    Pending,
+    Leased { worker: WorkerId, deadline_ms: u64 },
+    Done,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct TaskState {
+    slot: Slot,
+    attempt: u32,
+    failures: u32,
+}
+
+#[derive(Debug, Clone)]
+struct WorkerState {
+    last_seen_ms: u64,
+    leases: BTreeSet<u32>,
+}
+
+/// The lease table of one run.
+#[derive(Debug, Clone)]
+pub struct LeaseTable {
+    config: LeaseConfig,
+    generation: Option<u64>,
+    tasks: Vec<TaskState>,
+    pending: VecDeque<u32>,
+    done: usize,
+    workers: BTreeMap<WorkerId, WorkerState>,
+}
+
+impl LeaseTable {
+    /// An empty table with no generation in progress.
+    pub fn new(config: LeaseConfig) -> Self {
+        Self {
+            config,
+            generation: None,
+            tasks: Vec::new(),
+            pending: VecDeque::new(),
+            done: 0,
+            workers: BTreeMap::new(),
+        }
+    }
+
+    /// The table's configuration.
+    pub fn config(&self) -> &LeaseConfig {
+        &self.config
+    }
+
+    /// Starts `generation` with `n_tasks` pending tasks; any lease of the previous
+    /// generation becomes stale.
+    pub fn begin_generation(&mut self, generation: u64, n_tasks: u32) {
+        self.generation = Some(generation);
+        self.tasks = vec![
+            TaskState {
+                slot: Slot::Pending,
+                attempt: 0,
+                failures: 0,
+            };
+            n_tasks as usize
+        ];
+        self.pending = (0..n_tasks).collect();
+        self.done = 0;
+        for w in self.workers.values_mut() {
+            w.leases.clear();
+        }
+    }
+
+    /// Ends the current generation: every later result is stale.
+    pub fn end_generation(&mut self) {
+        self.generation = None;
+        self.tasks.clear();
+        self.pending.clear();
+        self.done = 0;
+        for w in self.workers.values_mut() {
+            w.leases.clear();
+        }
+    }
+
+    /// The generation in progress, if any.
+    pub fn generation(&self) -> Option<u64> {
+        self.generation
+    }
+
+    /// Records that `worker` is alive (registration or any message).
+    pub fn touch(&mut self, worker: WorkerId, now_ms: u64) {
+        self.workers
+            .entry(worker)
+            .and_modify(|w| w.last_seen_ms = now_ms)
+            .or_insert(WorkerState {
+                last_seen_ms: now_ms,
+                leases: BTreeSet::new(),
+            });
+    }
+
+    /// Whether `worker` is known (registered and not lost or gone).
+    pub fn knows(&self, worker: WorkerId) -> bool {
+        self.workers.contains_key(&worker)
+    }
+
+    /// Number of workers heard from within the worker timeout.
+    pub fn connected_workers(&self) -> usize {
+        self.workers.len()
+    }
+
+    /// A poll from `worker` with `free_slots`: the heartbeat, and up to that many leases
+    /// of pending tasks in task order.
+    pub fn poll(&mut self, worker: WorkerId, free_slots: u32, now_ms: u64) -> Vec<Lease> {
+        self.touch(worker, now_ms);
+        let Some(generation) = self.generation else {
+            return Vec::new();
+        };
+        let deadline_ms = now_ms.saturating_add(self.config.lease_timeout_ms);
+        let mut leases = Vec::new();
+        while leases.len() < free_slots as usize {
+            let Some(index) = self.pending.pop_front() else {
+                break;
+            };
+            let task = &mut self.tasks[index as usize];
+            task.attempt += 1;
+            task.slot = Slot::Leased {
+                worker,
+                deadline_ms,
+            };
+            if let Some(w) = self.workers.get_mut(&worker) {
+                w.leases.insert(index);
+            }
+            leases.push(Lease {
+                task: TaskId { generation, index },
+                attempt: task.attempt,
+                deadline_ms,
+            });
+        }
+        leases
+    }
+
+    fn current(&self, task: TaskId, attempt: u32) -> Option<(usize, WorkerId)> {
+        if self.generation != Some(task.generation) {
+            return None;
+        }
+        let state = self.tasks.get(task.index as usize)?;
+        match state.slot {
+            Slot::Leased { worker, .. } if state.attempt == attempt => {
+                Some((task.index as usize, worker))
+            }
+            _ => None,
+        }
+    }
+
+    /// Whether (`task`, `attempt`) is the lease currently out (its result would be accepted).
+    pub fn is_current(&self, task: TaskId, attempt: u32) -> bool {
+        self.current(task, attempt).is_some()
+    }
+
+    /// A result of (`task`, `attempt`) reported by `worker`.
+    pub fn complete(&mut self, worker: WorkerId, task: TaskId, attempt: u32, now_ms: u64) -> Completion {
+        self.touch(worker, now_ms);
+        let Some((index, holder)) = self.current(task, attempt) else {
+            return Completion::Stale;
+        };
+        self.tasks[index].slot = Slot::Done;
+        self.done += 1;
+        if let Some(w) = self.workers.get_mut(&holder) {
+            w.leases.remove(&task.index);
+        }
+        Completion::Accepted
+    }
+
+    /// A failure of (`task`, `attempt`) reported by `worker`.
+    pub fn fail(&mut self, worker: WorkerId, task: TaskId, attempt: u32, now_ms: u64) -> FailureOutcome {
+        self.touch(worker, now_ms);
+        let Some((index, holder)) = self.current(task, attempt) else {
+            return FailureOutcome::Stale;
+        };
+        if let Some(w) = self.workers.get_mut(&holder) {
+            w.leases.remove(&task.index);
+        }
+        let state = &mut self.tasks[index];
+        state.failures += 1;
+        if state.failures >= self.config.max_failures {
+            state.slot = Slot::Done;
+            return FailureOutcome::Exhausted;
+        }
+        state.slot = Slot::Pending;
+        self.requeue(index as u32);
+        FailureOutcome::Retried {
+            failures: self.tasks[index].failures,
+        }
+    }
+
+    /// Puts a task back to pending, keeping task order among pending tasks.
+    fn requeue(&mut self, index: u32) {
+        let at = self.pending.partition_point(|&i| i < index);
+        self.pending.insert(at, index);
+    }
+
+    /// Returns every lease of `worker` to pending and forgets it (goodbye or loss).
+    pub fn remove_worker(&mut self, worker: WorkerId) -> Vec<TaskId> {
+        let Some(state) = self.workers.remove(&worker) else {
+            return Vec::new();
+        };
+        let mut returned = Vec::new();
+        for index in state.leases {
+            if let Some(task) = self.tasks.get_mut(index as usize)
+                && matches!(task.slot, Slot::Leased { worker: w, .. } if w == worker)
+            {
+                task.slot = Slot::Pending;
+                self.requeue(index);
+                if let Some(generation) = self.generation {
+                    returned.push(TaskId { generation, index });
+                }
+            }
+        }
+        returned
+    }
+
+    /// Expires leases past their deadline and workers not heard from within the worker
+    /// timeout; their tasks go back to pending.
+    pub fn tick(&mut self, now_ms: u64) -> TickReport {
+        let mut report = TickReport::default();
+        let lost: Vec<WorkerId> = self
+            .workers
+            .iter()
+            .filter(|(_, w)| now_ms.saturating_sub(w.last_seen_ms) > self.config.worker_timeout_ms)
+            .map(|(&id, _)| id)
+            .collect();
+        for worker in lost {
+            report.expired.extend(self.remove_worker(worker));
+            report.lost_workers.push(worker);
+        }
+        let Some(generation) = self.generation else {
+            return report;
+        };
+        for index in 0..self.tasks.len() {
+            if let Slot::Leased { worker, deadline_ms } = self.tasks[index].slot
+                && now_ms >= deadline_ms
+            {
+                self.tasks[index].slot = Slot::Pending;
+                if let Some(w) = self.workers.get_mut(&worker) {
+                    w.leases.remove(&(index as u32));
+                }
+                self.requeue(index as u32);
+                report.expired.push(TaskId {
+                    generation,
+                    index: index as u32,
+                });
+            }
+        }
+        report
+    }
+
+    /// Tasks of the current generation not yet done.
+    pub fn remaining(&self) -> usize {
+        self.tasks.len() - self.done
+    }
+
+    /// Number of tasks waiting for a worker.
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Whether every task of the current generation is done.
+    pub fn is_complete(&self) -> bool {
+        self.generation.is_some() && self.done == self.tasks.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table() -> LeaseTable {
+        LeaseTable::new(LeaseConfig {
+            lease_timeout_ms: 100,
+            worker_timeout_ms: 1_000,
+            max_failures: 2,
+        })
+    }
+
+    const W1: WorkerId = WorkerId(1);
+    const W2: WorkerId = WorkerId(2);
+
+    #[test]
+    fn poll_hands_out_tasks_in_order_up_to_free_slots() {
+        let mut t = table();
+        t.begin_generation(3, 5);
+        let a = t.poll(W1, 2, 0);
+        assert_eq!(a.iter().map(|l| l.task.index).collect::<Vec<_>>(), vec![0, 1]);
+        assert!(a.iter().all(|l| l.attempt == 1 && l.task.generation == 3));
+        let b = t.poll(W2, 10, 0);
+        assert_eq!(b.iter().map(|l| l.task.index).collect::<Vec<_>>(), vec![2, 3, 4]);
+        assert!(t.poll(W1, 1, 0).is_empty());
+    }
+
+    #[test]
+    fn only_the_current_attempt_is_accepted_once() {
+        let mut t = table();
+        t.begin_generation(0, 1);
+        let l = t.poll(W1, 1, 0)[0];
+        assert_eq!(t.complete(W1, l.task, l.attempt + 1, 1), Completion::Stale);
+        assert_eq!(t.complete(W1, l.task, l.attempt, 1), Completion::Accepted);
+        assert_eq!(t.complete(W1, l.task, l.attempt, 2), Completion::Stale);
+        assert!(t.is_complete());
+    }
+
+    #[test]
+    fn expired_lease_is_reissued_and_old_attempt_dropped() {
+        let mut t = table();
+        t.begin_generation(0, 2);
+        let first = t.poll(W1, 1, 0)[0];
+        let report = t.tick(100);
+        assert_eq!(report.expired, vec![first.task]);
+        let again = t.poll(W2, 1, 100)[0];
+        assert_eq!(again.task, first.task);
+        assert_eq!(again.attempt, 2);
+        assert_eq!(t.complete(W1, first.task, first.attempt, 101), Completion::Stale);
+        assert_eq!(t.complete(W2, again.task, again.attempt, 101), Completion::Accepted);
+    }
+
+    #[test]
+    fn lost_worker_returns_leases_without_failure() {
+        let mut t = table();
+        t.begin_generation(0, 3);
+        let l = t.poll(W1, 3, 0);
+        assert_eq!(l.len(), 3);
+        t.touch(W2, 900);
+        let report = t.tick(1_001);
+        assert_eq!(report.lost_workers, vec![W1]);
+        assert_eq!(report.expired.len(), 3);
+        assert_eq!(t.pending(), 3);
+        assert_eq!(t.connected_workers(), 1);
+        // requeued in task order
+        let again = t.poll(W2, 3, 1_002);
+        assert_eq!(again.iter().map(|l| l.task.index).collect::<Vec<_>>(), vec![0, 1, 2]);
+    }
+
+    #[test]
+    fn goodbye_returns_leases_in_task_order() {
+        let mut t = table();
+        t.begin_generation(0, 4);
+        let _ = t.poll(W1, 1, 0);
+        let _ = t.poll(W2, 2, 0);
+        let _ = t.poll(W1, 1, 0);
+        assert_eq!(t.remove_worker(W1).len(), 2);
+        let again = t.poll(W2, 4, 1);
+        assert_eq!(again.iter().map(|l| l.task.index).collect::<Vec<_>>(), vec![0, 3]);
+    }
+
+    #[test]
+    fn failures_count_toward_the_limit() {
+        let mut t = table();
+        t.begin_generation(0, 1);
+        let l = t.poll(W1, 1, 0)[0];
+        assert_eq!(t.fail(W1, l.task, l.attempt, 1), FailureOutcome::Retried { failures: 1 });
+        let l = t.poll(W1, 1, 2)[0];
+        assert_eq!(t.fail(W1, l.task, l.attempt, 3), FailureOutcome::Exhausted);
+        assert_eq!(t.fail(W1, l.task, l.attempt, 3), FailureOutcome::Stale);
+    }
+
+    #[test]
+    fn results_of_another_generation_are_stale() {
+        let mut t = table();
+        t.begin_generation(0, 1);
+        let l = t.poll(W1, 1, 0)[0];
+        t.begin_generation(1, 1);
+        assert_eq!(t.complete(W1, l.task, l.attempt, 1), Completion::Stale);
+        assert!(!t.is_complete());
+        t.end_generation();
+        assert!(t.poll(W1, 1, 2).is_empty());
+    }
+}

@@ -1,0 +1,17 @@
+//! Pure computation for elites: no async, no I/O, no wall clock, no global RNG.
+//!
+//! Everything that decides the results of a run is a pure function of
+//! (config, run seed, generation, task index) and lives here.
+
+pub mod archive;
+pub mod cvt;
+pub mod descriptor;
+pub mod emitter;
+pub mod env;
+pub mod evaluation;
+pub mod ids;
+pub mod lease;
+pub mod metrics;
+pub mod policy;
+pub mod rollout;
+pub mod seed;

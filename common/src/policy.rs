@@ -1,0 +1,529 @@
+//! Genome layout, initialisation and forward pass of the MLP policy.
+//!
+//! A policy is a genome (a flat `Vec<f32>`) read through an [`MlpLayout`]: fully connected
+//! layers `input -> hidden[0] -> ... -> output`, ReLU after every hidden layer and `tanh`
+//! after the output layer, scaled to the action bounds.
+//!
+//! # Genome layout
+//!
+//! Layers are stored one after the other. Each layer with `n_in` inputs and `n_out` outputs
+//! takes `n_in * n_out + n_out` values: first its weights row-major as `[n_in][n_out]`
+//! (the weight from input `i` to output `o` sits at `i * n_out + o`, the layout of a Flax
+//! `Dense` kernel), then its `n_out` biases. Layer `l` computes
+//! `y[o] = b[o] + sum_i x[i] * w[i][o]`, the sum taken in increasing `i`.
+//!
+//! Transcendental functions come from `libm`, so that forward passes are bit-identical on
+//! every machine.
+
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+/// How the weights of a fresh genome are drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Init {
+    /// Weights `U(-sqrt(3 / fan_in), sqrt(3 / fan_in))`, biases zero (Flax `lecun_uniform`,
+    /// as in QDax).
+    #[default]
+    LecunUniform,
+    /// Every weight and bias `N(0, init_std)`.
+    Normal,
+}
+
+/// Architecture and initialisation of the policy network.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyConfig {
+    /// Widths of the hidden layers.
+    #[serde(default = "default_hidden")]
+    pub hidden: Vec<usize>,
+    /// Initialisation scheme.
+    #[serde(default)]
+    pub init: Init,
+    /// Standard deviation of [`Init::Normal`].
+    #[serde(default = "default_init_std")]
+    pub init_std: f32,
+}
+
+fn default_hidden() -> Vec<usize> {
+    vec![16, 16]
+}
+
+fn default_init_std() -> f32 {
+    1.0
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        Self {
+            hidden: default_hidden(),
+            init: Init::default(),
+            init_std: default_init_std(),
+        }
+    }
+}
+
+impl PolicyConfig {
+    /// Checks the parameters that do not depend on the environment.
+    pub fn validate(&self) -> Result<(), PolicyError> {
+        if let Some(layer) = self.hidden.iter().position(|&w| w == 0) {
+            return Err(PolicyError::EmptyHiddenLayer { layer });
+        }
+        if !(self.init_std.is_finite() && self.init_std >= 0.0) {
+            return Err(PolicyError::InitStd {
+                value: self.init_std,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Errors of policy construction and evaluation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PolicyError {
+    /// The network has no input.
+    #[error("policy input dimension must be at least 1")]
+    ZeroInput,
+    /// The network has no output.
+    #[error("policy output dimension must be at least 1")]
+    ZeroOutput,
+    /// A hidden layer has width zero.
+    #[error("hidden layer {layer} has width 0")]
+    EmptyHiddenLayer {
+        /// Index of the layer among the hidden layers.
+        layer: usize,
+    },
+    /// The number of parameters does not fit in memory.
+    #[error("policy has too many parameters")]
+    TooLarge,
+    /// `init_std` is negative or not finite.
+    #[error("init_std must be finite and non-negative, got {value}")]
+    InitStd {
+        /// The configured value.
+        value: f32,
+    },
+    /// The action bounds do not match the output or are not ordered.
+    #[error(
+        "action bounds must have {output} finite entries each with low <= high (got {low} and {high} entries)"
+    )]
+    Bounds {
+        /// Output dimension of the network.
+        output: usize,
+        /// Entries of the lower bound.
+        low: usize,
+        /// Entries of the upper bound.
+        high: usize,
+    },
+    /// The genome does not have [`MlpLayout::num_params`] values.
+    #[error("genome has {got} values, the policy layout needs {expected}")]
+    GenomeLength {
+        /// Required length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+    /// The observation does not have [`MlpLayout::input`] values.
+    #[error("observation has {got} values, the policy takes {expected}")]
+    ObservationLength {
+        /// Required length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+    /// The action buffer does not have [`MlpLayout::output`] values.
+    #[error("action buffer has {got} values, the policy produces {expected}")]
+    ActionLength {
+        /// Required length.
+        expected: usize,
+        /// Given length.
+        got: usize,
+    },
+}
+
+/// Shape of a fully connected network; see the module documentation for the genome layout.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MlpLayout {
+    /// Layer widths, input first, output last.
+    widths: Vec<usize>,
+    num_params: usize,
+}
+
+impl MlpLayout {
+    /// A network `input -> hidden... -> output`.
+    pub fn new(input: usize, hidden: &[usize], output: usize) -> Result<Self, PolicyError> {
+        if input == 0 {
+            return Err(PolicyError::ZeroInput);
+        }
+        if output == 0 {
+            return Err(PolicyError::ZeroOutput);
+        }
+        if let Some(layer) = hidden.iter().position(|&w| w == 0) {
+            return Err(PolicyError::EmptyHiddenLayer { layer });
+        }
+        let mut widths = Vec::with_capacity(hidden.len() + 2);
+        widths.push(input);
+        widths.extend_from_slice(hidden);
+        widths.push(output);
+        let mut num_params = 0usize;
+        for pair in widths.windows(2) {
+            let layer = pair[0]
+                .checked_mul(pair[1])
+                .and_then(|w| w.checked_add(pair[1]))
+                .ok_or(PolicyError::TooLarge)?;
+            num_params = num_params.checked_add(layer).ok_or(PolicyError::TooLarge)?;
+        }
+        // A genome is a Vec<f32>; keep its size in bytes representable.
+        if num_params > isize::MAX as usize / std::mem::size_of::<f32>() {
+            return Err(PolicyError::TooLarge);
+        }
+        Ok(Self { widths, num_params })
+    }
+
+    /// Length of a genome.
+    pub fn num_params(&self) -> usize {
+        self.num_params
+    }
+
+    /// Observation length.
+    pub fn input(&self) -> usize {
+        self.widths[0]
+    }
+
+    /// Action length.
+    pub fn output(&self) -> usize {
+        self.widths[self.widths.len() - 1]
+    }
+
+    /// Hidden layer widths.
+    pub fn hidden(&self) -> &[usize] {
+        &self.widths[1..self.widths.len() - 1]
+    }
+
+    /// `(n_in, n_out)` of every layer, input layer first.
+    pub fn layers(&self) -> impl ExactSizeIterator<Item = (usize, usize)> + '_ {
+        self.widths.windows(2).map(|p| (p[0], p[1]))
+    }
+
+    /// Largest width of any layer.
+    fn max_width(&self) -> usize {
+        self.widths.iter().copied().max().unwrap_or(0)
+    }
+}
+
+/// Draws a fresh genome for `layout` according to `config.init`, in genome order.
+pub fn init_genome(layout: &MlpLayout, config: &PolicyConfig, rng: &mut impl Rng) -> Vec<f32> {
+    let mut genome = Vec::with_capacity(layout.num_params());
+    match config.init {
+        Init::LecunUniform => {
+            for (n_in, n_out) in layout.layers() {
+                let limit = (3.0f32 / n_in as f32).sqrt();
+                genome.extend((0..n_in * n_out).map(|_| rng.random_range(-limit..limit)));
+                genome.extend(std::iter::repeat_n(0.0f32, n_out));
+            }
+        }
+        Init::Normal => {
+            let std = config.init_std;
+            genome.extend((0..layout.num_params()).map(|_| {
+                let z: f32 = StandardNormal.sample(rng);
+                z * std
+            }));
+        }
+    }
+    genome
+}
+
+/// A layout bound to action bounds, with reusable scratch buffers: [`Policy::act`] does not
+/// allocate.
+#[derive(Debug, Clone)]
+pub struct Policy {
+    layout: MlpLayout,
+    /// Centre of the action box, `(low + high) / 2`.
+    mid: Vec<f32>,
+    /// Half width of the action box, `(high - low) / 2`.
+    half: Vec<f32>,
+    a: Vec<f32>,
+    b: Vec<f32>,
+}
+
+impl Policy {
+    /// A policy whose outputs are mapped onto `[low, high]`.
+    pub fn new(layout: MlpLayout, low: &[f32], high: &[f32]) -> Result<Self, PolicyError> {
+        let output = layout.output();
+        let bad = low.len() != output
+            || high.len() != output
+            || low
+                .iter()
+                .zip(high)
+                .any(|(l, h)| !(l.is_finite() && h.is_finite() && l <= h));
+        if bad {
+            return Err(PolicyError::Bounds {
+                output,
+                low: low.len(),
+                high: high.len(),
+            });
+        }
+        let mid = low.iter().zip(high).map(|(l, h)| (l + h) / 2.0).collect();
+        let half = low.iter().zip(high).map(|(l, h)| (h - l) / 2.0).collect();
+        let width = layout.max_width();
+        Ok(Self {
+            layout,
+            mid,
+            half,
+            a: vec![0.0; width],
+            b: vec![0.0; width],
+        })
+    }
+
+    /// The network shape.
+    pub fn layout(&self) -> &MlpLayout {
+        &self.layout
+    }
+
+    /// Computes the action of `genome` at `obs` into `action`.
+    ///
+    /// The output layer's `tanh` value `t` is mapped to `mid + half * t` with
+    /// `mid = (low + high) / 2` and `half = (high - low) / 2`, which equals
+    /// `low + (t + 1) / 2 * (high - low)` and is exactly `t` for the box `[-1, 1]`.
+    pub fn act(
+        &mut self,
+        genome: &[f32],
+        obs: &[f32],
+        action: &mut [f32],
+    ) -> Result<(), PolicyError> {
+        let layout = &self.layout;
+        if genome.len() != layout.num_params {
+            return Err(PolicyError::GenomeLength {
+                expected: layout.num_params,
+                got: genome.len(),
+            });
+        }
+        if obs.len() != layout.input() {
+            return Err(PolicyError::ObservationLength {
+                expected: layout.input(),
+                got: obs.len(),
+            });
+        }
+        if action.len() != layout.output() {
+            return Err(PolicyError::ActionLength {
+                expected: layout.output(),
+                got: action.len(),
+            });
+        }
+        let last = layout.widths.len() - 2;
+        let mut offset = 0;
+        // `a` holds the input of the current layer (after the first), `b` receives its output.
+        for (l, pair) in layout.widths.windows(2).enumerate() {
+            let (n_in, n_out) = (pair[0], pair[1]);
+            let weights = &genome[offset..offset + n_in * n_out];
+            let biases = &genome[offset + n_in * n_out..offset + n_in * n_out + n_out];
+            offset += n_in * n_out + n_out;
+            let input: &[f32] = if l == 0 { obs } else { &self.a[..n_in] };
+            let out = &mut self.b[..n_out];
+            dense(input, weights, biases, out);
+            if l == last {
+                for (((y, &z), &m), &h) in action
+                    .iter_mut()
+                    .zip(out.iter())
+                    .zip(&self.mid)
+                    .zip(&self.half)
+                {
+                    *y = m + h * libm::tanhf(z);
+                }
+            } else {
+                for z in out.iter_mut() {
+                    *z = relu(*z);
+                }
+                std::mem::swap(&mut self.a, &mut self.b);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// ReLU; maps NaN to 0.
+#[inline]
+fn relu(z: f32) -> f32 {
+    if z > 0.0 { z } else { 0.0 }
+}
+
+/// `out[o] = b[o] + sum_i x[i] * w[i * n_out + o]`, summed in increasing `i`.
+#[inline]
+fn dense(x: &[f32], w: &[f32], b: &[f32], out: &mut [f32]) {
+    let n_out = out.len();
+    out.copy_from_slice(b);
+    for (&xi, row) in x.iter().zip(w.chunks_exact(n_out)) {
+        for (y, &wio) in out.iter_mut().zip(row) {
+            *y += xi * wio;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::seed;
+
+    #[test]
+    fn layout_counts_parameters() {
+        let l = MlpLayout::new(2, &[16, 16], 2).unwrap();
+        assert_eq!(l.num_params(), 2 * 16 + 16 + 16 * 16 + 16 + 16 * 2 + 2);
+        assert_eq!(
+            (l.input(), l.output(), l.hidden()),
+            (2, 2, &[16usize, 16][..])
+        );
+        assert_eq!(MlpLayout::new(3, &[], 1).unwrap().num_params(), 4);
+        assert_eq!(MlpLayout::new(0, &[4], 1), Err(PolicyError::ZeroInput));
+        assert_eq!(MlpLayout::new(1, &[4], 0), Err(PolicyError::ZeroOutput));
+        assert_eq!(
+            MlpLayout::new(1, &[4, 0], 1),
+            Err(PolicyError::EmptyHiddenLayer { layer: 1 })
+        );
+        assert_eq!(
+            MlpLayout::new(usize::MAX, &[2], 1),
+            Err(PolicyError::TooLarge)
+        );
+    }
+
+    #[test]
+    fn forward_matches_hand_computation() {
+        // 2 -> 2 (ReLU) -> 1 (tanh), output box [0, 4].
+        let layout = MlpLayout::new(2, &[2], 1).unwrap();
+        #[rustfmt::skip]
+        let genome = vec![
+            // w1 [in][out]: from x0 to (h0, h1), from x1 to (h0, h1)
+            1.0, -1.0,
+            0.5, 2.0,
+            // b1
+            0.1, -0.2,
+            // w2 [in][out]
+            0.3,
+            -0.7,
+            // b2
+            0.05,
+        ];
+        let mut p = Policy::new(layout, &[0.0], &[4.0]).unwrap();
+        let obs = [0.4f32, -0.6];
+        let mut a = [0.0f32];
+        p.act(&genome, &obs, &mut a).unwrap();
+        let h0 = (0.1f32 + 0.4 * 1.0 + -0.6 * 0.5).max(0.0);
+        let h1 = (-0.2f32 + 0.4 * -1.0 + -0.6 * 2.0).max(0.0);
+        assert_eq!(h1, 0.0);
+        let z = 0.05f32 + h0 * 0.3 + h1 * -0.7;
+        let expected = 2.0 + 2.0 * libm::tanhf(z);
+        assert!((a[0] - expected).abs() < 1e-6, "{} vs {}", a[0], expected);
+        let alt = 0.0 + (libm::tanhf(z) + 1.0) / 2.0 * 4.0;
+        assert!((a[0] - alt).abs() < 1e-6);
+    }
+
+    #[test]
+    fn unit_box_output_is_exactly_tanh() {
+        let layout = MlpLayout::new(1, &[], 1).unwrap();
+        let mut p = Policy::new(layout, &[-1.0], &[1.0]).unwrap();
+        let mut a = [0.0f32];
+        p.act(&[0.7, 0.1], &[0.3], &mut a).unwrap();
+        assert_eq!(a[0], libm::tanhf(0.1 + 0.3 * 0.7));
+    }
+
+    #[test]
+    fn act_rejects_wrong_lengths() {
+        let layout = MlpLayout::new(2, &[3], 2).unwrap();
+        let n = layout.num_params();
+        let mut p = Policy::new(layout, &[-1.0; 2], &[1.0; 2]).unwrap();
+        let mut a = [0.0f32; 2];
+        assert_eq!(
+            p.act(&vec![0.0; n + 1], &[0.0; 2], &mut a),
+            Err(PolicyError::GenomeLength {
+                expected: n,
+                got: n + 1
+            })
+        );
+        assert!(matches!(
+            p.act(&vec![0.0; n], &[0.0; 3], &mut a),
+            Err(PolicyError::ObservationLength { .. })
+        ));
+        assert!(matches!(
+            p.act(&vec![0.0; n], &[0.0; 2], &mut [0.0; 1]),
+            Err(PolicyError::ActionLength { .. })
+        ));
+        let layout = MlpLayout::new(2, &[3], 2).unwrap();
+        assert!(Policy::new(layout.clone(), &[-1.0], &[1.0; 2]).is_err());
+        assert!(Policy::new(layout, &[1.0, -1.0], &[-1.0, 1.0]).is_err());
+    }
+
+    #[test]
+    fn lecun_uniform_ranges_and_zero_biases() {
+        let layout = MlpLayout::new(4, &[16, 8], 2).unwrap();
+        let mut rng = seed::rng(1);
+        let g = init_genome(&layout, &PolicyConfig::default(), &mut rng);
+        assert_eq!(g.len(), layout.num_params());
+        let mut offset = 0;
+        for (n_in, n_out) in layout.layers() {
+            let limit = (3.0f32 / n_in as f32).sqrt();
+            let w = &g[offset..offset + n_in * n_out];
+            assert!(w.iter().all(|v| v.abs() <= limit));
+            // The draws fill the range, not just a corner of it.
+            let max = w.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            assert!(
+                max > 0.6 * limit,
+                "layer ({n_in},{n_out}) max {max} limit {limit}"
+            );
+            assert!(
+                g[offset + n_in * n_out..offset + n_in * n_out + n_out]
+                    .iter()
+                    .all(|&b| b == 0.0)
+            );
+            offset += n_in * n_out + n_out;
+        }
+        let again = init_genome(&layout, &PolicyConfig::default(), &mut seed::rng(1));
+        assert_eq!(g, again);
+    }
+
+    #[test]
+    fn normal_init_has_the_configured_spread() {
+        let layout = MlpLayout::new(8, &[64, 64], 8).unwrap();
+        let config = PolicyConfig {
+            init: Init::Normal,
+            init_std: 0.5,
+            ..Default::default()
+        };
+        let g = init_genome(&layout, &config, &mut seed::rng(3));
+        let n = g.len() as f64;
+        let mean = g.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+        let var = g
+            .iter()
+            .map(|&v| (f64::from(v) - mean).powi(2))
+            .sum::<f64>()
+            / n;
+        assert!(mean.abs() < 0.02, "mean {mean}");
+        assert!((var.sqrt() - 0.5).abs() < 0.02, "std {}", var.sqrt());
+        assert!(g.iter().all(|&v| v != 0.0));
+    }
+
+    #[test]
+    fn config_serde_and_validation() {
+        let c: PolicyConfig = serde_json::from_str("{}").unwrap();
+        assert_eq!(c, PolicyConfig::default());
+        let c: PolicyConfig =
+            serde_json::from_str(r#"{"hidden":[8],"init":"normal","init_std":0.1}"#).unwrap();
+        assert_eq!(c.init, Init::Normal);
+        assert!(serde_json::from_str::<PolicyConfig>(r#"{"hiden":[8]}"#).is_err());
+        assert!(
+            PolicyConfig {
+                init_std: -1.0,
+                ..Default::default()
+            }
+            .validate()
+            .is_err()
+        );
+        assert!(
+            PolicyConfig {
+                hidden: vec![0],
+                ..Default::default()
+            }
+            .validate()
+            .is_err()
+        );
+        assert!(PolicyConfig::default().validate().is_ok());
+    }
+}

@@ -1,0 +1,278 @@
+//! Rollout: one episode of a policy in an environment, recorded into reusable buffers.
+
+use crate::env::Environment;
+use crate::policy::{Policy, PolicyError};
+
+/// A recorded episode of `len()` steps.
+///
+/// Step `t` is the transition `(obs_t, a_t, r_t, done_t)` where `obs_t` is the observation
+/// the action `a_t` was taken in. Buffers are flat and row-major:
+///
+/// * `observations`: `len() * obs_dim` values, row `t` is `obs_t`;
+/// * `actions`: `len() * action_dim` values, row `t` is `a_t`;
+/// * `rewards`, `dones`: `len()` values each;
+/// * `final_observation`: `obs_dim` values, the observation after the last step, so that
+///   the next observation of step `t` is row `t + 1` of `observations`, or
+///   `final_observation` for the last step.
+///
+/// Only the last step can have `done` set.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Episode {
+    /// Observation length.
+    pub obs_dim: usize,
+    /// Action length.
+    pub action_dim: usize,
+    /// Observations the actions were taken in, `[len][obs_dim]`.
+    pub observations: Vec<f32>,
+    /// Actions, `[len][action_dim]`.
+    pub actions: Vec<f32>,
+    /// Rewards, `[len]`.
+    pub rewards: Vec<f32>,
+    /// Done flags, `[len]`.
+    pub dones: Vec<bool>,
+    /// Observation after the last step, `[obs_dim]`.
+    pub final_observation: Vec<f32>,
+    /// The environment's position after the last step, if it has one.
+    pub final_position: Option<[f32; 2]>,
+    /// Whether the episode ended in the goal, for environments with a goal.
+    pub reached_goal: Option<bool>,
+}
+
+impl Episode {
+    /// Number of recorded steps.
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+
+    /// True when no step was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+
+    /// `obs_t`.
+    pub fn observation(&self, t: usize) -> &[f32] {
+        &self.observations[t * self.obs_dim..(t + 1) * self.obs_dim]
+    }
+
+    /// `a_t`.
+    pub fn action(&self, t: usize) -> &[f32] {
+        &self.actions[t * self.action_dim..(t + 1) * self.action_dim]
+    }
+
+    /// `obs_{t+1}`, the observation after step `t`.
+    pub fn next_observation(&self, t: usize) -> &[f32] {
+        if t + 1 == self.len() {
+            &self.final_observation
+        } else {
+            self.observation(t + 1)
+        }
+    }
+
+    /// Undiscounted return, summed in `f64` in step order.
+    pub fn total_reward(&self) -> f64 {
+        self.rewards.iter().map(|&r| f64::from(r)).sum()
+    }
+
+    /// Empties the buffers (keeping their capacity) for an episode of the given shapes.
+    fn clear(&mut self, obs_dim: usize, action_dim: usize, capacity: usize) {
+        self.obs_dim = obs_dim;
+        self.action_dim = action_dim;
+        self.observations.clear();
+        self.actions.clear();
+        self.rewards.clear();
+        self.dones.clear();
+        self.final_observation.clear();
+        self.final_position = None;
+        self.reached_goal = None;
+        self.observations.reserve((capacity + 1) * obs_dim);
+        self.actions.reserve(capacity * action_dim);
+        self.rewards.reserve(capacity);
+        self.dones.reserve(capacity);
+    }
+}
+
+/// Plays one episode of `genome` in `env` from reset seed `seed`, into `episode`.
+///
+/// `obs_0 = reset(seed)`; then for `t` in `0..episode_length`: `a_t = policy(obs_t)`,
+/// `(obs_{t+1}, r_t, done_t) = step(a_t)`, and the episode stops after a done step.
+/// `episode`'s buffers are reused: once they have grown to the episode length, a rollout
+/// does not allocate.
+pub fn rollout(
+    env: &mut dyn Environment,
+    policy: &mut Policy,
+    genome: &[f32],
+    seed: u64,
+    episode: &mut Episode,
+) -> Result<(), PolicyError> {
+    let od = env.obs_dim();
+    let ad = env.action_dim();
+    let layout = policy.layout();
+    if layout.input() != od {
+        return Err(PolicyError::ObservationLength {
+            expected: layout.input(),
+            got: od,
+        });
+    }
+    if layout.output() != ad {
+        return Err(PolicyError::ActionLength {
+            expected: layout.output(),
+            got: ad,
+        });
+    }
+    if genome.len() != layout.num_params() {
+        return Err(PolicyError::GenomeLength {
+            expected: layout.num_params(),
+            got: genome.len(),
+        });
+    }
+    let length = env.episode_length() as usize;
+    episode.clear(od, ad, length);
+    episode.observations.resize(od, 0.0);
+    env.reset(seed, &mut episode.observations[..od]);
+    for t in 0..length {
+        episode.actions.resize((t + 1) * ad, 0.0);
+        let action = &mut episode.actions[t * ad..];
+        policy.act(genome, &episode.observations[t * od..], action)?;
+        episode.observations.resize((t + 2) * od, 0.0);
+        let next = &mut episode.observations[(t + 1) * od..];
+        let step = env.step(&episode.actions[t * ad..], next);
+        episode.rewards.push(step.reward);
+        episode.dones.push(step.done);
+        if step.done {
+            break;
+        }
+    }
+    let steps = episode.rewards.len();
+    episode
+        .final_observation
+        .extend_from_slice(&episode.observations[steps * od..]);
+    episode.observations.truncate(steps * od);
+    episode.final_position = env.position();
+    episode.reached_goal = env.reached_goal();
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{EnvConfig, make};
+    use crate::policy::{MlpLayout, PolicyConfig, init_genome};
+    use crate::seed;
+
+    fn setup() -> (Box<dyn Environment>, Policy, Vec<f32>) {
+        let env = make(&EnvConfig::default()).unwrap();
+        let layout = MlpLayout::new(2, &[16, 16], 2).unwrap();
+        let genome = init_genome(&layout, &PolicyConfig::default(), &mut seed::rng(5));
+        let policy = Policy::new(layout, env.action_low(), env.action_high()).unwrap();
+        (env, policy, genome)
+    }
+
+    #[test]
+    fn records_consistent_transitions() {
+        let (mut env, mut policy, genome) = setup();
+        let mut ep = Episode::default();
+        rollout(env.as_mut(), &mut policy, &genome, 9, &mut ep).unwrap();
+        assert!(!ep.is_empty() && ep.len() <= 200);
+        assert_eq!(ep.observations.len(), ep.len() * 2);
+        assert_eq!(ep.actions.len(), ep.len() * 2);
+        assert_eq!(ep.dones.len(), ep.len());
+        assert!(ep.dones[..ep.len() - 1].iter().all(|d| !d));
+        assert_eq!(
+            ep.final_position.map(|p| p.to_vec()),
+            Some(ep.final_observation.clone())
+        );
+        // Replaying the recorded actions reproduces the observations.
+        let mut obs = [0.0f32; 2];
+        env.reset(9, &mut obs);
+        for t in 0..ep.len() {
+            assert_eq!(ep.observation(t), obs);
+            let s = env.step(ep.action(t), &mut obs);
+            assert_eq!(s.reward, ep.rewards[t]);
+            assert_eq!(ep.next_observation(t), obs);
+        }
+        let mut again = Episode::default();
+        rollout(env.as_mut(), &mut policy, &genome, 9, &mut again).unwrap();
+        assert_eq!(ep, again);
+    }
+
+    /// Moves along a line; done once the position reaches 3.
+    struct Line {
+        x: f32,
+    }
+
+    impl Environment for Line {
+        fn name(&self) -> &'static str {
+            "line"
+        }
+        fn obs_dim(&self) -> usize {
+            1
+        }
+        fn action_dim(&self) -> usize {
+            1
+        }
+        fn action_low(&self) -> &[f32] {
+            &[-1.0]
+        }
+        fn action_high(&self) -> &[f32] {
+            &[1.0]
+        }
+        fn episode_length(&self) -> u32 {
+            10
+        }
+        fn reset(&mut self, _seed: u64, obs: &mut [f32]) {
+            self.x = 0.0;
+            obs[0] = 0.0;
+        }
+        fn step(&mut self, action: &[f32], obs: &mut [f32]) -> crate::env::Step {
+            self.x += action[0];
+            obs[0] = self.x;
+            crate::env::Step {
+                reward: 1.0,
+                done: self.x >= 3.0,
+            }
+        }
+        fn min_reward_per_step(&self) -> f32 {
+            1.0
+        }
+        fn position(&self) -> Option<[f32; 2]> {
+            None
+        }
+        fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
+            None
+        }
+        fn reached_goal(&self) -> Option<bool> {
+            Some(self.x >= 3.0)
+        }
+    }
+
+    #[test]
+    fn stops_after_done() {
+        let mut env = Line { x: 0.0 };
+        let layout = MlpLayout::new(1, &[], 1).unwrap();
+        let mut policy = Policy::new(layout, &[-1.0], &[1.0]).unwrap();
+        let mut ep = Episode::default();
+        // tanh(100) rounds to 1: one unit per step, done at the third step.
+        rollout(&mut env, &mut policy, &[0.0, 100.0], 0, &mut ep).unwrap();
+        assert_eq!(ep.len(), 3);
+        assert_eq!(ep.dones, [false, false, true]);
+        assert_eq!(ep.observations, [0.0, 1.0, 2.0]);
+        assert_eq!(ep.final_observation, [3.0]);
+        assert_eq!(ep.total_reward(), 3.0);
+        assert_eq!(ep.reached_goal, Some(true));
+        assert_eq!(ep.final_position, None);
+        // Standing still runs to the episode length.
+        rollout(&mut env, &mut policy, &[0.0, 0.0], 0, &mut ep).unwrap();
+        assert_eq!(ep.len(), 10);
+        assert_eq!(ep.reached_goal, Some(false));
+    }
+
+    #[test]
+    fn rejects_mismatched_policy() {
+        let (mut env, _, _) = setup();
+        let layout = MlpLayout::new(3, &[4], 2).unwrap();
+        let genome = vec![0.0; layout.num_params()];
+        let mut policy = Policy::new(layout, &[-1.0; 2], &[1.0; 2]).unwrap();
+        let mut ep = Episode::default();
+        assert!(rollout(env.as_mut(), &mut policy, &genome, 0, &mut ep).is_err());
+    }
+}

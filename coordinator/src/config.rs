@@ -1,0 +1,473 @@
+//! Run configuration: a TOML file, validated on load, with dotted-path overrides.
+//!
+//! Every key is known: an unknown key, a value of the wrong type or a value out of
+//! range is an error that names the key by its dotted path (`emitter.iso_sigma`).
+
+use elites_common::descriptor::{DescriptorConfig, DescriptorKind};
+use elites_common::emitter::IsoLineConfig;
+use elites_common::env::{self, EnvConfig};
+use elites_common::evaluation::EvaluationSpec;
+use elites_common::lease::LeaseConfig;
+use elites_common::policy::PolicyConfig;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Errors of loading or validating a configuration.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file `{path}`: {source}")]
+    Read {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The text is not valid TOML.
+    #[error("config `{origin}` is not valid TOML: {message}")]
+    Syntax { origin: String, message: String },
+    /// A key is unknown or has a value of the wrong type.
+    #[error("config key `{key}`: {message}")]
+    Key { key: String, message: String },
+    /// A `--set` argument is not of the form KEY=VALUE.
+    #[error("`--set {0}` is not of the form KEY=VALUE (for example `--set emitter.iso_sigma=0.01`)")]
+    BadOverride(String),
+}
+
+impl ConfigError {
+    fn key(key: &str, message: impl Into<String>) -> Self {
+        Self::Key {
+            key: key.to_string(),
+            message: message.into(),
+        }
+    }
+}
+
+/// The whole configuration of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Run seed: every random stream of the run derives from it.
+    #[serde(default)]
+    pub seed: u64,
+    /// Number of generations, the initial population being generation 0.
+    #[serde(default = "default_generations")]
+    pub generations: u64,
+    /// Environment.
+    #[serde(default)]
+    pub env: EnvConfig,
+    /// Policy network.
+    #[serde(default)]
+    pub policy: PolicyConfig,
+    /// Behavioural descriptor.
+    #[serde(default)]
+    pub descriptor: DescriptorConfig,
+    /// Archive tessellation.
+    #[serde(default)]
+    pub archive: ArchiveConfig,
+    /// k-means parameters of both tessellations (archive and occupancy).
+    #[serde(default)]
+    pub cvt: CvtConfig,
+    /// Offspring generation.
+    #[serde(default)]
+    pub emitter: EmitterConfig,
+    /// Evaluation of one genome.
+    #[serde(default)]
+    pub evaluation: EvaluationConfig,
+    /// Lease timing (never affects results).
+    #[serde(default)]
+    pub lease: LeaseSettings,
+}
+
+fn default_generations() -> u64 {
+    2000
+}
+
+/// The archive's CVT (thesis Table A.2: 1000 cells from 50,000 samples).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArchiveConfig {
+    /// Number of cells (centroids) M.
+    pub cells: usize,
+    /// Samples drawn in the descriptor space for k-means.
+    pub cvt_samples: usize,
+}
+
+impl Default for ArchiveConfig {
+    fn default() -> Self {
+        Self {
+            cells: 1000,
+            cvt_samples: 50_000,
+        }
+    }
+}
+
+/// k-means stopping rule, shared by the archive and occupancy tessellations.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CvtConfig {
+    /// Lloyd iteration cap.
+    pub max_iter: usize,
+    /// Relative tolerance on the centre shift (as scikit-learn's `tol`).
+    pub tol: f64,
+}
+
+impl Default for CvtConfig {
+    fn default() -> Self {
+        Self {
+            max_iter: 300,
+            tol: 1e-4,
+        }
+    }
+}
+
+/// Offspring generation (thesis Table A.2: 128 per generation, sigmas 0.05 and 0.1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EmitterConfig {
+    /// Offspring per generation.
+    pub batch_size: usize,
+    /// Size of the random initial population (generation 0).
+    pub initial_batch: usize,
+    /// Iso+LineDD isotropic sigma.
+    pub iso_sigma: f32,
+    /// Iso+LineDD line sigma.
+    pub line_sigma: f32,
+}
+
+impl Default for EmitterConfig {
+    fn default() -> Self {
+        Self {
+            batch_size: 128,
+            initial_batch: 128,
+            iso_sigma: 0.05,
+            line_sigma: 0.1,
+        }
+    }
+}
+
+impl EmitterConfig {
+    /// The Iso+LineDD parameters.
+    pub fn iso_line(&self) -> IsoLineConfig {
+        IsoLineConfig {
+            iso_sigma: self.iso_sigma,
+            line_sigma: self.line_sigma,
+        }
+    }
+}
+
+/// How one genome is evaluated.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationConfig {
+    /// Episodes per evaluation; fitness is their mean return.
+    pub episodes: u32,
+}
+
+impl Default for EvaluationConfig {
+    fn default() -> Self {
+        Self { episodes: 1 }
+    }
+}
+
+/// Lease timing; changes how fast lost work is redone, never what is computed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LeaseSettings {
+    /// A task not reported within this time is handed out again.
+    pub timeout_ms: u64,
+    /// A worker silent for this long is considered lost and its tasks handed out again.
+    pub worker_timeout_ms: u64,
+    /// How often a busy worker must still poll (its heartbeat).
+    pub heartbeat_ms: u64,
+    /// Failures of one task reported by workers before the run stops with an error.
+    pub max_failures: u32,
+}
+
+impl Default for LeaseSettings {
+    fn default() -> Self {
+        Self {
+            timeout_ms: 60_000,
+            worker_timeout_ms: 15_000,
+            heartbeat_ms: 2_000,
+            max_failures: 3,
+        }
+    }
+}
+
+impl LeaseSettings {
+    /// The lease table's configuration.
+    pub fn lease_config(&self) -> LeaseConfig {
+        LeaseConfig {
+            lease_timeout_ms: self.timeout_ms,
+            worker_timeout_ms: self.worker_timeout_ms,
+            max_failures: self.max_failures,
+        }
+    }
+}
+
+impl RunConfig {
+    /// Reads, overrides and validates a config file.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::parse(&text, &path.display().to_string(), overrides)
+    }
+
+    /// Parses, overrides and validates config text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str, overrides: &[String]) -> Result<Self, ConfigError> {
+        let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| ConfigError::Syntax {
+            origin: origin.to_string(),
+            message: e.message().to_string(),
+        })?;
+        for o in overrides {
+            apply_override(&mut table, o)?;
+        }
+        let config: RunConfig = serde_path_to_error::deserialize(toml::Value::Table(table))
+            .map_err(|e| {
+                let path = e.path().to_string();
+                let inner = e.into_inner();
+                let message = inner.message().to_string();
+                let key = unknown_field_key(&path, &message).unwrap_or(path);
+                ConfigError::Key { key, message }
+            })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The resolved configuration as TOML, as stored with the run.
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
+        toml::to_string(self).map_err(|e| ConfigError::key("seed", e.to_string()))
+    }
+
+    /// Checks every value's range; errors name the key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let positive = |key: &str, v: u64| {
+            if v == 0 {
+                Err(ConfigError::key(key, "must be at least 1"))
+            } else {
+                Ok(())
+            }
+        };
+        positive("generations", self.generations)?;
+        if i64::try_from(self.seed).is_err() {
+            return Err(ConfigError::key("seed", format!("must be at most {}", i64::MAX)));
+        }
+        let envs = env::names();
+        if !envs.contains(&self.env.name.as_str()) {
+            return Err(ConfigError::key(
+                "env.name",
+                format!("unknown environment `{}` (known: {})", self.env.name, envs.join(", ")),
+            ));
+        }
+        if let Some(len) = self.env.episode_length {
+            positive("env.episode_length", u64::from(len))?;
+        }
+        if self.policy.hidden.contains(&0) {
+            return Err(ConfigError::key("policy.hidden", "hidden layer sizes must be at least 1"));
+        }
+        if !(self.policy.init_std.is_finite() && self.policy.init_std > 0.0) {
+            return Err(ConfigError::key("policy.init_std", "must be a positive number"));
+        }
+        positive("archive.cells", self.archive.cells as u64)?;
+        if self.archive.cvt_samples < self.archive.cells {
+            return Err(ConfigError::key(
+                "archive.cvt_samples",
+                format!(
+                    "must be at least archive.cells ({}), got {}",
+                    self.archive.cells, self.archive.cvt_samples
+                ),
+            ));
+        }
+        if self.descriptor.kind == DescriptorKind::OccupancyL1 {
+            positive("descriptor.occupancy_centroids", self.descriptor.occupancy_centroids as u64)?;
+            if self.descriptor.occupancy_cvt_samples < self.descriptor.occupancy_centroids {
+                return Err(ConfigError::key(
+                    "descriptor.occupancy_cvt_samples",
+                    format!(
+                        "must be at least descriptor.occupancy_centroids ({}), got {}",
+                        self.descriptor.occupancy_centroids, self.descriptor.occupancy_cvt_samples
+                    ),
+                ));
+            }
+        }
+        if self.descriptor.kind == DescriptorKind::Random {
+            positive("descriptor.random_dim", self.descriptor.random_dim as u64)?;
+        }
+        positive("cvt.max_iter", self.cvt.max_iter as u64)?;
+        if !(self.cvt.tol.is_finite() && self.cvt.tol >= 0.0) {
+            return Err(ConfigError::key("cvt.tol", "must be a non-negative number"));
+        }
+        positive("emitter.batch_size", self.emitter.batch_size as u64)?;
+        positive("emitter.initial_batch", self.emitter.initial_batch as u64)?;
+        for (key, v) in [
+            ("emitter.iso_sigma", self.emitter.iso_sigma),
+            ("emitter.line_sigma", self.emitter.line_sigma),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ConfigError::key(key, "must be a non-negative number"));
+            }
+        }
+        positive("evaluation.episodes", u64::from(self.evaluation.episodes))?;
+        positive("lease.timeout_ms", self.lease.timeout_ms)?;
+        positive("lease.worker_timeout_ms", self.lease.worker_timeout_ms)?;
+        positive("lease.heartbeat_ms", self.lease.heartbeat_ms)?;
+        if self.lease.heartbeat_ms >= self.lease.worker_timeout_ms {
+            return Err(ConfigError::key(
+                "lease.heartbeat_ms",
+                "must be shorter than lease.worker_timeout_ms",
+            ));
+        }
+        positive("lease.max_failures", u64::from(self.lease.max_failures))?;
+        let spec = self.evaluation_spec();
+        spec.validate()
+            .map_err(|e| ConfigError::key("evaluation", e.to_string()))?;
+        Ok(())
+    }
+
+    /// What a worker needs to evaluate genomes of this run.
+    pub fn evaluation_spec(&self) -> EvaluationSpec {
+        EvaluationSpec {
+            env: self.env.clone(),
+            policy: self.policy.clone(),
+            descriptor: self.descriptor.clone(),
+            episodes: self.evaluation.episodes,
+        }
+    }
+}
+
+/// serde reports an unknown field at its parent's path; name the field itself.
+fn unknown_field_key(path: &str, message: &str) -> Option<String> {
+    let rest = message.strip_prefix("unknown field `")?;
+    let field = &rest[..rest.find('`')?];
+    Some(if path.is_empty() || path == "." {
+        field.to_string()
+    } else if path.ends_with(field) {
+        path.to_string()
+    } else {
+        format!("{path}.{field}")
+    })
+}
+
+/// Applies `KEY=VALUE`: the value is read as a TOML value (number, boolean, array,
+/// quoted string), or taken as a bare string when it is not one.
+fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError> {
+    let (key, raw) = arg
+        .split_once('=')
+        .ok_or_else(|| ConfigError::BadOverride(arg.to_string()))?;
+    let key = key.trim();
+    if key.is_empty() || key.split('.').any(str::is_empty) {
+        return Err(ConfigError::BadOverride(arg.to_string()));
+    }
+    let value = match format!("v = {raw}").parse::<toml::Table>() {
+        Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(raw.to_string())),
+        Err(_) => toml::Value::String(raw.trim().to_string()),
+    };
+    let parts: Vec<&str> = key.split('.').collect();
+    let (last, parents) = parts.split_last().ok_or_else(|| ConfigError::BadOverride(arg.to_string()))?;
+    let mut cursor = table;
+    let mut walked = String::new();
+    for part in parents {
+        if !walked.is_empty() {
+            walked.push('.');
+        }
+        walked.push_str(part);
+        let entry = cursor
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        cursor = entry
+            .as_table_mut()
+            .ok_or_else(|| ConfigError::key(&walked, "is not a table, cannot set a key inside it"))?;
+    }
+    cursor.insert(last.to_string(), value);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SMALL: &str = r#"
+seed = 3
+generations = 5
+[env]
+name = "point_maze"
+[archive]
+cells = 10
+cvt_samples = 100
+"#;
+
+    #[test]
+    fn defaults_follow_the_thesis() {
+        let c = RunConfig::parse("", "empty", &[]).unwrap();
+        assert_eq!(c.archive.cells, 1000);
+        assert_eq!(c.archive.cvt_samples, 50_000);
+        assert_eq!(c.descriptor.occupancy_centroids, 500);
+        assert_eq!(c.emitter.batch_size, 128);
+        assert_eq!(c.emitter.iso_sigma, 0.05);
+        assert_eq!(c.emitter.line_sigma, 0.1);
+        assert_eq!(c.policy.hidden, vec![16, 16]);
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let err = RunConfig::parse("[emitter]\nisosigma = 0.1\n", "t", &[]).unwrap_err();
+        assert!(err.to_string().contains("emitter.isosigma"), "{err}");
+        let err = RunConfig::parse("colour = 1\n", "t", &[]).unwrap_err();
+        assert!(err.to_string().contains("`colour`"), "{err}");
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let err = RunConfig::parse("[archive]\ncells = \"many\"\n", "t", &[]).unwrap_err();
+        assert!(err.to_string().contains("archive.cells"), "{err}");
+    }
+
+    #[test]
+    fn bad_value_is_named() {
+        let err = RunConfig::parse("[emitter]\nbatch_size = 0\n", "t", &[]).unwrap_err();
+        assert!(err.to_string().contains("emitter.batch_size"), "{err}");
+        let err = RunConfig::parse("[env]\nname = \"moon\"\n", "t", &[]).unwrap_err();
+        assert!(err.to_string().contains("env.name") && err.to_string().contains("moon"), "{err}");
+        let err = RunConfig::parse("[emitter]\niso_sigma = -1.0\n", "t", &[]).unwrap_err();
+        assert!(err.to_string().contains("emitter.iso_sigma"), "{err}");
+    }
+
+    #[test]
+    fn syntax_error_is_reported() {
+        let err = RunConfig::parse("[emitter\n", "bad.toml", &[]).unwrap_err();
+        assert!(matches!(err, ConfigError::Syntax { .. }), "{err}");
+        assert!(err.to_string().contains("bad.toml"));
+    }
+
+    #[test]
+    fn overrides_apply_and_validate() {
+        let c = RunConfig::parse(
+            SMALL,
+            "t",
+            &["emitter.iso_sigma=0.01".into(), "descriptor.kind=final_xy".into(), "seed=9".into()],
+        )
+        .unwrap();
+        assert_eq!(c.emitter.iso_sigma, 0.01);
+        assert_eq!(c.descriptor.kind, DescriptorKind::FinalXy);
+        assert_eq!(c.seed, 9);
+        let c = RunConfig::parse(SMALL, "t", &["policy.hidden=[8, 4]".into()]).unwrap();
+        assert_eq!(c.policy.hidden, vec![8, 4]);
+        let err = RunConfig::parse(SMALL, "t", &["emitter.nope=1".into()]).unwrap_err();
+        assert!(err.to_string().contains("emitter.nope"), "{err}");
+        let err = RunConfig::parse(SMALL, "t", &["archive.cells=0".into()]).unwrap_err();
+        assert!(err.to_string().contains("archive.cells"), "{err}");
+        let err = RunConfig::parse(SMALL, "t", &["seed".into()]).unwrap_err();
+        assert!(matches!(err, ConfigError::BadOverride(_)));
+        let err = RunConfig::parse(SMALL, "t", &["seed.x=1".into()]).unwrap_err();
+        assert!(err.to_string().contains("seed"), "{err}");
+    }
+
+    #[test]
+    fn round_trips_through_toml() {
+        let c = RunConfig::parse(SMALL, "t", &[]).unwrap();
+        let again = RunConfig::parse(&c.to_toml().unwrap(), "t", &[]).unwrap();
+        assert_eq!(c, again);
+    }
+}

@@ -1,0 +1,67 @@
+//! Errors returned by the run store.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong while opening, reading or writing a run database.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// The file exists but is not an elites database; it was left untouched.
+    #[error("`{}` is not an elites database: {reason}", path.display())]
+    NotOurs { path: PathBuf, reason: String },
+
+    /// [`Store::open_existing`](super::Store::open_existing) was given a path with no file.
+    #[error("no elites database at `{}`: the file does not exist", path.display())]
+    NotFound { path: PathBuf },
+
+    /// The file could not be opened as a database (permissions, missing directory, locking).
+    #[error("cannot open `{}`: {source}", path.display())]
+    Open {
+        path: PathBuf,
+        #[source]
+        source: sqlx::Error,
+    },
+
+    /// No run with this id exists in the database.
+    #[error("no run `{run}` in {}", path.display())]
+    UnknownRun { run: String, path: PathBuf },
+
+    /// A run with this id already exists in the database.
+    #[error("run `{run}` already exists in {}", path.display())]
+    DuplicateRun { run: String, path: PathBuf },
+
+    /// A generation was committed out of sequence; nothing was written.
+    #[error(
+        "run `{run}`: generation {got} is out of order (last committed: {}, expected {expected})",
+        last.map_or_else(|| "none".to_owned(), |g| g.to_string())
+    )]
+    OutOfOrder {
+        run: String,
+        last: Option<u64>,
+        expected: u64,
+        got: u64,
+    },
+
+    /// A record handed to the store cannot be stored faithfully; nothing was written.
+    #[error("invalid record: {what}")]
+    Invalid { what: String },
+
+    /// Data read back from the database is malformed.
+    #[error("corrupt data in {}: {what}", path.display())]
+    Corrupt { what: String, path: PathBuf },
+
+    /// An error reported by SQLite or the connection pool.
+    #[error(transparent)]
+    Sqlx(#[from] sqlx::Error),
+
+    /// Applying the embedded schema migrations failed.
+    #[error("schema migration failed: {0}")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
+
+    /// Reading the file header failed.
+    #[error("cannot read `{}`: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}

@@ -1,0 +1,178 @@
+//! Plain data records exchanged with the store. They carry no algorithm types; the engine converts.
+
+use std::fmt;
+use std::str::FromStr;
+
+/// Lifecycle state of a run as recorded in the database.
+///
+/// A process killed without warning leaves its run in [`RunState::Running`]; compare
+/// [`RunSummary::heartbeat_at_ms`] with the current time to tell a live run from a stale one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RunState {
+    /// The run is (or was, if its heartbeat is stale) being advanced by a coordinator.
+    Running,
+    /// The run was stopped before its last generation and can be resumed.
+    Interrupted,
+    /// All generations were committed.
+    Finished,
+}
+
+impl RunState {
+    /// The text stored in the database: `running`, `interrupted` or `finished`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunState::Running => "running",
+            RunState::Interrupted => "interrupted",
+            RunState::Finished => "finished",
+        }
+    }
+}
+
+impl fmt::Display for RunState {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A run state string that is not one of `running`, `interrupted`, `finished`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown run state `{0}` (expected running, interrupted or finished)")]
+pub struct ParseRunStateError(pub String);
+
+impl FromStr for RunState {
+    type Err = ParseRunStateError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "running" => Ok(RunState::Running),
+            "interrupted" => Ok(RunState::Interrupted),
+            "finished" => Ok(RunState::Finished),
+            other => Err(ParseRunStateError(other.to_owned())),
+        }
+    }
+}
+
+/// A row-major matrix of `f32` with `dim` columns (for example CVT centroids, one per row).
+///
+/// Stored as little-endian `f32` bytes plus `dim`; values round-trip bit for bit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Blob2d {
+    /// Number of columns; must be positive.
+    pub dim: usize,
+    /// `rows * dim` values, row after row.
+    pub data: Vec<f32>,
+}
+
+impl Blob2d {
+    /// Number of rows (`data.len() / dim`, 0 when `dim` is 0).
+    pub fn rows(&self) -> usize {
+        self.data.len().checked_div(self.dim).unwrap_or(0)
+    }
+}
+
+/// Everything fixed when a run is created.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NewRun {
+    /// Unique, non-empty id of the run within the database.
+    pub run_id: String,
+    /// The run's configuration, verbatim.
+    pub config_toml: String,
+    /// The run seed; any `u64`, stored exactly.
+    pub seed: u64,
+    /// Number of generations the run is configured for.
+    pub generations_total: u64,
+    /// Hash of the specification the run was created from, to detect a changed config on resume.
+    pub spec_hash: String,
+    /// Creation time, milliseconds since the Unix epoch.
+    pub created_at_ms: i64,
+    /// Centroids of the archive's cells; the number of rows is the number of cells.
+    pub archive_centroids: Blob2d,
+    /// Centroids used by the occupancy descriptor, when it has any.
+    pub occupancy_centroids: Option<Blob2d>,
+}
+
+/// The elite currently held by one archive cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EliteRecord {
+    /// Cell index, below the number of archive centroids.
+    pub cell: u32,
+    /// Fitness; stored exactly (including `-0.0`), NaN is refused.
+    pub fitness: f32,
+    /// Behaviour descriptor; stored bit for bit.
+    pub descriptor: Vec<f32>,
+    /// Policy weights; stored bit for bit.
+    pub genome: Vec<f32>,
+    /// Whether the episode reached the environment's goal, for environments that have one.
+    pub reached_goal: Option<bool>,
+    /// Generation in which this elite entered the cell.
+    pub generation: u64,
+}
+
+/// Metrics and checkpoint of one committed generation.
+///
+/// Floating-point values are stored exactly (including `-0.0`); NaN is refused.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GenerationRecord {
+    /// Generation index, starting at 0.
+    pub generation: u64,
+    /// Number of filled cells after this generation.
+    pub filled: u64,
+    /// Fraction of cells filled.
+    pub coverage: f64,
+    /// QD score after this generation.
+    pub qd_score: f64,
+    /// Best fitness in the archive, if any cell is filled.
+    pub max_fitness: Option<f64>,
+    /// Mean fitness over filled cells, if any.
+    pub mean_fitness: Option<f64>,
+    /// Whether the task counts as solved, for environments that define it.
+    pub solved: Option<bool>,
+    /// Cumulative number of evaluations up to and including this generation.
+    pub evaluations: u64,
+    /// Digest of the archive contents after this generation.
+    pub archive_digest: String,
+    /// Opaque checkpoint bytes for the engine, needed to resume after this generation.
+    pub rng_state: Vec<u8>,
+    /// Commit time, milliseconds since the Unix epoch.
+    pub committed_at_ms: i64,
+    /// Wall time the generation took, in milliseconds.
+    pub duration_ms: i64,
+}
+
+/// What a run listing shows about a run, read from one row per run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSummary {
+    /// Id of the run.
+    pub run_id: String,
+    /// Recorded state; see [`RunState`] about runs whose process died.
+    pub state: RunState,
+    /// The run seed.
+    pub seed: u64,
+    /// Number of generations the run is configured for.
+    pub generations_total: u64,
+    /// Last committed generation, `None` before the first commit.
+    pub last_generation: Option<u64>,
+    /// The record of [`Self::last_generation`].
+    pub latest: Option<GenerationRecord>,
+    /// Creation time, milliseconds since the Unix epoch.
+    pub created_at_ms: i64,
+    /// Last sign of life (heartbeat, commit or state change), milliseconds since the Unix epoch.
+    pub heartbeat_at_ms: i64,
+    /// Hash of the specification the run was created from.
+    pub spec_hash: String,
+}
+
+/// A run as needed to resume it: summary, fixed data and the current archive.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredRun {
+    /// The same summary [`Store::run_summary`](super::Store::run_summary) returns.
+    pub summary: RunSummary,
+    /// The run's configuration, verbatim.
+    pub config_toml: String,
+    /// Centroids of the archive's cells.
+    pub archive_centroids: Blob2d,
+    /// Centroids used by the occupancy descriptor, when it has any.
+    pub occupancy_centroids: Option<Blob2d>,
+    /// Current elites in cell order.
+    pub elites: Vec<EliteRecord>,
+}

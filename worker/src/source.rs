@@ -1,0 +1,73 @@
+//! Where a worker gets its tasks: the coordinator over gRPC, or in-process.
+
+use crate::task::{SpecBundle, Verdict, WorkResult, WorkTask};
+use elites_common::ids::WorkerId;
+use std::future::Future;
+use std::time::Duration;
+
+/// Errors of talking to a task source.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum SourceError {
+    /// The coordinator cannot be reached now; retry with backoff.
+    #[error("coordinator unavailable: {0}")]
+    Unavailable(String),
+    /// The coordinator does not know this worker (it restarted, or lost the worker).
+    #[error("the coordinator does not know worker {0}")]
+    UnknownWorker(WorkerId),
+    /// Worker and coordinator speak different protocol versions.
+    #[error("protocol version mismatch: {0}")]
+    VersionMismatch(String),
+    /// The coordinator refused the request as invalid.
+    #[error("the coordinator refused the request: {0}")]
+    Rejected(String),
+}
+
+impl SourceError {
+    /// Whether the worker should give up instead of retrying.
+    pub fn is_fatal(&self) -> bool {
+        matches!(self, SourceError::VersionMismatch(_))
+    }
+}
+
+/// A successful registration.
+#[derive(Debug, Clone, Copy)]
+pub struct Registration {
+    /// The id to use in every later call.
+    pub worker_id: WorkerId,
+    /// How often to poll even with no free slot.
+    pub heartbeat: Duration,
+}
+
+/// The answer to a poll.
+#[derive(Debug, Clone, Default)]
+pub struct PollOutcome {
+    /// Leased tasks.
+    pub tasks: Vec<WorkTask>,
+    /// With no task: how long to wait before polling again.
+    pub retry_after: Duration,
+}
+
+/// A source of tasks and a sink for their results.
+///
+/// Implementations: [`crate::grpc::GrpcSource`] for remote coordinators, and the
+/// coordinator's in-process source for its embedded workers.
+pub trait TaskSource: Clone + Send + Sync + 'static {
+    /// Registers the worker.
+    fn register(&self, threads: u32) -> impl Future<Output = Result<Registration, SourceError>> + Send;
+    /// Asks for up to `free_slots` tasks; also the worker's heartbeat.
+    fn poll(
+        &self,
+        worker: WorkerId,
+        free_slots: u32,
+    ) -> impl Future<Output = Result<PollOutcome, SourceError>> + Send;
+    /// Reports results; one verdict per result, in order.
+    fn report(
+        &self,
+        worker: WorkerId,
+        results: Vec<WorkResult>,
+    ) -> impl Future<Output = Result<Vec<Verdict>, SourceError>> + Send;
+    /// Fetches the evaluation spec with content hash `hash`.
+    fn spec(&self, hash: &str) -> impl Future<Output = Result<SpecBundle, SourceError>> + Send;
+    /// Says the worker stops.
+    fn goodbye(&self, worker: WorkerId) -> impl Future<Output = Result<(), SourceError>> + Send;
+}

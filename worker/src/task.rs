@@ -1,0 +1,127 @@
+//! Tasks and results as the worker sees them, independent of the transport.
+
+use elites_common::cvt::Centroids;
+use elites_common::evaluation::{Evaluation, EvaluationSpec};
+use elites_common::ids::{RunId, TaskId};
+use sha2::{Digest, Sha256};
+use std::sync::Arc;
+
+/// One evaluation to perform.
+#[derive(Debug, Clone)]
+pub struct WorkTask {
+    /// Run the task belongs to.
+    pub run_id: RunId,
+    /// Generation and index of the task.
+    pub task: TaskId,
+    /// Attempt whose result will be accepted.
+    pub attempt: u32,
+    /// Content hash of the evaluation spec.
+    pub spec_hash: String,
+    /// Policy weights to evaluate.
+    pub genome: Arc<[f32]>,
+    /// Seed of the task (episode resets, random descriptor).
+    pub seed: u64,
+}
+
+/// The outcome of a task.
+#[derive(Debug, Clone)]
+pub struct WorkResult {
+    /// Run the task belongs to.
+    pub run_id: RunId,
+    /// Generation and index of the task.
+    pub task: TaskId,
+    /// Attempt that produced the result.
+    pub attempt: u32,
+    /// The evaluation, or why it failed.
+    pub outcome: Result<Evaluation, String>,
+}
+
+/// What a reported result became at the coordinator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Accepted as its task's result.
+    Accepted,
+    /// Dropped: an older attempt, a duplicate or a finished generation.
+    Stale,
+}
+
+/// An evaluation spec with the occupancy centroids it needs, identified by content hash.
+#[derive(Debug, Clone)]
+pub struct SpecBundle {
+    /// Content hash (see [`spec_hash`]).
+    pub hash: String,
+    /// The spec.
+    pub spec: EvaluationSpec,
+    /// The spec as canonical JSON (what the hash covers).
+    pub spec_json: String,
+    /// Occupancy centroids, if the descriptor needs them.
+    pub occupancy: Option<Centroids>,
+}
+
+/// Errors of building a spec bundle.
+#[derive(Debug, thiserror::Error)]
+pub enum SpecError {
+    /// The JSON does not describe an evaluation spec.
+    #[error("evaluation spec is not valid: {0}")]
+    Json(#[from] serde_json::Error),
+    /// The centroids are malformed.
+    #[error("occupancy centroids are malformed: {0}")]
+    Centroids(#[from] elites_common::cvt::CvtError),
+    /// The content does not match the announced hash.
+    #[error("evaluation spec content hashes to {actual}, not to the announced {expected}")]
+    HashMismatch { expected: String, actual: String },
+}
+
+impl SpecBundle {
+    /// Bundles a spec with its centroids and computes the content hash.
+    pub fn new(spec: EvaluationSpec, occupancy: Option<Centroids>) -> Result<Self, SpecError> {
+        let spec_json = serde_json::to_string(&spec)?;
+        let hash = spec_hash(&spec_json, occupancy.as_ref());
+        Ok(Self {
+            hash,
+            spec,
+            spec_json,
+            occupancy,
+        })
+    }
+
+    /// Rebuilds a bundle received over the wire and checks it against `expected_hash`.
+    pub fn from_parts(
+        expected_hash: &str,
+        spec_json: &str,
+        occupancy: Option<Centroids>,
+    ) -> Result<Self, SpecError> {
+        let spec: EvaluationSpec = serde_json::from_str(spec_json)?;
+        let actual = spec_hash(spec_json, occupancy.as_ref());
+        if actual != expected_hash {
+            return Err(SpecError::HashMismatch {
+                expected: expected_hash.to_string(),
+                actual,
+            });
+        }
+        Ok(Self {
+            hash: actual,
+            spec,
+            spec_json: spec_json.to_string(),
+            occupancy,
+        })
+    }
+}
+
+/// Lowercase hex SHA-256 of the spec JSON, a zero byte, the occupancy dimension
+/// (u32 LE, 0 when absent) and the occupancy centroids (f32 LE, row-major).
+pub fn spec_hash(spec_json: &str, occupancy: Option<&Centroids>) -> String {
+    let mut h = Sha256::new();
+    h.update(spec_json.as_bytes());
+    h.update([0u8]);
+    match occupancy {
+        Some(c) => {
+            h.update((c.dim() as u32).to_le_bytes());
+            for v in c.as_slice() {
+                h.update(v.to_le_bytes());
+            }
+        }
+        None => h.update(0u32.to_le_bytes()),
+    }
+    hex::encode(h.finalize())
+}
