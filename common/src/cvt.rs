@@ -1,6 +1,28 @@
 //! Centroidal Voronoi tessellations: centroids, nearest-centroid search, k-means.
+//!
+//! # Exactness and determinism
+//!
+//! The reference distance is [`distance`]: a plain left-to-right `f32` sum over the
+//! coordinates. [`Centroids::nearest`] is its argmin with ties to the lowest index, and
+//! every fast path in this module returns exactly that index:
+//!
+//! - the blocked kernel lays centroids out in groups of [`LANES`] and sums each lane in
+//!   the same order as [`distance`], so its values are bit-identical;
+//! - the GEMM kernel (L2, `||x||^2 - 2 x.c + ||c||^2` through `matrixmultiply::sgemm`)
+//!   and the sparse kernel (only the non-zero coordinates of `x`, with precomputed norms)
+//!   are used as filters: every centroid whose filtered value is within a rigorous
+//!   floating-point error bound of the smallest one is re-measured with [`distance`],
+//!   and the argmin is taken over those exact values.
+//!
+//! The filters' rounding depends on the CPU (FMA or not, SIMD width), the final answer
+//! does not. Parallel loops only split independent outputs; every reduction runs in a
+//! fixed order. So all results are pure functions of the inputs (and seed), independent
+//! of the thread count, the scheduling and the machine.
 
+use rand::Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::fmt;
 
 /// Distance used to find the nearest centroid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -12,14 +34,64 @@ pub enum Metric {
     L2,
 }
 
-/// A set of `k` centroids of dimension `dim`, stored row-major in `data`.
-#[derive(Debug, Clone, PartialEq)]
+/// Width of the blocked centroid layout and of the lane-wise accumulators.
+pub const LANES: usize = 16;
+
+/// Unit roundoff of `f32` (2^-24).
+const UNIT_ROUNDOFF: f32 = f32::EPSILON / 2.0;
+
+/// Safety factor of the filter margins over the derived worst-case error bounds.
+const MARGIN_FACTOR: f32 = 16.0;
+
+/// Fewest rows for which the L2 search goes through GEMM.
+const GEMM_MIN_ROWS: usize = 8;
+
+/// Smallest dimension for which the L2 search goes through GEMM (below it the blocked
+/// kernel is faster than a thin matrix product).
+const GEMM_MIN_DIM: usize = 24;
+
+/// Rows per GEMM call; bounds the `rows x centroids` scratch matrix.
+const GEMM_BLOCK_ROWS: usize = 2048;
+
+/// Magnitudes (squared norms for L2, L1 norms for L1) above this disable the filtered
+/// kernels so that no intermediate can overflow; the exact kernel is used instead.
+const MAX_FILTER_MAGNITUDE: f32 = f32::MAX / 64.0;
+
+/// A set of `k` centroids of dimension `dim`, stored row-major.
+///
+/// Construction also prepares the layouts of the fast nearest-centroid kernels (a blocked
+/// copy and the norms), so build it once and reuse it.
+#[derive(Clone)]
 pub struct Centroids {
     dim: usize,
     data: Vec<f32>,
+    /// Blocks of [`LANES`] centroids: value `(b * dim + t) * LANES + l` is coordinate `t`
+    /// of centroid `b * LANES + l`; padding centroids are at infinity.
+    blocks: Vec<f32>,
+    /// `sum_t c_t^2` per centroid, padded with zeros to a whole number of blocks.
+    sq_norms: Vec<f32>,
+    /// `sum_t |c_t|` per centroid, padded with zeros to a whole number of blocks.
+    abs_norms: Vec<f32>,
+    max_sq_norm: f32,
+    max_abs_norm: f32,
 }
 
-/// Errors of CVT construction.
+impl PartialEq for Centroids {
+    fn eq(&self, other: &Self) -> bool {
+        self.dim == other.dim && self.data == other.data
+    }
+}
+
+impl fmt::Debug for Centroids {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Centroids")
+            .field("len", &self.len())
+            .field("dim", &self.dim)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Errors of CVT construction and k-means.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum CvtError {
     /// The flat buffer does not hold a whole number of centroids.
@@ -31,6 +103,24 @@ pub enum CvtError {
     /// A centroid coordinate is NaN or infinite.
     #[error("centroid coordinate {index} is not finite")]
     NotFinite { index: usize },
+    /// The sample buffer does not hold a whole number of samples.
+    #[error("sample buffer of {len} values is not a multiple of dimension {dim}")]
+    SampleShape { len: usize, dim: usize },
+    /// k-means was asked for zero clusters or the samples have dimension zero.
+    #[error("k-means needs k >= 1 clusters of dimension >= 1 (k = {k}, dimension = {dim})")]
+    NothingToCluster { k: usize, dim: usize },
+    /// Fewer samples than clusters.
+    #[error("k-means needs at least k = {k} samples, got {samples}")]
+    TooFewSamples { samples: usize, k: usize },
+    /// The tolerance is negative or not finite.
+    #[error("k-means tolerance must be finite and non-negative, got {tol}")]
+    InvalidTolerance { tol: f64 },
+    /// A sample coordinate is NaN or infinite.
+    #[error("sample value {index} is not finite")]
+    SampleNotFinite { index: usize },
+    /// A sample is so large that its squared norm overflows `f32`.
+    #[error("sample {row} is too large: its squared norm overflows f32")]
+    SampleTooLarge { row: usize },
 }
 
 impl Centroids {
@@ -45,7 +135,27 @@ impl Centroids {
         if let Some(index) = data.iter().position(|v| !v.is_finite()) {
             return Err(CvtError::NotFinite { index });
         }
-        Ok(Self { dim, data })
+        Ok(Self::prepare(dim, data))
+    }
+
+    /// Builds the fast layouts; `data` must be valid.
+    fn prepare(dim: usize, data: Vec<f32>) -> Self {
+        let len = data.len() / dim;
+        let n_blocks = len.div_ceil(LANES);
+        let mut blocks = vec![f32::INFINITY; n_blocks * dim * LANES];
+        let mut sq_norms = vec![0.0f32; n_blocks * LANES];
+        let mut abs_norms = vec![0.0f32; n_blocks * LANES];
+        for (i, row) in data.chunks_exact(dim).enumerate() {
+            let (b, l) = (i / LANES, i % LANES);
+            for (t, &c) in row.iter().enumerate() {
+                blocks[(b * dim + t) * LANES + l] = c;
+            }
+            sq_norms[i] = sq_norm_fast(row);
+            abs_norms[i] = abs_sum_fast(row);
+        }
+        let max_sq_norm = sq_norms.iter().fold(0.0f32, |m, &v| m.max(v));
+        let max_abs_norm = abs_norms.iter().fold(0.0f32, |m, &v| m.max(v));
+        Self { dim, data, blocks, sq_norms, abs_norms, max_sq_norm, max_abs_norm }
     }
 
     /// Number of centroids.
@@ -66,6 +176,11 @@ impl Centroids {
     /// Row-major coordinates.
     pub fn as_slice(&self) -> &[f32] {
         &self.data
+    }
+
+    /// Consumes the centroids, returning the row-major coordinates.
+    pub fn into_vec(self) -> Vec<f32> {
+        self.data
     }
 
     /// Centroid `i`.
@@ -89,9 +204,208 @@ impl Centroids {
         }
         best
     }
+
+    /// [`Centroids::nearest`] of every row of the row-major batch `xs`, in parallel.
+    ///
+    /// Returns exactly what `nearest` returns for each row (ties to the lowest index
+    /// included), whatever the thread count. `xs.len()` must be a multiple of
+    /// [`Centroids::dim`]; a trailing partial row is ignored.
+    pub fn nearest_batch(&self, xs: &[f32], metric: Metric) -> Vec<usize> {
+        self.nearest_batch_with_distance(xs, metric)
+            .into_iter()
+            .map(|(i, _)| i)
+            .collect()
+    }
+
+    /// Like [`Centroids::nearest_batch`], with the [`distance`] to the chosen centroid
+    /// (infinite when no distance compares below infinity, e.g. for NaN rows).
+    pub fn nearest_batch_with_distance(&self, xs: &[f32], metric: Metric) -> Vec<(usize, f32)> {
+        debug_assert_eq!(xs.len() % self.dim, 0);
+        let rows = xs.len() / self.dim;
+        let xs = &xs[..rows * self.dim];
+        if metric == Metric::L2 && self.gemm_worthwhile(rows) {
+            let norms: Vec<f32> = xs.par_chunks_exact(self.dim).map(sq_norm_fast).collect();
+            self.nearest_l2_gemm(xs, &norms)
+        } else {
+            xs.par_chunks_exact(self.dim)
+                .map_init(|| vec![0.0f32; self.blocks.len() / self.dim], |buf, x| self.nearest_one(x, metric, buf))
+                .collect()
+        }
+    }
+
+    fn gemm_worthwhile(&self, rows: usize) -> bool {
+        rows >= GEMM_MIN_ROWS && self.dim >= GEMM_MIN_DIM && self.len() >= LANES
+    }
+
+    /// One row: the sparse filter when it is cheaper and safe, else the exact blocked kernel.
+    fn nearest_one(&self, x: &[f32], metric: Metric, buf: &mut [f32]) -> (usize, f32) {
+        let mut nnz = 0usize;
+        let mut finite = true;
+        for &v in x {
+            nnz += usize::from(v != 0.0);
+            finite &= v.is_finite();
+        }
+        if finite && 2 * nnz <= self.dim {
+            let (mag, max_mag) = match metric {
+                Metric::L1 => (abs_sum_fast(x), self.max_abs_norm),
+                Metric::L2 => (sq_norm_fast(x), self.max_sq_norm),
+            };
+            if mag + max_mag <= MAX_FILTER_MAGNITUDE {
+                self.sparse_filter(x, metric, buf);
+                let margin = self.margin(mag + max_mag);
+                return self.recheck(x, metric, &buf[..self.len()], margin);
+            }
+        }
+        self.nearest_blocked(x, metric)
+    }
+
+    /// Error margin of the filtered kernels for magnitudes summing to `mag`: twice the
+    /// sum of the worst-case errors of a filtered value and of [`distance`], times
+    /// [`MARGIN_FACTOR`]/8 of slack, plus an allowance for underflow.
+    fn margin(&self, mag: f32) -> f32 {
+        let terms = (self.dim + 8) as f32;
+        MARGIN_FACTOR * terms * UNIT_ROUNDOFF * mag + terms * f32::MIN_POSITIVE
+    }
+
+    /// Exact nearest centroid with the blocked layout (bit-identical to [`distance`]).
+    ///
+    /// Each lane keeps its first strict minimum over the blocks; the lowest index among
+    /// the lanes holding the overall minimum is then the first minimum overall, as in
+    /// [`Centroids::nearest`].
+    fn nearest_blocked(&self, x: &[f32], metric: Metric) -> (usize, f32) {
+        let dim = self.dim;
+        let mut best_d = [f32::INFINITY; LANES];
+        let mut best_i = [0u32; LANES];
+        for (b, block) in self.blocks.chunks_exact(dim * LANES).enumerate() {
+            let mut acc = [0.0f32; LANES];
+            match metric {
+                Metric::L1 => {
+                    for (row, &xt) in block.chunks_exact(LANES).zip(x) {
+                        for l in 0..LANES {
+                            acc[l] += (xt - row[l]).abs();
+                        }
+                    }
+                }
+                Metric::L2 => {
+                    for (row, &xt) in block.chunks_exact(LANES).zip(x) {
+                        for l in 0..LANES {
+                            let d = xt - row[l];
+                            acc[l] += d * d;
+                        }
+                    }
+                }
+            }
+            // Padding centroids are at infinity and never compare below.
+            let base = (b * LANES) as u32;
+            for l in 0..LANES {
+                let less = acc[l] < best_d[l];
+                best_d[l] = if less { acc[l] } else { best_d[l] };
+                best_i[l] = if less { base + l as u32 } else { best_i[l] };
+            }
+        }
+        let mut best = 0usize;
+        let mut min = f32::INFINITY;
+        for l in 0..LANES {
+            let i = best_i[l] as usize;
+            if best_d[l] < min || (best_d[l] == min && min < f32::INFINITY && i < best) {
+                min = best_d[l];
+                best = i;
+            }
+        }
+        (best, min)
+    }
+
+    /// Filter values of a sparse row into `out` (one per padded centroid):
+    /// L1: `|c|_1 + sum_{x_t != 0} (|x_t - c_t| - |c_t|)`;
+    /// L2: `|c|^2 + sum_{x_t != 0} ((x_t - c_t)^2 - c_t^2)`.
+    fn sparse_filter(&self, x: &[f32], metric: Metric, out: &mut [f32]) {
+        let dim = self.dim;
+        let support: Vec<(usize, f32)> =
+            x.iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(t, &v)| (t, v)).collect();
+        for (b, (block, acc)) in self.blocks.chunks_exact(dim * LANES).zip(out.chunks_exact_mut(LANES)).enumerate() {
+            let mut a = [0.0f32; LANES];
+            match metric {
+                Metric::L1 => {
+                    a.copy_from_slice(&self.abs_norms[b * LANES..(b + 1) * LANES]);
+                    for &(t, xt) in &support {
+                        let row = &block[t * LANES..(t + 1) * LANES];
+                        for l in 0..LANES {
+                            a[l] += (xt - row[l]).abs() - row[l].abs();
+                        }
+                    }
+                }
+                Metric::L2 => {
+                    a.copy_from_slice(&self.sq_norms[b * LANES..(b + 1) * LANES]);
+                    for &(t, xt) in &support {
+                        let row = &block[t * LANES..(t + 1) * LANES];
+                        for l in 0..LANES {
+                            let d = xt - row[l];
+                            a[l] += d * d - row[l] * row[l];
+                        }
+                    }
+                }
+            }
+            acc.copy_from_slice(&a);
+        }
+    }
+
+    /// Exact argmin over the centroids whose filter value is within `margin` of the
+    /// smallest filter value.
+    fn recheck(&self, x: &[f32], metric: Metric, values: &[f32], margin: f32) -> (usize, f32) {
+        let min = min_fast(values);
+        let limit = min + margin;
+        let mut best = 0usize;
+        let mut best_d = f32::INFINITY;
+        for (j, &v) in values.iter().enumerate() {
+            if v <= limit {
+                let d = distance(x, self.row(j), metric);
+                if d < best_d {
+                    best_d = d;
+                    best = j;
+                }
+            }
+        }
+        (best, best_d)
+    }
+
+    /// L2 search of many rows: GEMM filter, exact re-check. `norms[i] = |x_i|^2`.
+    fn nearest_l2_gemm(&self, xs: &[f32], norms: &[f32]) -> Vec<(usize, f32)> {
+        let dim = self.dim;
+        let k = self.len();
+        let rows = xs.len() / dim;
+        let mut out = Vec::with_capacity(rows);
+        let mut scratch = vec![0.0f32; GEMM_BLOCK_ROWS.min(rows) * k];
+        for start in (0..rows).step_by(GEMM_BLOCK_ROWS) {
+            let end = (start + GEMM_BLOCK_ROWS).min(rows);
+            let m = end - start;
+            let block = &xs[start * dim..end * dim];
+            let dots = &mut scratch[..m * k];
+            gemm_abt(block, m, dim, &self.data, k, dots);
+            let part: Vec<(usize, f32)> = dots
+                .par_chunks_mut(k)
+                .zip(block.par_chunks_exact(dim))
+                .zip(norms[start..end].par_iter())
+                .map(|((g, x), &xn)| {
+                    let mag = xn + self.max_sq_norm;
+                    if !(x.iter().all(|v| v.is_finite()) && mag <= MAX_FILTER_MAGNITUDE) {
+                        return self.nearest_blocked(x, Metric::L2);
+                    }
+                    for (gj, &cn) in g.iter_mut().zip(&self.sq_norms) {
+                        *gj = xn - 2.0 * *gj + cn;
+                    }
+                    self.recheck(x, Metric::L2, g, self.margin(mag))
+                })
+                .collect();
+            out.extend(part);
+        }
+        out
+    }
 }
 
 /// Distance between two points under `metric` (squared for L2, which preserves order).
+///
+/// The reference for every nearest-centroid search: terms are summed left to right in
+/// `f32`.
 #[inline]
 pub fn distance(a: &[f32], b: &[f32], metric: Metric) -> f32 {
     match metric {
@@ -107,9 +421,606 @@ pub fn distance(a: &[f32], b: &[f32], metric: Metric) -> f32 {
     }
 }
 
+// ---------------------------------------------------------------------------------------
+// Fast deterministic kernels: LANES independent accumulators, combined in a fixed tree.
+
+#[inline]
+fn combine(mut acc: [f32; LANES], tail: f32) -> f32 {
+    let mut w = LANES;
+    while w > 1 {
+        w /= 2;
+        for l in 0..w {
+            acc[l] += acc[l + w];
+        }
+    }
+    acc[0] + tail
+}
+
+/// `sum_t x_t^2`, lane-wise.
+#[inline]
+fn sq_norm_fast(x: &[f32]) -> f32 {
+    let chunks = x.chunks_exact(LANES);
+    let tail: f32 = chunks.remainder().iter().map(|v| v * v).sum();
+    let mut acc = [0.0f32; LANES];
+    for c in chunks {
+        for l in 0..LANES {
+            acc[l] += c[l] * c[l];
+        }
+    }
+    combine(acc, tail)
+}
+
+/// `sum_t |x_t|`, lane-wise.
+#[inline]
+fn abs_sum_fast(x: &[f32]) -> f32 {
+    let chunks = x.chunks_exact(LANES);
+    let tail: f32 = chunks.remainder().iter().map(|v| v.abs()).sum();
+    let mut acc = [0.0f32; LANES];
+    for c in chunks {
+        for l in 0..LANES {
+            acc[l] += c[l].abs();
+        }
+    }
+    combine(acc, tail)
+}
+
+/// `sum_t (a_t - b_t)^2`, lane-wise.
+#[inline]
+fn sq_dist_fast(a: &[f32], b: &[f32]) -> f32 {
+    let ca = a.chunks_exact(LANES);
+    let cb = b.chunks_exact(LANES);
+    let tail: f32 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| {
+            let d = x - y;
+            d * d
+        })
+        .sum();
+    let mut acc = [0.0f32; LANES];
+    for (x, y) in ca.zip(cb) {
+        for l in 0..LANES {
+            let d = x[l] - y[l];
+            acc[l] += d * d;
+        }
+    }
+    combine(acc, tail)
+}
+
+/// Smallest value (NaN-free input), lane-wise.
+#[inline]
+fn min_fast(v: &[f32]) -> f32 {
+    let chunks = v.chunks_exact(LANES);
+    let mut m = chunks.remainder().iter().fold(f32::INFINITY, |m, &x| m.min(x));
+    let mut acc = [f32::INFINITY; LANES];
+    for c in chunks {
+        for l in 0..LANES {
+            acc[l] = acc[l].min(c[l]);
+        }
+    }
+    for a in acc {
+        m = m.min(a);
+    }
+    m
+}
+
+/// `out (m x n) = a (m x k) * b^T` where `b` is `n x k`, all row-major.
+///
+/// The only unsafe code of the crate: `matrixmultiply` exposes raw-pointer GEMM. The
+/// shapes are checked against the slice lengths before the call.
+#[allow(unsafe_code)]
+fn gemm_abt(a: &[f32], m: usize, k: usize, b: &[f32], n: usize, out: &mut [f32]) {
+    assert_eq!(a.len(), m * k, "gemm: a is not m x k");
+    assert_eq!(b.len(), n * k, "gemm: b is not n x k");
+    assert_eq!(out.len(), m * n, "gemm: out is not m x n");
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        out.fill(0.0);
+        return;
+    }
+    let (k_s, n_s) = (k as isize, n as isize);
+    // SAFETY: `a` holds m*k values read with row stride k and column stride 1; `b` holds
+    // n*k values read as the k x n matrix b^T (row stride 1, column stride k); `out` holds
+    // m*n values written with row stride n. All indices stay inside the slices, `out` does
+    // not alias the inputs (it is a unique borrow), and beta = 0 means `out` is not read.
+    unsafe {
+        matrixmultiply::sgemm(m, k, n, 1.0, a.as_ptr(), k_s, 1, b.as_ptr(), 1, k_s, 0.0, out.as_mut_ptr(), n_s, 1);
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Sampling of CVT inputs.
+
+/// `n` points uniform in the box `[low, high)`, row-major (`n * low.len()` values).
+///
+/// Draws one `f32` per coordinate, row by row, coordinate by coordinate:
+/// `low[t] + (high[t] - low[t]) * u`.
+///
+/// # Panics
+/// If `low` and `high` differ in length (validate the configuration first).
+pub fn sample_uniform_box(n: usize, low: &[f32], high: &[f32], rng: &mut impl Rng) -> Vec<f32> {
+    assert_eq!(low.len(), high.len(), "box bounds of different dimensions");
+    let mut out = Vec::with_capacity(n * low.len());
+    for _ in 0..n {
+        for (&lo, &hi) in low.iter().zip(high) {
+            let u: f32 = rng.random();
+            out.push(lo + (hi - lo) * u);
+        }
+    }
+    out
+}
+
+/// `n` points from Dirichlet(1, ..., 1) in `dim` dimensions (uniform on the simplex),
+/// row-major: each row is `dim` draws of Exp(1) (`-ln(1 - u)`, `u` uniform in [0, 1),
+/// evaluated with `libm` in `f64`) divided by their sum. Every row is non-negative and
+/// sums to 1 up to `f32` rounding.
+pub fn sample_dirichlet_ones(n: usize, dim: usize, rng: &mut impl Rng) -> Vec<f32> {
+    let mut out = Vec::with_capacity(n * dim);
+    let mut row = vec![0.0f64; dim];
+    for _ in 0..n {
+        let mut sum = 0.0f64;
+        for e in row.iter_mut() {
+            let u: f64 = rng.random();
+            *e = -libm::log(1.0 - u);
+            sum += *e;
+        }
+        if sum > 0.0 {
+            out.extend(row.iter().map(|&e| (e / sum) as f32));
+        } else {
+            // Every draw was exactly zero (probability ~2^-53 per coordinate): use the
+            // barycentre so the row still lies on the simplex.
+            out.extend(std::iter::repeat_n(1.0 / dim as f32, dim));
+        }
+    }
+    out
+}
+
+// ---------------------------------------------------------------------------------------
+// k-means.
+
+/// Parameters of [`kmeans`].
+///
+/// `k` has no meaningful default: [`KMeansParams::new`] sets it, and the `Default` value
+/// (`k = 0`) is only a base for `..Default::default()` and is rejected by [`kmeans`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct KMeansParams {
+    /// Number of clusters (centroids).
+    pub k: usize,
+    /// Cap on Lloyd iterations (0 returns the k-means++ seeds).
+    pub max_iter: usize,
+    /// Relative tolerance, as in scikit-learn: Lloyd stops when the sum over clusters of
+    /// the squared centre shifts is at most `tol * mean_t var_t(samples)`.
+    pub tol: f64,
+}
+
+impl KMeansParams {
+    /// `k` clusters, `max_iter` 300, `tol` 1e-4.
+    pub fn new(k: usize) -> Self {
+        Self { k, ..Self::default() }
+    }
+}
+
+impl Default for KMeansParams {
+    fn default() -> Self {
+        Self { k: 0, max_iter: 300, tol: 1e-4 }
+    }
+}
+
+/// Outcome of [`kmeans`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct KMeansReport {
+    /// Lloyd iterations run (centre updates).
+    pub iterations: usize,
+    /// Sum over samples of the squared distance to the nearest final centroid.
+    pub inertia: f64,
+    /// True if the assignments stopped changing or the shift fell to the threshold
+    /// before `max_iter`.
+    pub converged: bool,
+}
+
+/// Progress of [`kmeans`], reported on the calling thread.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum KMeansProgress {
+    /// k-means++ has chosen `done` of `total` seeds (reported after every seed).
+    Seeding { done: usize, total: usize },
+    /// Lloyd iteration `iteration` (from 1) moved the centres by `shift` (sum of squared
+    /// shifts); the run stops once `shift <= threshold`.
+    Iteration { iteration: usize, shift: f64, threshold: f64 },
+}
+
+/// Seeding refreshes the exact nearest-seed distances once the number of seeds not yet
+/// folded in reaches `max(1, seeds / REFRESH_DIVISOR)` (capped at [`MAX_PENDING`]).
+const REFRESH_DIVISOR: usize = 4;
+/// Most seeds between two refreshes.
+const MAX_PENDING: usize = 256;
+/// Consecutive rejected proposals that force a refresh.
+const MAX_REJECTIONS: usize = 32;
+/// Seed batches smaller than this are folded in without GEMM.
+const GEMM_MIN_PENDING: usize = 8;
+
+/// k-means of `samples` (row-major, `dim` columns) into `params.k` centroids, L2.
+///
+/// **Seeding** is k-means++ (D^2 sampling, one candidate per seed, no greedy local
+/// trials): the first seed is a uniform sample, each next seed is drawn with probability
+/// proportional to its squared distance to the nearest seed so far. The draw is exact but
+/// lazy: candidates are proposed from distances that may lag a few seeds behind and are
+/// accepted with probability (current distance / lagging distance), which yields the
+/// k-means++ distribution while scanning all samples only O(log k) times. Draw order from
+/// `seed::rng(seed)`: one uniform integer (`random_range(0..n as u64)`) for the first seed, then per proposal two
+/// `f64` (position, acceptance); if all remaining distances are zero (fewer distinct
+/// samples than `k`), a uniform integer picks the seed.
+///
+/// **Lloyd iterations** assign each sample to its nearest centre (exactly
+/// [`Centroids::nearest`] with [`Metric::L2`]), move every centre to the mean of its
+/// samples (summed in `f64` in sample order), and relocate empty clusters to the samples
+/// farthest from their centres (as scikit-learn does). They stop when the assignment no
+/// longer changes, or when the sum of squared centre shifts is at most
+/// `tol * mean_t var_t(samples)`, or after `max_iter` iterations.
+///
+/// The result is a pure function of the inputs and `seed`, on any machine and thread
+/// count.
+pub fn kmeans(
+    samples: &[f32],
+    dim: usize,
+    params: &KMeansParams,
+    seed: u64,
+    progress: &mut dyn FnMut(KMeansProgress),
+) -> Result<(Centroids, KMeansReport), CvtError> {
+    let k = params.k;
+    if k == 0 || dim == 0 {
+        return Err(CvtError::NothingToCluster { k, dim });
+    }
+    if samples.len() % dim != 0 {
+        return Err(CvtError::SampleShape { len: samples.len(), dim });
+    }
+    let n = samples.len() / dim;
+    if n < k {
+        return Err(CvtError::TooFewSamples { samples: n, k });
+    }
+    if !(params.tol.is_finite() && params.tol >= 0.0) {
+        return Err(CvtError::InvalidTolerance { tol: params.tol });
+    }
+    if let Some(index) = samples.iter().position(|v| !v.is_finite()) {
+        return Err(CvtError::SampleNotFinite { index });
+    }
+    let norms: Vec<f32> = samples.par_chunks_exact(dim).map(sq_norm_fast).collect();
+    if let Some(row) = norms.iter().position(|v| !(*v <= MAX_FILTER_MAGNITUDE)) {
+        return Err(CvtError::SampleTooLarge { row });
+    }
+    let threshold = params.tol * mean_variance(samples, dim);
+
+    let mut rng = crate::seed::rng(seed);
+    let seeds = seed_plus_plus(samples, dim, &norms, k, &mut rng, progress);
+    let mut data = Vec::with_capacity(k * dim);
+    for &s in &seeds {
+        data.extend_from_slice(&samples[s * dim..(s + 1) * dim]);
+    }
+    let mut centroids = Centroids::prepare(dim, data);
+    let mut assigned = assign(&centroids, samples, &norms);
+    let mut iterations = 0;
+    let mut converged = false;
+    for iteration in 1..=params.max_iter {
+        let updated = update_centres(samples, dim, &centroids, &assigned);
+        let shift = squared_shift(&centroids, &updated);
+        centroids = Centroids::prepare(dim, updated);
+        let next = assign(&centroids, samples, &norms);
+        iterations = iteration;
+        progress(KMeansProgress::Iteration { iteration, shift, threshold });
+        let stable = next.iter().zip(&assigned).all(|(a, b)| a.0 == b.0);
+        assigned = next;
+        if stable || shift <= threshold {
+            converged = true;
+            break;
+        }
+    }
+    let inertia = assigned.iter().map(|&(_, d)| f64::from(d)).sum();
+    Ok((centroids, KMeansReport { iterations, inertia, converged }))
+}
+
+/// Rows per chunk of the fixed-order parallel reductions.
+const REDUCE_ROWS: usize = 1024;
+
+/// Mean over features of the per-feature (population) variance, in `f64`.
+fn mean_variance(samples: &[f32], dim: usize) -> f64 {
+    let n = samples.len() / dim;
+    let sum_cols = |f: &(dyn Fn(usize, f32) -> f64 + Sync)| -> Vec<f64> {
+        let parts: Vec<Vec<f64>> = samples
+            .par_chunks(REDUCE_ROWS * dim)
+            .map(|chunk| {
+                let mut acc = vec![0.0f64; dim];
+                for row in chunk.chunks_exact(dim) {
+                    for (t, (a, &v)) in acc.iter_mut().zip(row).enumerate() {
+                        *a += f(t, v);
+                    }
+                }
+                acc
+            })
+            .collect();
+        let mut total = vec![0.0f64; dim];
+        for p in parts {
+            for (t, v) in total.iter_mut().zip(p) {
+                *t += v;
+            }
+        }
+        total
+    };
+    let means: Vec<f64> = sum_cols(&|_, v| f64::from(v)).into_iter().map(|s| s / n as f64).collect();
+    let vars = sum_cols(&|t, v| {
+        let d = f64::from(v) - means[t];
+        d * d
+    });
+    vars.iter().map(|v| v / n as f64).sum::<f64>() / dim as f64
+}
+
+/// Nearest centre and its [`distance`] for every sample.
+fn assign(centroids: &Centroids, samples: &[f32], norms: &[f32]) -> Vec<(usize, f32)> {
+    let rows = norms.len();
+    if centroids.gemm_worthwhile(rows) {
+        centroids.nearest_l2_gemm(samples, norms)
+    } else {
+        samples
+            .par_chunks_exact(centroids.dim)
+            .map(|x| centroids.nearest_blocked(x, Metric::L2))
+            .collect()
+    }
+}
+
+/// New centres: means of the assigned samples, empty clusters relocated.
+fn update_centres(samples: &[f32], dim: usize, centroids: &Centroids, assigned: &[(usize, f32)]) -> Vec<f32> {
+    let k = centroids.len();
+    let mut labels: Vec<usize> = assigned.iter().map(|a| a.0).collect();
+    let mut counts = vec![0usize; k];
+    for &l in &labels {
+        counts[l] += 1;
+    }
+    let empty: Vec<usize> = (0..k).filter(|&c| counts[c] == 0).collect();
+    if !empty.is_empty() {
+        // Farthest samples first, ties to the lowest index.
+        let mut order: Vec<usize> = (0..labels.len()).collect();
+        order.sort_by(|&a, &b| assigned[b].1.total_cmp(&assigned[a].1).then(a.cmp(&b)));
+        let mut far = order.into_iter();
+        for &e in &empty {
+            for s in far.by_ref() {
+                let old = labels[s];
+                if counts[old] > 1 {
+                    counts[old] -= 1;
+                    counts[e] = 1;
+                    labels[s] = e;
+                    break;
+                }
+            }
+        }
+    }
+    // Counting sort of sample indices by cluster (stable: index order within a cluster).
+    let mut offsets = vec![0usize; k + 1];
+    for &l in &labels {
+        offsets[l + 1] += 1;
+    }
+    for c in 0..k {
+        offsets[c + 1] += offsets[c];
+    }
+    let mut cursor = offsets.clone();
+    let mut members = vec![0usize; labels.len()];
+    for (s, &l) in labels.iter().enumerate() {
+        members[cursor[l]] = s;
+        cursor[l] += 1;
+    }
+    let mut out = vec![0.0f32; k * dim];
+    out.par_chunks_mut(dim).enumerate().for_each_init(
+        || vec![0.0f64; dim],
+        |acc, (c, centre)| {
+            let mine = &members[offsets[c]..offsets[c + 1]];
+            if mine.is_empty() {
+                // Only if there were more empty clusters than movable samples.
+                centre.copy_from_slice(centroids.row(c));
+                return;
+            }
+            acc.fill(0.0);
+            for &s in mine {
+                for (a, &v) in acc.iter_mut().zip(&samples[s * dim..(s + 1) * dim]) {
+                    *a += f64::from(v);
+                }
+            }
+            let count = mine.len() as f64;
+            for (o, a) in centre.iter_mut().zip(acc.iter()) {
+                *o = (a / count) as f32;
+            }
+        },
+    );
+    out
+}
+
+/// Sum over centres of the squared shift, in `f64`, in centre order.
+fn squared_shift(old: &Centroids, new: &[f32]) -> f64 {
+    let dim = old.dim;
+    let per: Vec<f64> = old
+        .data
+        .par_chunks_exact(dim)
+        .zip(new.par_chunks_exact(dim))
+        .map(|(a, b)| {
+            a.iter()
+                .zip(b)
+                .map(|(&x, &y)| {
+                    let d = f64::from(x) - f64::from(y);
+                    d * d
+                })
+                .sum::<f64>()
+        })
+        .collect();
+    per.iter().sum()
+}
+
+/// State of the lazy k-means++ seeding.
+struct Seeding<'a> {
+    samples: &'a [f32],
+    dim: usize,
+    norms: &'a [f32],
+    /// Squared distance (lane-wise kernel) of each sample to the nearest folded-in seed.
+    closest: Vec<f32>,
+    /// Inclusive prefix sums of `closest` in `f64`.
+    prefix: Vec<f64>,
+    /// Seeds chosen but not yet folded into `closest`.
+    pending: Vec<usize>,
+}
+
+impl Seeding<'_> {
+    fn row(&self, i: usize) -> &[f32] {
+        &self.samples[i * self.dim..(i + 1) * self.dim]
+    }
+
+    fn total(&self) -> f64 {
+        self.prefix.last().copied().unwrap_or(0.0)
+    }
+
+    /// Distance of sample `i` to the nearest seed, pending seeds included.
+    fn current(&self, i: usize) -> f32 {
+        let x = self.row(i);
+        self.pending
+            .iter()
+            .fold(self.closest[i], |m, &p| m.min(sq_dist_fast(x, self.row(p))))
+    }
+
+    /// Folds the pending seeds into `closest` and rebuilds the prefix sums.
+    fn refresh(&mut self) {
+        let dim = self.dim;
+        let samples = self.samples;
+        let pending = std::mem::take(&mut self.pending);
+        if pending.is_empty() {
+            return;
+        }
+        let seeds: Vec<f32> = pending.iter().flat_map(|&p| self.row(p).iter().copied()).collect();
+        let seed_norms: Vec<f32> = pending.iter().map(|&p| self.norms[p]).collect();
+        let max_seed_norm = seed_norms.iter().fold(0.0f32, |m, &v| m.max(v));
+        let p = pending.len();
+        let terms = (dim + 8) as f32;
+        if p >= GEMM_MIN_PENDING && dim >= GEMM_MIN_DIM {
+            let rows = samples.len() / dim;
+            let block_rows = (GEMM_BLOCK_ROWS * 64 / p).clamp(64, 16 * 1024);
+            let mut dots = vec![0.0f32; block_rows.min(rows) * p];
+            for start in (0..rows).step_by(block_rows) {
+                let end = (start + block_rows).min(rows);
+                let m = end - start;
+                let block = &samples[start * dim..end * dim];
+                let g = &mut dots[..m * p];
+                gemm_abt(block, m, dim, &seeds, p, g);
+                self.closest[start..end]
+                    .par_iter_mut()
+                    .zip(g.par_chunks(p))
+                    .zip(block.par_chunks_exact(dim))
+                    .zip(self.norms[start..end].par_iter())
+                    .for_each(|(((c, g), x), &xn)| {
+                        // A filtered value can only beat `c` by more than its error bound
+                        // if the exact one does; re-measure all others that might.
+                        let margin = MARGIN_FACTOR * terms * UNIT_ROUNDOFF * (xn + max_seed_norm)
+                            + terms * f32::MIN_POSITIVE;
+                        for (j, (&gj, &sn)) in g.iter().zip(&seed_norms).enumerate() {
+                            if xn - 2.0 * gj + sn <= *c + margin {
+                                let exact = sq_dist_fast(x, &seeds[j * dim..(j + 1) * dim]);
+                                if exact < *c {
+                                    *c = exact;
+                                }
+                            }
+                        }
+                    });
+            }
+        } else {
+            self.closest
+                .par_iter_mut()
+                .zip(samples.par_chunks_exact(dim))
+                .for_each(|(c, x)| {
+                    for s in seeds.chunks_exact(dim) {
+                        let exact = sq_dist_fast(x, s);
+                        if exact < *c {
+                            *c = exact;
+                        }
+                    }
+                });
+        }
+        let mut run = 0.0f64;
+        for (pre, &c) in self.prefix.iter_mut().zip(&self.closest) {
+            run += f64::from(c);
+            *pre = run;
+        }
+    }
+}
+
+impl Seeding<'_> {
+    /// Draws the next seed with probability proportional to its current distance to the
+    /// nearest seed (pending seeds included): proposals from the possibly lagging
+    /// `closest`, accepted with probability `current / lagging`.
+    fn draw(&mut self, rng: &mut impl Rng) -> usize {
+        let n = self.closest.len();
+        let mut rejections = 0;
+        loop {
+            let total = self.total();
+            if !(total > 0.0) {
+                if !self.pending.is_empty() {
+                    self.refresh();
+                    continue;
+                }
+                // Every sample coincides with a seed: fewer distinct samples than k.
+                return rng.random_range(0..n as u64) as usize;
+            }
+            let r = rng.random::<f64>() * total;
+            let y = self.prefix.partition_point(|&p| p <= r).min(n - 1);
+            let lagging = self.closest[y];
+            let now = self.current(y);
+            let accept: f64 = rng.random();
+            if accept * f64::from(lagging) < f64::from(now) {
+                return y;
+            }
+            rejections += 1;
+            if rejections >= MAX_REJECTIONS {
+                self.refresh();
+                rejections = 0;
+            }
+        }
+    }
+}
+
+/// Lazy exact k-means++ seeding; returns the sample indices of the `k` seeds.
+fn seed_plus_plus(
+    samples: &[f32],
+    dim: usize,
+    norms: &[f32],
+    k: usize,
+    rng: &mut impl Rng,
+    progress: &mut dyn FnMut(KMeansProgress),
+) -> Vec<usize> {
+    let n = norms.len();
+    let mut st = Seeding {
+        samples,
+        dim,
+        norms,
+        closest: vec![f32::INFINITY; n],
+        prefix: vec![0.0; n],
+        pending: Vec::new(),
+    };
+    let first = rng.random_range(0..n as u64) as usize;
+    let mut seeds = vec![first];
+    st.pending.push(first);
+    st.refresh();
+    progress(KMeansProgress::Seeding { done: 1, total: k });
+    while seeds.len() < k {
+        let due = (seeds.len() / REFRESH_DIVISOR).clamp(1, MAX_PENDING);
+        if st.pending.len() >= due {
+            st.refresh();
+        }
+        let chosen = st.draw(rng);
+        seeds.push(chosen);
+        st.pending.push(chosen);
+        progress(KMeansProgress::Seeding { done: seeds.len(), total: k });
+    }
+    seeds
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::seed;
 
     #[test]
     fn nearest_breaks_ties_to_lowest_index() {
@@ -128,5 +1039,426 @@ mod tests {
             Centroids::new(1, vec![0.0, f32::NAN]),
             Err(CvtError::NotFinite { index: 1 })
         );
+    }
+
+    /// Occupancy-like histograms: `steps` visits spread over a random support.
+    fn occupancy(rows: usize, dim: usize, steps: usize, rng: &mut impl Rng) -> Vec<f32> {
+        let mut out = vec![0.0f32; rows * dim];
+        for row in out.chunks_exact_mut(dim) {
+            let support: Vec<usize> = (0..rng.random_range(1..=steps.min(dim))).map(|_| rng.random_range(0..dim)).collect();
+            for _ in 0..steps {
+                row[support[rng.random_range(0..support.len())]] += 1.0 / steps as f32;
+            }
+        }
+        out
+    }
+
+    /// Centroids with exact ties: pairs `v + d e_t`, `v - d e_t` and duplicates.
+    fn tied_centroids(dim: usize, rng: &mut impl Rng) -> (Centroids, Vec<f32>) {
+        let v: Vec<f32> = (0..dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let mut data = Vec::new();
+        for t in 0..dim.min(12) {
+            for sign in [1.0f32, -1.0] {
+                let mut c = v.clone();
+                c[t] += sign * 0.5;
+                data.extend_from_slice(&c);
+            }
+        }
+        let first = data[..dim].to_vec();
+        data.extend_from_slice(&first);
+        (Centroids::new(dim, data).unwrap(), v)
+    }
+
+    fn check_batch(c: &Centroids, xs: &[f32]) {
+        for metric in [Metric::L1, Metric::L2] {
+            let fast = c.nearest_batch_with_distance(xs, metric);
+            for (x, (i, d)) in xs.chunks_exact(c.dim()).zip(&fast) {
+                let j = c.nearest(x, metric);
+                assert_eq!(*i, j, "{metric:?}");
+                assert_eq!(d.to_bits(), distance(x, c.row(j), metric).to_bits());
+            }
+            // A single row goes through the per-row kernels, not GEMM.
+            for x in xs.chunks_exact(c.dim()).take(4) {
+                assert_eq!(c.nearest_batch(x, metric), vec![c.nearest(x, metric)]);
+            }
+        }
+    }
+
+    #[test]
+    fn nearest_batch_equals_nearest_on_random_sparse_and_tied_inputs() {
+        let mut rng = seed::rng(1);
+        for &(dim, k) in &[(1usize, 1usize), (3, 5), (4, 40), (30, 17), (64, 100), (500, 64)] {
+            let data: Vec<f32> = (0..dim * k).map(|_| rng.random_range(0.0..1.0)).collect();
+            let c = Centroids::new(dim, data).unwrap();
+            let mut xs: Vec<f32> = (0..dim * 40).map(|_| rng.random_range(-0.5..1.5)).collect();
+            xs.extend(occupancy(40, dim, 20, &mut rng));
+            xs.extend_from_slice(c.as_slice());
+            check_batch(&c, &xs);
+            let simplex = Centroids::new(dim, sample_dirichlet_ones(k, dim, &mut rng)).unwrap();
+            check_batch(&simplex, &occupancy(60, dim, 200, &mut rng));
+        }
+        for dim in [2, 30, 200] {
+            let (c, v) = tied_centroids(dim, &mut rng);
+            let mut xs = v.clone();
+            xs.extend_from_slice(c.as_slice());
+            xs.extend(std::iter::repeat_n(v, 10).flatten());
+            check_batch(&c, &xs);
+            // The query at the centre of the pairs is equidistant from all of them.
+            assert_eq!(c.nearest_batch(&xs[..dim], Metric::L2), vec![0]);
+        }
+    }
+
+    #[test]
+    fn nearest_batch_handles_huge_and_non_finite_rows() {
+        let mut rng = seed::rng(2);
+        let dim = 32;
+        let data: Vec<f32> = (0..dim * 20).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let c = Centroids::new(dim, data).unwrap();
+        let mut xs: Vec<f32> = (0..dim * 12).map(|_| rng.random_range(-1.0..1.0)).collect();
+        xs[3] = 1e30;
+        xs[dim + 1] = f32::NAN;
+        xs[2 * dim] = f32::INFINITY;
+        for x in xs[3 * dim..4 * dim].iter_mut() {
+            *x = 0.0;
+        }
+        xs[3 * dim + 5] = -3e19;
+        for metric in [Metric::L1, Metric::L2] {
+            let fast = c.nearest_batch(&xs, metric);
+            let slow: Vec<usize> = xs.chunks_exact(dim).map(|x| c.nearest(x, metric)).collect();
+            assert_eq!(fast, slow);
+        }
+    }
+
+    #[test]
+    fn sparse_filter_matches_dense_l1_and_l2() {
+        let mut rng = seed::rng(3);
+        let (dim, k) = (500, 100);
+        let c = Centroids::new(dim, sample_dirichlet_ones(k, dim, &mut rng)).unwrap();
+        let xs = occupancy(50, dim, 200, &mut rng);
+        let mut buf = vec![0.0f32; k.div_ceil(LANES) * LANES];
+        for x in xs.chunks_exact(dim) {
+            for metric in [Metric::L1, Metric::L2] {
+                c.sparse_filter(x, metric, &mut buf);
+                for j in 0..k {
+                    let exact = distance(x, c.row(j), metric);
+                    assert!((buf[j] - exact).abs() <= 1e-5 * (1.0 + exact), "{metric:?} {} {exact}", buf[j]);
+                }
+                let argmin = (0..k).fold(0, |b, j| if buf[j] < buf[b] { j } else { b });
+                let exact = c.nearest(x, metric);
+                // Same cell unless the two are within rounding of a tie.
+                let gap = distance(x, c.row(argmin), metric) - distance(x, c.row(exact), metric);
+                assert!(argmin == exact || gap <= 1e-5, "{metric:?}");
+                assert_eq!(c.nearest_batch(x, metric), vec![exact]);
+            }
+        }
+    }
+
+    #[test]
+    fn nearest_batch_is_independent_of_the_thread_count() {
+        let mut rng = seed::rng(4);
+        let dim = 500;
+        let c = Centroids::new(dim, sample_dirichlet_ones(300, dim, &mut rng)).unwrap();
+        let xs = occupancy(200, dim, 200, &mut rng);
+        let dense: Vec<f32> = sample_dirichlet_ones(200, dim, &mut rng);
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
+                (c.nearest_batch(&xs, Metric::L1), c.nearest_batch(&dense, Metric::L2))
+            })
+        };
+        assert_eq!(run(1), run(3));
+    }
+
+    #[test]
+    fn dirichlet_samples_lie_on_the_simplex() {
+        let mut rng = seed::rng(5);
+        let (n, dim) = (2000, 50);
+        let xs = sample_dirichlet_ones(n, dim, &mut rng);
+        assert_eq!(xs.len(), n * dim);
+        let mut mean = vec![0.0f64; dim];
+        for row in xs.chunks_exact(dim) {
+            assert!(row.iter().all(|&v| v >= 0.0 && v <= 1.0));
+            let s: f64 = row.iter().map(|&v| f64::from(v)).sum();
+            assert!((s - 1.0).abs() < 1e-5, "{s}");
+            for (m, &v) in mean.iter_mut().zip(row) {
+                *m += f64::from(v) / n as f64;
+            }
+        }
+        // E[x_t] = 1/dim, sd of the mean of n draws ~ 1/(dim sqrt(n)).
+        assert!(mean.iter().all(|m| (m - 1.0 / dim as f64).abs() < 5e-3), "{mean:?}");
+        assert_eq!(xs, sample_dirichlet_ones(n, dim, &mut seed::rng(5)));
+        assert!(sample_dirichlet_ones(3, 0, &mut rng).is_empty());
+    }
+
+    #[test]
+    fn uniform_box_samples_stay_inside() {
+        let mut rng = seed::rng(6);
+        let (low, high) = ([-1.0f32, 0.0, 5.0], [1.0f32, 0.5, 5.0]);
+        let xs = sample_uniform_box(1000, &low, &high, &mut rng);
+        assert_eq!(xs.len(), 3000);
+        for row in xs.chunks_exact(3) {
+            for t in 0..3 {
+                assert!(row[t] >= low[t] && row[t] <= high[t]);
+            }
+        }
+        assert!(xs.chunks_exact(3).any(|r| r[0] < -0.9) && xs.chunks_exact(3).any(|r| r[0] > 0.9));
+    }
+
+    /// `n` points around each of `centres` (row-major), Gaussian-ish noise of scale `s`.
+    fn blobs(centres: &[f32], dim: usize, n: usize, s: f32, rng: &mut impl Rng) -> Vec<f32> {
+        let mut out = Vec::new();
+        for _ in 0..n {
+            for c in centres.chunks_exact(dim) {
+                for &v in c {
+                    let noise: f32 = (0..4).map(|_| rng.random_range(-1.0f32..1.0)).sum::<f32>() * 0.5;
+                    out.push(v + s * noise);
+                }
+            }
+        }
+        out
+    }
+
+    fn recovers(dim: usize, k: usize, seed: u64) {
+        let mut rng = seed::rng(seed);
+        let centres: Vec<f32> = (0..k * dim).map(|_| rng.random_range(-50.0f32..50.0)).collect();
+        let xs = blobs(&centres, dim, 60, 0.1, &mut rng);
+        let (c, report) = kmeans(&xs, dim, &KMeansParams::new(k), seed, &mut |_| {}).unwrap();
+        assert!(report.converged);
+        for truth in centres.chunks_exact(dim) {
+            let j = c.nearest(truth, Metric::L2);
+            assert!(distance(truth, c.row(j), Metric::L2) < 0.01 * dim as f32, "dim {dim}");
+        }
+        // Inertia ~ samples * dim * var(noise) = 60 k * dim * 0.01 / 3.
+        let expected = 60.0 * k as f64 * dim as f64 * 0.01 / 3.0;
+        assert!((report.inertia / expected - 1.0).abs() < 0.1, "{} vs {expected}", report.inertia);
+    }
+
+    #[test]
+    fn kmeans_recovers_separated_blobs() {
+        recovers(2, 5, 1);
+        recovers(40, 24, 2);
+    }
+
+    #[test]
+    fn kmeans_is_deterministic_and_thread_independent() {
+        let mut rng = seed::rng(8);
+        let xs = sample_dirichlet_ones(3000, 40, &mut rng);
+        let params = KMeansParams { k: 64, max_iter: 20, tol: 1e-4 };
+        let run = |threads: usize, seed: u64| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| kmeans(&xs, 40, &params, seed, &mut |_| {}).unwrap())
+        };
+        let (a, ra) = run(2, 11);
+        let (b, rb) = run(1, 11);
+        let (c, rc) = run(3, 11);
+        assert_eq!(a, b);
+        assert_eq!(a, c);
+        assert_eq!(ra, rb);
+        assert_eq!(ra, rc);
+        assert_ne!(run(2, 12).0, a);
+        let low = sample_uniform_box(4000, &[-1.0; 4], &[1.0; 4], &mut rng);
+        let small = KMeansParams { k: 50, max_iter: 30, tol: 1e-4 };
+        let p = kmeans(&low, 4, &small, 3, &mut |_| {}).unwrap();
+        assert_eq!(p, kmeans(&low, 4, &small, 3, &mut |_| {}).unwrap());
+    }
+
+    #[test]
+    fn kmeans_respects_the_iteration_cap_and_the_tolerance() {
+        let mut rng = seed::rng(9);
+        let xs = sample_uniform_box(3000, &[-1.0; 3], &[1.0; 3], &mut rng);
+        let mut events = Vec::new();
+        let params = KMeansParams { k: 60, max_iter: 3, tol: 0.0 };
+        let (_, r) = kmeans(&xs, 3, &params, 1, &mut |p| events.push(p)).unwrap();
+        assert_eq!(r.iterations, 3);
+        assert!(!r.converged);
+        let seeding = events.iter().filter(|e| matches!(e, KMeansProgress::Seeding { .. })).count();
+        assert_eq!(seeding, 60);
+        assert_eq!(events[59], KMeansProgress::Seeding { done: 60, total: 60 });
+        let iters: Vec<usize> = events
+            .iter()
+            .filter_map(|e| match e {
+                KMeansProgress::Iteration { iteration, threshold, .. } => {
+                    assert_eq!(*threshold, 0.0);
+                    Some(*iteration)
+                }
+                _ => None,
+            })
+            .collect();
+        assert_eq!(iters, vec![1, 2, 3]);
+
+        // A huge tolerance stops after the first update.
+        let loose = KMeansParams { k: 60, max_iter: 300, tol: 1e9 };
+        let (_, r) = kmeans(&xs, 3, &loose, 1, &mut |_| {}).unwrap();
+        assert_eq!((r.iterations, r.converged), (1, true));
+
+        // The default tolerance converges well before the cap, and the reported shift of
+        // the last iteration is below the threshold (var of U(-1, 1) is 1/3).
+        let mut last = None;
+        let (c, r) = kmeans(&xs, 3, &KMeansParams::new(60), 1, &mut |p| last = Some(p)).unwrap();
+        assert!(r.converged && r.iterations < 300);
+        if let Some(KMeansProgress::Iteration { iteration, shift, threshold }) = last {
+            assert_eq!(iteration, r.iterations);
+            assert!((threshold / (1e-4 / 3.0) - 1.0).abs() < 0.05, "{threshold}");
+            if shift > threshold {
+                // Stopped because the assignment no longer changes: the centres are the
+                // means of their own Voronoi cells.
+                let norms: Vec<f32> = xs.chunks_exact(3).map(sq_norm_fast).collect();
+                assert_eq!(update_centres(&xs, 3, &c, &assign(&c, &xs, &norms)), c.as_slice());
+            }
+        } else {
+            panic!("no iteration reported");
+        }
+
+        // No iteration: the seeds are samples.
+        let (c, r) = kmeans(&xs, 3, &KMeansParams { k: 10, max_iter: 0, tol: 1e-4 }, 5, &mut |_| {}).unwrap();
+        assert_eq!((r.iterations, r.converged), (0, false));
+        for j in 0..10 {
+            assert!(xs.chunks_exact(3).any(|x| x == c.row(j)));
+        }
+    }
+
+    #[test]
+    fn kmeans_inertia_matches_the_final_assignment() {
+        let mut rng = seed::rng(10);
+        let xs = sample_dirichlet_ones(2000, 32, &mut rng);
+        let (c, r) = kmeans(&xs, 32, &KMeansParams { k: 40, max_iter: 5, tol: 0.0 }, 2, &mut |_| {}).unwrap();
+        let inertia: f64 = xs
+            .chunks_exact(32)
+            .map(|x| f64::from(distance(x, c.row(c.nearest(x, Metric::L2)), Metric::L2)))
+            .sum();
+        assert_eq!(r.inertia, inertia);
+    }
+
+    #[test]
+    fn kmeans_handles_duplicates_and_k_equal_n() {
+        // Four distinct points, k = 6: seeding must still return 6 seeds.
+        let xs: Vec<f32> = [0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 5.0, 5.0, 1.0, 1.0, 0.0, 0.0, 9.0, 9.0, 5.0, 5.0].to_vec();
+        let (c, r) = kmeans(&xs, 2, &KMeansParams::new(6), 4, &mut |_| {}).unwrap();
+        assert_eq!(c.len(), 6);
+        assert_eq!(r.inertia, 0.0);
+        let (c, _) = kmeans(&xs, 2, &KMeansParams::new(8), 4, &mut |_| {}).unwrap();
+        assert_eq!(c.len(), 8);
+    }
+
+    #[test]
+    fn kmeans_rejects_bad_input() {
+        let xs = vec![0.0f32; 20];
+        let p = |k| KMeansParams::new(k);
+        let none = &mut |_| {};
+        assert_eq!(kmeans(&xs, 2, &p(0), 0, none).unwrap_err(), CvtError::NothingToCluster { k: 0, dim: 2 });
+        assert_eq!(kmeans(&xs, 0, &p(1), 0, none).unwrap_err(), CvtError::NothingToCluster { k: 1, dim: 0 });
+        assert_eq!(kmeans(&xs, 3, &p(1), 0, none).unwrap_err(), CvtError::SampleShape { len: 20, dim: 3 });
+        assert_eq!(kmeans(&xs, 2, &p(11), 0, none).unwrap_err(), CvtError::TooFewSamples { samples: 10, k: 11 });
+        let bad_tol = KMeansParams { tol: -1.0, ..p(2) };
+        assert_eq!(kmeans(&xs, 2, &bad_tol, 0, none).unwrap_err(), CvtError::InvalidTolerance { tol: -1.0 });
+        let mut nan = xs.clone();
+        nan[7] = f32::NAN;
+        assert_eq!(kmeans(&nan, 2, &p(2), 0, none).unwrap_err(), CvtError::SampleNotFinite { index: 7 });
+        let mut big = xs.clone();
+        big[4] = 1e30;
+        assert_eq!(kmeans(&big, 2, &p(2), 0, none).unwrap_err(), CvtError::SampleTooLarge { row: 2 });
+        assert!(KMeansParams::default().k == 0 && KMeansParams::default().max_iter == 300);
+    }
+
+    /// The lazy draw has the k-means++ law: P(i) proportional to the squared distance to
+    /// the nearest seed, pending seeds included.
+    #[test]
+    fn lazy_draw_has_the_d2_distribution() {
+        let xs: Vec<f32> = vec![0.0, 1.0, 2.0, 4.0, 7.0, 11.0, 12.0, 20.0];
+        let norms: Vec<f32> = xs.iter().map(|v| v * v).collect();
+        let mut st = Seeding {
+            samples: &xs,
+            dim: 1,
+            norms: &norms,
+            closest: vec![f32::INFINITY; 8],
+            prefix: vec![0.0; 8],
+            pending: vec![0],
+        };
+        st.refresh();
+        // Seeds 5 and 3 are pending: the lagging distances only know seed 0.
+        st.pending = vec![5, 3];
+        let seeds = [0.0f32, 11.0, 4.0];
+        let weight: Vec<f64> = xs
+            .iter()
+            .map(|&x| seeds.iter().map(|&s| f64::from((x - s) * (x - s))).fold(f64::INFINITY, f64::min))
+            .collect();
+        let total: f64 = weight.iter().sum();
+        let mut counts = [0usize; 8];
+        let mut rng = seed::rng(12);
+        let trials = 200_000;
+        for _ in 0..trials {
+            let saved = (st.closest.clone(), st.prefix.clone(), st.pending.clone());
+            counts[st.draw(&mut rng)] += 1;
+            (st.closest, st.prefix, st.pending) = saved;
+        }
+        for i in 0..8 {
+            let p = weight[i] / total;
+            let got = counts[i] as f64 / trials as f64;
+            let sd = (p * (1.0 - p) / trials as f64).sqrt();
+            assert!((got - p).abs() <= 5.0 * sd + 1e-9, "sample {i}: {got} vs {p}");
+        }
+    }
+}
+#[cfg(test)]
+mod probe {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn probe_hamerly() {
+        let n: usize = std::env::var("PROBE_N").ok().and_then(|v| v.parse().ok()).unwrap_or(10_000);
+        let (dim, k) = (500, 1000);
+        let xs = sample_dirichlet_ones(n, dim, &mut crate::seed::rng(0));
+        let norms: Vec<f32> = xs.chunks_exact(dim).map(sq_norm_fast).collect();
+        let mut rng = crate::seed::rng(1);
+        let seeds = seed_plus_plus(&xs, dim, &norms, k, &mut rng, &mut |_| {});
+        let mut data = Vec::new();
+        for &s in &seeds { data.extend_from_slice(&xs[s * dim..(s + 1) * dim]); }
+        let mut c = Centroids::prepare(dim, data);
+        // exact distances to all centres (f64 from GEMM values)
+        let all = |c: &Centroids| -> Vec<f64> {
+            let mut g = vec![0f32; n * k];
+            gemm_abt(&xs, n, dim, &c.data, k, &mut g);
+            g.iter().enumerate().map(|(idx, &v)| { let i = idx / k; let j = idx % k; (f64::from(norms[i]) - 2.0 * f64::from(v) + f64::from(c.sq_norms[j])).max(0.0).sqrt() }).collect()
+        };
+        let d = all(&c);
+        let mut a = vec![0usize; n]; let mut u = vec![0f64; n]; let mut lb = d.clone();
+        for i in 0..n {
+            let row = &d[i * k..(i + 1) * k];
+            let mut b = 0; for j in 0..k { if row[j] < row[b] { b = j; } }
+            a[i] = b; u[i] = row[b];
+        }
+        for it in 1..=60 {
+            let assigned: Vec<(usize, f32)> = a.iter().map(|&j| (j, 0.0)).collect();
+            let new = update_centres(&xs, dim, &c, &assigned);
+            let shifts: Vec<f64> = c.data.chunks_exact(dim).zip(new.chunks_exact(dim)).map(|(p, q)| p.iter().zip(q).map(|(x, y)| { let t = f64::from(*x) - f64::from(*y); t * t }).sum::<f64>().sqrt()).collect();
+            let top = shifts.iter().cloned().fold(0f64, f64::max);
+            c = Centroids::prepare(dim, new);
+            let d = all(&c);
+            let (mut skip, mut tight, mut full, mut changed, mut evals) = (0, 0, 0, 0, 0usize);
+            for i in 0..n {
+                u[i] += shifts[a[i]];
+                for j in 0..k { lb[i * k + j] -= shifts[j]; }
+                let row = &d[i * k..(i + 1) * k];
+                let viol = |u: f64, lb: &[f64]| (0..k).filter(|&j| j != a[i] && lb[i * k + j] <= u).count();
+                if viol(u[i], &lb) == 0 { skip += 1; } else {
+                    u[i] = row[a[i]];
+                    let v = viol(u[i], &lb);
+                    if v == 0 { tight += 1; } else {
+                        full += 1; evals += v;
+                        let mut b = a[i];
+                        for j in 0..k { if j != a[i] && lb[i * k + j] <= u[i] { lb[i * k + j] = row[j]; if row[j] < row[b] || (row[j] == row[b] && j < b) { b = j; } } }
+                        if b != a[i] { changed += 1; }
+                        a[i] = b; u[i] = row[b];
+                    }
+                }
+            }
+            let _ = top;
+            eprintln!("it {it}: skip {skip} tight {tight} partial {full} evals/partial {:.1} changed {changed}", evals as f64 / full.max(1) as f64);
+            if changed == 0 { break; }
+        }
+        if false {
+        }
     }
 }

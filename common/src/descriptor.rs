@@ -243,20 +243,63 @@ impl DescriptorConfig {
 /// Lanes of the blocked nearest-centroid search.
 const LANES: usize = 8;
 
+/// Index stored in padding lanes; never returned.
+const PAD: i32 = i32::MAX;
+
+/// Depth bound of the k-d tree: median splits of fewer than `2^31` centroids into leaves of
+/// [`LANES`] stay well below it.
+const MAX_DEPTH: usize = 64;
+
 /// Occupancy centroids laid out for a fast exact nearest-centroid search.
 ///
-/// Centroids are stored in blocks of [`LANES`]: block `b` holds, for each coordinate `k`,
-/// the `k`-th coordinates of centroids `b * LANES .. (b + 1) * LANES` contiguously, so the
-/// squared distances of a block are computed with lane-wise arithmetic. The last block is
-/// padded with centroids at infinity, which are never nearest. Squared distances are summed
-/// over coordinates in increasing order from zero, exactly like
-/// [`crate::cvt::distance`], so [`Occupancy::nearest`] returns the same index as
-/// `Centroids::nearest(x, Metric::L2)`, ties to the lowest index included.
+/// The centroids are split recursively at the median of their widest coordinate into
+/// leaves of at most [`LANES`] centroids (a k-d tree). Each leaf is a block that stores,
+/// for each coordinate `k`, the `k`-th coordinates of its centroids contiguously, so its
+/// squared distances are computed with lane-wise arithmetic; every node stores the
+/// bounding box of its centroids. A query walks the tree nearer child first and skips
+/// every node whose box is farther than the best distance found so far.
+///
+/// The result is exactly that of the definition, `Centroids::nearest(x, Metric::L2)`:
+/// squared distances are summed over coordinates in increasing order from zero, like
+/// [`crate::cvt::distance`], and ties go to the lowest index. Skipping is exact too: the
+/// box bound is the same sum over per-coordinate gaps that are, after rounding, no larger
+/// than any member's own differences, and rounding is monotone, so the bound never exceeds
+/// the computed distance of a centroid in the box; a node is skipped only when its bound is
+/// strictly greater than the best distance.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Occupancy {
     dim: usize,
     len: usize,
-    blocks: Vec<f32>,
+    /// `[block][dim][LANES]` coordinates; padding lanes hold `+inf`.
+    coords: Vec<f32>,
+    /// `[block][LANES]` centroid indices; padding lanes hold [`PAD`].
+    index: Vec<i32>,
+    /// Block of each centroid.
+    block_of: Vec<u32>,
+    /// k-d tree, root first.
+    nodes: Vec<Node>,
+    /// `[node][dim]` lower corners of the node boxes.
+    low: Vec<f32>,
+    /// `[node][dim]` upper corners of the node boxes.
+    high: Vec<f32>,
+    /// `[chunk][dim][LANES]` lower corners of the block boxes, `LANES` blocks per chunk.
+    block_low: Vec<f32>,
+    /// `[chunk][dim][LANES]` upper corners of the block boxes.
+    block_high: Vec<f32>,
+}
+
+/// A node of the k-d tree.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Node {
+    /// Centroids with `x[dim] < value` tend to be under `left`, the others under `right`.
+    Split {
+        dim: usize,
+        value: f32,
+        left: usize,
+        right: usize,
+    },
+    /// A block of centroids.
+    Leaf { block: usize },
 }
 
 impl Occupancy {
@@ -264,15 +307,94 @@ impl Occupancy {
     pub fn new(centroids: &Centroids) -> Self {
         let dim = centroids.dim();
         let len = centroids.len();
-        let n_blocks = len.div_ceil(LANES);
-        let mut blocks = vec![f32::INFINITY; n_blocks * dim * LANES];
-        for i in 0..len {
-            let (b, j) = (i / LANES, i % LANES);
-            for (k, &c) in centroids.row(i).iter().enumerate() {
-                blocks[(b * dim + k) * LANES + j] = c;
+        let mut occ = Self {
+            dim,
+            len,
+            coords: Vec::new(),
+            index: Vec::new(),
+            block_of: vec![0; len],
+            nodes: Vec::new(),
+            low: Vec::new(),
+            high: Vec::new(),
+            block_low: Vec::new(),
+            block_high: Vec::new(),
+        };
+        let mut ids: Vec<usize> = (0..len).collect();
+        occ.build(centroids, &mut ids);
+        let blocks = occ.index.len() / LANES;
+        let chunks = blocks.div_ceil(LANES);
+        occ.block_low = vec![f32::INFINITY; chunks * dim * LANES];
+        occ.block_high = vec![f32::NEG_INFINITY; chunks * dim * LANES];
+        for n in 0..occ.nodes.len() {
+            if let Node::Leaf { block } = occ.nodes[n] {
+                let (c, j) = (block / LANES, block % LANES);
+                for k in 0..dim {
+                    occ.block_low[(c * dim + k) * LANES + j] = occ.low[n * dim + k];
+                    occ.block_high[(c * dim + k) * LANES + j] = occ.high[n * dim + k];
+                }
             }
         }
-        Self { dim, len, blocks }
+        occ
+    }
+
+    /// Adds the subtree of `ids` and returns its node index.
+    fn build(&mut self, centroids: &Centroids, ids: &mut [usize]) -> usize {
+        let dim = self.dim;
+        let node = self.nodes.len();
+        self.nodes.push(Node::Leaf { block: 0 });
+        self.low.extend(std::iter::repeat_n(f32::INFINITY, dim));
+        self.high
+            .extend(std::iter::repeat_n(f32::NEG_INFINITY, dim));
+        for &i in ids.iter() {
+            for (k, &c) in centroids.row(i).iter().enumerate() {
+                let lo = &mut self.low[node * dim + k];
+                *lo = lo.min(c);
+                let hi = &mut self.high[node * dim + k];
+                *hi = hi.max(c);
+            }
+        }
+        if ids.len() <= LANES {
+            let block = self.index.len() / LANES;
+            self.nodes[node] = Node::Leaf { block };
+            let base = self.coords.len();
+            self.coords.resize(base + dim * LANES, f32::INFINITY);
+            self.index.extend(std::iter::repeat_n(PAD, LANES));
+            ids.sort_unstable();
+            for (j, &i) in ids.iter().enumerate() {
+                // Fewer than 2^31 centroids fit in memory alongside their coordinates.
+                self.index[block * LANES + j] = i32::try_from(i).unwrap_or(PAD - 1).min(PAD - 1);
+                self.block_of[i] = u32::try_from(block).unwrap_or(u32::MAX);
+                for (k, &c) in centroids.row(i).iter().enumerate() {
+                    self.coords[base + k * LANES + j] = c;
+                }
+            }
+            return node;
+        }
+        // Split the widest coordinate at the median (ties by index, so that the layout
+        // depends on the centroids only).
+        let split_dim = (0..dim)
+            .map(|k| (k, self.high[node * dim + k] - self.low[node * dim + k]))
+            .fold((0, f32::NEG_INFINITY), |best, (k, s)| {
+                if s > best.1 { (k, s) } else { best }
+            })
+            .0;
+        ids.sort_unstable_by(|&a, &b| {
+            centroids.row(a)[split_dim]
+                .total_cmp(&centroids.row(b)[split_dim])
+                .then(a.cmp(&b))
+        });
+        let mid = ids.len() / 2;
+        let value = centroids.row(ids[mid])[split_dim];
+        let (left_ids, right_ids) = ids.split_at_mut(mid);
+        let left = self.build(centroids, left_ids);
+        let right = self.build(centroids, right_ids);
+        self.nodes[node] = Node::Split {
+            dim: split_dim,
+            value,
+            left,
+            right,
+        };
+        node
     }
 
     /// Number of centroids.
@@ -291,40 +413,165 @@ impl Occupancy {
     }
 
     /// Index of the centroid nearest to `x` in Euclidean distance, ties to the lowest index;
-    /// 0 when every distance is NaN. `x.len()` must equal [`Occupancy::dim`].
+    /// 0 when `x` has a NaN coordinate. `x.len()` must equal [`Occupancy::dim`].
     pub fn nearest(&self, x: &[f32]) -> usize {
-        debug_assert_eq!(x.len(), self.dim);
-        let mut best = [f32::INFINITY; LANES];
-        let mut best_index = [0u32; LANES];
-        let mut base = [0u32; LANES];
-        for (j, b) in base.iter_mut().enumerate() {
-            *b = j as u32;
-        }
-        for block in self.blocks.chunks_exact(self.dim * LANES) {
-            let mut d = [0.0f32; LANES];
-            for (&xk, coords) in x.iter().zip(block.chunks_exact(LANES)) {
-                for (dj, &c) in d.iter_mut().zip(coords) {
-                    let diff = xk - c;
-                    *dj += diff * diff;
+        self.search(x, None)
+    }
+
+    /// Like [`Occupancy::nearest`], first scanning the block of centroid `hint` (for
+    /// example the answer for the previous, nearby point) so that the walk can skip more.
+    /// The result does not depend on the hint; out-of-range hints are ignored.
+    pub fn nearest_near(&self, x: &[f32], hint: usize) -> usize {
+        self.search(x, self.block_of.get(hint).map(|&b| b as usize))
+    }
+
+    /// Flat variant.
+    pub fn nearest_flat(&self, x: &[f32]) -> usize {
+        let mut node = 0;
+        let first = loop {
+            match self.nodes[node] {
+                Node::Leaf { block } => break block,
+                Node::Split { dim, value, left, right } => {
+                    node = if x[dim] < value { left } else { right };
                 }
             }
-            for j in 0..LANES {
-                if d[j] < best[j] {
-                    best[j] = d[j];
-                    best_index[j] = base[j];
+        };
+        let mut best = [f32::INFINITY; LANES];
+        let mut best_index = [PAD; LANES];
+        let mut bound = self.scan(x, first, &mut best, &mut best_index);
+        let blocks = self.index.len() / LANES;
+        let dl = self.dim * LANES;
+        for (c, (lows, highs)) in self.block_low.chunks_exact(dl).zip(self.block_high.chunks_exact(dl)).enumerate() {
+            let mut lb = [0.0f32; LANES];
+            for ((&xk, lo), hi) in x.iter().zip(lows.chunks_exact(LANES)).zip(highs.chunks_exact(LANES)) {
+                for ((l, &lo), &hi) in lb.iter_mut().zip(lo).zip(hi) {
+                    let (below, above) = (lo - xk, xk - hi);
+                    let gap = if below > above { below } else { above };
+                    let gap = if gap > 0.0 { gap } else { 0.0 };
+                    *l += gap * gap;
                 }
-                base[j] += LANES as u32;
+            }
+            for (j, &l) in lb.iter().enumerate() {
+                let block = c * LANES + j;
+                if l > bound || block == first || block >= blocks {
+                    continue;
+                }
+                bound = bound.min(self.scan(x, block, &mut best, &mut best_index));
             }
         }
         let mut min = f32::INFINITY;
-        let mut index = u32::MAX;
+        let mut index = PAD;
         for j in 0..LANES {
             if best[j] < min || (best[j] == min && best_index[j] < index) {
                 min = best[j];
                 index = best_index[j];
             }
         }
-        index as usize
+        if index == PAD { 0 } else { index as usize }
+    }
+
+    fn search(&self, x: &[f32], first: Option<usize>) -> usize {
+        debug_assert_eq!(x.len(), self.dim);
+        let mut best = [f32::INFINITY; LANES];
+        let mut best_index = [PAD; LANES];
+        let mut bound = f32::INFINITY;
+        if let Some(block) = first {
+            bound = self.scan(x, block, &mut best, &mut best_index);
+        }
+        let mut stack = [0usize; MAX_DEPTH];
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let node = stack[top];
+            if bound < f32::INFINITY && self.lower_bound(x, node) > bound {
+                continue;
+            }
+            match self.nodes[node] {
+                Node::Leaf { block } => {
+                    if Some(block) != first {
+                        bound = bound.min(self.scan(x, block, &mut best, &mut best_index));
+                    }
+                }
+                Node::Split {
+                    dim,
+                    value,
+                    left,
+                    right,
+                } => {
+                    let (near, far) = if x[dim] < value {
+                        (left, right)
+                    } else {
+                        (right, left)
+                    };
+                    // Depth-first with the nearer child on top: the stack never holds
+                    // more than one entry per level.
+                    if top + 2 <= MAX_DEPTH {
+                        stack[top] = far;
+                        stack[top + 1] = near;
+                        top += 2;
+                    }
+                }
+            }
+        }
+        let mut min = f32::INFINITY;
+        let mut index = PAD;
+        for j in 0..LANES {
+            if best[j] < min || (best[j] == min && best_index[j] < index) {
+                min = best[j];
+                index = best_index[j];
+            }
+        }
+        if index == PAD { 0 } else { index as usize }
+    }
+
+    /// Squared distance from `x` to the box of `node`, rounded no higher than the computed
+    /// distance of any centroid in it.
+    #[inline]
+    fn lower_bound(&self, x: &[f32], node: usize) -> f32 {
+        let low = &self.low[node * self.dim..(node + 1) * self.dim];
+        let high = &self.high[node * self.dim..(node + 1) * self.dim];
+        let mut lb = 0.0f32;
+        for ((&xk, &lo), &hi) in x.iter().zip(low).zip(high) {
+            // max(lo - x, x - hi, 0) with plain comparisons (a NaN gap counts as 0).
+            let (below, above) = (lo - xk, xk - hi);
+            let gap = if below > above { below } else { above };
+            let gap = if gap > 0.0 { gap } else { 0.0 };
+            lb += gap * gap;
+        }
+        lb
+    }
+
+    /// Squared distances to the centroids of `block`, folded lane-wise into the running
+    /// lexicographic minimum of `(distance, index)`; returns the smallest distance of the
+    /// block (`+inf` if all are NaN).
+    #[inline]
+    fn scan(
+        &self,
+        x: &[f32],
+        block: usize,
+        best: &mut [f32; LANES],
+        best_index: &mut [i32; LANES],
+    ) -> f32 {
+        let dl = self.dim * LANES;
+        let coords = &self.coords[block * dl..(block + 1) * dl];
+        let index = &self.index[block * LANES..(block + 1) * LANES];
+        let mut d = [0.0f32; LANES];
+        for (&xk, row) in x.iter().zip(coords.chunks_exact(LANES)) {
+            for (dj, &c) in d.iter_mut().zip(row) {
+                let diff = xk - c;
+                *dj += diff * diff;
+            }
+        }
+        let mut min = f32::INFINITY;
+        for j in 0..LANES {
+            let better = d[j] < best[j] || (d[j] == best[j] && index[j] < best_index[j]);
+            if better {
+                best[j] = d[j];
+                best_index[j] = index[j];
+            }
+            min = min.min(d[j]);
+        }
+        min
     }
 }
 
@@ -449,9 +696,16 @@ impl DescriptorAccumulator {
                 pairs,
                 point,
             } => {
+                // Consecutive pairs are close: start each search at the previous answer.
+                let mut previous = None;
                 for t in 0..episode.len() {
                     squash_pair(episode.observation(t), episode.action(t), point);
-                    counts[occupancy.nearest(point)] += 1;
+                    let nearest = match previous {
+                        None => occupancy.nearest(point),
+                        Some(hint) => occupancy.nearest_near(point, hint),
+                    };
+                    counts[nearest] += 1;
+                    previous = Some(nearest);
                 }
                 *pairs += episode.len() as u64;
             }
@@ -601,7 +855,10 @@ mod tests {
             let mut rng = seed::rng(99);
             for _ in 0..500 {
                 let x: Vec<f32> = (0..dim).map(|_| rng.random_range(-1.2f32..1.2)).collect();
-                assert_eq!(occ.nearest(&x), c.nearest(&x, Metric::L2));
+                let want = c.nearest(&x, Metric::L2);
+                assert_eq!(occ.nearest(&x), want);
+                let hint = rng.random_range(0..k + 2);
+                assert_eq!(occ.nearest_near(&x, hint), want);
             }
             // Exact ties: duplicated centroids and a centroid itself as query.
             let mut data = c.as_slice().to_vec();
@@ -613,14 +870,72 @@ mod tests {
                 assert!(occ.nearest(dup.row(k + i)) < k);
             }
         }
+        // A shuffled grid: queries at cell centres and edge midpoints are equidistant to
+        // several centroids, exactly.
+        let mut grid: Vec<[f32; 2]> = Vec::new();
+        for i in 0..9 {
+            for j in 0..9 {
+                grid.push([-1.0 + 0.25 * i as f32, -1.0 + 0.25 * j as f32]);
+            }
+        }
+        let mut rng = seed::rng(5);
+        for i in (1..grid.len()).rev() {
+            grid.swap(i, rng.random_range(0..=i));
+        }
+        let c = Centroids::new(2, grid.concat()).unwrap();
+        let occ = Occupancy::new(&c);
+        for i in 0..17 {
+            for j in 0..17 {
+                let x = [-1.0 + 0.125 * i as f32, -1.0 + 0.125 * j as f32];
+                let want = c.nearest(&x, Metric::L2);
+                assert_eq!(occ.nearest(&x), want, "{x:?}");
+                for hint in [0, want, grid.len() - 1] {
+                    assert_eq!(occ.nearest_near(&x, hint), want, "{x:?} from {hint}");
+                }
+            }
+        }
         let c = Centroids::new(1, vec![1.0, -1.0, 0.5, -0.5, 0.0]).unwrap();
         let occ = Occupancy::new(&c);
         assert_eq!(occ.nearest(&[0.25]), 2);
         assert_eq!(occ.nearest(&[-0.75]), 1);
         assert_eq!(occ.nearest(&[f32::NAN]), 0);
+        assert_eq!(occ.nearest_near(&[f32::NAN], 3), 0);
+        assert_eq!(
+            occ.nearest(&[f32::INFINITY]),
+            c.nearest(&[f32::INFINITY], Metric::L2)
+        );
+        assert_eq!(occ.nearest(&[f32::MAX]), c.nearest(&[f32::MAX], Metric::L2));
     }
 
     proptest! {
+        #[test]
+        fn occupancy_nearest_matches_definition(
+            dim in 1usize..6,
+            k in 1usize..600,
+            coarse in any::<bool>(),
+            seed in any::<u64>(),
+        ) {
+            // Coarse coordinates (multiples of 0.5) produce duplicates and exact ties.
+            let mut rng = seed::rng(seed);
+            let draw = |rng: &mut rand_chacha::ChaCha8Rng| {
+                if coarse {
+                    0.5 * rng.random_range(-2i32..=2) as f32
+                } else {
+                    rng.random_range(-1.0f32..1.0)
+                }
+            };
+            let data: Vec<f32> = (0..k * dim).map(|_| draw(&mut rng)).collect();
+            let c = Centroids::new(dim, data).unwrap();
+            let occ = Occupancy::new(&c);
+            for _ in 0..50 {
+                let x: Vec<f32> = (0..dim).map(|_| draw(&mut rng) * 1.25).collect();
+                let want = c.nearest(&x, Metric::L2);
+                prop_assert_eq!(occ.nearest(&x), want);
+                prop_assert_eq!(occ.nearest_flat(&x), want);
+                prop_assert_eq!(occ.nearest_near(&x, rng.random_range(0..k)), want);
+            }
+        }
+
         #[test]
         fn occupancy_matches_naive_and_sums_to_one(
             k in 1usize..40,
@@ -800,5 +1115,62 @@ mod tests {
         assert_ne!(x, z);
         assert_eq!(x.len(), 4);
         assert!(x.iter().all(|v| (0.0..1.0).contains(v)));
+    }
+
+    #[test]
+    #[ignore]
+    fn perf_probe() {
+        let c = random_centroids(500, 4, 17);
+        let occ = Occupancy::new(&c);
+        let mut rng = seed::rng(4);
+        let mode0 = std::env::var("PROBE").unwrap_or_default();
+        if mode0.starts_with("ep") {
+            use crate::evaluation::{EvaluationSpec, Evaluator};
+            let spec = EvaluationSpec::default();
+            let mut ev = Evaluator::new(&spec, Some(c.clone())).unwrap();
+            let layout = spec.layout().unwrap();
+            let mut eps = Vec::new();
+            let mut pairs = Vec::new();
+            for g in 0..20 {
+                let genome = crate::policy::init_genome(&layout, &spec.policy, &mut seed::rng(g));
+                ev.evaluate_with_episodes(&genome, g, &mut eps).unwrap();
+                let ep = &eps[0];
+                for t in 0..ep.len() {
+                    let mut p = [0.0f32; 4];
+                    squash_pair(ep.observation(t), ep.action(t), &mut p);
+                    pairs.push(p);
+                }
+            }
+            let n: usize = std::env::var("PROBE_N").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
+            let mut acc = 0usize;
+            for _ in 0..n / 20 {
+                let mut prev = 0;
+                for p in &pairs {
+                    prev = if mode0 == "ep_hint" { occ.nearest_near(std::hint::black_box(p), prev) } else if mode0 == "ep_flat" { occ.nearest_flat(std::hint::black_box(p)) } else { occ.nearest(std::hint::black_box(p)) };
+                    acc += prev;
+                }
+            }
+            println!("{acc}");
+            return;
+        }
+        let pts: Vec<[f32; 4]> = (0..200).map(|_| std::array::from_fn(|_| rng.random_range(-1.0f32..1.0))).collect();
+        let mode = std::env::var("PROBE").unwrap_or_default();
+        let mut acc = 0usize;
+        let n: usize = std::env::var("PROBE_N").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
+        for _ in 0..n {
+            for p in &pts {
+                acc += match mode.as_str() {
+                    "naive" => c.nearest(std::hint::black_box(p), Metric::L2),
+                    "none" => 0,
+                    "flat" => occ.nearest_flat(std::hint::black_box(p)),
+                    "walk" => {
+                        let h = acc % 500;
+                        occ.nearest_near(std::hint::black_box(p), h)
+                    }
+                    _ => occ.nearest(std::hint::black_box(p)),
+                };
+            }
+        }
+        println!("{acc}");
     }
 }

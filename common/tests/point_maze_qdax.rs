@@ -99,6 +99,10 @@ fn replays_every_qdax_case() {
     println!(
         "{steps} steps replayed; max position error {max_position_error:e}, max reward error {max_reward_error:e}"
     );
+    // Beyond the tolerance: the arithmetic follows XLA's compiled program (see the
+    // `point_maze` module documentation), so every value is reproduced exactly.
+    assert_eq!(max_position_error, 0.0);
+    assert_eq!(max_reward_error, 0.0);
 }
 
 #[test]

@@ -1,3 +1,11 @@
 //! The elites coordinator: run engine, lease handling, SQLite storage, gRPC services and CLI.
 
+pub mod cli;
+pub mod config;
+pub mod driver;
+pub mod engine;
+pub mod local;
+pub mod service;
+pub mod setup;
+pub mod status;
 pub mod storage;

@@ -1,9 +1,9 @@
 //! Persistent storage of runs in one SQLite file (many runs per file).
 //!
-//! The store knows nothing of the algorithm: it keeps plain records (see [`records`]) that the
-//! engine converts to and from its own types. One committed generation is one transaction:
-//! the generation row (metrics and checkpoint), the changed elites of the current archive and
-//! the run's row move together or not at all.
+//! The store knows nothing of the algorithm: it keeps plain records ([`NewRun`], [`EliteRecord`],
+//! [`GenerationRecord`], ...) that the engine converts to and from its own types. One committed
+//! generation is one transaction: the generation row (metrics and checkpoint), the changed
+//! elites of the current archive and the run's row move together or not at all.
 //!
 //! Durability: the database runs in WAL mode with `synchronous=NORMAL`. A committed generation
 //! survives the death of the process (including `SIGKILL`); an operating-system crash or power
@@ -58,6 +58,7 @@ static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
 /// Columns of a run summary, joined with the run's latest generation (prefixed `g_`).
 const SUMMARY_SELECT: &str = "SELECT r.run_id, r.state, r.seed, r.generations_total, \
      r.last_generation, r.created_at_ms, r.heartbeat_at_ms, r.spec_hash, \
+     r.archive_cells, r.config_toml, \
      g.generation AS g_generation, g.filled AS g_filled, g.coverage AS g_coverage, \
      g.qd_score AS g_qd_score, g.max_fitness AS g_max_fitness, g.mean_fitness AS g_mean_fitness, \
      g.solved AS g_solved, g.evaluations AS g_evaluations, g.archive_digest AS g_archive_digest, \
@@ -548,6 +549,9 @@ impl Store {
             created_at_ms: row.try_get("created_at_ms")?,
             heartbeat_at_ms: row.try_get("heartbeat_at_ms")?,
             spec_hash: row.try_get("spec_hash")?,
+            archive_cells: codec::i64_to_u64(row.try_get("archive_cells")?, "archive cells")
+                .map_err(|c| self.corrupt(c))?,
+            config_toml: row.try_get("config_toml")?,
             run_id,
         })
     }

@@ -1,1 +1,449 @@
-fn main() {}
+//! End-to-end tests: real coordinator and worker processes on loopback, with faults
+//! injected (SIGKILL, SIGSTOP, SIGINT, malformed results, foreign databases).
+//!
+//! Run with `cargo test -p elites-tests` (part of `cargo test --workspace`).
+
+mod harness;
+
+use anyhow::{Context, bail, ensure};
+use harness::{AS_ELITES, AS_WORKER, Proc, Sandbox, elites, small_config, status_db, wait_generation};
+use libtest_mimic::{Arguments, Failed, Trial};
+use std::sync::OnceLock;
+use std::time::Duration;
+
+const GENERATIONS: u64 = 40;
+const LONG: Duration = Duration::from_secs(180);
+
+fn main() -> std::process::ExitCode {
+    let mut args = std::env::args_os();
+    let _program = args.next();
+    let first = args.next();
+    match first.as_ref().and_then(|a| a.to_str()) {
+        Some(AS_ELITES) => {
+            return elites_coordinator::cli::main_with_args(std::iter::once("elites".into()).chain(args));
+        }
+        Some(AS_WORKER) => {
+            return elites_worker::cli::main_with_args(std::iter::once("elites-worker".into()).chain(args));
+        }
+        _ => {}
+    }
+    let tests = vec![
+        trial("embedded_and_remote_workers_agree", embedded_and_remote_workers_agree),
+        trial("worker_sigkill_keeps_digest", worker_sigkill_keeps_digest),
+        trial("worker_sigstop_keeps_digest", worker_sigstop_keeps_digest),
+        trial("coordinator_sigkill_then_resume_keeps_digest", coordinator_sigkill_then_resume_keeps_digest),
+        trial("sigint_then_resume_keeps_digest", sigint_then_resume_keeps_digest),
+        trial("status_over_grpc", status_over_grpc),
+        trial("bad_results_are_rejected", bad_results_are_rejected),
+        trial("bad_config_changes_nothing", bad_config_changes_nothing),
+        trial("foreign_database_is_refused", foreign_database_is_refused),
+        trial("unknown_run_is_an_error", unknown_run_is_an_error),
+    ];
+    libtest_mimic::run(&Arguments::from_args(), tests).exit_code()
+}
+
+fn trial(name: &'static str, f: fn() -> anyhow::Result<()>) -> Trial {
+    Trial::test(name, move || f().map_err(|e| Failed::from(format!("{e:#}"))))
+}
+
+/// The digest of an uninterrupted run with one embedded worker: the reference.
+fn reference_digest() -> anyhow::Result<String> {
+    static DIGEST: OnceLock<Result<String, String>> = OnceLock::new();
+    DIGEST
+        .get_or_init(|| run_embedded(1).map_err(|e| format!("{e:#}")))
+        .clone()
+        .map_err(anyhow::Error::msg)
+}
+
+fn run_embedded(workers: usize) -> anyhow::Result<String> {
+    let sb = Sandbox::new(&small_config(GENERATIONS))?;
+    let db = sb.path("run.sqlite");
+    let out = elites(
+        &[
+            "run",
+            "--config",
+            &sb.config().display().to_string(),
+            "--db",
+            &db.display().to_string(),
+            "--workers",
+            &workers.to_string(),
+        ],
+        &sb.path(""),
+    )?;
+    ensure!(out.code == Some(0), "run failed: {}\n{}", out.stdout, out.stderr);
+    let s = status_db(&db, &sb.path(""))?;
+    ensure!(s["state"] == "finished", "state {}", s["state"]);
+    ensure!(s["generation"].as_u64() == Some(GENERATIONS - 1), "generation {}", s["generation"]);
+    digest_of(&s)
+}
+
+fn digest_of(s: &serde_json::Value) -> anyhow::Result<String> {
+    let d = s["archive_digest"].as_str().context("no archive_digest")?.to_string();
+    ensure!(d.len() == 64 && d.chars().all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase()));
+    Ok(d)
+}
+
+struct Served {
+    sb: Sandbox,
+    coordinator: Proc,
+    addr: String,
+}
+
+impl Served {
+    fn db(&self) -> std::path::PathBuf {
+        self.sb.path("runs.sqlite")
+    }
+
+    fn start(extra: &[&str]) -> anyhow::Result<Self> {
+        let sb = Sandbox::new(&small_config(GENERATIONS))?;
+        let config = sb.config().display().to_string();
+        let db = sb.path("runs.sqlite").display().to_string();
+        let mut args = vec!["serve", "--config", &config, "--db", &db, "--listen", "127.0.0.1:0"];
+        args.extend_from_slice(extra);
+        let mut coordinator = Proc::elites(&args, &sb.path(""))?;
+        let addr = coordinator.grpc_addr()?;
+        Ok(Self { sb, coordinator, addr })
+    }
+
+    fn finish(mut self) -> anyhow::Result<String> {
+        let code = self.coordinator.wait(LONG)?;
+        ensure!(code == Some(0), "coordinator exited with {code:?}:\n{}", self.coordinator.stderr());
+        let s = status_db(&self.db(), &self.sb.path(""))?;
+        ensure!(s["state"] == "finished", "state {}", s["state"]);
+        digest_of(&s)
+    }
+}
+
+fn slow_worker(addr: &str, delay_ms: u64) -> anyhow::Result<Proc> {
+    let mut c = std::process::Command::new(std::env::current_exe()?);
+    c.arg(AS_WORKER)
+        .args(["--coordinator", addr, "--threads", "1", "--delay-ms", &delay_ms.to_string()])
+        .env("RUST_LOG", "info");
+    Proc::spawn(c)
+}
+
+fn embedded_and_remote_workers_agree() -> anyhow::Result<()> {
+    let one = reference_digest()?;
+    let two = run_embedded(2)?;
+    ensure!(one == two, "1 worker: {one}, 2 workers: {two}");
+    let served = Served::start(&[])?;
+    let _w1 = Proc::worker(&served.addr, 1)?;
+    let _w2 = Proc::worker(&served.addr, 2)?;
+    let remote = served.finish()?;
+    ensure!(one == remote, "embedded: {one}, remote workers: {remote}");
+    Ok(())
+}
+
+fn worker_sigkill_keeps_digest() -> anyhow::Result<()> {
+    let reference = reference_digest()?;
+    let served = Served::start(&[])?;
+    let victim = slow_worker(&served.addr, 3)?;
+    let _survivor = slow_worker(&served.addr, 3)?;
+    wait_generation(&served.db(), &served.sb.path(""), 3, LONG)?;
+    victim.signal("KILL")?;
+    let digest = served.finish()?;
+    ensure!(digest == reference, "after SIGKILL of a worker: {digest}, reference {reference}");
+    Ok(())
+}
+
+fn worker_sigstop_keeps_digest() -> anyhow::Result<()> {
+    let reference = reference_digest()?;
+    let served = Served::start(&[])?;
+    let frozen = slow_worker(&served.addr, 3)?;
+    let _other = slow_worker(&served.addr, 3)?;
+    wait_generation(&served.db(), &served.sb.path(""), 3, LONG)?;
+    frozen.signal("STOP")?;
+    // Longer than the lease (1.5 s) and worker (3 s) timeouts of the test config.
+    std::thread::sleep(Duration::from_millis(4_000));
+    frozen.signal("CONT")?;
+    let digest = served.finish()?;
+    ensure!(digest == reference, "after SIGSTOP of a worker: {digest}, reference {reference}");
+    Ok(())
+}
+
+fn coordinator_sigkill_then_resume_keeps_digest() -> anyhow::Result<()> {
+    let reference = reference_digest()?;
+    let mut served = Served::start(&[])?;
+    let mut w1 = slow_worker(&served.addr, 4)?;
+    let mut w2 = slow_worker(&served.addr, 4)?;
+    let before = wait_generation(&served.db(), &served.sb.path(""), 6, LONG)?;
+    served.coordinator.signal("KILL")?;
+    served.coordinator.wait(LONG)?;
+    let seen = before["generation"].as_u64().context("generation")?;
+    let after = status_db(&served.db(), &served.sb.path(""))?;
+    let committed = after["generation"].as_u64().context("generation")?;
+    ensure!(committed >= seen, "committed generation went back from {seen} to {committed}");
+    ensure!(committed < GENERATIONS - 1, "the run finished before it was killed; the test proves nothing");
+    ensure!(after["state"] != "finished");
+    w1.signal("KILL")?;
+    w2.signal("KILL")?;
+    let _ = (w1.wait(LONG), w2.wait(LONG));
+    let run_id = after["run_id"].as_str().context("run_id")?.to_string();
+    let db = served.db().display().to_string();
+    // The killed coordinator's heartbeat is recent: resuming needs --force.
+    let refused = elites(&["resume", "--db", &db, "--run", &run_id, "--workers", "2"], &served.sb.path(""))?;
+    ensure!(refused.code != Some(0), "resume of a live-looking run should be refused");
+    ensure!(refused.stderr.contains("--force"), "{}", refused.stderr);
+    let out = elites(
+        &["resume", "--db", &db, "--run", &run_id, "--workers", "2", "--force"],
+        &served.sb.path(""),
+    )?;
+    ensure!(out.code == Some(0), "resume failed: {}\n{}", out.stdout, out.stderr);
+    let s = status_db(&served.db(), &served.sb.path(""))?;
+    ensure!(s["state"] == "finished");
+    let digest = digest_of(&s)?;
+    ensure!(digest == reference, "resumed: {digest}, reference {reference}");
+    Ok(())
+}
+
+fn sigint_then_resume_keeps_digest() -> anyhow::Result<()> {
+    let reference = reference_digest()?;
+    let served = Served::start(&[])?;
+    let _w = slow_worker(&served.addr, 3)?;
+    let mut served = served;
+    wait_generation(&served.db(), &served.sb.path(""), 2, LONG)?;
+    served.coordinator.signal("INT")?;
+    let code = served.coordinator.wait(LONG)?;
+    ensure!(code == Some(130), "interrupted run should exit with 130, got {code:?}");
+    let s = status_db(&served.db(), &served.sb.path(""))?;
+    ensure!(s["state"] == "interrupted", "state {}", s["state"]);
+    let run_id = s["run_id"].as_str().context("run_id")?.to_string();
+    let db = served.db().display().to_string();
+    let out = elites(&["resume", "--db", &db, "--run", &run_id, "--workers", "1"], &served.sb.path(""))?;
+    ensure!(out.code == Some(0), "resume failed: {}\n{}", out.stdout, out.stderr);
+    let digest = digest_of(&status_db(&served.db(), &served.sb.path(""))?)?;
+    ensure!(digest == reference, "resumed after SIGINT: {digest}, reference {reference}");
+    let again = elites(&["resume", "--db", &db, "--run", &run_id], &served.sb.path(""))?;
+    ensure!(again.code == Some(0) && again.stdout.contains("already finished"), "{}", again.stdout);
+    Ok(())
+}
+
+fn status_over_grpc() -> anyhow::Result<()> {
+    let served = Served::start(&[])?;
+    let _w = slow_worker(&served.addr, 3)?;
+    wait_generation(&served.db(), &served.sb.path(""), 1, LONG)?;
+    let out = elites(&["status", "--addr", &served.addr, "--json"], &served.sb.path(""))?;
+    ensure!(out.code == Some(0), "status --addr failed: {}", out.stderr);
+    let s: serde_json::Value = serde_json::from_str(out.stdout.trim())?;
+    for key in [
+        "run_id",
+        "state",
+        "generation",
+        "generations_total",
+        "coverage",
+        "qd_score",
+        "max_fitness",
+        "solved",
+        "archive_digest",
+    ] {
+        ensure!(s.get(key).is_some(), "key {key} missing from {s}");
+    }
+    ensure!(s["state"] == "running");
+    ensure!(s["connected_workers"].as_u64() == Some(1), "{s}");
+    ensure!(s["solved"].is_boolean());
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    rt.block_on(async {
+        use elites_proto::v1 as pb;
+        let channel = tonic::transport::Endpoint::from_shared(served.addr.clone())?.connect().await?;
+        let mut health = tonic_health::pb::health_client::HealthClient::new(channel.clone());
+        let h = health
+            .check(tonic_health::pb::HealthCheckRequest {
+                service: "elites.v1.WorkerService".into(),
+            })
+            .await?
+            .into_inner();
+        ensure!(h.status == tonic_health::pb::health_check_response::ServingStatus::Serving as i32);
+        let mut status = pb::status_service_client::StatusServiceClient::new(channel);
+        let st = status.get_run_status(pb::GetRunStatusRequest::default()).await?.into_inner();
+        let mut stream = status
+            .stream_elites(pb::StreamElitesRequest {
+                run_id: st.run_id.clone(),
+                include_genome: true,
+            })
+            .await?
+            .into_inner();
+        let mut n = 0u64;
+        let mut first_cell = None;
+        while let Some(e) = stream.message().await? {
+            ensure!(!e.genome.is_empty() && !e.descriptor.is_empty());
+            first_cell.get_or_insert(e.cell);
+            n += 1;
+        }
+        ensure!(n > 0, "no elites streamed");
+        let cell = first_cell.context("no cell")?;
+        let e = status
+            .get_elite(pb::GetEliteRequest {
+                run_id: st.run_id.clone(),
+                cell,
+            })
+            .await?
+            .into_inner();
+        ensure!(e.cell == cell && !e.genome.is_empty());
+        let missing = status
+            .get_run_status(pb::GetRunStatusRequest { run_id: "nope".into() })
+            .await;
+        ensure!(matches!(missing, Err(s) if s.code() == tonic::Code::NotFound));
+        Ok::<_, anyhow::Error>(())
+    })?;
+    let runs = elites(&["runs", "--db", &served.db().display().to_string()], &served.sb.path(""))?;
+    ensure!(runs.code == Some(0) && runs.stdout.contains("point_maze"), "{}", runs.stdout);
+    Ok(())
+}
+
+fn bad_results_are_rejected() -> anyhow::Result<()> {
+    let reference = reference_digest()?;
+    let served = Served::start(&[])?;
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    rt.block_on(async {
+        use elites_proto::v1::{self as pb, worker_service_client::WorkerServiceClient};
+        use elites_proto::{PROTOCOL_VERSION, f32s_to_bytes};
+        let mut c = WorkerServiceClient::connect(served.addr.clone()).await?;
+        let wrong = c
+            .register(pb::RegisterRequest {
+                protocol_version: PROTOCOL_VERSION + 1,
+                ..Default::default()
+            })
+            .await;
+        ensure!(matches!(wrong, Err(s) if s.code() == tonic::Code::FailedPrecondition));
+        let id = c
+            .register(pb::RegisterRequest {
+                protocol_version: PROTOCOL_VERSION,
+                hostname: "prober".into(),
+                threads: 1,
+            })
+            .await?
+            .into_inner()
+            .worker_id;
+        let task = loop {
+            let reply = c
+                .poll_work(pb::PollRequest {
+                    worker_id: id,
+                    protocol_version: PROTOCOL_VERSION,
+                    free_slots: 1,
+                })
+                .await?
+                .into_inner();
+            if let Some(t) = reply.tasks.into_iter().next() {
+                break t;
+            }
+        };
+        let spec = c
+            .get_evaluation_spec(pb::GetEvaluationSpecRequest {
+                spec_hash: task.spec_hash.clone(),
+            })
+            .await?
+            .into_inner();
+        let dim = spec.occupancy_centroids.len() / 4 / spec.occupancy_dim.max(1) as usize;
+        let report = |fitness: f32, descriptor: Vec<f32>, run: &str, index: u32| pb::ReportRequest {
+            worker_id: id,
+            protocol_version: PROTOCOL_VERSION,
+            results: vec![pb::TaskResult {
+                run_id: run.to_string(),
+                generation: task.generation,
+                index,
+                attempt: task.attempt,
+                outcome: Some(pb::task_result::Outcome::Evaluation(pb::Evaluation {
+                    fitness,
+                    descriptor: f32s_to_bytes(&descriptor),
+                    reached_goal: Some(false),
+                    steps: 1,
+                })),
+            }],
+        };
+        let cases = [
+            ("wrong dimensions", report(-1.0, vec![0.5; dim + 1], &task.run_id, task.index), tonic::Code::InvalidArgument),
+            ("NaN fitness", report(f32::NAN, vec![0.0; dim], &task.run_id, task.index), tonic::Code::InvalidArgument),
+            ("NaN descriptor", report(-1.0, vec![f32::NAN; dim], &task.run_id, task.index), tonic::Code::InvalidArgument),
+            ("unknown task", report(-1.0, vec![0.0; dim], &task.run_id, 10_000), tonic::Code::NotFound),
+            ("unknown run", report(-1.0, vec![0.0; dim], "no-such-run", task.index), tonic::Code::NotFound),
+        ];
+        for (what, request, code) in cases {
+            match c.report_results(request).await {
+                Err(s) if s.code() == code => {}
+                other => bail!("{what}: expected {code:?}, got {other:?}"),
+            }
+        }
+        Ok(())
+    })?;
+    // Real workers finish the run; the rejected results changed nothing.
+    let _w1 = Proc::worker(&served.addr, 1)?;
+    let _w2 = Proc::worker(&served.addr, 1)?;
+    let digest = served.finish()?;
+    ensure!(digest == reference, "after bad results: {digest}, reference {reference}");
+    Ok(())
+}
+
+fn bad_config_changes_nothing() -> anyhow::Result<()> {
+    reference_digest()?;
+    let sb = Sandbox::new(&small_config(3))?;
+    let db = sb.path("keep.sqlite");
+    let dbs = db.display().to_string();
+    let config = sb.config().display().to_string();
+    let out = elites(&["run", "--config", &config, "--db", &dbs, "--workers", "1"], &sb.path(""))?;
+    ensure!(out.code == Some(0), "{}", out.stderr);
+    let before = std::fs::read(&db)?;
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (vec!["--set".into(), "emitter.iso_sigmaa=0.1".into()], "emitter.iso_sigmaa"),
+        (vec!["--set".into(), "archive.cells=0".into()], "archive.cells"),
+        (vec!["--set".into(), "env.name=moon".into()], "env.name"),
+        (vec!["--set".into(), "policy.hidden=oops".into()], "policy.hidden"),
+    ];
+    for (extra, key) in cases {
+        let mut args = vec!["run", "--config", &config, "--db", &dbs, "--workers", "1"];
+        args.extend(extra.iter().map(String::as_str));
+        let out = elites(&args, &sb.path(""))?;
+        ensure!(out.code == Some(1), "{extra:?} should fail, got {:?}", out.code);
+        ensure!(out.stderr.contains(key), "error for {extra:?} does not name `{key}`: {}", out.stderr);
+    }
+    std::fs::write(sb.path("bad.toml"), "[emitter]\nbatch_size = 128\nunknown_key = 1\n")?;
+    let bad = sb.path("bad.toml").display().to_string();
+    let out = elites(&["run", "--config", &bad, "--db", &dbs], &sb.path(""))?;
+    ensure!(out.code == Some(1) && out.stderr.contains("emitter.unknown_key"), "{}", out.stderr);
+    std::fs::write(sb.path("broken.toml"), "[emitter\n")?;
+    let broken = sb.path("broken.toml").display().to_string();
+    let out = elites(&["run", "--config", &broken, "--db", &dbs], &sb.path(""))?;
+    ensure!(out.code == Some(1) && out.stderr.contains("not valid TOML"), "{}", out.stderr);
+    let _ = std::fs::remove_file(sb.path("keep.sqlite-wal"));
+    ensure!(std::fs::read(&db)? == before, "the database changed");
+    let runs = elites(&["runs", "--db", &dbs, "--json"], &sb.path(""))?;
+    let list: serde_json::Value = serde_json::from_str(runs.stdout.trim())?;
+    ensure!(list.as_array().map(Vec::len) == Some(1), "{list}");
+    Ok(())
+}
+
+fn foreign_database_is_refused() -> anyhow::Result<()> {
+    let sb = Sandbox::new(&small_config(2))?;
+    let path = sb.path("notes.sqlite");
+    std::fs::write(&path, "these are my notes, not a database\n")?;
+    let before = std::fs::read(&path)?;
+    let p = path.display().to_string();
+    let config = sb.config().display().to_string();
+    for args in [
+        vec!["run", "--config", &config, "--db", &p, "--workers", "1"],
+        vec!["status", "--db", &p],
+        vec!["runs", "--db", &p],
+        vec!["resume", "--db", &p, "--run", "x"],
+    ] {
+        let out = elites(&args, &sb.path(""))?;
+        ensure!(out.code == Some(1), "{args:?}: {:?}", out.code);
+        ensure!(out.stderr.contains("not an elites database"), "{args:?}: {}", out.stderr);
+    }
+    ensure!(std::fs::read(&path)? == before, "the foreign file changed");
+    let missing = sb.path("missing.sqlite");
+    let out = elites(&["status", "--db", &missing.display().to_string()], &sb.path(""))?;
+    ensure!(out.code == Some(1) && !missing.exists(), "{}", out.stderr);
+    Ok(())
+}
+
+fn unknown_run_is_an_error() -> anyhow::Result<()> {
+    let sb = Sandbox::new(&small_config(2))?;
+    let db = sb.path("r.sqlite").display().to_string();
+    let config = sb.config().display().to_string();
+    let out = elites(&["run", "--config", &config, "--db", &db, "--workers", "1"], &sb.path(""))?;
+    ensure!(out.code == Some(0), "{}", out.stderr);
+    let out = elites(&["status", "--db", &db, "--run", "r-nope"], &sb.path(""))?;
+    ensure!(out.code == Some(1) && out.stderr.contains("r-nope"), "{}", out.stderr);
+    let out = elites(&["resume", "--db", &db, "--run", "r-nope"], &sb.path(""))?;
+    ensure!(out.code == Some(1) && out.stderr.contains("r-nope"), "{}", out.stderr);
+    Ok(())
+}

@@ -20,6 +20,9 @@ pub struct Args {
     /// Tasks held per thread, queued ahead to hide network round trips.
     #[arg(long, default_value_t = 4)]
     pub tasks_per_thread: usize,
+    /// Sleeps this long after each task (simulates a slow worker; for fault-injection tests).
+    #[arg(long, default_value_t = 0, hide = true)]
+    pub delay_ms: u64,
 }
 
 /// Runs the worker CLI with `args` (including the program name); returns the exit code.
@@ -61,6 +64,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         let source = GrpcSource::new(&args.coordinator)?;
         let mut options = WorkerOptions {
             tasks_per_thread: args.tasks_per_thread.max(1),
+            task_delay: std::time::Duration::from_millis(args.delay_ms),
             ..WorkerOptions::default()
         };
         if let Some(t) = args.threads {

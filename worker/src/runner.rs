@@ -28,6 +28,8 @@ pub struct WorkerOptions {
     pub min_backoff: Duration,
     /// Longest reconnection delay.
     pub max_backoff: Duration,
+    /// Extra time spent on each task, to simulate slow workers in fault-injection tests.
+    pub task_delay: Duration,
 }
 
 impl Default for WorkerOptions {
@@ -37,6 +39,7 @@ impl Default for WorkerOptions {
             tasks_per_thread: 4,
             min_backoff: Duration::from_millis(100),
             max_backoff: Duration::from_secs(5),
+            task_delay: Duration::ZERO,
         }
     }
 }
@@ -115,10 +118,11 @@ pub async fn run_worker<S: TaskSource>(
         let rx = Arc::clone(&job_rx);
         let tx = result_tx.clone();
         let shared = Arc::clone(&shared);
+        let delay = options.task_delay;
         handles.push(
             std::thread::Builder::new()
                 .name(format!("rollout-{i}"))
-                .spawn(move || rollout_thread(&rx, &tx, &shared))?,
+                .spawn(move || rollout_thread(&rx, &tx, &shared, delay))?,
         );
     }
     drop(result_tx);
@@ -143,7 +147,12 @@ pub async fn run_worker<S: TaskSource>(
     })
 }
 
-fn rollout_thread(rx: &Mutex<mpsc::Receiver<Job>>, tx: &amsc::UnboundedSender<WorkResult>, shared: &Shared) {
+fn rollout_thread(
+    rx: &Mutex<mpsc::Receiver<Job>>,
+    tx: &amsc::UnboundedSender<WorkResult>,
+    shared: &Shared,
+    delay: Duration,
+) {
     let mut evaluators: HashMap<String, Evaluator> = HashMap::new();
     loop {
         let job = {
@@ -172,6 +181,9 @@ fn rollout_thread(rx: &Mutex<mpsc::Receiver<Job>>, tx: &amsc::UnboundedSender<Wo
             Some(evaluator) => evaluator.evaluate(&task.genome, task.seed).map_err(|e| e.to_string()),
             None => Err("evaluator missing".to_string()),
         };
+        if !delay.is_zero() {
+            std::thread::sleep(delay);
+        }
         match &outcome {
             Ok(_) => shared.evaluated.fetch_add(1, Ordering::Relaxed),
             Err(_) => shared.failed.fetch_add(1, Ordering::Relaxed),

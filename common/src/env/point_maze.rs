@@ -1,8 +1,14 @@
 //! PointMaze: a point in the square `[-1, 1]^2` with two walls, reproducing QDax 0.5.0.
 //!
 //! This is the `PointMaze` of QDax 0.5.0 (`qdax/tasks/brax/v1/envs/pointmaze.py`, default
-//! constructor), computed in `f32` with the same operations in the same order, so that
-//! positions agree with QDax (jax, float32) to within `1e-5` step for step.
+//! constructor), computed in `f32` with the same operations in the same order as the
+//! program XLA compiles from it, so that positions, rewards and done flags agree with QDax
+//! (jax 0.5, float32, CPU) bit for bit on the recorded trajectories. Two XLA rewrites
+//! matter for the last bit: a division by the constant 10 becomes a multiplication by
+//! `0.1f32`, and a multiplication followed by an addition is fused into one correctly
+//! rounded multiply-add. So the move is `fma(clip(a), 0.1, x_old)`, the reward
+//! `-sqrt(fma(dx, dx, dy * dy))`, and the wall crossing `fma((c - y_old) / (y - y_old),
+//! x - x_old, x_old)`. Fused multiply-adds use `libm::fmaf`, identical on every machine.
 //!
 //! * Observation: the position `(x, y)`. Action: a displacement in `[-1, 1]^2`, clipped to
 //!   that box and divided by 10.
@@ -49,7 +55,8 @@ const X_MIN: f32 = -1.0;
 const X_MAX: f32 = 1.0;
 const Y_MIN: f32 = -1.0;
 const Y_MAX: f32 = 1.0;
-const SCALE_ACTION: f32 = 10.0;
+/// `1 / scale_action_space` (10), as XLA rewrites the division.
+const INV_SCALE_ACTION: f32 = 0.1;
 
 const ZONE_WIDTH: f64 = 0.1;
 /// Goal centre, x (`x_min + 0.5`).
@@ -112,17 +119,17 @@ impl PointMaze {
     /// form is [`Environment::step`].
     pub fn step_xy(&mut self, action: [f32; 2]) -> Step {
         let [x_old, y_old] = self.position;
-        let ax = action[0].clamp(ACTION_LOW[0], ACTION_HIGH[0]) / SCALE_ACTION;
-        let ay = action[1].clamp(ACTION_LOW[1], ACTION_HIGH[1]) / SCALE_ACTION;
-        let x = x_old + ax;
-        let y = y_old + ay;
+        let ax = action[0].clamp(ACTION_LOW[0], ACTION_HIGH[0]);
+        let ay = action[1].clamp(ACTION_LOW[1], ACTION_HIGH[1]);
+        let x = libm::fmaf(ax, INV_SCALE_ACTION, x_old);
+        let y = libm::fmaf(ay, INV_SCALE_ACTION, y_old);
         let y = collision_lower_wall(y, y_old, x, x_old);
         let y = collision_upper_wall(y, y_old, x, x_old);
         let x = x.clamp(X_MIN, X_MAX);
         let y = y.clamp(Y_MIN, Y_MAX);
         let dx = x - GOAL_X;
         let dy = y - GOAL_Y;
-        let reward = -(dx * dx + dy * dy).sqrt();
+        let reward = -libm::fmaf(dx, dx, dy * dy).sqrt();
         let in_goal = in_zone(x, y);
         self.position = [x, y];
         self.in_goal = in_goal;
@@ -136,7 +143,7 @@ impl PointMaze {
 /// QDax `_collision_lower_wall`, condition for condition.
 #[inline]
 fn collision_lower_wall(y: f32, y_old: f32, x: f32, x_old: f32) -> f32 {
-    let x_hitting_wall = (LOWER_Y - y_old) / (y - y_old) * (x - x_old) + x_old;
+    let x_hitting_wall = libm::fmaf((LOWER_Y - y_old) / (y - y_old), x - x_old, x_old);
     let x_contact = x_hitting_wall >= LOWER_X_FROM;
     let mut new_y = y;
     // From below.
@@ -153,7 +160,7 @@ fn collision_lower_wall(y: f32, y_old: f32, x: f32, x_old: f32) -> f32 {
 /// QDax `_collision_upper_wall`, condition for condition.
 #[inline]
 fn collision_upper_wall(y: f32, y_old: f32, x: f32, x_old: f32) -> f32 {
-    let x_hitting_wall = (UPPER_Y - y_old) / (y - y_old) * (x - x_old) + x_old;
+    let x_hitting_wall = libm::fmaf((UPPER_Y - y_old) / (y - y_old), x - x_old, x_old);
     let x_contact = x_hitting_wall <= UPPER_X_TO;
     let mut new_y = y;
     // From above.

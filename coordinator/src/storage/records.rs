@@ -160,6 +160,10 @@ pub struct RunSummary {
     pub heartbeat_at_ms: i64,
     /// Hash of the specification the run was created from.
     pub spec_hash: String,
+    /// Number of archive cells.
+    pub archive_cells: u64,
+    /// The resolved configuration the run was created with (TOML).
+    pub config_toml: String,
 }
 
 /// A run as needed to resume it: summary, fixed data and the current archive.

@@ -158,6 +158,8 @@ async fn create_and_reopen_round_trip() {
             created_at_ms: 1_000,
             heartbeat_at_ms: 1_000,
             spec_hash: "hash-r1".to_owned(),
+            archive_cells: run.archive_centroids.rows() as u64,
+            config_toml: run.config_toml.clone(),
         }
     );
     assert_eq!(store.run_summary("r1").await.unwrap(), summary);

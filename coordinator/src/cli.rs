@@ -1,0 +1,558 @@
+//! The `elites` command line: run, serve, resume, status, runs.
+
+use crate::config::RunConfig;
+use crate::driver::{Driver, GenerationReport, RunOutcome, unix_ms};
+use crate::engine::{Engine, EngineOptions};
+use crate::local::LocalSource;
+use crate::service;
+use crate::setup::{self, PreparedRun, Tessellation};
+use crate::status::{STALE_AFTER_MS, StatusReport};
+use crate::storage::{NewRun, RunState, Store};
+use anyhow::{Context, bail};
+use clap::{Args, Parser, Subcommand};
+use elites_common::cvt::KMeansProgress;
+use elites_common::ids::RunId;
+use elites_proto::v1 as pb;
+use elites_proto::v1::status_service_client::StatusServiceClient;
+use elites_worker::{WorkerOptions, run_worker};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::ffi::OsString;
+use std::io::IsTerminal;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+use tokio_util::sync::CancellationToken;
+
+/// Quality-diversity reinforcement learning: distributed CVT-MAP-Elites.
+#[derive(Debug, Parser)]
+#[command(name = "elites", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Runs a config to completion with embedded workers (coordinator and workers in one process).
+    Run(RunArgs),
+    /// Runs a config as a coordinator serving remote workers over gRPC.
+    Serve(ServeArgs),
+    /// Continues a run from its last committed generation.
+    Resume(ResumeArgs),
+    /// Shows one run's status, live over gRPC or from the database.
+    Status(StatusArgs),
+    /// Lists the runs in a database.
+    Runs(RunsArgs),
+}
+
+#[derive(Debug, Args)]
+struct ConfigArgs {
+    /// Run configuration (TOML).
+    #[arg(long)]
+    config: PathBuf,
+    /// Overrides the config's seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Overrides the config's number of generations.
+    #[arg(long)]
+    generations: Option<u64>,
+    /// Overrides any config key by its dotted path, e.g. `--set emitter.iso_sigma=0.01`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
+impl ConfigArgs {
+    fn load(&self) -> anyhow::Result<RunConfig> {
+        let mut overrides = self.set.clone();
+        if let Some(s) = self.seed {
+            overrides.push(format!("seed={s}"));
+        }
+        if let Some(g) = self.generations {
+            overrides.push(format!("generations={g}"));
+        }
+        Ok(RunConfig::load(&self.config, &overrides)?)
+    }
+}
+
+#[derive(Debug, Args)]
+struct RunArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// SQLite database holding the run (created if missing).
+    #[arg(long, default_value = "elites.sqlite")]
+    db: PathBuf,
+    /// Embedded workers (default: the number of cores).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Also serve gRPC (status queries, extra remote workers) on this address.
+    #[arg(long)]
+    listen: Option<SocketAddr>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, Args)]
+struct ServeArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// SQLite database holding the run (created if missing).
+    #[arg(long, default_value = "elites.sqlite")]
+    db: PathBuf,
+    /// Address to serve gRPC on.
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    listen: SocketAddr,
+    /// Embedded workers besides the remote ones.
+    #[arg(long, default_value_t = 0)]
+    workers: usize,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, Args)]
+struct ResumeArgs {
+    /// SQLite database holding the run.
+    #[arg(long, default_value = "elites.sqlite")]
+    db: PathBuf,
+    /// Run to continue (see `elites runs`).
+    #[arg(long)]
+    run: String,
+    /// Embedded workers (default: the number of cores; 0 with --listen for remote workers only).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Serve gRPC on this address (status queries, remote workers).
+    #[arg(long)]
+    listen: Option<SocketAddr>,
+    /// Resume even if the run looks alive (its heartbeat is recent).
+    #[arg(long)]
+    force: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, Args)]
+#[group(required = true, multiple = false, id = "source")]
+struct StatusSource {
+    /// Coordinator address for a live status, e.g. http://127.0.0.1:50051.
+    #[arg(long, group = "source")]
+    addr: Option<String>,
+    /// SQLite database to read the status from (no server needed).
+    #[arg(long, group = "source")]
+    db: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct StatusArgs {
+    #[command(flatten)]
+    source: StatusSource,
+    /// Run to show (default: the served run with --addr, the newest run with --db).
+    #[arg(long)]
+    run: Option<String>,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+struct RunsArgs {
+    /// SQLite database.
+    #[arg(long, default_value = "elites.sqlite")]
+    db: PathBuf,
+    /// Print a JSON array of statuses.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs the CLI with `args` (including the program name) and returns the exit code.
+pub fn main_with_args(args: impl IntoIterator<Item = OsString>) -> ExitCode {
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+        }
+    };
+    init_logging(&cli.command);
+    let runtime = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(dispatch(cli.command)) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn init_logging(command: &Command) {
+    let default = match command {
+        Command::Run(_) | Command::Status(_) | Command::Runs(_) => "warn",
+        _ => "info",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
+    match command {
+        Command::Run(a) => {
+            let config = a.config.load()?;
+            let workers = a.workers.unwrap_or_else(default_workers);
+            execute(Plan {
+                db: a.db,
+                start: Start::New(Box::new(config)),
+                workers,
+                listen: a.listen,
+                quiet: a.quiet,
+            })
+            .await
+        }
+        Command::Serve(a) => {
+            let config = a.config.load()?;
+            execute(Plan {
+                db: a.db,
+                start: Start::New(Box::new(config)),
+                workers: a.workers,
+                listen: Some(a.listen),
+                quiet: a.quiet,
+            })
+            .await
+        }
+        Command::Resume(a) => {
+            let workers = a.workers.unwrap_or_else(|| if a.listen.is_some() { 0 } else { default_workers() });
+            execute(Plan {
+                db: a.db,
+                start: Start::Resume { run: a.run, force: a.force },
+                workers,
+                listen: a.listen,
+                quiet: a.quiet,
+            })
+            .await
+        }
+        Command::Status(a) => status(a).await,
+        Command::Runs(a) => runs(a).await,
+    }
+}
+
+fn default_workers() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+enum Start {
+    New(Box<RunConfig>),
+    Resume { run: String, force: bool },
+}
+
+struct Plan {
+    db: PathBuf,
+    start: Start,
+    workers: usize,
+    listen: Option<SocketAddr>,
+    quiet: bool,
+}
+
+fn new_run_id() -> RunId {
+    let mut bytes = [0u8; 6];
+    let _ = getrandom::fill(&mut bytes);
+    RunId(format!("r{}", hex::encode(bytes)))
+}
+
+fn spinner(quiet: bool) -> ProgressBar {
+    let bar = ProgressBar::new_spinner();
+    if quiet || !std::io::stderr().is_terminal() {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.enable_steady_tick(Duration::from_millis(120));
+    bar
+}
+
+async fn prepare(config: RunConfig, quiet: bool) -> anyhow::Result<PreparedRun> {
+    let bar = spinner(quiet);
+    let shown = bar.clone();
+    let prepared = tokio::task::spawn_blocking(move || {
+        setup::prepare_new(config, &mut |which, p| {
+            let what = match which {
+                Tessellation::Occupancy => "occupancy centroids",
+                Tessellation::Archive => "archive cells",
+            };
+            let msg = match p {
+                KMeansProgress::Seeding { done, total } => format!("k-means for {what}: seeding {done}/{total}"),
+                KMeansProgress::Iteration { iteration, shift, threshold } => {
+                    format!("k-means for {what}: iteration {iteration} (shift {shift:.3e}, tolerance {threshold:.3e})")
+                }
+            };
+            shown.set_message(msg);
+        })
+    })
+    .await
+    .context("tessellation task panicked")??;
+    bar.finish_and_clear();
+    Ok(prepared)
+}
+
+async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
+    let db_name = plan.db.display().to_string();
+    let (store, driver) = match plan.start {
+        Start::New(config) => {
+            let store = Store::open(&plan.db).await?;
+            let config = *config;
+            let config_toml = config.to_toml()?;
+            let prepared = prepare(config, plan.quiet).await?;
+            let run_id = new_run_id();
+            let now = unix_ms();
+            store
+                .create_run(&NewRun {
+                    run_id: run_id.0.clone(),
+                    config_toml,
+                    seed: prepared.config.seed,
+                    generations_total: prepared.config.generations,
+                    spec_hash: prepared.spec.hash.clone(),
+                    created_at_ms: now,
+                    archive_centroids: prepared.archive_blob(),
+                    occupancy_centroids: prepared.occupancy_blob(),
+                })
+                .await?;
+            eprintln!("run {run_id} created in {db_name}");
+            (store, Driver::new(run_id, prepared, None, 0))
+        }
+        Start::Resume { run, force } => {
+            let store = Store::open_existing(&plan.db).await?;
+            let stored = store.load_run(&run).await?;
+            let summary = stored.summary.clone();
+            match summary.state {
+                RunState::Finished => {
+                    println!(
+                        "run {run} already finished at generation {} of {}; nothing to do",
+                        summary.last_generation.map_or_else(|| "none".into(), |g| g.to_string()),
+                        summary.generations_total
+                    );
+                    return Ok(ExitCode::SUCCESS);
+                }
+                RunState::Running if !force && unix_ms() - summary.heartbeat_at_ms < STALE_AFTER_MS => {
+                    bail!(
+                        "run {run} looks alive: its last heartbeat is {} s old; stop its process first, \
+                         or pass --force if it is really gone",
+                        (unix_ms() - summary.heartbeat_at_ms) / 1000
+                    );
+                }
+                _ => {}
+            }
+            let config = RunConfig::parse(&stored.config_toml, &format!("config stored with run {run}"), &[])?;
+            let evaluations = summary.latest.as_ref().map_or(0, |g| g.evaluations);
+            let prepared = setup::prepare_resume(config, stored)?;
+            let digest = prepared.archive.digest();
+            if let Some(latest) = &summary.latest
+                && latest.archive_digest != digest
+            {
+                bail!(
+                    "run {run}: the stored archive hashes to {digest}, but generation {} recorded {}; \
+                     the database is inconsistent",
+                    latest.generation,
+                    latest.archive_digest
+                );
+            }
+            store.set_state(&run, RunState::Running, unix_ms()).await?;
+            eprintln!(
+                "resuming run {run} from {db_name} after generation {}",
+                summary.last_generation.map_or_else(|| "none (from the start)".into(), |g| g.to_string())
+            );
+            (store, Driver::new(RunId(run), prepared, summary.last_generation, evaluations))
+        }
+    };
+    let run_id = driver.run_id().clone();
+    let config = driver_config(&driver, &store).await?;
+    let engine = Engine::new(EngineOptions {
+        lease: config.lease.lease_config(),
+        heartbeat: Duration::from_millis(config.lease.heartbeat_ms),
+        long_poll: Duration::from_millis(500),
+    });
+
+    let server_stop = CancellationToken::new();
+    let server = match plan.listen {
+        Some(addr) => {
+            let listener = tokio::net::TcpListener::bind(addr)
+                .await
+                .with_context(|| format!("cannot listen on {addr}"))?;
+            let bound = listener.local_addr().unwrap_or(addr);
+            let stop = server_stop.clone();
+            let fut = service::serve(listener, engine.clone(), store.clone(), async move { stop.cancelled().await })?;
+            eprintln!("serving gRPC on {bound} (run {run_id})");
+            Some(tokio::spawn(fut))
+        }
+        None => None,
+    };
+    if plan.workers == 0 && plan.listen.is_none() {
+        bail!("no workers: give --workers N (at least 1), or --listen ADDR for remote workers");
+    }
+
+    let workers_stop = CancellationToken::new();
+    let mut workers = Vec::new();
+    for _ in 0..plan.workers {
+        let source = LocalSource::new(engine.clone());
+        let options = WorkerOptions {
+            threads: 1,
+            tasks_per_thread: 8,
+            ..WorkerOptions::default()
+        };
+        workers.push(tokio::spawn(run_worker(source, options, workers_stop.clone())));
+    }
+
+    let shutdown = CancellationToken::new();
+    elites_worker::cli::spawn_signal_handler(shutdown.clone());
+    let bar = progress_bar(&config, plan.quiet);
+    let shown = bar.clone();
+    let mut on_generation = move |r: &GenerationReport| {
+        shown.set_position(r.generation + 1);
+        shown.set_message(format!(
+            "cov {:.1}%  qd {:.1}  max {}  {:.0} ev/s",
+            r.metrics.coverage,
+            r.metrics.qd_score,
+            r.metrics.max_fitness.map_or_else(|| "-".into(), |m| format!("{m:.3}")),
+            r.evaluations_per_second
+        ));
+        if shown.is_hidden() && (r.generation + 1) % (r.generations_total / 10).max(1) == 0 {
+            eprintln!(
+                "generation {}/{}: coverage {:.1}%, qd score {:.1}, max fitness {}",
+                r.generation + 1,
+                r.generations_total,
+                r.metrics.coverage,
+                r.metrics.qd_score,
+                r.metrics.max_fitness.map_or_else(|| "-".into(), |m| format!("{m:.4}"))
+            );
+        }
+    };
+    let result = driver.run(&engine, &store, &shutdown, &mut on_generation).await;
+    bar.finish_and_clear();
+    workers_stop.cancel();
+    for w in workers {
+        let _ = w.await;
+    }
+    server_stop.cancel();
+    if let Some(mut s) = server {
+        // Graceful shutdown waits for clients to close their connections; a client
+        // that never reads its socket must not keep the process alive.
+        if tokio::time::timeout(Duration::from_secs(3), &mut s).await.is_err() {
+            s.abort();
+        }
+    }
+    let final_status = StatusReport::from_summary(&store.run_summary(&run_id.0).await?, unix_ms());
+    store.close().await;
+    let (outcome, _) = result.with_context(|| format!("run {run_id} stopped"))?;
+    match outcome {
+        RunOutcome::Finished => {
+            println!("{}", final_status.render());
+            Ok(ExitCode::SUCCESS)
+        }
+        RunOutcome::Interrupted => {
+            println!("{}", final_status.render());
+            eprintln!(
+                "interrupted; continue with: elites resume --db {db_name} --run {run_id}"
+            );
+            Ok(ExitCode::from(130))
+        }
+    }
+}
+
+async fn driver_config(driver: &Driver, store: &Store) -> anyhow::Result<RunConfig> {
+    let summary = store.run_summary(&driver.run_id().0).await?;
+    Ok(RunConfig::parse(&summary.config_toml, "stored config", &[])?)
+}
+
+fn progress_bar(config: &RunConfig, quiet: bool) -> ProgressBar {
+    let bar = ProgressBar::new(config.generations);
+    if quiet || !std::io::stderr().is_terminal() {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    if let Ok(style) =
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] gen {pos}/{len}  {msg}  (eta {eta})")
+    {
+        bar.set_style(style.progress_chars("=> "));
+    }
+    bar
+}
+
+async fn status(a: StatusArgs) -> anyhow::Result<ExitCode> {
+    let report = if let Some(addr) = a.source.addr {
+        let mut client = StatusServiceClient::connect(addr.clone())
+            .await
+            .with_context(|| format!("cannot reach the coordinator at {addr}"))?;
+        let reply = client
+            .get_run_status(pb::GetRunStatusRequest {
+                run_id: a.run.clone().unwrap_or_default(),
+            })
+            .await
+            .map_err(|s| anyhow::anyhow!("{}", s.message()))?;
+        StatusReport::from(reply.into_inner())
+    } else if let Some(db) = a.source.db {
+        let store = Store::open_existing(&db).await?;
+        let summary = match a.run {
+            Some(run) => store.run_summary(&run).await?,
+            None => match store.list_runs().await?.pop() {
+                Some(s) => s,
+                None => bail!("{} holds no run yet", db.display()),
+            },
+        };
+        store.close().await;
+        StatusReport::from_summary(&summary, unix_ms())
+    } else {
+        bail!("give --addr URL or --db FILE");
+    };
+    if a.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("{}", report.render());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+async fn runs(a: RunsArgs) -> anyhow::Result<ExitCode> {
+    let store = Store::open_existing(&a.db).await?;
+    let summaries = store.list_runs().await?;
+    store.close().await;
+    let now = unix_ms();
+    let reports: Vec<StatusReport> = summaries.iter().map(|s| StatusReport::from_summary(s, now)).collect();
+    if a.json {
+        println!("{}", serde_json::to_string(&reports)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    if reports.is_empty() {
+        println!("no runs in {}", a.db.display());
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!(
+        "{:<14} {:<12} {:<14} {:>12} {:>9} {:>12} {:>12}  environment/descriptor",
+        "run", "state", "generation", "evaluations", "coverage", "qd score", "max fitness"
+    );
+    for r in reports {
+        let generation = format!(
+            "{}/{}",
+            r.generation.map_or_else(|| "-".into(), |g| (g + 1).to_string()),
+            r.generations_total
+        );
+        println!(
+            "{:<14} {:<12} {:<14} {:>12} {:>8.2}% {:>12.2} {:>12}  {}/{}",
+            r.run_id,
+            r.state,
+            generation,
+            r.evaluations,
+            r.coverage,
+            r.qd_score,
+            r.max_fitness.map_or_else(|| "-".into(), |m| format!("{m:.4}")),
+            r.environment,
+            r.descriptor
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

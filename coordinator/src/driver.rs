@@ -1,0 +1,313 @@
+//! The generation loop: ask, lease, collect, tell in task order, commit.
+
+use crate::engine::{Engine, GenerationState, LiveStatus};
+use crate::setup::PreparedRun;
+use crate::storage::{EliteRecord, GenerationRecord, RunState, Store, StoreError};
+use elites_common::archive::{AddStatus, Archive, Elite};
+use elites_common::emitter::IsoLineEmitter;
+use elites_common::evaluation::Evaluation;
+use elites_common::ids::RunId;
+use elites_common::metrics::ArchiveMetrics;
+use elites_common::policy;
+use elites_common::seed::{self, Stream};
+use std::collections::BTreeSet;
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use tokio_util::sync::CancellationToken;
+
+/// Errors that stop a run.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The database refused a write.
+    #[error("storage: {0}")]
+    Store(#[from] StoreError),
+    /// A task failed on workers too many times.
+    #[error("{0}")]
+    TaskFailed(String),
+    /// An internal step failed.
+    #[error("{0}")]
+    Internal(String),
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunOutcome {
+    /// Every generation is committed.
+    Finished,
+    /// Stopped at a generation boundary on request; resume continues it.
+    Interrupted,
+}
+
+/// One committed generation, for progress displays.
+#[derive(Debug, Clone)]
+pub struct GenerationReport {
+    /// The generation.
+    pub generation: u64,
+    /// Generations of the run.
+    pub generations_total: u64,
+    /// Archive metrics after it.
+    pub metrics: ArchiveMetrics,
+    /// Evaluations so far.
+    pub evaluations: u64,
+    /// Evaluations of this generation per second of its wall time.
+    pub evaluations_per_second: f64,
+    /// Archive digest after it.
+    pub digest: String,
+}
+
+/// Milliseconds since the Unix epoch.
+pub fn unix_ms() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as i64)
+}
+
+/// The checkpoint of the random streams: every stream is derived from the run seed
+/// and counters, so the next generation number is the whole state.
+fn rng_checkpoint(seed: u64, next_generation: u64) -> Vec<u8> {
+    serde_json::json!({ "scheme": "derive-v1", "seed": seed, "next_generation": next_generation })
+        .to_string()
+        .into_bytes()
+}
+
+/// A run in memory, positioned at its next generation.
+pub struct Driver {
+    run_id: RunId,
+    prepared: PreparedRun,
+    emitter: IsoLineEmitter,
+    next_generation: u64,
+    evaluations: u64,
+}
+
+impl Driver {
+    /// A driver for `prepared`, continuing after `last_generation` (None: from the start).
+    pub fn new(run_id: RunId, prepared: PreparedRun, last_generation: Option<u64>, evaluations: u64) -> Self {
+        let emitter = IsoLineEmitter::new(prepared.config.emitter.iso_line());
+        Self {
+            run_id,
+            emitter,
+            next_generation: last_generation.map_or(0, |g| g + 1),
+            evaluations,
+            prepared,
+        }
+    }
+
+    /// The run id.
+    pub fn run_id(&self) -> &RunId {
+        &self.run_id
+    }
+
+    /// The archive in its current state.
+    pub fn archive(&self) -> &Archive {
+        &self.prepared.archive
+    }
+
+    fn live_status(&self, state: RunState, last: Option<u64>, metrics: &ArchiveMetrics, digest: String) -> LiveStatus {
+        let c = &self.prepared.config;
+        LiveStatus {
+            run_id: self.run_id.0.clone(),
+            state: state.as_str().to_string(),
+            generation: last,
+            generations_total: c.generations,
+            coverage: metrics.coverage,
+            qd_score: metrics.qd_score,
+            max_fitness: metrics.max_fitness,
+            mean_fitness: metrics.mean_fitness,
+            solved: metrics.solved,
+            archive_digest: digest,
+            evaluations: self.evaluations,
+            filled: metrics.filled as u64,
+            cells: metrics.cells as u64,
+            seed: c.seed,
+            environment: c.env.name.clone(),
+            descriptor: serde_json::to_value(c.descriptor.kind)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default(),
+        }
+    }
+
+    fn publish(&self, engine: &Engine, state: RunState) {
+        let metrics = self.prepared.archive.metrics(self.prepared.fitness_offset);
+        let last = self.next_generation.checked_sub(1);
+        engine.set_status(self.live_status(state, last, &metrics, self.prepared.archive.digest()));
+    }
+
+    /// The genomes of generation `g`: the random initial population, then Iso+LineDD offspring.
+    fn ask(&self, g: u64) -> Result<Vec<Arc<[f32]>>, RunError> {
+        let c = &self.prepared.config;
+        if g == 0 {
+            let layout = self
+                .prepared
+                .spec
+                .spec
+                .layout()
+                .map_err(|e| RunError::Internal(e.to_string()))?;
+            Ok((0..c.emitter.initial_batch as u64)
+                .map(|i| {
+                    let mut rng = seed::rng(seed::derive(c.seed, Stream::InitialPopulation, &[i]));
+                    policy::init_genome(&layout, &c.policy, &mut rng).into()
+                })
+                .collect())
+        } else {
+            let mut rng = seed::rng(seed::derive(c.seed, Stream::Emitter, &[g]));
+            let offspring = self
+                .emitter
+                .ask(&self.prepared.archive, c.emitter.batch_size, &mut rng)
+                .map_err(|e| RunError::Internal(e.to_string()))?;
+            Ok(offspring.into_iter().map(Into::into).collect())
+        }
+    }
+
+    /// Runs generations until the last one is committed or `shutdown` is cancelled.
+    pub async fn run(
+        mut self,
+        engine: &Engine,
+        store: &Store,
+        shutdown: &CancellationToken,
+        progress: &mut (dyn FnMut(&GenerationReport) + Send),
+    ) -> Result<(RunOutcome, Self), RunError> {
+        engine.serve_run(self.run_id.clone(), Arc::clone(&self.prepared.spec));
+        self.publish(engine, RunState::Running);
+        let total = self.prepared.config.generations;
+        let result = self.generations(engine, store, shutdown, progress, total).await;
+        engine.end_generation();
+        let outcome = match &result {
+            Ok(RunOutcome::Finished) => RunState::Finished,
+            _ => RunState::Interrupted,
+        };
+        store.set_state(&self.run_id.0, outcome, unix_ms()).await?;
+        self.publish(engine, outcome);
+        result.map(|o| (o, self))
+    }
+
+    async fn generations(
+        &mut self,
+        engine: &Engine,
+        store: &Store,
+        shutdown: &CancellationToken,
+        progress: &mut (dyn FnMut(&GenerationReport) + Send),
+        total: u64,
+    ) -> Result<RunOutcome, RunError> {
+        let heartbeat_every = Duration::from_secs(2);
+        let mut last_heartbeat = Instant::now();
+        while self.next_generation < total {
+            if shutdown.is_cancelled() {
+                return Ok(RunOutcome::Interrupted);
+            }
+            let g = self.next_generation;
+            let started = Instant::now();
+            let genomes = self.ask(g)?;
+            let c = &self.prepared.config;
+            let seeds: Vec<u64> = (0..genomes.len() as u32).map(|i| seed::task_seed(c.seed, g, i)).collect();
+            engine.begin_generation(
+                self.run_id.clone(),
+                g,
+                self.prepared.spec.hash.clone(),
+                self.prepared.descriptor_dim,
+                genomes.clone(),
+                seeds,
+            );
+            let results = loop {
+                match engine.check_generation() {
+                    GenerationState::Complete(r) => break r,
+                    GenerationState::Failed(why) => return Err(RunError::TaskFailed(why)),
+                    GenerationState::Waiting => {}
+                }
+                tokio::select! {
+                    () = engine.wait_progress(Duration::from_millis(200)) => {}
+                    () = shutdown.cancelled() => return Ok(RunOutcome::Interrupted),
+                }
+                engine.tick();
+                if last_heartbeat.elapsed() >= heartbeat_every {
+                    store.heartbeat(&self.run_id.0, unix_ms()).await?;
+                    last_heartbeat = Instant::now();
+                }
+            };
+            engine.end_generation();
+            let record = self.tell(g, genomes, results, started).await?;
+            // The commit is the generation boundary: once it returns, the generation
+            // survives a crash; before, resume redoes it identically.
+            let changed = self.changed_records(&record.1);
+            store.commit_generation(&self.run_id.0, &record.0, &changed).await?;
+            last_heartbeat = Instant::now();
+            self.next_generation = g + 1;
+            let metrics = self.prepared.archive.metrics(self.prepared.fitness_offset);
+            engine.set_status(self.live_status(RunState::Running, Some(g), &metrics, record.0.archive_digest.clone()));
+            let secs = started.elapsed().as_secs_f64().max(1e-9);
+            progress(&GenerationReport {
+                generation: g,
+                generations_total: total,
+                metrics,
+                evaluations: self.evaluations,
+                evaluations_per_second: record.2 as f64 / secs,
+                digest: record.0.archive_digest,
+            });
+        }
+        Ok(RunOutcome::Finished)
+    }
+
+    /// Inserts the generation's results in task order; returns its record and the changed cells.
+    async fn tell(
+        &mut self,
+        g: u64,
+        genomes: Vec<Arc<[f32]>>,
+        results: Vec<Evaluation>,
+        started: Instant,
+    ) -> Result<(GenerationRecord, BTreeSet<u32>, usize), RunError> {
+        let n = results.len();
+        let batch: Vec<Elite> = genomes
+            .into_iter()
+            .zip(results)
+            .map(|(genome, e)| Elite {
+                genome: genome.to_vec(),
+                fitness: e.fitness,
+                descriptor: e.descriptor,
+                reached_goal: e.reached_goal,
+                generation: g,
+            })
+            .collect();
+        // A few milliseconds of CPU (the nearest-cell search is parallel inside).
+        let insertions = self.prepared.archive.insert_batch(batch);
+        let insertions = insertions.map_err(|e| RunError::Internal(e.to_string()))?;
+        let changed: BTreeSet<u32> = insertions
+            .iter()
+            .filter(|i| i.status != AddStatus::NotAdded)
+            .map(|i| i.cell.0)
+            .collect();
+        self.evaluations += n as u64;
+        let metrics = self.prepared.archive.metrics(self.prepared.fitness_offset);
+        let record = GenerationRecord {
+            generation: g,
+            filled: metrics.filled as u64,
+            coverage: metrics.coverage,
+            qd_score: metrics.qd_score,
+            max_fitness: metrics.max_fitness,
+            mean_fitness: metrics.mean_fitness,
+            solved: metrics.solved,
+            evaluations: self.evaluations,
+            archive_digest: self.prepared.archive.digest(),
+            rng_state: rng_checkpoint(self.prepared.config.seed, g + 1),
+            committed_at_ms: unix_ms(),
+            duration_ms: started.elapsed().as_millis() as i64,
+        };
+        Ok((record, changed, n))
+    }
+
+    fn changed_records(&self, cells: &BTreeSet<u32>) -> Vec<EliteRecord> {
+        cells
+            .iter()
+            .filter_map(|&cell| {
+                let e = self.prepared.archive.get(elites_common::ids::CellIndex(cell))?;
+                Some(EliteRecord {
+                    cell,
+                    fitness: e.fitness,
+                    descriptor: e.descriptor.clone(),
+                    genome: e.genome.clone(),
+                    reached_goal: e.reached_goal,
+                    generation: e.generation,
+                })
+            })
+            .collect()
+    }
+}

@@ -1,0 +1,445 @@
+//! The engine: the one owner of the lease table and of the generation in progress.
+//!
+//! Services and the in-process source are thin adapters over [`Engine`]; the
+//! generation loop ([`crate::driver`]) hands it a batch of tasks and waits for all of
+//! their results. Results are kept per task index and handed back in task order, so
+//! nothing about arrival order, worker count or timing reaches the archive.
+
+use elites_common::evaluation::Evaluation;
+use elites_common::ids::{RunId, TaskId, WorkerId};
+use elites_common::lease::{Completion, FailureOutcome, LeaseConfig, LeaseTable};
+use elites_worker::{SpecBundle, Verdict, WorkResult, WorkTask};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+use tokio::sync::Notify;
+
+/// Errors of engine calls made on behalf of workers.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EngineError {
+    /// The worker id is not registered (the coordinator restarted or lost it).
+    #[error("unknown worker {0}: register again")]
+    UnknownWorker(WorkerId),
+    /// The result names a run this coordinator does not serve.
+    #[error("unknown run `{0}`")]
+    UnknownRun(String),
+    /// The result names a task that does not exist.
+    #[error("unknown task {task} of run `{run}`")]
+    UnknownTask { run: String, task: TaskId },
+    /// The result is malformed.
+    #[error("invalid result for task {task}: {reason}")]
+    InvalidResult { task: TaskId, reason: String },
+}
+
+/// A snapshot of the served run for status queries.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct LiveStatus {
+    /// Run id.
+    pub run_id: String,
+    /// `running`, `interrupted` or `finished`.
+    pub state: String,
+    /// Last committed generation.
+    pub generation: Option<u64>,
+    /// Generations the run will do.
+    pub generations_total: u64,
+    /// Percent of cells filled.
+    pub coverage: f64,
+    /// QD score of the archive.
+    pub qd_score: f64,
+    /// Best fitness.
+    pub max_fitness: Option<f64>,
+    /// Mean fitness of the elites.
+    pub mean_fitness: Option<f64>,
+    /// Whether the best elite reached the goal; `None` without a goal.
+    pub solved: Option<bool>,
+    /// Archive digest.
+    pub archive_digest: String,
+    /// Evaluations done.
+    pub evaluations: u64,
+    /// Filled cells.
+    pub filled: u64,
+    /// Cells of the archive.
+    pub cells: u64,
+    /// Run seed.
+    pub seed: u64,
+    /// Environment name.
+    pub environment: String,
+    /// Descriptor name.
+    pub descriptor: String,
+}
+
+/// Engine timing.
+#[derive(Debug, Clone)]
+pub struct EngineOptions {
+    /// Lease and worker timeouts, retry limit.
+    pub lease: LeaseConfig,
+    /// How often a busy worker must poll.
+    pub heartbeat: Duration,
+    /// How long a poll with free slots waits for tasks before returning empty.
+    pub long_poll: Duration,
+}
+
+struct Generation {
+    run_id: RunId,
+    generation: u64,
+    spec_hash: String,
+    descriptor_dim: usize,
+    genomes: Vec<Arc<[f32]>>,
+    seeds: Vec<u64>,
+    results: Vec<Option<Evaluation>>,
+}
+
+struct State {
+    lease: LeaseTable,
+    next_worker: u64,
+    specs: HashMap<String, Arc<SpecBundle>>,
+    current: Option<Generation>,
+    served_run: Option<RunId>,
+    failure: Option<String>,
+    status: Option<LiveStatus>,
+}
+
+struct Shared {
+    state: Mutex<State>,
+    work: Notify,
+    progress: Notify,
+    epoch: Instant,
+    worker_epoch: u64,
+    options: EngineOptions,
+}
+
+/// Handle on the engine; cheap to clone.
+#[derive(Clone)]
+pub struct Engine {
+    shared: Arc<Shared>,
+}
+
+impl std::fmt::Debug for Engine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Engine").finish_non_exhaustive()
+    }
+}
+
+/// What the generation loop learns when it checks on its generation.
+#[derive(Debug)]
+pub enum GenerationState {
+    /// Still waiting for results.
+    Waiting,
+    /// Every result is in, in task order.
+    Complete(Vec<Evaluation>),
+    /// A task failed on workers too many times.
+    Failed(String),
+}
+
+impl Engine {
+    /// A new engine serving no run yet.
+    pub fn new(options: EngineOptions) -> Self {
+        let mut random = [0u8; 4];
+        // Worker ids carry a per-process epoch so that ids of a previous coordinator
+        // process are never mistaken for new ones after a restart.
+        let _ = getrandom::fill(&mut random);
+        let worker_epoch = u64::from(u32::from_le_bytes(random)) << 32;
+        Self {
+            shared: Arc::new(Shared {
+                state: Mutex::new(State {
+                    lease: LeaseTable::new(options.lease.clone()),
+                    next_worker: 1,
+                    specs: HashMap::new(),
+                    current: None,
+                    served_run: None,
+                    failure: None,
+                    status: None,
+                }),
+                work: Notify::new(),
+                progress: Notify::new(),
+                epoch: Instant::now(),
+                worker_epoch,
+                options,
+            }),
+        }
+    }
+
+    fn lock(&self) -> MutexGuard<'_, State> {
+        self.shared.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn now_ms(&self) -> u64 {
+        self.shared.epoch.elapsed().as_millis() as u64
+    }
+
+    /// The heartbeat interval workers are told.
+    pub fn heartbeat(&self) -> Duration {
+        self.shared.options.heartbeat
+    }
+
+    /// How long a lease lasts.
+    pub fn lease_timeout(&self) -> Duration {
+        Duration::from_millis(self.shared.options.lease.lease_timeout_ms)
+    }
+
+    /// Makes `spec` available to workers by its hash and marks `run` as served.
+    pub fn serve_run(&self, run: RunId, spec: Arc<SpecBundle>) {
+        let mut s = self.lock();
+        s.specs.insert(spec.hash.clone(), spec);
+        s.served_run = Some(run);
+    }
+
+    /// The run being served, if any.
+    pub fn served_run(&self) -> Option<RunId> {
+        self.lock().served_run.clone()
+    }
+
+    /// Registers a worker.
+    pub fn register(&self) -> WorkerId {
+        let now = self.now_ms();
+        let mut s = self.lock();
+        let id = WorkerId(self.shared.worker_epoch | s.next_worker);
+        s.next_worker += 1;
+        s.lease.touch(id, now);
+        id
+    }
+
+    /// Forgets a worker that says goodbye; its leases go back to pending.
+    pub fn goodbye(&self, worker: WorkerId) {
+        let returned = self.lock().lease.remove_worker(worker);
+        if !returned.is_empty() {
+            tracing::info!(%worker, tasks = returned.len(), "worker left; its tasks go back to pending");
+            self.shared.work.notify_waiters();
+        }
+    }
+
+    /// Workers heard from within the worker timeout.
+    pub fn connected_workers(&self) -> usize {
+        self.lock().lease.connected_workers()
+    }
+
+    /// The evaluation spec with content hash `hash`.
+    pub fn spec(&self, hash: &str) -> Option<Arc<SpecBundle>> {
+        self.lock().specs.get(hash).cloned()
+    }
+
+    /// A poll: up to `free_slots` tasks. With free slots and nothing pending, waits up
+    /// to the long-poll time for tasks to appear.
+    pub async fn poll(&self, worker: WorkerId, free_slots: u32) -> Result<Vec<WorkTask>, EngineError> {
+        let deadline = tokio::time::Instant::now() + self.shared.options.long_poll;
+        loop {
+            let notified = self.shared.work.notified();
+            tokio::pin!(notified);
+            notified.as_mut().enable();
+            {
+                let now = self.now_ms();
+                let mut s = self.lock();
+                if !s.lease.knows(worker) {
+                    return Err(EngineError::UnknownWorker(worker));
+                }
+                let leases = s.lease.poll(worker, free_slots, now);
+                if !leases.is_empty() {
+                    let g = s.current.as_ref();
+                    return Ok(leases
+                        .into_iter()
+                        .filter_map(|l| {
+                            let g = g?;
+                            let i = l.task.index as usize;
+                            Some(WorkTask {
+                                run_id: g.run_id.clone(),
+                                task: l.task,
+                                attempt: l.attempt,
+                                spec_hash: g.spec_hash.clone(),
+                                genome: Arc::clone(&g.genomes[i]),
+                                seed: g.seeds[i],
+                            })
+                        })
+                        .collect());
+                }
+                if free_slots == 0 {
+                    return Ok(Vec::new());
+                }
+            }
+            if tokio::time::timeout_at(deadline, notified).await.is_err() {
+                return Ok(Vec::new());
+            }
+        }
+    }
+
+    /// Results reported by `worker`. Every result is checked before any is applied:
+    /// a malformed one rejects the whole report (and counts as a failure of its task).
+    pub fn report(&self, worker: WorkerId, results: Vec<WorkResult>) -> Result<Vec<Verdict>, EngineError> {
+        let now = self.now_ms();
+        let mut s = self.lock();
+        let state = &mut *s;
+        for r in &results {
+            if let Err(e) = validate(state, r) {
+                if let EngineError::InvalidResult { task, .. } = &e
+                    && state.lease.is_current(*task, r.attempt)
+                {
+                    let _ = state.lease.fail(worker, *task, r.attempt, now);
+                    self.shared.work.notify_waiters();
+                }
+                tracing::warn!(%worker, "rejected report: {e}");
+                return Err(e);
+            }
+        }
+        let mut verdicts = Vec::with_capacity(results.len());
+        for r in results {
+            let verdict = match r.outcome {
+                Ok(evaluation) => match state.lease.complete(worker, r.task, r.attempt, now) {
+                    Completion::Accepted => {
+                        if let Some(g) = state.current.as_mut() {
+                            g.results[r.task.index as usize] = Some(evaluation);
+                        }
+                        Verdict::Accepted
+                    }
+                    Completion::Stale => {
+                        tracing::debug!(%worker, task = %r.task, attempt = r.attempt, "dropped stale result");
+                        Verdict::Stale
+                    }
+                },
+                Err(message) => match state.lease.fail(worker, r.task, r.attempt, now) {
+                    FailureOutcome::Retried { failures } => {
+                        tracing::warn!(%worker, task = %r.task, failures, "task failed on worker: {message}");
+                        self.shared.work.notify_waiters();
+                        Verdict::Accepted
+                    }
+                    FailureOutcome::Exhausted => {
+                        state.failure = Some(format!(
+                            "task {} failed {} times; last error from {worker}: {message}",
+                            r.task,
+                            state.lease.config().max_failures
+                        ));
+                        Verdict::Accepted
+                    }
+                    FailureOutcome::Stale => Verdict::Stale,
+                },
+            };
+            verdicts.push(verdict);
+        }
+        drop(s);
+        self.shared.progress.notify_one();
+        Ok(verdicts)
+    }
+
+    /// Starts a generation: its tasks become pending.
+    pub fn begin_generation(
+        &self,
+        run_id: RunId,
+        generation: u64,
+        spec_hash: String,
+        descriptor_dim: usize,
+        genomes: Vec<Arc<[f32]>>,
+        seeds: Vec<u64>,
+    ) {
+        let n = genomes.len();
+        let mut s = self.lock();
+        s.lease.begin_generation(generation, n as u32);
+        s.failure = None;
+        s.current = Some(Generation {
+            run_id,
+            generation,
+            spec_hash,
+            descriptor_dim,
+            genomes,
+            seeds,
+            results: vec![None; n],
+        });
+        drop(s);
+        self.shared.work.notify_waiters();
+    }
+
+    /// Ends the generation in progress (all later results are stale).
+    pub fn end_generation(&self) {
+        let mut s = self.lock();
+        s.lease.end_generation();
+        s.current = None;
+    }
+
+    /// Expires leases and lost workers; call periodically.
+    pub fn tick(&self) {
+        let now = self.now_ms();
+        let report = self.lock().lease.tick(now);
+        for w in &report.lost_workers {
+            tracing::warn!(worker = %w, "worker lost (no poll within the worker timeout)");
+        }
+        if !report.expired.is_empty() {
+            tracing::info!(tasks = report.expired.len(), "leases expired; tasks go back to pending");
+            self.shared.work.notify_waiters();
+        }
+    }
+
+    /// Checks on the generation in progress; takes its results when complete.
+    pub fn check_generation(&self) -> GenerationState {
+        let mut s = self.lock();
+        if let Some(f) = s.failure.take() {
+            return GenerationState::Failed(f);
+        }
+        if !s.lease.is_complete() {
+            return GenerationState::Waiting;
+        }
+        let Some(g) = s.current.as_mut() else {
+            return GenerationState::Waiting;
+        };
+        let results: Option<Vec<Evaluation>> = g.results.iter_mut().map(Option::take).collect();
+        match results {
+            Some(r) => GenerationState::Complete(r),
+            None => GenerationState::Failed(format!(
+                "generation {} ended with a task that has no result",
+                g.generation
+            )),
+        }
+    }
+
+    /// Waits until a result arrives or `timeout` passes.
+    pub async fn wait_progress(&self, timeout: Duration) {
+        let _ = tokio::time::timeout(timeout, self.shared.progress.notified()).await;
+    }
+
+    /// Publishes the served run's status.
+    pub fn set_status(&self, status: LiveStatus) {
+        self.lock().status = Some(status);
+    }
+
+    /// The served run's status, with the live worker count.
+    pub fn status(&self) -> Option<(LiveStatus, usize)> {
+        let s = self.lock();
+        s.status.clone().map(|st| (st, s.lease.connected_workers()))
+    }
+}
+
+fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
+    let served = state.served_run.as_ref();
+    if served != Some(&r.run_id) {
+        return Err(EngineError::UnknownRun(r.run_id.0.clone()));
+    }
+    let Some(g) = state.current.as_ref().filter(|g| g.generation == r.task.generation) else {
+        // A task of another generation of the served run: late, or from the future.
+        return match state.current.as_ref() {
+            Some(g) if r.task.generation > g.generation => Err(EngineError::UnknownTask {
+                run: r.run_id.0.clone(),
+                task: r.task,
+            }),
+            _ => Ok(()),
+        };
+    };
+    if r.task.index as usize >= g.genomes.len() {
+        return Err(EngineError::UnknownTask {
+            run: r.run_id.0.clone(),
+            task: r.task,
+        });
+    }
+    if let Ok(e) = &r.outcome {
+        let invalid = |reason: String| EngineError::InvalidResult { task: r.task, reason };
+        if !e.fitness.is_finite() {
+            return Err(invalid(format!("fitness {} is not finite", e.fitness)));
+        }
+        if e.descriptor.len() != g.descriptor_dim {
+            return Err(invalid(format!(
+                "descriptor has {} values, the run's descriptor has {}",
+                e.descriptor.len(),
+                g.descriptor_dim
+            )));
+        }
+        if let Some(i) = e.descriptor.iter().position(|v| !v.is_finite()) {
+            return Err(invalid(format!("descriptor value {i} is not finite")));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,209 @@
+//! Building a run: tessellations at creation, or everything back from the database.
+
+use crate::config::RunConfig;
+use crate::storage::{Blob2d, StoredRun};
+use elites_common::archive::{Archive, Elite};
+use elites_common::cvt::{self, Centroids, KMeansParams, KMeansProgress};
+use elites_common::descriptor::{DescriptorConfig, DescriptorSpace};
+use elites_common::env;
+use elites_common::ids::CellIndex;
+use elites_common::seed::{self, Stream};
+use elites_worker::SpecBundle;
+use std::sync::Arc;
+
+/// Errors of preparing a run.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// The configuration does not describe a run this build can execute.
+    #[error("invalid run configuration: {0}")]
+    Config(String),
+    /// A tessellation could not be computed or loaded.
+    #[error("tessellation: {0}")]
+    Cvt(#[from] cvt::CvtError),
+    /// Stored data does not fit the run's configuration.
+    #[error("stored run does not match its configuration: {0}")]
+    Mismatch(String),
+}
+
+/// Which tessellation a progress report is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Tessellation {
+    /// The state-action centroids of the occupancy descriptor.
+    Occupancy,
+    /// The archive's cells.
+    Archive,
+}
+
+/// Everything a run needs in memory, whether new or resumed.
+pub struct PreparedRun {
+    /// The run's configuration.
+    pub config: RunConfig,
+    /// What workers need, with its content hash.
+    pub spec: Arc<SpecBundle>,
+    /// The archive (empty for a new run).
+    pub archive: Archive,
+    /// Added to each fitness for the QD score (minus the lowest possible fitness).
+    pub fitness_offset: f64,
+    /// Genome length.
+    pub genome_len: usize,
+    /// Descriptor length.
+    pub descriptor_dim: usize,
+}
+
+impl std::fmt::Debug for PreparedRun {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PreparedRun")
+            .field("spec_hash", &self.spec.hash)
+            .field("genome_len", &self.genome_len)
+            .field("descriptor_dim", &self.descriptor_dim)
+            .finish_non_exhaustive()
+    }
+}
+
+impl PreparedRun {
+    /// The archive centroids as stored.
+    pub fn archive_blob(&self) -> Blob2d {
+        let c = self.archive.centroids();
+        Blob2d {
+            dim: c.dim(),
+            data: c.as_slice().to_vec(),
+        }
+    }
+
+    /// The occupancy centroids as stored, if any.
+    pub fn occupancy_blob(&self) -> Option<Blob2d> {
+        self.spec.occupancy.as_ref().map(|c| Blob2d {
+            dim: c.dim(),
+            data: c.as_slice().to_vec(),
+        })
+    }
+}
+
+struct Dims {
+    genome_len: usize,
+    descriptor_dim: usize,
+    fitness_offset: f64,
+    occupancy_dim: usize,
+    space: DescriptorSpace,
+}
+
+fn dims(config: &RunConfig) -> Result<Dims, SetupError> {
+    let spec = config.evaluation_spec();
+    let bad = |e: &dyn std::fmt::Display| SetupError::Config(e.to_string());
+    let environment = env::make(&config.env).map_err(|e| bad(&e))?;
+    let space = config.descriptor.space(environment.as_ref()).map_err(|e| bad(&e))?;
+    let min_fitness = spec.min_fitness().map_err(|e| bad(&e))?;
+    Ok(Dims {
+        genome_len: spec.genome_len().map_err(|e| bad(&e))?,
+        descriptor_dim: spec.descriptor_dim().map_err(|e| bad(&e))?,
+        fitness_offset: -f64::from(min_fitness),
+        occupancy_dim: DescriptorConfig::occupancy_dim(environment.as_ref()),
+        space,
+    })
+}
+
+/// Computes the tessellations of a new run (CPU-heavy: run it off the async runtime).
+///
+/// Both are pure functions of the config and seed: the occupancy centroids from
+/// uniform samples in `[-1, 1]^(ds+da)`, the archive's from uniform samples in the
+/// descriptor's box or Dirichlet(1) samples in its simplex.
+pub fn prepare_new(
+    config: RunConfig,
+    progress: &mut dyn FnMut(Tessellation, KMeansProgress),
+) -> Result<PreparedRun, SetupError> {
+    let d = dims(&config)?;
+    let params = |k: usize| KMeansParams {
+        k,
+        max_iter: config.cvt.max_iter,
+        tol: config.cvt.tol,
+    };
+    let occupancy = if config.descriptor.needs_occupancy_centroids() {
+        let low = vec![-1.0f32; d.occupancy_dim];
+        let high = vec![1.0f32; d.occupancy_dim];
+        let mut rng = seed::rng(seed::derive(config.seed, Stream::OccupancyCvt, &[0]));
+        let samples = cvt::sample_uniform_box(config.descriptor.occupancy_cvt_samples, &low, &high, &mut rng);
+        let (c, _) = cvt::kmeans(
+            &samples,
+            d.occupancy_dim,
+            &params(config.descriptor.occupancy_centroids),
+            seed::derive(config.seed, Stream::OccupancyCvt, &[1]),
+            &mut |p| progress(Tessellation::Occupancy, p),
+        )?;
+        Some(c)
+    } else {
+        None
+    };
+    let mut rng = seed::rng(seed::derive(config.seed, Stream::ArchiveCvt, &[0]));
+    let samples = match &d.space {
+        DescriptorSpace::Box { low, high } => cvt::sample_uniform_box(config.archive.cvt_samples, low, high, &mut rng),
+        DescriptorSpace::Simplex { dim } => cvt::sample_dirichlet_ones(config.archive.cvt_samples, *dim, &mut rng),
+    };
+    let (centroids, _) = cvt::kmeans(
+        &samples,
+        d.descriptor_dim,
+        &params(config.archive.cells),
+        seed::derive(config.seed, Stream::ArchiveCvt, &[1]),
+        &mut |p| progress(Tessellation::Archive, p),
+    )?;
+    finish(config, d, centroids, occupancy)
+}
+
+fn finish(
+    config: RunConfig,
+    d: Dims,
+    centroids: Centroids,
+    occupancy: Option<Centroids>,
+) -> Result<PreparedRun, SetupError> {
+    let spec = SpecBundle::new(config.evaluation_spec(), occupancy).map_err(|e| SetupError::Config(e.to_string()))?;
+    let archive = Archive::new(centroids, config.descriptor.archive_metric());
+    Ok(PreparedRun {
+        config,
+        spec: Arc::new(spec),
+        archive,
+        fitness_offset: d.fitness_offset,
+        genome_len: d.genome_len,
+        descriptor_dim: d.descriptor_dim,
+    })
+}
+
+/// Rebuilds a stored run: config, centroids and archive exactly as committed.
+pub fn prepare_resume(config: RunConfig, stored: StoredRun) -> Result<PreparedRun, SetupError> {
+    let d = dims(&config)?;
+    let blob = |b: Blob2d| Centroids::new(b.dim, b.data);
+    let centroids = blob(stored.archive_centroids)?;
+    if centroids.dim() != d.descriptor_dim || centroids.len() != config.archive.cells {
+        return Err(SetupError::Mismatch(format!(
+            "archive centroids are {}x{}, the config asks for {}x{}",
+            centroids.len(),
+            centroids.dim(),
+            config.archive.cells,
+            d.descriptor_dim
+        )));
+    }
+    let occupancy = stored.occupancy_centroids.map(blob).transpose()?;
+    if config.descriptor.needs_occupancy_centroids() != occupancy.is_some() {
+        return Err(SetupError::Mismatch("occupancy centroids missing or unexpected".into()));
+    }
+    let mut prepared = finish(config, d, centroids, occupancy)?;
+    if prepared.spec.hash != stored.summary.spec_hash {
+        return Err(SetupError::Mismatch(format!(
+            "the evaluation spec hashes to {}, the run was created with {}; \
+             this build would not evaluate policies as the run did",
+            prepared.spec.hash, stored.summary.spec_hash
+        )));
+    }
+    for e in stored.elites {
+        let elite = Elite {
+            genome: e.genome,
+            fitness: e.fitness,
+            descriptor: e.descriptor,
+            reached_goal: e.reached_goal,
+            generation: e.generation,
+        };
+        prepared
+            .archive
+            .restore(CellIndex(e.cell), elite)
+            .map_err(|err| SetupError::Mismatch(format!("elite of cell {}: {err}", e.cell)))?;
+    }
+    Ok(prepared)
+}

@@ -1,0 +1,199 @@
+//! The status of a run as users see it: one shape for `status --addr` (live, over
+//! gRPC) and `status --db` (from the database, no server needed).
+
+use crate::config::RunConfig;
+use crate::engine::LiveStatus;
+use crate::storage::{RunState, RunSummary};
+use elites_proto::v1 as pb;
+use serde::{Deserialize, Serialize};
+
+/// A run whose recorded state is `running` but that gave no sign of life for this
+/// long is reported as `interrupted` (its process died without saying so).
+pub const STALE_AFTER_MS: i64 = 30_000;
+
+/// SHA-256 of nothing: the digest of an empty archive.
+pub const EMPTY_DIGEST: &str = "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855";
+
+/// One run's status.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StatusReport {
+    /// Run id.
+    pub run_id: String,
+    /// `running`, `interrupted` or `finished`.
+    pub state: String,
+    /// Last committed generation (null before generation 0 is committed).
+    pub generation: Option<u64>,
+    /// Generations the run is configured for.
+    pub generations_total: u64,
+    /// Percent of archive cells filled.
+    pub coverage: f64,
+    /// Sum over elites of fitness minus the environment's lowest fitness.
+    pub qd_score: f64,
+    /// Best fitness in the archive.
+    pub max_fitness: Option<f64>,
+    /// Mean fitness of the elites.
+    pub mean_fitness: Option<f64>,
+    /// Whether the best elite's episode reached the goal; null without a goal.
+    pub solved: Option<bool>,
+    /// Lowercase hex SHA-256 of the archive's canonical encoding.
+    pub archive_digest: String,
+    /// Evaluations done.
+    pub evaluations: u64,
+    /// Filled cells.
+    pub filled: u64,
+    /// Archive cells.
+    pub cells: u64,
+    /// Workers connected now (null when read from the database).
+    pub connected_workers: Option<u64>,
+    /// Environment name.
+    pub environment: String,
+    /// Descriptor kind.
+    pub descriptor: String,
+    /// Run seed.
+    pub seed: u64,
+}
+
+fn descriptor_name(config: &RunConfig) -> String {
+    serde_json::to_value(config.descriptor.kind)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
+}
+
+impl StatusReport {
+    /// The status recorded in the database; `now_ms` decides whether a `running` run is stale.
+    pub fn from_summary(summary: &RunSummary, now_ms: i64) -> Self {
+        let config = RunConfig::parse(&summary.config_toml, "stored config", &[]).ok();
+        let state = match summary.state {
+            RunState::Running if now_ms - summary.heartbeat_at_ms > STALE_AFTER_MS => RunState::Interrupted,
+            s => s,
+        };
+        let latest = summary.latest.as_ref();
+        Self {
+            run_id: summary.run_id.clone(),
+            state: state.as_str().to_string(),
+            generation: summary.last_generation,
+            generations_total: summary.generations_total,
+            coverage: latest.map_or(0.0, |g| g.coverage),
+            qd_score: latest.map_or(0.0, |g| g.qd_score),
+            max_fitness: latest.and_then(|g| g.max_fitness),
+            mean_fitness: latest.and_then(|g| g.mean_fitness),
+            solved: latest.and_then(|g| g.solved),
+            archive_digest: latest.map_or_else(|| EMPTY_DIGEST.to_string(), |g| g.archive_digest.clone()),
+            evaluations: latest.map_or(0, |g| g.evaluations),
+            filled: latest.map_or(0, |g| g.filled),
+            cells: summary.archive_cells,
+            connected_workers: None,
+            environment: config.as_ref().map(|c| c.env.name.clone()).unwrap_or_default(),
+            descriptor: config.as_ref().map(descriptor_name).unwrap_or_default(),
+            seed: summary.seed,
+        }
+    }
+
+    /// The live status of the served run.
+    pub fn from_live(live: LiveStatus, workers: usize) -> Self {
+        Self {
+            run_id: live.run_id,
+            state: live.state,
+            generation: live.generation,
+            generations_total: live.generations_total,
+            coverage: live.coverage,
+            qd_score: live.qd_score,
+            max_fitness: live.max_fitness,
+            mean_fitness: live.mean_fitness,
+            solved: live.solved,
+            archive_digest: live.archive_digest,
+            evaluations: live.evaluations,
+            filled: live.filled,
+            cells: live.cells,
+            connected_workers: Some(workers as u64),
+            environment: live.environment,
+            descriptor: live.descriptor,
+            seed: live.seed,
+        }
+    }
+
+    /// A human-readable multi-line rendering.
+    pub fn render(&self) -> String {
+        let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |x| format!("{x:.4}"));
+        let generation = self.generation.map_or_else(|| "none".to_string(), |g| g.to_string());
+        let solved = match self.solved {
+            Some(true) => "yes",
+            Some(false) => "no",
+            None => "n/a",
+        };
+        let workers = self.connected_workers.map_or_else(|| "-".to_string(), |w| w.to_string());
+        format!(
+            "run          {}\nstate        {}\nenvironment  {} (descriptor {}, seed {})\n\
+             generations  {} of {} committed (last: {})\ncoverage     {:.2}% ({} of {} cells)\nqd score     {:.4}\n\
+             max fitness  {}\nmean fitness {}\nsolved       {}\nevaluations  {}\nworkers      {}\n\
+             digest       {}",
+            self.run_id,
+            self.state,
+            self.environment,
+            self.descriptor,
+            self.seed,
+            self.generation.map_or(0, |g| g + 1),
+            self.generations_total,
+            generation,
+            self.coverage,
+            self.filled,
+            self.cells,
+            self.qd_score,
+            opt(self.max_fitness),
+            opt(self.mean_fitness),
+            solved,
+            self.evaluations,
+            workers,
+            self.archive_digest
+        )
+    }
+}
+
+impl From<StatusReport> for pb::RunStatus {
+    fn from(s: StatusReport) -> Self {
+        pb::RunStatus {
+            run_id: s.run_id,
+            state: s.state,
+            generation: s.generation,
+            generations_total: s.generations_total,
+            coverage: s.coverage,
+            qd_score: s.qd_score,
+            max_fitness: s.max_fitness,
+            mean_fitness: s.mean_fitness,
+            evaluations: s.evaluations,
+            connected_workers: s.connected_workers.unwrap_or(0) as u32,
+            archive_digest: s.archive_digest,
+            solved: s.solved,
+            filled: s.filled,
+            cells: s.cells,
+            seed: s.seed,
+            environment: s.environment,
+            descriptor: s.descriptor,
+        }
+    }
+}
+
+impl From<pb::RunStatus> for StatusReport {
+    fn from(s: pb::RunStatus) -> Self {
+        StatusReport {
+            run_id: s.run_id,
+            state: s.state,
+            generation: s.generation,
+            generations_total: s.generations_total,
+            coverage: s.coverage,
+            qd_score: s.qd_score,
+            max_fitness: s.max_fitness,
+            mean_fitness: s.mean_fitness,
+            solved: s.solved,
+            archive_digest: s.archive_digest,
+            evaluations: s.evaluations,
+            filled: s.filled,
+            cells: s.cells,
+            connected_workers: Some(u64::from(s.connected_workers)),
+            environment: s.environment,
+            descriptor: s.descriptor,
+            seed: s.seed,
+        }
+    }
+}
