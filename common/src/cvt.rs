@@ -315,6 +315,50 @@ impl Centroids {
         (best, min)
     }
 
+    /// Exact L2 nearest centroid (as [`Centroids::nearest`]) with its distance and the
+    /// smallest distance to any other centroid (infinite if there is none).
+    fn nearest2_l2(&self, x: &[f32]) -> (usize, f32, f32) {
+        let dim = self.dim;
+        let mut best_d = [f32::INFINITY; LANES];
+        let mut best_i = [0u32; LANES];
+        let mut second = [f32::INFINITY; LANES];
+        for (b, block) in self.blocks.chunks_exact(dim * LANES).enumerate() {
+            let mut acc = [0.0f32; LANES];
+            for (row, &xt) in block.chunks_exact(LANES).zip(x) {
+                for l in 0..LANES {
+                    let d = xt - row[l];
+                    acc[l] += d * d;
+                }
+            }
+            let base = (b * LANES) as u32;
+            for l in 0..LANES {
+                let less = acc[l] < best_d[l];
+                second[l] = if less { best_d[l] } else { second[l].min(acc[l]) };
+                best_d[l] = if less { acc[l] } else { best_d[l] };
+                best_i[l] = if less { base + l as u32 } else { best_i[l] };
+            }
+        }
+        let mut best = 0usize;
+        let mut lane = 0usize;
+        let mut min = f32::INFINITY;
+        for l in 0..LANES {
+            let i = best_i[l] as usize;
+            if best_d[l] < min || (best_d[l] == min && min < f32::INFINITY && i < best) {
+                min = best_d[l];
+                best = i;
+                lane = l;
+            }
+        }
+        let mut next = f32::INFINITY;
+        for l in 0..LANES {
+            next = next.min(second[l]);
+            if l != lane {
+                next = next.min(best_d[l]);
+            }
+        }
+        (best, min, next)
+    }
+
     /// Filter values of a sparse row into `out` (one per padded centroid):
     /// L1: `|c|_1 + sum_{x_t != 0} (|x_t - c_t| - |c_t|)`;
     /// L2: `|c|^2 + sum_{x_t != 0} ((x_t - c_t)^2 - c_t^2)`.
@@ -649,16 +693,20 @@ const GEMM_MIN_PENDING: usize = 8;
 /// lazy: candidates are proposed from distances that may lag a few seeds behind and are
 /// accepted with probability (current distance / lagging distance), which yields the
 /// k-means++ distribution while scanning all samples only O(log k) times. Draw order from
-/// `seed::rng(seed)`: one uniform integer (`random_range(0..n as u64)`) for the first seed, then per proposal two
-/// `f64` (position, acceptance); if all remaining distances are zero (fewer distinct
-/// samples than `k`), a uniform integer picks the seed.
+/// `seed::rng(seed)`: one uniform integer (`random_range(0..n as u64)`) for the first
+/// seed, then per proposal two `f64` (position, acceptance); if all remaining distances
+/// are zero (fewer distinct samples than `k`), a uniform integer picks the seed.
 ///
-/// **Lloyd iterations** assign each sample to its nearest centre (exactly
-/// [`Centroids::nearest`] with [`Metric::L2`]), move every centre to the mean of its
-/// samples (summed in `f64` in sample order), and relocate empty clusters to the samples
-/// farthest from their centres (as scikit-learn does). They stop when the assignment no
-/// longer changes, or when the sum of squared centre shifts is at most
-/// `tol * mean_t var_t(samples)`, or after `max_iter` iterations.
+/// **Lloyd iterations** assign each sample to its nearest centre, move every centre to the
+/// mean of its samples (summed in `f64` in sample order), and relocate empty clusters to
+/// the samples farthest from their centres (as scikit-learn does). They stop when the
+/// assignment no longer changes, or when the sum of squared centre shifts is at most
+/// `tol * mean_t var_t(samples)`, or after `max_iter` iterations. "Nearest" is the exact
+/// argmin, ties to the lowest index, of a fixed `f32` kernel: [`distance`] below 16
+/// dimensions, a [`LANES`]-lane sum from 16 up. Samples whose assignment provably cannot
+/// change are skipped using triangle-inequality bounds (Elkan's per-centre lower bounds
+/// from 16 dimensions while `samples x k` fits in 2^26 entries, Hamerly's single bound
+/// below 16), with floating-point error margins so that skipping never alters a result.
 ///
 /// The result is a pure function of the inputs and `seed`, on any machine and thread
 /// count.
@@ -668,6 +716,19 @@ pub fn kmeans(
     params: &KMeansParams,
     seed: u64,
     progress: &mut dyn FnMut(KMeansProgress),
+) -> Result<(Centroids, KMeansReport), CvtError> {
+    kmeans_impl(samples, dim, params, seed, progress, true)
+}
+
+/// [`kmeans`]; `use_bounds = false` re-measures every sample every iteration (the
+/// reference the bounds must reproduce exactly).
+fn kmeans_impl(
+    samples: &[f32],
+    dim: usize,
+    params: &KMeansParams,
+    seed: u64,
+    progress: &mut dyn FnMut(KMeansProgress),
+    use_bounds: bool,
 ) -> Result<(Centroids, KMeansReport), CvtError> {
     let k = params.k;
     if k == 0 || dim == 0 {
@@ -699,24 +760,24 @@ pub fn kmeans(
         data.extend_from_slice(&samples[s * dim..(s + 1) * dim]);
     }
     let mut centroids = Centroids::prepare(dim, data);
-    let mut assigned = assign(&centroids, samples, &norms);
+    let mut lloyd = Lloyd::new(samples, dim, &norms, &centroids, use_bounds);
     let mut iterations = 0;
     let mut converged = false;
     for iteration in 1..=params.max_iter {
-        let updated = update_centres(samples, dim, &centroids, &assigned);
-        let shift = squared_shift(&centroids, &updated);
+        let updated = lloyd.update_centres(&centroids);
+        let shifts = shifts(&centroids, &updated);
+        let shift: f64 = shifts.iter().map(|s| s * s).sum();
         centroids = Centroids::prepare(dim, updated);
-        let next = assign(&centroids, samples, &norms);
+        let changed = lloyd.reassign(&centroids, &shifts);
         iterations = iteration;
         progress(KMeansProgress::Iteration { iteration, shift, threshold });
-        let stable = next.iter().zip(&assigned).all(|(a, b)| a.0 == b.0);
-        assigned = next;
-        if stable || shift <= threshold {
+        if !changed || shift <= threshold {
             converged = true;
             break;
         }
     }
-    let inertia = assigned.iter().map(|&(_, d)| f64::from(d)).sum();
+    lloyd.refresh_distances(&centroids);
+    let inertia = lloyd.dist.iter().map(|&d| f64::from(d)).sum();
     Ok((centroids, KMeansReport { iterations, inertia, converged }))
 }
 
@@ -755,102 +816,426 @@ fn mean_variance(samples: &[f32], dim: usize) -> f64 {
     vars.iter().map(|v| v / n as f64).sum::<f64>() / dim as f64
 }
 
-/// Nearest centre and its [`distance`] for every sample.
-fn assign(centroids: &Centroids, samples: &[f32], norms: &[f32]) -> Vec<(usize, f32)> {
-    let rows = norms.len();
-    if centroids.gemm_worthwhile(rows) {
-        centroids.nearest_l2_gemm(samples, norms)
-    } else {
-        samples
-            .par_chunks_exact(centroids.dim)
-            .map(|x| centroids.nearest_blocked(x, Metric::L2))
-            .collect()
-    }
-}
-
-/// New centres: means of the assigned samples, empty clusters relocated.
-fn update_centres(samples: &[f32], dim: usize, centroids: &Centroids, assigned: &[(usize, f32)]) -> Vec<f32> {
-    let k = centroids.len();
-    let mut labels: Vec<usize> = assigned.iter().map(|a| a.0).collect();
-    let mut counts = vec![0usize; k];
-    for &l in &labels {
-        counts[l] += 1;
-    }
-    let empty: Vec<usize> = (0..k).filter(|&c| counts[c] == 0).collect();
-    if !empty.is_empty() {
-        // Farthest samples first, ties to the lowest index.
-        let mut order: Vec<usize> = (0..labels.len()).collect();
-        order.sort_by(|&a, &b| assigned[b].1.total_cmp(&assigned[a].1).then(a.cmp(&b)));
-        let mut far = order.into_iter();
-        for &e in &empty {
-            for s in far.by_ref() {
-                let old = labels[s];
-                if counts[old] > 1 {
-                    counts[old] -= 1;
-                    counts[e] = 1;
-                    labels[s] = e;
-                    break;
-                }
-            }
-        }
-    }
-    // Counting sort of sample indices by cluster (stable: index order within a cluster).
-    let mut offsets = vec![0usize; k + 1];
-    for &l in &labels {
-        offsets[l + 1] += 1;
-    }
-    for c in 0..k {
-        offsets[c + 1] += offsets[c];
-    }
-    let mut cursor = offsets.clone();
-    let mut members = vec![0usize; labels.len()];
-    for (s, &l) in labels.iter().enumerate() {
-        members[cursor[l]] = s;
-        cursor[l] += 1;
-    }
-    let mut out = vec![0.0f32; k * dim];
-    out.par_chunks_mut(dim).enumerate().for_each_init(
-        || vec![0.0f64; dim],
-        |acc, (c, centre)| {
-            let mine = &members[offsets[c]..offsets[c + 1]];
-            if mine.is_empty() {
-                // Only if there were more empty clusters than movable samples.
-                centre.copy_from_slice(centroids.row(c));
-                return;
-            }
-            acc.fill(0.0);
-            for &s in mine {
-                for (a, &v) in acc.iter_mut().zip(&samples[s * dim..(s + 1) * dim]) {
-                    *a += f64::from(v);
-                }
-            }
-            let count = mine.len() as f64;
-            for (o, a) in centre.iter_mut().zip(acc.iter()) {
-                *o = (a / count) as f32;
-            }
-        },
-    );
-    out
-}
-
-/// Sum over centres of the squared shift, in `f64`, in centre order.
-fn squared_shift(old: &Centroids, new: &[f32]) -> f64 {
+/// Euclidean shift of every centre, in `f64`, inflated by [`BOUND_SLACK`].
+fn shifts(old: &Centroids, new: &[f32]) -> Vec<f64> {
     let dim = old.dim;
-    let per: Vec<f64> = old
-        .data
+    old.data
         .par_chunks_exact(dim)
         .zip(new.par_chunks_exact(dim))
         .map(|(a, b)| {
-            a.iter()
+            let s: f64 = a
+                .iter()
                 .zip(b)
                 .map(|(&x, &y)| {
                     let d = f64::from(x) - f64::from(y);
                     d * d
                 })
-                .sum::<f64>()
+                .sum();
+            s.sqrt() * (1.0 + BOUND_SLACK)
         })
-        .collect();
-    per.iter().sum()
+        .collect()
+}
+
+/// Relative slack applied to every bound update (covers `f64` rounding many times over).
+const BOUND_SLACK: f64 = 1e-9;
+/// Largest `samples x k` for which Elkan's per-centre lower bounds are kept (as `f32`).
+const MAX_BOUND_ENTRIES: usize = 1 << 26;
+/// From this dimension on, k-means uses the lane-wise kernel, GEMM and Elkan's bounds.
+const HIGH_DIM: usize = 16;
+
+/// `f32` at most `x`.
+#[inline]
+fn f32_down(x: f64) -> f32 {
+    let t = x as f32;
+    if f64::from(t) > x { t.next_down() } else { t }
+}
+
+/// Lower bound of a true distance whose squared kernel value `v` is within `err`.
+#[inline]
+fn lower_from(v: f32, err: f64) -> f64 {
+    (f64::from(v) - err).max(0.0).sqrt() * (1.0 - BOUND_SLACK)
+}
+
+/// Upper bound of a true distance whose squared kernel value `v` is within `err`.
+#[inline]
+fn upper_from(v: f32, err: f64) -> f64 {
+    (f64::from(v) + err).sqrt() * (1.0 + BOUND_SLACK)
+}
+
+/// How samples are re-assigned after the centres moved.
+enum Bounds {
+    /// Elkan: `lower[i * k + j] - cum[j]` bounds the distance from sample `i` to centre
+    /// `j` from below; `cum[j]` is the cumulative (inflated) shift of centre `j`.
+    Elkan { lower: Vec<f32>, cum: Vec<f64> },
+    /// No room for per-centre bounds: every sample is re-measured every iteration.
+    Full,
+    /// Hamerly: `second[i]` bounds the distance to every centre but the assigned one.
+    Hamerly { second: Vec<f64> },
+}
+
+/// Lloyd state: assignment, kernel distance to the assigned centre, upper bound of the
+/// true distance to it, and the lower bounds.
+struct Lloyd<'a> {
+    samples: &'a [f32],
+    dim: usize,
+    norms: &'a [f32],
+    labels: Vec<usize>,
+    /// Kernel distance to the assigned centre when last measured (may be stale).
+    dist: Vec<f32>,
+    upper: Vec<f64>,
+    bounds: Bounds,
+}
+
+/// Outcome of re-checking one sample.
+#[derive(Clone, Copy)]
+enum Recheck {
+    Same,
+    Changed,
+    /// Too many candidate centres: re-measure the row against all centres.
+    Full,
+}
+
+impl<'a> Lloyd<'a> {
+    fn new(samples: &'a [f32], dim: usize, norms: &'a [f32], centroids: &Centroids, use_bounds: bool) -> Self {
+        let n = norms.len();
+        let k = centroids.len();
+        let bounds = if !use_bounds {
+            Bounds::Full
+        } else if dim < HIGH_DIM {
+            Bounds::Hamerly { second: vec![0.0; n] }
+        } else if n.saturating_mul(k) <= MAX_BOUND_ENTRIES {
+            Bounds::Elkan { lower: vec![0.0; n * k], cum: vec![0.0; k] }
+        } else {
+            Bounds::Full
+        };
+        let mut s = Self {
+            samples,
+            dim,
+            norms,
+            labels: vec![0; n],
+            dist: vec![0.0; n],
+            upper: vec![0.0; n],
+            bounds,
+        };
+        let all: Vec<usize> = (0..n).collect();
+        s.measure_rows(centroids, &all);
+        s
+    }
+
+    /// Kernel of the assignment: squared distance, bit-identical to [`distance`] below
+    /// [`HIGH_DIM`] (all coordinates fall in the lane kernel's sequential tail).
+    #[inline]
+    fn kernel(x: &[f32], c: &[f32]) -> f32 {
+        sq_dist_fast(x, c)
+    }
+
+    /// Bound on `|kernel - true squared distance|` for sample `i` (see [`self_err`]).
+    #[inline]
+    fn err(&self, i: usize, centroids: &Centroids) -> f64 {
+        self_err(self.dim, self.norms[i], centroids)
+    }
+
+    fn row(&self, i: usize) -> &'a [f32] {
+        &self.samples[i * self.dim..(i + 1) * self.dim]
+    }
+
+    /// Measures `rows` against every centre and resets their bounds; returns whether any
+    /// label changed.
+    fn measure_rows(&mut self, centroids: &Centroids, rows: &[usize]) -> bool {
+        if rows.is_empty() {
+            return false;
+        }
+        if self.dim < HIGH_DIM {
+            return self.measure_rows_blocked(centroids, rows);
+        }
+        let dim = self.dim;
+        let k = centroids.len();
+        let block_rows = GEMM_BLOCK_ROWS.min(rows.len());
+        let mut gathered = vec![0.0f32; block_rows * dim];
+        let mut dots = vec![0.0f32; block_rows * k];
+        let mut changed = false;
+        for chunk in rows.chunks(GEMM_BLOCK_ROWS) {
+            let m = chunk.len();
+            for (dst, &i) in gathered.chunks_exact_mut(dim).zip(chunk) {
+                dst.copy_from_slice(self.row(i));
+            }
+            gemm_abt(&gathered[..m * dim], m, dim, &centroids.data, k, &mut dots[..m * k]);
+            let results: Vec<(usize, f32)> = dots[..m * k]
+                .par_chunks_mut(k)
+                .zip(chunk.par_iter())
+                .map(|(g, &i)| {
+                    let x = self.row(i);
+                    let xn = self.norms[i];
+                    for (gj, &cn) in g.iter_mut().zip(&centroids.sq_norms) {
+                        *gj = xn - 2.0 * *gj + cn;
+                    }
+                    let limit = min_fast(g) + centroids.margin(xn + centroids.max_sq_norm);
+                    let mut best = (0usize, f32::INFINITY);
+                    for (j, &v) in g.iter().enumerate() {
+                        if v <= limit {
+                            let d = Self::kernel(x, centroids.row(j));
+                            if d < best.1 {
+                                best = (j, d);
+                            }
+                        }
+                    }
+                    best
+                })
+                .collect();
+            if let Bounds::Elkan { lower, cum } = &mut self.bounds {
+                // Rows are distinct, so their bound rows can be written in parallel.
+                let mut rows_of: Vec<(usize, &mut [f32])> = Vec::with_capacity(m);
+                let mut rest: &mut [f32] = lower;
+                let mut base = 0usize;
+                for &i in chunk {
+                    let (_, tail) = rest.split_at_mut((i - base) * k);
+                    let (mine, tail) = tail.split_at_mut(k);
+                    rows_of.push((i, mine));
+                    rest = tail;
+                    base = i + 1;
+                }
+                let err: Vec<f64> = chunk.iter().map(|&i| self_err(dim, self.norms[i], centroids)).collect();
+                let cum: &[f64] = cum;
+                rows_of
+                    .into_par_iter()
+                    .zip(dots[..m * k].par_chunks(k))
+                    .zip(err.par_iter())
+                    .for_each(|(((_, lrow), g), &e)| {
+                        for ((l, &v), &c) in lrow.iter_mut().zip(g).zip(cum) {
+                            *l = f32_down((lower_from(v, e) + c) * (1.0 - BOUND_SLACK));
+                        }
+                    });
+            }
+            for (&i, (j, d)) in chunk.iter().zip(results) {
+                changed |= self.labels[i] != j;
+                self.labels[i] = j;
+                self.dist[i] = d;
+                self.upper[i] = upper_from(d, self.err(i, centroids));
+            }
+        }
+        changed
+    }
+
+    /// Low-dimensional rows: exact blocked kernel with the two smallest distances.
+    fn measure_rows_blocked(&mut self, centroids: &Centroids, rows: &[usize]) -> bool {
+        let results: Vec<(usize, f32, f32)> = rows.par_iter().map(|&i| centroids.nearest2_l2(self.row(i))).collect();
+        let mut changed = false;
+        for (&i, (j, d, second)) in rows.iter().zip(results) {
+            let e = self.err(i, centroids);
+            changed |= self.labels[i] != j;
+            self.labels[i] = j;
+            self.dist[i] = d;
+            self.upper[i] = upper_from(d, e);
+            if let Bounds::Hamerly { second: s } = &mut self.bounds {
+                s[i] = lower_from(second, e);
+            }
+        }
+        changed
+    }
+
+    /// Re-assigns every sample after the centres moved by `shifts`; returns whether any
+    /// label changed.
+    fn reassign(&mut self, centroids: &Centroids, shifts: &[f64]) -> bool {
+        let k = centroids.len();
+        let n = self.labels.len();
+        let dim = self.dim;
+        let samples = self.samples;
+        let norms = self.norms;
+        let outcome: Vec<Recheck> = match &mut self.bounds {
+            Bounds::Full => vec![Recheck::Full; n],
+            Bounds::Elkan { lower, cum } => {
+                for (c, s) in cum.iter_mut().zip(shifts) {
+                    *c += s;
+                }
+                let cum_up: Vec<f64> = cum.iter().map(|c| c * (1.0 + 2.0 * BOUND_SLACK)).collect();
+                let cum: &[f64] = cum;
+                let max_evals = (k / 8).max(16);
+                lower
+                    .par_chunks_mut(k)
+                    .zip(self.labels.par_iter_mut())
+                    .zip(self.dist.par_iter_mut())
+                    .zip(self.upper.par_iter_mut())
+                    .enumerate()
+                    .map_init(Vec::new, |viol, (i, (((lrow, label), dist), upper))| {
+                        let x = &samples[i * dim..(i + 1) * dim];
+                        let e = self_err(dim, norms[i], centroids);
+                        let a = *label;
+                        *upper = (*upper + shifts[a]) * (1.0 + BOUND_SLACK);
+                        let reach = |u: f64| (u * u + 2.0 * e).sqrt() * (1.0 + 2.0 * BOUND_SLACK);
+                        let mut up = reach(*upper);
+                        viol.clear();
+                        for (j, (&l, &c)) in lrow.iter().zip(&cum_up).enumerate() {
+                            if f64::from(l) <= up + c && j != a {
+                                viol.push(j);
+                            }
+                        }
+                        if viol.is_empty() {
+                            return Recheck::Same;
+                        }
+                        PROBE_V1.fetch_add(viol.len(), std::sync::atomic::Ordering::Relaxed);
+                        let da = Self::kernel(x, centroids.row(a));
+                        *dist = da;
+                        *upper = upper_from(da, e);
+                        up = reach(*upper);
+                        viol.retain(|&j| f64::from(lrow[j]) <= up + cum_up[j]);
+                        if viol.is_empty() {
+                            return Recheck::Same;
+                        }
+                        if viol.len() > max_evals {
+                            return Recheck::Full;
+                        }
+                        PROBE_V2.fetch_add(viol.len(), std::sync::atomic::Ordering::Relaxed);
+                        let mut best = (a, da);
+                        for &j in viol.iter() {
+                            let d = Self::kernel(x, centroids.row(j));
+                            lrow[j] = f32_down((lower_from(d, e) + cum[j]) * (1.0 - BOUND_SLACK));
+                            if d < best.1 || (d == best.1 && j < best.0) {
+                                best = (j, d);
+                            }
+                        }
+                        if best.0 == a {
+                            return Recheck::Same;
+                        }
+                        lrow[a] = f32_down((lower_from(da, e) + cum[a]) * (1.0 - BOUND_SLACK));
+                        *label = best.0;
+                        *dist = best.1;
+                        *upper = upper_from(best.1, e);
+                        Recheck::Changed
+                    })
+                    .collect()
+            }
+            Bounds::Hamerly { second } => {
+                let (mut top, mut top_i, mut next) = (0.0f64, 0usize, 0.0f64);
+                for (j, &s) in shifts.iter().enumerate() {
+                    if s > top {
+                        next = top;
+                        top = s;
+                        top_i = j;
+                    } else if s > next {
+                        next = s;
+                    }
+                }
+                second
+                    .par_iter_mut()
+                    .zip(self.labels.par_iter())
+                    .zip(self.dist.par_iter_mut())
+                    .zip(self.upper.par_iter_mut())
+                    .enumerate()
+                    .map(|(i, (((s, &a), dist), upper))| {
+                        let e = self_err(dim, norms[i], centroids);
+                        let other = if a == top_i { next } else { top };
+                        *s = *s - other * (1.0 + BOUND_SLACK) - BOUND_SLACK * s.abs();
+                        *upper = (*upper + shifts[a]) * (1.0 + BOUND_SLACK);
+                        let reach = |u: f64| (u * u + 2.0 * e).sqrt() * (1.0 + 2.0 * BOUND_SLACK);
+                        if *s > reach(*upper) {
+                            return Recheck::Same;
+                        }
+                        let da = Self::kernel(&samples[i * dim..(i + 1) * dim], centroids.row(a));
+                        *dist = da;
+                        *upper = upper_from(da, e);
+                        if *s > reach(*upper) { Recheck::Same } else { Recheck::Full }
+                    })
+                    .collect()
+            }
+        };
+        let mut changed = outcome.iter().any(|o| matches!(o, Recheck::Changed));
+        let full: Vec<usize> = outcome
+            .iter()
+            .enumerate()
+            .filter_map(|(i, o)| matches!(o, Recheck::Full).then_some(i))
+            .collect();
+        if std::env::var_os("PROBE").is_some() { let evals = outcome.iter().filter(|o| matches!(o, Recheck::Changed)).count(); eprintln!("full rows {} changed-by-evals {} v1 {} v2 {}", full.len(), evals, PROBE_V1.swap(0, std::sync::atomic::Ordering::Relaxed), PROBE_V2.swap(0, std::sync::atomic::Ordering::Relaxed)); }
+        changed |= self.measure_rows(centroids, &full);
+        changed
+    }
+
+    /// Re-measures the kernel distance of every sample to its assigned centre.
+    fn refresh_distances(&mut self, centroids: &Centroids) {
+        let dim = self.dim;
+        let samples = self.samples;
+        self.dist
+            .par_iter_mut()
+            .zip(self.labels.par_iter())
+            .enumerate()
+            .for_each(|(i, (d, &a))| *d = Self::kernel(&samples[i * dim..(i + 1) * dim], centroids.row(a)));
+    }
+
+    /// New centres: means of the assigned samples, empty clusters relocated to the
+    /// samples farthest from their centres.
+    fn update_centres(&mut self, centroids: &Centroids) -> Vec<f32> {
+        let (samples, dim) = (self.samples, self.dim);
+        let k = centroids.len();
+        let mut labels = self.labels.clone();
+        let mut counts = vec![0usize; k];
+        for &l in &labels {
+            counts[l] += 1;
+        }
+        let empty: Vec<usize> = (0..k).filter(|&c| counts[c] == 0).collect();
+        if !empty.is_empty() {
+            self.refresh_distances(centroids);
+            // Farthest samples first, ties to the lowest index.
+            let mut order: Vec<usize> = (0..labels.len()).collect();
+            let dist = &self.dist;
+            order.sort_by(|&a, &b| dist[b].total_cmp(&dist[a]).then(a.cmp(&b)));
+            let mut far = order.into_iter();
+            for &e in &empty {
+                for s in far.by_ref() {
+                    let old = labels[s];
+                    if counts[old] > 1 {
+                        counts[old] -= 1;
+                        counts[e] = 1;
+                        labels[s] = e;
+                        break;
+                    }
+                }
+            }
+        }
+        // Counting sort of sample indices by cluster (stable: index order within a cluster).
+        let mut offsets = vec![0usize; k + 1];
+        for &l in &labels {
+            offsets[l + 1] += 1;
+        }
+        for c in 0..k {
+            offsets[c + 1] += offsets[c];
+        }
+        let mut cursor = offsets.clone();
+        let mut members = vec![0usize; labels.len()];
+        for (s, &l) in labels.iter().enumerate() {
+            members[cursor[l]] = s;
+            cursor[l] += 1;
+        }
+        let mut out = vec![0.0f32; k * dim];
+        out.par_chunks_mut(dim).enumerate().for_each_init(
+            || vec![0.0f64; dim],
+            |acc, (c, centre)| {
+                let mine = &members[offsets[c]..offsets[c + 1]];
+                if mine.is_empty() {
+                    // Only if there were more empty clusters than movable samples.
+                    centre.copy_from_slice(centroids.row(c));
+                    return;
+                }
+                acc.fill(0.0);
+                for &s in mine {
+                    for (a, &v) in acc.iter_mut().zip(&samples[s * dim..(s + 1) * dim]) {
+                        *a += f64::from(v);
+                    }
+                }
+                let count = mine.len() as f64;
+                for (o, a) in centre.iter_mut().zip(acc.iter()) {
+                    *o = (a / count) as f32;
+                }
+            },
+        );
+        out
+    }
+}
+
+/// Bound on `|kernel - true squared distance|` of a sample of squared norm `norm` to any
+/// centre, which also bounds the GEMM filter's error: `4 (d + 8) u (|x|^2 + max |c|^2)`,
+/// twice the derived worst case.
+#[inline]
+fn self_err(dim: usize, norm: f32, centroids: &Centroids) -> f64 {
+    4.0 * (dim + 8) as f64 * f64::from(UNIT_ROUNDOFF) * (f64::from(norm) + f64::from(centroids.max_sq_norm))
 }
 
 /// State of the lazy k-means++ seeding.
@@ -1305,7 +1690,8 @@ mod tests {
                 // Stopped because the assignment no longer changes: the centres are the
                 // means of their own Voronoi cells.
                 let norms: Vec<f32> = xs.chunks_exact(3).map(sq_norm_fast).collect();
-                assert_eq!(update_centres(&xs, 3, &c, &assign(&c, &xs, &norms)), c.as_slice());
+                let mut lloyd = Lloyd::new(&xs, 3, &norms, &c, true);
+                assert_eq!(lloyd.update_centres(&c), c.as_slice());
             }
         } else {
             panic!("no iteration reported");
@@ -1319,16 +1705,53 @@ mod tests {
         }
     }
 
+    /// Naive assignment: argmin of the k-means kernel, ties to the lowest index.
+    fn naive_inertia(xs: &[f32], c: &Centroids) -> f64 {
+        xs.chunks_exact(c.dim())
+            .map(|x| {
+                let d = (0..c.len()).map(|j| Lloyd::kernel(x, c.row(j))).fold(f32::INFINITY, f32::min);
+                f64::from(d)
+            })
+            .sum()
+    }
+
     #[test]
     fn kmeans_inertia_matches_the_final_assignment() {
         let mut rng = seed::rng(10);
-        let xs = sample_dirichlet_ones(2000, 32, &mut rng);
-        let (c, r) = kmeans(&xs, 32, &KMeansParams { k: 40, max_iter: 5, tol: 0.0 }, 2, &mut |_| {}).unwrap();
-        let inertia: f64 = xs
-            .chunks_exact(32)
-            .map(|x| f64::from(distance(x, c.row(c.nearest(x, Metric::L2)), Metric::L2)))
-            .sum();
-        assert_eq!(r.inertia, inertia);
+        for dim in [3, 32] {
+            let xs = sample_dirichlet_ones(2000, dim, &mut rng);
+            let (c, r) = kmeans(&xs, dim, &KMeansParams { k: 40, max_iter: 5, tol: 0.0 }, 2, &mut |_| {}).unwrap();
+            assert_eq!(r.inertia, naive_inertia(&xs, &c));
+        }
+        // Below 16 dimensions the kernel is exactly `distance`.
+        let xs = sample_uniform_box(500, &[0.0; 15], &[1.0; 15], &mut rng);
+        let c = Centroids::new(15, xs[..15 * 7].to_vec()).unwrap();
+        for x in xs.chunks_exact(15) {
+            for j in 0..7 {
+                assert_eq!(Lloyd::kernel(x, c.row(j)).to_bits(), distance(x, c.row(j), Metric::L2).to_bits());
+            }
+        }
+    }
+
+    #[test]
+    fn bounds_never_change_the_result() {
+        let mut rng = seed::rng(13);
+        let cases: Vec<(Vec<f32>, usize, usize)> = vec![
+            (sample_uniform_box(3000, &[-1.0; 3], &[1.0; 3], &mut rng), 3, 60),
+            (sample_dirichlet_ones(3000, 40, &mut rng), 40, 80),
+            (sample_dirichlet_ones(1500, 200, &mut rng), 200, 150),
+            (blobs(&sample_uniform_box(8, &[-5.0; 20], &[5.0; 20], &mut rng), 20, 100, 1.0, &mut rng), 20, 30),
+        ];
+        for (xs, dim, k) in cases {
+            let params = KMeansParams { k, max_iter: 100, tol: 0.0 };
+            let mut shifts_a = Vec::new();
+            let mut shifts_b = Vec::new();
+            let a = kmeans_impl(&xs, dim, &params, 5, &mut |p| shifts_a.push(p), true).unwrap();
+            let b = kmeans_impl(&xs, dim, &params, 5, &mut |p| shifts_b.push(p), false).unwrap();
+            assert_eq!(a, b, "dim {dim}");
+            assert_eq!(shifts_a, shifts_b);
+            assert!(a.1.iterations > 3, "{:?}", a.1);
+        }
     }
 
     #[test]
@@ -1406,59 +1829,18 @@ mod probe {
     use super::*;
     #[test]
     #[ignore]
-    fn probe_hamerly() {
-        let n: usize = std::env::var("PROBE_N").ok().and_then(|v| v.parse().ok()).unwrap_or(10_000);
-        let (dim, k) = (500, 1000);
-        let xs = sample_dirichlet_ones(n, dim, &mut crate::seed::rng(0));
-        let norms: Vec<f32> = xs.chunks_exact(dim).map(sq_norm_fast).collect();
-        let mut rng = crate::seed::rng(1);
-        let seeds = seed_plus_plus(&xs, dim, &norms, k, &mut rng, &mut |_| {});
-        let mut data = Vec::new();
-        for &s in &seeds { data.extend_from_slice(&xs[s * dim..(s + 1) * dim]); }
-        let mut c = Centroids::prepare(dim, data);
-        // exact distances to all centres (f64 from GEMM values)
-        let all = |c: &Centroids| -> Vec<f64> {
-            let mut g = vec![0f32; n * k];
-            gemm_abt(&xs, n, dim, &c.data, k, &mut g);
-            g.iter().enumerate().map(|(idx, &v)| { let i = idx / k; let j = idx % k; (f64::from(norms[i]) - 2.0 * f64::from(v) + f64::from(c.sq_norms[j])).max(0.0).sqrt() }).collect()
-        };
-        let d = all(&c);
-        let mut a = vec![0usize; n]; let mut u = vec![0f64; n]; let mut lb = d.clone();
-        for i in 0..n {
-            let row = &d[i * k..(i + 1) * k];
-            let mut b = 0; for j in 0..k { if row[j] < row[b] { b = j; } }
-            a[i] = b; u[i] = row[b];
-        }
-        for it in 1..=60 {
-            let assigned: Vec<(usize, f32)> = a.iter().map(|&j| (j, 0.0)).collect();
-            let new = update_centres(&xs, dim, &c, &assigned);
-            let shifts: Vec<f64> = c.data.chunks_exact(dim).zip(new.chunks_exact(dim)).map(|(p, q)| p.iter().zip(q).map(|(x, y)| { let t = f64::from(*x) - f64::from(*y); t * t }).sum::<f64>().sqrt()).collect();
-            let top = shifts.iter().cloned().fold(0f64, f64::max);
-            c = Centroids::prepare(dim, new);
-            let d = all(&c);
-            let (mut skip, mut tight, mut full, mut changed, mut evals) = (0, 0, 0, 0, 0usize);
-            for i in 0..n {
-                u[i] += shifts[a[i]];
-                for j in 0..k { lb[i * k + j] -= shifts[j]; }
-                let row = &d[i * k..(i + 1) * k];
-                let viol = |u: f64, lb: &[f64]| (0..k).filter(|&j| j != a[i] && lb[i * k + j] <= u).count();
-                if viol(u[i], &lb) == 0 { skip += 1; } else {
-                    u[i] = row[a[i]];
-                    let v = viol(u[i], &lb);
-                    if v == 0 { tight += 1; } else {
-                        full += 1; evals += v;
-                        let mut b = a[i];
-                        for j in 0..k { if j != a[i] && lb[i * k + j] <= u[i] { lb[i * k + j] = row[j]; if row[j] < row[b] || (row[j] == row[b] && j < b) { b = j; } } }
-                        if b != a[i] { changed += 1; }
-                        a[i] = b; u[i] = row[b];
-                    }
-                }
+    fn probe_iterations() {
+        let n: usize = std::env::var("PROBE_N").ok().and_then(|v| v.parse().ok()).unwrap_or(50_000);
+        let xs = sample_dirichlet_ones(n, 500, &mut crate::seed::rng(0));
+        let mut last = std::time::Instant::now();
+        kmeans(&xs, 500, &KMeansParams::new(1000), 1, &mut |p| {
+            if let KMeansProgress::Iteration { iteration, shift, threshold } = p {
+                eprintln!("it {iteration} {:?} shift {shift:.3e} thr {threshold:.3e}", last.elapsed());
+                last = std::time::Instant::now();
             }
-            let _ = top;
-            eprintln!("it {it}: skip {skip} tight {tight} partial {full} evals/partial {:.1} changed {changed}", evals as f64 / full.max(1) as f64);
-            if changed == 0 { break; }
-        }
-        if false {
-        }
+        }).unwrap();
     }
 }
+
+static PROBE_V1: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+static PROBE_V2: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);

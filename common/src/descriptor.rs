@@ -240,58 +240,49 @@ impl DescriptorConfig {
     }
 }
 
-/// Lanes of the blocked nearest-centroid search.
+/// Lanes of the blocked nearest-centroid search: centroids per block, blocks per chunk.
 const LANES: usize = 8;
 
 /// Index stored in padding lanes; never returned.
 const PAD: i32 = i32::MAX;
 
-/// Depth bound of the k-d tree: median splits of fewer than `2^31` centroids into leaves of
-/// [`LANES`] stay well below it.
-const MAX_DEPTH: usize = 64;
-
 /// Occupancy centroids laid out for a fast exact nearest-centroid search.
 ///
 /// The centroids are split recursively at the median of their widest coordinate into
 /// leaves of at most [`LANES`] centroids (a k-d tree). Each leaf is a block that stores,
-/// for each coordinate `k`, the `k`-th coordinates of its centroids contiguously, so its
-/// squared distances are computed with lane-wise arithmetic; every node stores the
-/// bounding box of its centroids. A query walks the tree nearer child first and skips
-/// every node whose box is farther than the best distance found so far.
+/// for each coordinate `k`, the `k`-th coordinates of its centroids side by side, so its
+/// squared distances are computed lane-wise; the bounding boxes of the blocks are stored
+/// the same way, [`LANES`] blocks at a time. A query scans the block whose leaf contains
+/// it, then every other block whose box is not farther than the best distance so far.
 ///
 /// The result is exactly that of the definition, `Centroids::nearest(x, Metric::L2)`:
 /// squared distances are summed over coordinates in increasing order from zero, like
 /// [`crate::cvt::distance`], and ties go to the lowest index. Skipping is exact too: the
 /// box bound is the same sum over per-coordinate gaps that are, after rounding, no larger
 /// than any member's own differences, and rounding is monotone, so the bound never exceeds
-/// the computed distance of a centroid in the box; a node is skipped only when its bound is
-/// strictly greater than the best distance.
+/// the computed distance of a centroid in the box; a block is skipped only when its bound
+/// is strictly greater than the best distance.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Occupancy {
     dim: usize,
     len: usize,
-    /// `[block][dim][LANES]` coordinates; padding lanes hold `+inf`.
-    coords: Vec<f32>,
-    /// `[block][LANES]` centroid indices; padding lanes hold [`PAD`].
-    index: Vec<i32>,
-    /// Block of each centroid.
-    block_of: Vec<u32>,
-    /// k-d tree, root first.
+    /// `[block][dim]` coordinates of the block's centroids; padding lanes hold `+inf`.
+    coords: Vec<[f32; LANES]>,
+    /// `[block]` centroid indices; padding lanes hold [`PAD`].
+    index: Vec<[i32; LANES]>,
+    /// `[chunk][dim]` lower corners of the boxes of blocks `chunk * LANES + lane`.
+    box_low: Vec<[f32; LANES]>,
+    /// `[chunk][dim]` upper corners of the block boxes.
+    box_high: Vec<[f32; LANES]>,
+    /// k-d tree, root first, used to find the first block of a query.
     nodes: Vec<Node>,
-    /// `[node][dim]` lower corners of the node boxes.
-    low: Vec<f32>,
-    /// `[node][dim]` upper corners of the node boxes.
-    high: Vec<f32>,
-    /// `[chunk][dim][LANES]` lower corners of the block boxes, `LANES` blocks per chunk.
-    block_low: Vec<f32>,
-    /// `[chunk][dim][LANES]` upper corners of the block boxes.
-    block_high: Vec<f32>,
 }
 
 /// A node of the k-d tree.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Node {
-    /// Centroids with `x[dim] < value` tend to be under `left`, the others under `right`.
+    /// Centroids with coordinate `dim` below `value` are under `left`, the others under
+    /// `right` (ties at the median may go either way).
     Split {
         dim: usize,
         value: f32,
@@ -312,28 +303,12 @@ impl Occupancy {
             len,
             coords: Vec::new(),
             index: Vec::new(),
-            block_of: vec![0; len],
+            box_low: Vec::new(),
+            box_high: Vec::new(),
             nodes: Vec::new(),
-            low: Vec::new(),
-            high: Vec::new(),
-            block_low: Vec::new(),
-            block_high: Vec::new(),
         };
         let mut ids: Vec<usize> = (0..len).collect();
         occ.build(centroids, &mut ids);
-        let blocks = occ.index.len() / LANES;
-        let chunks = blocks.div_ceil(LANES);
-        occ.block_low = vec![f32::INFINITY; chunks * dim * LANES];
-        occ.block_high = vec![f32::NEG_INFINITY; chunks * dim * LANES];
-        for n in 0..occ.nodes.len() {
-            if let Node::Leaf { block } = occ.nodes[n] {
-                let (c, j) = (block / LANES, block % LANES);
-                for k in 0..dim {
-                    occ.block_low[(c * dim + k) * LANES + j] = occ.low[n * dim + k];
-                    occ.block_high[(c * dim + k) * LANES + j] = occ.high[n * dim + k];
-                }
-            }
-        }
         occ
     }
 
@@ -341,43 +316,49 @@ impl Occupancy {
     fn build(&mut self, centroids: &Centroids, ids: &mut [usize]) -> usize {
         let dim = self.dim;
         let node = self.nodes.len();
-        self.nodes.push(Node::Leaf { block: 0 });
-        self.low.extend(std::iter::repeat_n(f32::INFINITY, dim));
-        self.high
-            .extend(std::iter::repeat_n(f32::NEG_INFINITY, dim));
-        for &i in ids.iter() {
-            for (k, &c) in centroids.row(i).iter().enumerate() {
-                let lo = &mut self.low[node * dim + k];
-                *lo = lo.min(c);
-                let hi = &mut self.high[node * dim + k];
-                *hi = hi.max(c);
-            }
-        }
         if ids.len() <= LANES {
-            let block = self.index.len() / LANES;
-            self.nodes[node] = Node::Leaf { block };
-            let base = self.coords.len();
-            self.coords.resize(base + dim * LANES, f32::INFINITY);
-            self.index.extend(std::iter::repeat_n(PAD, LANES));
+            let block = self.index.len();
+            self.nodes.push(Node::Leaf { block });
             ids.sort_unstable();
+            let mut index = [PAD; LANES];
+            let mut coords = vec![[f32::INFINITY; LANES]; dim];
             for (j, &i) in ids.iter().enumerate() {
-                // Fewer than 2^31 centroids fit in memory alongside their coordinates.
-                self.index[block * LANES + j] = i32::try_from(i).unwrap_or(PAD - 1).min(PAD - 1);
-                self.block_of[i] = u32::try_from(block).unwrap_or(u32::MAX);
-                for (k, &c) in centroids.row(i).iter().enumerate() {
-                    self.coords[base + k * LANES + j] = c;
+                // A tessellation in memory has far fewer than 2^31 centroids.
+                index[j] = i32::try_from(i).unwrap_or(PAD - 1).min(PAD - 1);
+                for (row, &c) in coords.iter_mut().zip(centroids.row(i)) {
+                    row[j] = c;
                 }
             }
+            let (chunk, lane) = (block / LANES, block % LANES);
+            if lane == 0 {
+                self.box_low
+                    .extend(std::iter::repeat_n([f32::INFINITY; LANES], dim));
+                self.box_high
+                    .extend(std::iter::repeat_n([f32::NEG_INFINITY; LANES], dim));
+            }
+            for (k, row) in coords.iter().enumerate() {
+                let members = &row[..ids.len()];
+                let low = members.iter().fold(f32::INFINITY, |m, &c| m.min(c));
+                let high = members.iter().fold(f32::NEG_INFINITY, |m, &c| m.max(c));
+                self.box_low[chunk * dim + k][lane] = low;
+                self.box_high[chunk * dim + k][lane] = high;
+            }
+            self.index.push(index);
+            self.coords.extend(coords);
             return node;
         }
         // Split the widest coordinate at the median (ties by index, so that the layout
         // depends on the centroids only).
-        let split_dim = (0..dim)
-            .map(|k| (k, self.high[node * dim + k] - self.low[node * dim + k]))
-            .fold((0, f32::NEG_INFINITY), |best, (k, s)| {
-                if s > best.1 { (k, s) } else { best }
-            })
-            .0;
+        let spread = |k: usize| {
+            let (low, high) = ids
+                .iter()
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &i| {
+                    let c = centroids.row(i)[k];
+                    (l.min(c), h.max(c))
+                });
+            high - low
+        };
+        let split_dim = (1..dim).fold(0, |best, k| if spread(k) > spread(best) { k } else { best });
         ids.sort_unstable_by(|&a, &b| {
             centroids.row(a)[split_dim]
                 .total_cmp(&centroids.row(b)[split_dim])
@@ -385,6 +366,7 @@ impl Occupancy {
         });
         let mid = ids.len() / 2;
         let value = centroids.row(ids[mid])[split_dim];
+        self.nodes.push(Node::Leaf { block: 0 });
         let (left_ids, right_ids) = ids.split_at_mut(mid);
         let left = self.build(centroids, left_ids);
         let right = self.build(centroids, right_ids);
@@ -415,102 +397,49 @@ impl Occupancy {
     /// Index of the centroid nearest to `x` in Euclidean distance, ties to the lowest index;
     /// 0 when `x` has a NaN coordinate. `x.len()` must equal [`Occupancy::dim`].
     pub fn nearest(&self, x: &[f32]) -> usize {
-        self.search(x, None)
-    }
-
-    /// Like [`Occupancy::nearest`], first scanning the block of centroid `hint` (for
-    /// example the answer for the previous, nearby point) so that the walk can skip more.
-    /// The result does not depend on the hint; out-of-range hints are ignored.
-    pub fn nearest_near(&self, x: &[f32], hint: usize) -> usize {
-        self.search(x, self.block_of.get(hint).map(|&b| b as usize))
-    }
-
-    /// Flat variant.
-    pub fn nearest_flat(&self, x: &[f32]) -> usize {
+        debug_assert_eq!(x.len(), self.dim);
         let mut node = 0;
         let first = loop {
             match self.nodes[node] {
                 Node::Leaf { block } => break block,
-                Node::Split { dim, value, left, right } => {
-                    node = if x[dim] < value { left } else { right };
-                }
-            }
-        };
-        let mut best = [f32::INFINITY; LANES];
-        let mut best_index = [PAD; LANES];
-        let mut bound = self.scan(x, first, &mut best, &mut best_index);
-        let blocks = self.index.len() / LANES;
-        let dl = self.dim * LANES;
-        for (c, (lows, highs)) in self.block_low.chunks_exact(dl).zip(self.block_high.chunks_exact(dl)).enumerate() {
-            let mut lb = [0.0f32; LANES];
-            for ((&xk, lo), hi) in x.iter().zip(lows.chunks_exact(LANES)).zip(highs.chunks_exact(LANES)) {
-                for ((l, &lo), &hi) in lb.iter_mut().zip(lo).zip(hi) {
-                    let (below, above) = (lo - xk, xk - hi);
-                    let gap = if below > above { below } else { above };
-                    let gap = if gap > 0.0 { gap } else { 0.0 };
-                    *l += gap * gap;
-                }
-            }
-            for (j, &l) in lb.iter().enumerate() {
-                let block = c * LANES + j;
-                if l > bound || block == first || block >= blocks {
-                    continue;
-                }
-                bound = bound.min(self.scan(x, block, &mut best, &mut best_index));
-            }
-        }
-        let mut min = f32::INFINITY;
-        let mut index = PAD;
-        for j in 0..LANES {
-            if best[j] < min || (best[j] == min && best_index[j] < index) {
-                min = best[j];
-                index = best_index[j];
-            }
-        }
-        if index == PAD { 0 } else { index as usize }
-    }
-
-    fn search(&self, x: &[f32], first: Option<usize>) -> usize {
-        debug_assert_eq!(x.len(), self.dim);
-        let mut best = [f32::INFINITY; LANES];
-        let mut best_index = [PAD; LANES];
-        let mut bound = f32::INFINITY;
-        if let Some(block) = first {
-            bound = self.scan(x, block, &mut best, &mut best_index);
-        }
-        let mut stack = [0usize; MAX_DEPTH];
-        let mut top = 1;
-        while top > 0 {
-            top -= 1;
-            let node = stack[top];
-            if bound < f32::INFINITY && self.lower_bound(x, node) > bound {
-                continue;
-            }
-            match self.nodes[node] {
-                Node::Leaf { block } => {
-                    if Some(block) != first {
-                        bound = bound.min(self.scan(x, block, &mut best, &mut best_index));
-                    }
-                }
                 Node::Split {
                     dim,
                     value,
                     left,
                     right,
                 } => {
-                    let (near, far) = if x[dim] < value {
-                        (left, right)
-                    } else {
-                        (right, left)
-                    };
-                    // Depth-first with the nearer child on top: the stack never holds
-                    // more than one entry per level.
-                    if top + 2 <= MAX_DEPTH {
-                        stack[top] = far;
-                        stack[top + 1] = near;
-                        top += 2;
-                    }
+                    node = if x[dim] < value { left } else { right };
                 }
+            }
+        };
+        let mut best = [f32::INFINITY; LANES];
+        let mut best_index = [PAD; LANES];
+        let mut bound = self.scan(x, first, f32::INFINITY, &mut best, &mut best_index);
+        let blocks = self.index.len();
+        let chunks = self
+            .box_low
+            .chunks_exact(self.dim)
+            .zip(self.box_high.chunks_exact(self.dim));
+        for (chunk, (lows, highs)) in chunks.enumerate() {
+            let mut lb = [0.0f32; LANES];
+            for ((&xk, low), high) in x.iter().zip(lows).zip(highs) {
+                for j in 0..LANES {
+                    // max(low - x, x - high, 0), with a NaN gap counted as 0.
+                    let (below, above) = (low[j] - xk, xk - high[j]);
+                    let gap = if below > above { below } else { above };
+                    let gap = if gap > 0.0 { gap } else { 0.0 };
+                    lb[j] += gap * gap;
+                }
+            }
+            if lb.iter().all(|&l| l > bound) {
+                continue;
+            }
+            for (j, &l) in lb.iter().enumerate() {
+                let block = chunk * LANES + j;
+                if l > bound || block == first || block >= blocks {
+                    continue;
+                }
+                bound = bound.min(self.scan(x, block, bound, &mut best, &mut best_index));
             }
         }
         let mut min = f32::INFINITY;
@@ -524,52 +453,38 @@ impl Occupancy {
         if index == PAD { 0 } else { index as usize }
     }
 
-    /// Squared distance from `x` to the box of `node`, rounded no higher than the computed
-    /// distance of any centroid in it.
-    #[inline]
-    fn lower_bound(&self, x: &[f32], node: usize) -> f32 {
-        let low = &self.low[node * self.dim..(node + 1) * self.dim];
-        let high = &self.high[node * self.dim..(node + 1) * self.dim];
-        let mut lb = 0.0f32;
-        for ((&xk, &lo), &hi) in x.iter().zip(low).zip(high) {
-            // max(lo - x, x - hi, 0) with plain comparisons (a NaN gap counts as 0).
-            let (below, above) = (lo - xk, xk - hi);
-            let gap = if below > above { below } else { above };
-            let gap = if gap > 0.0 { gap } else { 0.0 };
-            lb += gap * gap;
-        }
-        lb
-    }
-
     /// Squared distances to the centroids of `block`, folded lane-wise into the running
-    /// lexicographic minimum of `(distance, index)`; returns the smallest distance of the
-    /// block (`+inf` if all are NaN).
+    /// lexicographic minimum of `(distance, index)` unless all exceed `bound`; returns the
+    /// smallest distance of the block (`+inf` if all are NaN).
     #[inline]
     fn scan(
         &self,
         x: &[f32],
         block: usize,
+        bound: f32,
         best: &mut [f32; LANES],
         best_index: &mut [i32; LANES],
     ) -> f32 {
-        let dl = self.dim * LANES;
-        let coords = &self.coords[block * dl..(block + 1) * dl];
-        let index = &self.index[block * LANES..(block + 1) * LANES];
+        let rows = &self.coords[block * self.dim..(block + 1) * self.dim];
+        let index = &self.index[block];
         let mut d = [0.0f32; LANES];
-        for (&xk, row) in x.iter().zip(coords.chunks_exact(LANES)) {
-            for (dj, &c) in d.iter_mut().zip(row) {
-                let diff = xk - c;
-                *dj += diff * diff;
+        for (&xk, row) in x.iter().zip(rows) {
+            for j in 0..LANES {
+                let diff = xk - row[j];
+                d[j] += diff * diff;
             }
         }
-        let mut min = f32::INFINITY;
+        let min = d.iter().fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
+        // A block whose nearest centroid is farther than the best so far cannot hold the
+        // answer.
+        if min > bound {
+            return min;
+        }
         for j in 0..LANES {
-            let better = d[j] < best[j] || (d[j] == best[j] && index[j] < best_index[j]);
-            if better {
+            if d[j] < best[j] || (d[j] == best[j] && index[j] < best_index[j]) {
                 best[j] = d[j];
                 best_index[j] = index[j];
             }
-            min = min.min(d[j]);
         }
         min
     }
@@ -696,16 +611,9 @@ impl DescriptorAccumulator {
                 pairs,
                 point,
             } => {
-                // Consecutive pairs are close: start each search at the previous answer.
-                let mut previous = None;
                 for t in 0..episode.len() {
                     squash_pair(episode.observation(t), episode.action(t), point);
-                    let nearest = match previous {
-                        None => occupancy.nearest(point),
-                        Some(hint) => occupancy.nearest_near(point, hint),
-                    };
-                    counts[nearest] += 1;
-                    previous = Some(nearest);
+                    counts[occupancy.nearest(point)] += 1;
                 }
                 *pairs += episode.len() as u64;
             }
@@ -857,8 +765,6 @@ mod tests {
                 let x: Vec<f32> = (0..dim).map(|_| rng.random_range(-1.2f32..1.2)).collect();
                 let want = c.nearest(&x, Metric::L2);
                 assert_eq!(occ.nearest(&x), want);
-                let hint = rng.random_range(0..k + 2);
-                assert_eq!(occ.nearest_near(&x, hint), want);
             }
             // Exact ties: duplicated centroids and a centroid itself as query.
             let mut data = c.as_slice().to_vec();
@@ -889,9 +795,6 @@ mod tests {
                 let x = [-1.0 + 0.125 * i as f32, -1.0 + 0.125 * j as f32];
                 let want = c.nearest(&x, Metric::L2);
                 assert_eq!(occ.nearest(&x), want, "{x:?}");
-                for hint in [0, want, grid.len() - 1] {
-                    assert_eq!(occ.nearest_near(&x, hint), want, "{x:?} from {hint}");
-                }
             }
         }
         let c = Centroids::new(1, vec![1.0, -1.0, 0.5, -0.5, 0.0]).unwrap();
@@ -899,7 +802,6 @@ mod tests {
         assert_eq!(occ.nearest(&[0.25]), 2);
         assert_eq!(occ.nearest(&[-0.75]), 1);
         assert_eq!(occ.nearest(&[f32::NAN]), 0);
-        assert_eq!(occ.nearest_near(&[f32::NAN], 3), 0);
         assert_eq!(
             occ.nearest(&[f32::INFINITY]),
             c.nearest(&[f32::INFINITY], Metric::L2)
@@ -931,8 +833,6 @@ mod tests {
                 let x: Vec<f32> = (0..dim).map(|_| draw(&mut rng) * 1.25).collect();
                 let want = c.nearest(&x, Metric::L2);
                 prop_assert_eq!(occ.nearest(&x), want);
-                prop_assert_eq!(occ.nearest_flat(&x), want);
-                prop_assert_eq!(occ.nearest_near(&x, rng.random_range(0..k)), want);
             }
         }
 
@@ -1141,32 +1041,44 @@ mod tests {
                     pairs.push(p);
                 }
             }
-            let n: usize = std::env::var("PROBE_N").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
+            if mode0 == "ep_dump" {
+                let mut txt = String::new();
+                for p in &pairs { txt += &format!("{} {} {} {}\n", p[0], p[1], p[2], p[3]); }
+                std::fs::write("/tmp/pairs.txt", txt).unwrap();
+                let mut txt = String::new();
+                for i in 0..c.len() { let r = c.row(i); txt += &format!("{} {} {} {}\n", r[0], r[1], r[2], r[3]); }
+                std::fs::write("/tmp/cents.txt", txt).unwrap();
+                return;
+            }
+            let n: usize = std::env::var("PROBE_N")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(200);
             let mut acc = 0usize;
             for _ in 0..n / 20 {
                 let mut prev = 0;
                 for p in &pairs {
-                    prev = if mode0 == "ep_hint" { occ.nearest_near(std::hint::black_box(p), prev) } else if mode0 == "ep_flat" { occ.nearest_flat(std::hint::black_box(p)) } else { occ.nearest(std::hint::black_box(p)) };
+                    prev = occ.nearest(std::hint::black_box(p));
                     acc += prev;
                 }
             }
             println!("{acc}");
             return;
         }
-        let pts: Vec<[f32; 4]> = (0..200).map(|_| std::array::from_fn(|_| rng.random_range(-1.0f32..1.0))).collect();
+        let pts: Vec<[f32; 4]> = (0..200)
+            .map(|_| std::array::from_fn(|_| rng.random_range(-1.0f32..1.0)))
+            .collect();
         let mode = std::env::var("PROBE").unwrap_or_default();
         let mut acc = 0usize;
-        let n: usize = std::env::var("PROBE_N").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
+        let n: usize = std::env::var("PROBE_N")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(200);
         for _ in 0..n {
             for p in &pts {
                 acc += match mode.as_str() {
                     "naive" => c.nearest(std::hint::black_box(p), Metric::L2),
                     "none" => 0,
-                    "flat" => occ.nearest_flat(std::hint::black_box(p)),
-                    "walk" => {
-                        let h = acc % 500;
-                        occ.nearest_near(std::hint::black_box(p), h)
-                    }
                     _ => occ.nearest(std::hint::black_box(p)),
                 };
             }

@@ -3,7 +3,8 @@
 use crate::engine::{Engine, GenerationState, LiveStatus};
 use crate::setup::PreparedRun;
 use crate::storage::{EliteRecord, GenerationRecord, RunState, Store, StoreError};
-use elites_common::archive::{AddStatus, Archive, Elite};
+use elites_common::archive::{AddStatus, Archive, Elite, Insertion};
+use elites_common::ids::CellIndex;
 use elites_common::emitter::IsoLineEmitter;
 use elites_common::evaluation::Evaluation;
 use elites_common::ids::RunId;
@@ -228,8 +229,7 @@ impl Driver {
             let record = self.tell(g, genomes, results, started).await?;
             // The commit is the generation boundary: once it returns, the generation
             // survives a crash; before, resume redoes it identically.
-            let changed = self.changed_records(&record.1);
-            store.commit_generation(&self.run_id.0, &record.0, &changed).await?;
+            store.commit_generation(&self.run_id.0, &record.0, &record.1).await?;
             last_heartbeat = Instant::now();
             self.next_generation = g + 1;
             let metrics = self.prepared.archive.metrics(self.prepared.fitness_offset);
@@ -247,14 +247,15 @@ impl Driver {
         Ok(RunOutcome::Finished)
     }
 
-    /// Inserts the generation's results in task order; returns its record and the changed cells.
+    /// Inserts the generation's results in task order; returns its record, the changed
+    /// cells and the number of evaluations.
     async fn tell(
         &mut self,
         g: u64,
         genomes: Vec<Arc<[f32]>>,
         results: Vec<Evaluation>,
         started: Instant,
-    ) -> Result<(GenerationRecord, BTreeSet<u32>, usize), RunError> {
+    ) -> Result<(GenerationRecord, Vec<EliteRecord>, usize), RunError> {
         let n = results.len();
         let batch: Vec<Elite> = genomes
             .into_iter()
@@ -270,11 +271,7 @@ impl Driver {
         // A few milliseconds of CPU (the nearest-cell search is parallel inside).
         let insertions = self.prepared.archive.insert_batch(batch);
         let insertions = insertions.map_err(|e| RunError::Internal(e.to_string()))?;
-        let changed: BTreeSet<u32> = insertions
-            .iter()
-            .filter(|i| i.status != AddStatus::NotAdded)
-            .map(|i| i.cell.0)
-            .collect();
+        let changed = changed_elites(&self.prepared.archive, &insertions);
         self.evaluations += n as u64;
         let metrics = self.prepared.archive.metrics(self.prepared.fitness_offset);
         let record = GenerationRecord {
@@ -293,21 +290,27 @@ impl Driver {
         };
         Ok((record, changed, n))
     }
+}
 
-    fn changed_records(&self, cells: &BTreeSet<u32>) -> Vec<EliteRecord> {
-        cells
-            .iter()
-            .filter_map(|&cell| {
-                let e = self.prepared.archive.get(elites_common::ids::CellIndex(cell))?;
-                Some(EliteRecord {
-                    cell,
-                    fitness: e.fitness,
-                    descriptor: e.descriptor.clone(),
-                    genome: e.genome.clone(),
-                    reached_goal: e.reached_goal,
-                    generation: e.generation,
-                })
+/// The stored form of the cells a batch changed (each cell once, in cell order).
+pub fn changed_elites(archive: &Archive, insertions: &[Insertion]) -> Vec<EliteRecord> {
+    let cells: BTreeSet<CellIndex> = insertions
+        .iter()
+        .filter(|i| i.status != AddStatus::NotAdded)
+        .map(|i| i.cell)
+        .collect();
+    cells
+        .into_iter()
+        .filter_map(|cell| {
+            let e = archive.get(cell)?;
+            Some(EliteRecord {
+                cell: cell.0,
+                fitness: e.fitness,
+                descriptor: e.descriptor.clone(),
+                genome: e.genome.clone(),
+                reached_goal: e.reached_goal,
+                generation: e.generation,
             })
-            .collect()
-    }
+        })
+        .collect()
 }
