@@ -78,7 +78,7 @@ fn run_once() {
     }
     if wanted("dirichlet_50000x500_k1000") {
         let xs = dirichlet(50_000, 500);
-        for params in [p(1000, 300, 1e-4)] {
+        for params in [p(1000, 300, 1e-4), p(1000, 300, 1e-3), p(1000, 300, 1e-2), p(1000, 20, 1e-4), p(1000, 10, 1e-4), p(1000, 5, 1e-4), p(1000, 0, 1e-4)] {
             once("dirichlet_50000x500_k1000", &xs, 500, &params);
         }
     }

@@ -850,6 +850,19 @@ fn f32_down(x: f64) -> f32 {
     if f64::from(t) > x { t.next_down() } else { t }
 }
 
+/// `f32` at least `x`.
+#[inline]
+fn f32_up(x: f64) -> f32 {
+    let t = x as f32;
+    if f64::from(t) < x { t.next_up() } else { t }
+}
+
+/// Factors that absorb a few `f32` roundings (each at most 2^-24 relative) of products
+/// and sums of non-negative values: `GROW * (a + b) >= a + b` and `SHRINK * (a + b) <= a + b`
+/// after rounding.
+const GROW: f32 = 1.0 + 1.0 / (1 << 20) as f32;
+const SHRINK: f32 = 1.0 - 1.0 / (1 << 20) as f32;
+
 /// Lower bound of a true distance whose squared kernel value `v` is within `err`.
 #[inline]
 fn lower_from(v: f32, err: f64) -> f64 {
@@ -994,15 +1007,16 @@ impl<'a> Lloyd<'a> {
                     rest = tail;
                     base = i + 1;
                 }
-                let err: Vec<f64> = chunk.iter().map(|&i| self_err(dim, self.norms[i], centroids)).collect();
-                let cum: &[f64] = cum;
+                // In f32: sqrt(max(0, v - e)) + cum, shrunk to stay below the true bound.
+                let err: Vec<f32> = chunk.iter().map(|&i| f32_up(self_err(dim, self.norms[i], centroids))).collect();
+                let cum_down: Vec<f32> = cum.iter().map(|&c| f32_down(c * (1.0 - BOUND_SLACK))).collect();
                 rows_of
                     .into_par_iter()
                     .zip(dots[..m * k].par_chunks(k))
                     .zip(err.par_iter())
                     .for_each(|(((_, lrow), g), &e)| {
-                        for ((l, &v), &c) in lrow.iter_mut().zip(g).zip(cum) {
-                            *l = f32_down((lower_from(v, e) + c) * (1.0 - BOUND_SLACK));
+                        for ((l, &v), &c) in lrow.iter_mut().zip(g).zip(&cum_down) {
+                            *l = ((v - e).max(0.0).sqrt() * SHRINK + c) * SHRINK;
                         }
                     });
             }
@@ -1047,7 +1061,7 @@ impl<'a> Lloyd<'a> {
                 for (c, s) in cum.iter_mut().zip(shifts) {
                     *c += s;
                 }
-                let cum_up: Vec<f64> = cum.iter().map(|c| c * (1.0 + 2.0 * BOUND_SLACK)).collect();
+                let cum_up: Vec<f32> = cum.iter().map(|&c| f32_up(c * (1.0 + 2.0 * BOUND_SLACK))).collect();
                 let cum: &[f64] = cum;
                 let max_evals = (k / 8).max(16);
                 lower
@@ -1061,11 +1075,11 @@ impl<'a> Lloyd<'a> {
                         let e = self_err(dim, norms[i], centroids);
                         let a = *label;
                         *upper = (*upper + shifts[a]) * (1.0 + BOUND_SLACK);
-                        let reach = |u: f64| (u * u + 2.0 * e).sqrt() * (1.0 + 2.0 * BOUND_SLACK);
+                        let reach = |u: f64| f32_up((u * u + 2.0 * e).sqrt() * (1.0 + 2.0 * BOUND_SLACK));
                         let mut up = reach(*upper);
                         viol.clear();
                         for (j, (&l, &c)) in lrow.iter().zip(&cum_up).enumerate() {
-                            if f64::from(l) <= up + c && j != a {
+                            if l <= (up + c) * GROW && j != a {
                                 viol.push(j);
                             }
                         }
@@ -1077,7 +1091,7 @@ impl<'a> Lloyd<'a> {
                         *dist = da;
                         *upper = upper_from(da, e);
                         up = reach(*upper);
-                        viol.retain(|&j| f64::from(lrow[j]) <= up + cum_up[j]);
+                        viol.retain(|&j| lrow[j] <= (up + cum_up[j]) * GROW);
                         if viol.is_empty() {
                             return Recheck::Same;
                         }
@@ -1844,3 +1858,35 @@ mod probe {
 
 static PROBE_V1: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 static PROBE_V2: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+#[cfg(test)]
+mod probe2 {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn probe_kernel() {
+        let c = sample_dirichlet_ones(1000, 500, &mut crate::seed::rng(0));
+        let x = sample_dirichlet_ones(100, 500, &mut crate::seed::rng(1));
+        let t = std::time::Instant::now();
+        let mut s = 0f32;
+        for r in 0..1_000_000usize {
+            let j = (r * 7919) % 1000;
+            let i = r % 100;
+            s += sq_dist_fast(&x[i * 500..(i + 1) * 500], &c[j * 500..(j + 1) * 500]);
+        }
+        eprintln!("1M evals random {:?} {s}", t.elapsed());
+        let t = std::time::Instant::now();
+        for r in 0..1_000_000usize {
+            let j = r % 8;
+            let i = r % 100;
+            s += sq_dist_fast(&x[i * 500..(i + 1) * 500], &c[j * 500..(j + 1) * 500]);
+        }
+        eprintln!("1M evals cached {:?} {s}", t.elapsed());
+        let t = std::time::Instant::now();
+        for r in 0..1_000_000usize {
+            let j = r % 8;
+            let i = r % 100;
+            s += distance(&x[i * 500..(i + 1) * 500], &c[j * 500..(j + 1) * 500], Metric::L2);
+        }
+        eprintln!("1M canonical cached {:?} {s}", t.elapsed());
+    }
+}

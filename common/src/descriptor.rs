@@ -474,7 +474,9 @@ impl Occupancy {
                 d[j] += diff * diff;
             }
         }
-        let min = d.iter().fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
+        let min = d
+            .iter()
+            .fold(f32::INFINITY, |m, &v| if v < m { v } else { m });
         // A block whose nearest centroid is farther than the best so far cannot hold the
         // answer.
         if min > bound {
@@ -1015,74 +1017,5 @@ mod tests {
         assert_ne!(x, z);
         assert_eq!(x.len(), 4);
         assert!(x.iter().all(|v| (0.0..1.0).contains(v)));
-    }
-
-    #[test]
-    #[ignore]
-    fn perf_probe() {
-        let c = random_centroids(500, 4, 17);
-        let occ = Occupancy::new(&c);
-        let mut rng = seed::rng(4);
-        let mode0 = std::env::var("PROBE").unwrap_or_default();
-        if mode0.starts_with("ep") {
-            use crate::evaluation::{EvaluationSpec, Evaluator};
-            let spec = EvaluationSpec::default();
-            let mut ev = Evaluator::new(&spec, Some(c.clone())).unwrap();
-            let layout = spec.layout().unwrap();
-            let mut eps = Vec::new();
-            let mut pairs = Vec::new();
-            for g in 0..20 {
-                let genome = crate::policy::init_genome(&layout, &spec.policy, &mut seed::rng(g));
-                ev.evaluate_with_episodes(&genome, g, &mut eps).unwrap();
-                let ep = &eps[0];
-                for t in 0..ep.len() {
-                    let mut p = [0.0f32; 4];
-                    squash_pair(ep.observation(t), ep.action(t), &mut p);
-                    pairs.push(p);
-                }
-            }
-            if mode0 == "ep_dump" {
-                let mut txt = String::new();
-                for p in &pairs { txt += &format!("{} {} {} {}\n", p[0], p[1], p[2], p[3]); }
-                std::fs::write("/tmp/pairs.txt", txt).unwrap();
-                let mut txt = String::new();
-                for i in 0..c.len() { let r = c.row(i); txt += &format!("{} {} {} {}\n", r[0], r[1], r[2], r[3]); }
-                std::fs::write("/tmp/cents.txt", txt).unwrap();
-                return;
-            }
-            let n: usize = std::env::var("PROBE_N")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(200);
-            let mut acc = 0usize;
-            for _ in 0..n / 20 {
-                let mut prev = 0;
-                for p in &pairs {
-                    prev = occ.nearest(std::hint::black_box(p));
-                    acc += prev;
-                }
-            }
-            println!("{acc}");
-            return;
-        }
-        let pts: Vec<[f32; 4]> = (0..200)
-            .map(|_| std::array::from_fn(|_| rng.random_range(-1.0f32..1.0)))
-            .collect();
-        let mode = std::env::var("PROBE").unwrap_or_default();
-        let mut acc = 0usize;
-        let n: usize = std::env::var("PROBE_N")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(200);
-        for _ in 0..n {
-            for p in &pts {
-                acc += match mode.as_str() {
-                    "naive" => c.nearest(std::hint::black_box(p), Metric::L2),
-                    "none" => 0,
-                    _ => occ.nearest(std::hint::black_box(p)),
-                };
-            }
-        }
-        println!("{acc}");
     }
 }

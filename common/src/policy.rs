@@ -407,7 +407,7 @@ mod tests {
         let mut a = [0.0f32];
         p.act(&genome, &obs, &mut a).unwrap();
         let h0 = (0.1f32 + 0.4 * 1.0 + -0.6 * 0.5).max(0.0);
-        let h1 = (-0.2f32 + 0.4 * -1.0 + -0.6 * 2.0).max(0.0);
+        let h1 = (-0.2f32 - 0.4 + -0.6 * 2.0).max(0.0);
         assert_eq!(h1, 0.0);
         let z = 0.05f32 + h0 * 0.3 + h1 * -0.7;
         let expected = 2.0 + 2.0 * libm::tanhf(z);

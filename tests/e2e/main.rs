@@ -253,6 +253,27 @@ fn status_over_grpc() -> anyhow::Result<()> {
             .await?
             .into_inner();
         ensure!(h.status == tonic_health::pb::health_check_response::ServingStatus::Serving as i32);
+        use tonic_reflection::pb::v1::{
+            ServerReflectionRequest, server_reflection_client::ServerReflectionClient,
+            server_reflection_request::MessageRequest, server_reflection_response::MessageResponse,
+        };
+        let mut reflection = ServerReflectionClient::new(channel.clone());
+        let request = ServerReflectionRequest {
+            host: String::new(),
+            message_request: Some(MessageRequest::ListServices(String::new())),
+        };
+        let mut replies = reflection
+            .server_reflection_info(tokio_stream::iter(vec![request]))
+            .await?
+            .into_inner();
+        let reply = replies.message().await?.context("no reflection reply")?;
+        let Some(MessageResponse::ListServicesResponse(list)) = reply.message_response else {
+            bail!("unexpected reflection reply");
+        };
+        let names: Vec<String> = list.service.into_iter().map(|s| s.name).collect();
+        for wanted in ["elites.v1.WorkerService", "elites.v1.StatusService", "grpc.health.v1.Health"] {
+            ensure!(names.iter().any(|n| n == wanted), "reflection lists {names:?}, not {wanted}");
+        }
         let mut status = pb::status_service_client::StatusServiceClient::new(channel);
         let st = status.get_run_status(pb::GetRunStatusRequest::default()).await?.into_inner();
         let mut stream = status

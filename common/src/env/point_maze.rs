@@ -141,6 +141,8 @@ impl PointMaze {
 }
 
 /// QDax `_collision_lower_wall`, condition for condition.
+// The comparisons mirror QDax's source term for term.
+#[allow(clippy::manual_range_contains)]
 #[inline]
 fn collision_lower_wall(y: f32, y_old: f32, x: f32, x_old: f32) -> f32 {
     let x_hitting_wall = libm::fmaf((LOWER_Y - y_old) / (y - y_old), x - x_old, x_old);
@@ -158,6 +160,8 @@ fn collision_lower_wall(y: f32, y_old: f32, x: f32, x_old: f32) -> f32 {
 }
 
 /// QDax `_collision_upper_wall`, condition for condition.
+// The comparisons mirror QDax's source term for term.
+#[allow(clippy::manual_range_contains)]
 #[inline]
 fn collision_upper_wall(y: f32, y_old: f32, x: f32, x_old: f32) -> f32 {
     let x_hitting_wall = libm::fmaf((UPPER_Y - y_old) / (y - y_old), x - x_old, x_old);
@@ -175,6 +179,8 @@ fn collision_upper_wall(y: f32, y_old: f32, x: f32, x_old: f32) -> f32 {
 }
 
 /// QDax `_in_zone`: inside the goal square, bounds inclusive.
+// The comparisons mirror QDax's source term for term.
+#[allow(clippy::manual_range_contains)]
 #[inline]
 fn in_zone(x: f32, y: f32) -> bool {
     GOAL_X_LOW <= x && x <= GOAL_X_HIGH && GOAL_Y_LOW <= y && y <= GOAL_Y_HIGH
