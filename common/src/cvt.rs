@@ -1086,7 +1086,6 @@ impl<'a> Lloyd<'a> {
                         if viol.is_empty() {
                             return Recheck::Same;
                         }
-                        PROBE_V1.fetch_add(viol.len(), std::sync::atomic::Ordering::Relaxed);
                         let da = Self::kernel(x, centroids.row(a));
                         *dist = da;
                         *upper = upper_from(da, e);
@@ -1098,7 +1097,6 @@ impl<'a> Lloyd<'a> {
                         if viol.len() > max_evals {
                             return Recheck::Full;
                         }
-                        PROBE_V2.fetch_add(viol.len(), std::sync::atomic::Ordering::Relaxed);
                         let mut best = (a, da);
                         for &j in viol.iter() {
                             let d = Self::kernel(x, centroids.row(j));
@@ -1158,7 +1156,6 @@ impl<'a> Lloyd<'a> {
             .enumerate()
             .filter_map(|(i, o)| matches!(o, Recheck::Full).then_some(i))
             .collect();
-        if std::env::var_os("PROBE").is_some() { let evals = outcome.iter().filter(|o| matches!(o, Recheck::Changed)).count(); eprintln!("full rows {} changed-by-evals {} v1 {} v2 {}", full.len(), evals, PROBE_V1.swap(0, std::sync::atomic::Ordering::Relaxed), PROBE_V2.swap(0, std::sync::atomic::Ordering::Relaxed)); }
         changed |= self.measure_rows(centroids, &full);
         changed
     }
@@ -1836,57 +1833,5 @@ mod tests {
             let sd = (p * (1.0 - p) / trials as f64).sqrt();
             assert!((got - p).abs() <= 5.0 * sd + 1e-9, "sample {i}: {got} vs {p}");
         }
-    }
-}
-#[cfg(test)]
-mod probe {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn probe_iterations() {
-        let n: usize = std::env::var("PROBE_N").ok().and_then(|v| v.parse().ok()).unwrap_or(50_000);
-        let xs = sample_dirichlet_ones(n, 500, &mut crate::seed::rng(0));
-        let mut last = std::time::Instant::now();
-        kmeans(&xs, 500, &KMeansParams::new(1000), 1, &mut |p| {
-            if let KMeansProgress::Iteration { iteration, shift, threshold } = p {
-                eprintln!("it {iteration} {:?} shift {shift:.3e} thr {threshold:.3e}", last.elapsed());
-                last = std::time::Instant::now();
-            }
-        }).unwrap();
-    }
-}
-
-static PROBE_V1: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-static PROBE_V2: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
-#[cfg(test)]
-mod probe2 {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn probe_kernel() {
-        let c = sample_dirichlet_ones(1000, 500, &mut crate::seed::rng(0));
-        let x = sample_dirichlet_ones(100, 500, &mut crate::seed::rng(1));
-        let t = std::time::Instant::now();
-        let mut s = 0f32;
-        for r in 0..1_000_000usize {
-            let j = (r * 7919) % 1000;
-            let i = r % 100;
-            s += sq_dist_fast(&x[i * 500..(i + 1) * 500], &c[j * 500..(j + 1) * 500]);
-        }
-        eprintln!("1M evals random {:?} {s}", t.elapsed());
-        let t = std::time::Instant::now();
-        for r in 0..1_000_000usize {
-            let j = r % 8;
-            let i = r % 100;
-            s += sq_dist_fast(&x[i * 500..(i + 1) * 500], &c[j * 500..(j + 1) * 500]);
-        }
-        eprintln!("1M evals cached {:?} {s}", t.elapsed());
-        let t = std::time::Instant::now();
-        for r in 0..1_000_000usize {
-            let j = r % 8;
-            let i = r % 100;
-            s += distance(&x[i * 500..(i + 1) * 500], &c[j * 500..(j + 1) * 500], Metric::L2);
-        }
-        eprintln!("1M canonical cached {:?} {s}", t.elapsed());
     }
 }

@@ -56,31 +56,47 @@ fn main() {
     let mut archive: Archive = prepared.archive;
     let mut environment = env::make(&spec.env).expect("env");
     let layout = spec.layout().expect("layout");
-    let mut policy = Policy::new(layout.clone(), environment.action_low(), environment.action_high()).expect("policy");
-    let mut acc = DescriptorAccumulator::new(&spec.descriptor, environment.as_ref(), occupancy.as_ref()).expect("acc");
+    let mut policy = Policy::new(
+        layout.clone(),
+        environment.action_low(),
+        environment.action_high(),
+    )
+    .expect("policy");
+    let mut acc =
+        DescriptorAccumulator::new(&spec.descriptor, environment.as_ref(), occupancy.as_ref())
+            .expect("acc");
     let emitter = IsoLineEmitter::new(config.emitter.iso_line());
     let mut episode = Episode::default();
     let mut descriptor = Vec::new();
 
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .expect("runtime");
     let dir = tempfile::tempdir().expect("tempdir");
-    let store = rt.block_on(Store::open(&dir.path().join("bench.sqlite"))).expect("store");
-    rt.block_on(store.create_run(&NewRun {
-        run_id: "bench".into(),
-        config_toml: config.to_toml().expect("toml"),
-        seed: 0,
-        generations_total: WARM_GENERATIONS + MEASURED,
-        spec_hash: prepared.spec.hash.clone(),
-        created_at_ms: unix_ms(),
-        archive_centroids: elites_coordinator::storage::Blob2d {
-            dim: archive.centroids().dim(),
-            data: archive.centroids().as_slice().to_vec(),
-        },
-        occupancy_centroids: occupancy.as_ref().map(|c| elites_coordinator::storage::Blob2d {
-            dim: c.dim(),
-            data: c.as_slice().to_vec(),
+    let store = rt
+        .block_on(Store::open(&dir.path().join("bench.sqlite")))
+        .expect("store");
+    rt.block_on(
+        store.create_run(&NewRun {
+            run_id: "bench".into(),
+            config_toml: config.to_toml().expect("toml"),
+            seed: 0,
+            generations_total: WARM_GENERATIONS + MEASURED,
+            spec_hash: prepared.spec.hash.clone(),
+            created_at_ms: unix_ms(),
+            archive_centroids: elites_coordinator::storage::Blob2d {
+                dim: archive.centroids().dim(),
+                data: archive.centroids().as_slice().to_vec(),
+            },
+            occupancy_centroids: occupancy
+                .as_ref()
+                .map(|c| elites_coordinator::storage::Blob2d {
+                    dim: c.dim(),
+                    data: c.as_slice().to_vec(),
+                }),
         }),
-    }))
+    )
     .expect("create run");
 
     let mut split = Split::default();
@@ -97,7 +113,9 @@ fn main() {
                 .collect()
         } else {
             let mut rng = seed::rng(g);
-            emitter.ask(&archive, config.emitter.batch_size, &mut rng).expect("ask")
+            emitter
+                .ask(&archive, config.emitter.batch_size, &mut rng)
+                .expect("ask")
         };
         let ask = t.elapsed();
         let mut batch = Vec::with_capacity(genomes.len());
@@ -105,8 +123,14 @@ fn main() {
         for (i, genome) in genomes.into_iter().enumerate() {
             let task_seed = seed::task_seed(0, g, i as u32);
             let t = Instant::now();
-            rollout(environment.as_mut(), &mut policy, &genome, seed::derive(task_seed, seed::Stream::Episode, &[0]), &mut episode)
-                .expect("rollout");
+            rollout(
+                environment.as_mut(),
+                &mut policy,
+                &genome,
+                seed::derive(task_seed, seed::Stream::Episode, &[0]),
+                &mut episode,
+            )
+            .expect("rollout");
             rollout_time += t.elapsed();
             steps += episode.len() as u64;
             let t = Instant::now();
@@ -151,7 +175,8 @@ fn main() {
             duration_ms: 0,
         };
         let t = Instant::now();
-        rt.block_on(store.commit_generation("bench", &record, &changed)).expect("commit");
+        rt.block_on(store.commit_generation("bench", &record, &changed))
+            .expect("commit");
         let persist = t.elapsed();
         if measure {
             split.ask += ask;
@@ -172,11 +197,19 @@ fn main() {
         ("persistence (one SQLite transaction)", split.persist),
     ];
     let total: f64 = rows.iter().map(|(_, d)| d.as_secs_f64()).sum::<f64>() / n;
-    println!("time split of one generation, mean of {MEASURED} generations after {WARM_GENERATIONS} warm-up, one core");
-    println!("(average episode length {:.0} steps)", steps as f64 / ((WARM_GENERATIONS + MEASURED) as f64 * 128.0));
+    println!(
+        "time split of one generation, mean of {MEASURED} generations after {WARM_GENERATIONS} warm-up, one core"
+    );
+    println!(
+        "(average episode length {:.0} steps)",
+        steps as f64 / ((WARM_GENERATIONS + MEASURED) as f64 * 128.0)
+    );
     for (name, d) in rows {
         let ms = d.as_secs_f64() / n * 1e3;
-        println!("  {name:<42} {ms:>9.3} ms  {:>5.1}%", 100.0 * ms / 1e3 / total);
+        println!(
+            "  {name:<42} {ms:>9.3} ms  {:>5.1}%",
+            100.0 * ms / 1e3 / total
+        );
     }
     println!("  {:<42} {:>9.3} ms", "sum", total * 1e3);
 
@@ -185,7 +218,11 @@ fn main() {
         let mut c = config.clone();
         c.generations = 60;
         let prepared = setup::prepare_new(c.clone(), &mut |_, _| {}).expect("prepare");
-        let store = rt.block_on(Store::open(&dir.path().join(format!("engine{workers}.sqlite")))).expect("store");
+        let store = rt
+            .block_on(Store::open(
+                &dir.path().join(format!("engine{workers}.sqlite")),
+            ))
+            .expect("store");
         rt.block_on(store.create_run(&NewRun {
             run_id: "engine".into(),
             config_toml: c.to_toml().expect("toml"),
@@ -217,10 +254,18 @@ fn main() {
                     ))
                 })
                 .collect();
-            let driver = Driver::new(elites_common::ids::RunId("engine".into()), prepared, None, 0);
+            let driver = Driver::new(
+                elites_common::ids::RunId("engine".into()),
+                prepared,
+                None,
+                0,
+            );
             let t = Instant::now();
             let never = CancellationToken::new();
-            driver.run(&engine, &store, &never, &mut |_| {}).await.expect("run");
+            driver
+                .run(&engine, &store, &never, &mut |_| {})
+                .await
+                .expect("run");
             let elapsed = t.elapsed();
             stop.cancel();
             for h in handles {

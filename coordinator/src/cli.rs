@@ -172,11 +172,18 @@ pub fn main_with_args(args: impl IntoIterator<Item = OsString>) -> ExitCode {
         Ok(c) => c,
         Err(e) => {
             let _ = e.print();
-            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+            return if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            };
         }
     };
     init_logging(&cli.command);
-    let runtime = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: cannot start the async runtime: {e}");
@@ -231,10 +238,19 @@ async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             .await
         }
         Command::Resume(a) => {
-            let workers = a.workers.unwrap_or_else(|| if a.listen.is_some() { 0 } else { default_workers() });
+            let workers = a.workers.unwrap_or_else(|| {
+                if a.listen.is_some() {
+                    0
+                } else {
+                    default_workers()
+                }
+            });
             execute(Plan {
                 db: a.db,
-                start: Start::Resume { run: a.run, force: a.force },
+                start: Start::Resume {
+                    run: a.run,
+                    force: a.force,
+                },
                 workers,
                 listen: a.listen,
                 quiet: a.quiet,
@@ -335,12 +351,16 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
                 RunState::Finished => {
                     println!(
                         "run {run} already finished at generation {} of {}; nothing to do",
-                        summary.last_generation.map_or_else(|| "none".into(), |g| g.to_string()),
+                        summary
+                            .last_generation
+                            .map_or_else(|| "none".into(), |g| g.to_string()),
                         summary.generations_total
                     );
                     return Ok(ExitCode::SUCCESS);
                 }
-                RunState::Running if !force && unix_ms() - summary.heartbeat_at_ms < STALE_AFTER_MS => {
+                RunState::Running
+                    if !force && unix_ms() - summary.heartbeat_at_ms < STALE_AFTER_MS =>
+                {
                     bail!(
                         "run {run} looks alive: its last heartbeat is {} s old; stop its process first, \
                          or pass --force if it is really gone",
@@ -349,7 +369,11 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
                 }
                 _ => {}
             }
-            let config = RunConfig::parse(&stored.config_toml, &format!("config stored with run {run}"), &[])?;
+            let config = RunConfig::parse(
+                &stored.config_toml,
+                &format!("config stored with run {run}"),
+                &[],
+            )?;
             let evaluations = summary.latest.as_ref().map_or(0, |g| g.evaluations);
             let prepared = setup::prepare_resume(config, stored)?;
             let digest = prepared.archive.digest();
@@ -366,9 +390,14 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
             store.set_state(&run, RunState::Running, unix_ms()).await?;
             eprintln!(
                 "resuming run {run} from {db_name} after generation {}",
-                summary.last_generation.map_or_else(|| "none (from the start)".into(), |g| g.to_string())
+                summary
+                    .last_generation
+                    .map_or_else(|| "none (from the start)".into(), |g| g.to_string())
             );
-            (store, Driver::new(RunId(run), prepared, summary.last_generation, evaluations))
+            (
+                store,
+                Driver::new(RunId(run), prepared, summary.last_generation, evaluations),
+            )
         }
     };
     let run_id = driver.run_id().clone();
@@ -387,7 +416,9 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
                 .with_context(|| format!("cannot listen on {addr}"))?;
             let bound = listener.local_addr().unwrap_or(addr);
             let stop = server_stop.clone();
-            let fut = service::serve(listener, engine.clone(), store.clone(), async move { stop.cancelled().await })?;
+            let fut = service::serve(listener, engine.clone(), store.clone(), async move {
+                stop.cancelled().await
+            })?;
             eprintln!("serving gRPC on {bound} (run {run_id})");
             Some(tokio::spawn(fut))
         }
@@ -406,7 +437,11 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
             tasks_per_thread: 8,
             ..WorkerOptions::default()
         };
-        workers.push(tokio::spawn(run_worker(source, options, workers_stop.clone())));
+        workers.push(tokio::spawn(run_worker(
+            source,
+            options,
+            workers_stop.clone(),
+        )));
     }
 
     let shutdown = CancellationToken::new();
@@ -419,21 +454,27 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
             "cov {:.1}%  qd {:.1}  max {}  {:.0} ev/s",
             r.metrics.coverage,
             r.metrics.qd_score,
-            r.metrics.max_fitness.map_or_else(|| "-".into(), |m| format!("{m:.3}")),
+            r.metrics
+                .max_fitness
+                .map_or_else(|| "-".into(), |m| format!("{m:.3}")),
             r.evaluations_per_second
         ));
-        if shown.is_hidden() && (r.generation + 1) % (r.generations_total / 10).max(1) == 0 {
+        if shown.is_hidden() && (r.generation + 1).is_multiple_of((r.generations_total / 10).max(1)) {
             eprintln!(
                 "generation {}/{}: coverage {:.1}%, qd score {:.1}, max fitness {}",
                 r.generation + 1,
                 r.generations_total,
                 r.metrics.coverage,
                 r.metrics.qd_score,
-                r.metrics.max_fitness.map_or_else(|| "-".into(), |m| format!("{m:.4}"))
+                r.metrics
+                    .max_fitness
+                    .map_or_else(|| "-".into(), |m| format!("{m:.4}"))
             );
         }
     };
-    let result = driver.run(&engine, &store, &shutdown, &mut on_generation).await;
+    let result = driver
+        .run(&engine, &store, &shutdown, &mut on_generation)
+        .await;
     bar.finish_and_clear();
     workers_stop.cancel();
     for w in workers {
@@ -443,7 +484,10 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
     if let Some(mut s) = server {
         // Graceful shutdown waits for clients to close their connections; a client
         // that never reads its socket must not keep the process alive.
-        if tokio::time::timeout(Duration::from_secs(3), &mut s).await.is_err() {
+        if tokio::time::timeout(Duration::from_secs(3), &mut s)
+            .await
+            .is_err()
+        {
             s.abort();
         }
     }
@@ -457,9 +501,7 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
         }
         RunOutcome::Interrupted => {
             println!("{}", final_status.render());
-            eprintln!(
-                "interrupted; continue with: elites resume --db {db_name} --run {run_id}"
-            );
+            eprintln!("interrupted; continue with: elites resume --db {db_name} --run {run_id}");
             Ok(ExitCode::from(130))
         }
     }
@@ -467,7 +509,11 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
 
 async fn driver_config(driver: &Driver, store: &Store) -> anyhow::Result<RunConfig> {
     let summary = store.run_summary(&driver.run_id().0).await?;
-    Ok(RunConfig::parse(&summary.config_toml, "stored config", &[])?)
+    Ok(RunConfig::parse(
+        &summary.config_toml,
+        "stored config",
+        &[],
+    )?)
 }
 
 fn progress_bar(config: &RunConfig, quiet: bool) -> ProgressBar {
@@ -475,9 +521,9 @@ fn progress_bar(config: &RunConfig, quiet: bool) -> ProgressBar {
     if quiet || !std::io::stderr().is_terminal() {
         bar.set_draw_target(ProgressDrawTarget::hidden());
     }
-    if let Ok(style) =
-        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] gen {pos}/{len}  {msg}  (eta {eta})")
-    {
+    if let Ok(style) = ProgressStyle::with_template(
+        "{elapsed_precise} [{bar:30}] gen {pos}/{len}  {msg}  (eta {eta})",
+    ) {
         bar.set_style(style.progress_chars("=> "));
     }
     bar
@@ -522,7 +568,10 @@ async fn runs(a: RunsArgs) -> anyhow::Result<ExitCode> {
     let summaries = store.list_runs().await?;
     store.close().await;
     let now = unix_ms();
-    let reports: Vec<StatusReport> = summaries.iter().map(|s| StatusReport::from_summary(s, now)).collect();
+    let reports: Vec<StatusReport> = summaries
+        .iter()
+        .map(|s| StatusReport::from_summary(s, now))
+        .collect();
     if a.json {
         println!("{}", serde_json::to_string(&reports)?);
         return Ok(ExitCode::SUCCESS);
@@ -538,7 +587,8 @@ async fn runs(a: RunsArgs) -> anyhow::Result<ExitCode> {
     for r in reports {
         let generation = format!(
             "{}/{}",
-            r.generation.map_or_else(|| "-".into(), |g| (g + 1).to_string()),
+            r.generation
+                .map_or_else(|| "-".into(), |g| (g + 1).to_string()),
             r.generations_total
         );
         println!(
@@ -549,7 +599,8 @@ async fn runs(a: RunsArgs) -> anyhow::Result<ExitCode> {
             r.evaluations,
             r.coverage,
             r.qd_score,
-            r.max_fitness.map_or_else(|| "-".into(), |m| format!("{m:.4}")),
+            r.max_fitness
+                .map_or_else(|| "-".into(), |m| format!("{m:.4}")),
             r.environment,
             r.descriptor
         );

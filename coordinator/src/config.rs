@@ -29,7 +29,9 @@ pub enum ConfigError {
     #[error("config key `{key}`: {message}")]
     Key { key: String, message: String },
     /// A `--set` argument is not of the form KEY=VALUE.
-    #[error("`--set {0}` is not of the form KEY=VALUE (for example `--set emitter.iso_sigma=0.01`)")]
+    #[error(
+        "`--set {0}` is not of the form KEY=VALUE (for example `--set emitter.iso_sigma=0.01`)"
+    )]
     BadOverride(String),
 }
 
@@ -217,10 +219,12 @@ impl RunConfig {
 
     /// Parses, overrides and validates config text; `origin` names it in errors.
     pub fn parse(text: &str, origin: &str, overrides: &[String]) -> Result<Self, ConfigError> {
-        let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| ConfigError::Syntax {
-            origin: origin.to_string(),
-            message: e.message().to_string(),
-        })?;
+        let mut table: toml::Table =
+            text.parse()
+                .map_err(|e: toml::de::Error| ConfigError::Syntax {
+                    origin: origin.to_string(),
+                    message: e.message().to_string(),
+                })?;
         for o in overrides {
             apply_override(&mut table, o)?;
         }
@@ -252,23 +256,36 @@ impl RunConfig {
         };
         positive("generations", self.generations)?;
         if i64::try_from(self.seed).is_err() {
-            return Err(ConfigError::key("seed", format!("must be at most {}", i64::MAX)));
+            return Err(ConfigError::key(
+                "seed",
+                format!("must be at most {}", i64::MAX),
+            ));
         }
         let envs = env::names();
         if !envs.contains(&self.env.name.as_str()) {
             return Err(ConfigError::key(
                 "env.name",
-                format!("unknown environment `{}` (known: {})", self.env.name, envs.join(", ")),
+                format!(
+                    "unknown environment `{}` (known: {})",
+                    self.env.name,
+                    envs.join(", ")
+                ),
             ));
         }
         if let Some(len) = self.env.episode_length {
             positive("env.episode_length", u64::from(len))?;
         }
         if self.policy.hidden.contains(&0) {
-            return Err(ConfigError::key("policy.hidden", "hidden layer sizes must be at least 1"));
+            return Err(ConfigError::key(
+                "policy.hidden",
+                "hidden layer sizes must be at least 1",
+            ));
         }
         if !(self.policy.init_std.is_finite() && self.policy.init_std > 0.0) {
-            return Err(ConfigError::key("policy.init_std", "must be a positive number"));
+            return Err(ConfigError::key(
+                "policy.init_std",
+                "must be a positive number",
+            ));
         }
         positive("archive.cells", self.archive.cells as u64)?;
         if self.archive.cvt_samples < self.archive.cells {
@@ -281,7 +298,10 @@ impl RunConfig {
             ));
         }
         if self.descriptor.kind == DescriptorKind::OccupancyL1 {
-            positive("descriptor.occupancy_centroids", self.descriptor.occupancy_centroids as u64)?;
+            positive(
+                "descriptor.occupancy_centroids",
+                self.descriptor.occupancy_centroids as u64,
+            )?;
             if self.descriptor.occupancy_cvt_samples < self.descriptor.occupancy_centroids {
                 return Err(ConfigError::key(
                     "descriptor.occupancy_cvt_samples",
@@ -361,11 +381,15 @@ fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError>
         return Err(ConfigError::BadOverride(arg.to_string()));
     }
     let value = match format!("v = {raw}").parse::<toml::Table>() {
-        Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(raw.to_string())),
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or_else(|| toml::Value::String(raw.to_string())),
         Err(_) => toml::Value::String(raw.trim().to_string()),
     };
     let parts: Vec<&str> = key.split('.').collect();
-    let (last, parents) = parts.split_last().ok_or_else(|| ConfigError::BadOverride(arg.to_string()))?;
+    let (last, parents) = parts
+        .split_last()
+        .ok_or_else(|| ConfigError::BadOverride(arg.to_string()))?;
     let mut cursor = table;
     let mut walked = String::new();
     for part in parents {
@@ -376,9 +400,9 @@ fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError>
         let entry = cursor
             .entry(part.to_string())
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        cursor = entry
-            .as_table_mut()
-            .ok_or_else(|| ConfigError::key(&walked, "is not a table, cannot set a key inside it"))?;
+        cursor = entry.as_table_mut().ok_or_else(|| {
+            ConfigError::key(&walked, "is not a table, cannot set a key inside it")
+        })?;
     }
     cursor.insert(last.to_string(), value);
     Ok(())
@@ -429,7 +453,10 @@ cvt_samples = 100
         let err = RunConfig::parse("[emitter]\nbatch_size = 0\n", "t", &[]).unwrap_err();
         assert!(err.to_string().contains("emitter.batch_size"), "{err}");
         let err = RunConfig::parse("[env]\nname = \"moon\"\n", "t", &[]).unwrap_err();
-        assert!(err.to_string().contains("env.name") && err.to_string().contains("moon"), "{err}");
+        assert!(
+            err.to_string().contains("env.name") && err.to_string().contains("moon"),
+            "{err}"
+        );
         let err = RunConfig::parse("[emitter]\niso_sigma = -1.0\n", "t", &[]).unwrap_err();
         assert!(err.to_string().contains("emitter.iso_sigma"), "{err}");
     }
@@ -446,7 +473,11 @@ cvt_samples = 100
         let c = RunConfig::parse(
             SMALL,
             "t",
-            &["emitter.iso_sigma=0.01".into(), "descriptor.kind=final_xy".into(), "seed=9".into()],
+            &[
+                "emitter.iso_sigma=0.01".into(),
+                "descriptor.kind=final_xy".into(),
+                "seed=9".into(),
+            ],
         )
         .unwrap();
         assert_eq!(c.emitter.iso_sigma, 0.01);

@@ -4,9 +4,9 @@ use crate::engine::{Engine, GenerationState, LiveStatus};
 use crate::setup::PreparedRun;
 use crate::storage::{EliteRecord, GenerationRecord, RunState, Store, StoreError};
 use elites_common::archive::{AddStatus, Archive, Elite, Insertion};
-use elites_common::ids::CellIndex;
 use elites_common::emitter::IsoLineEmitter;
 use elites_common::evaluation::Evaluation;
+use elites_common::ids::CellIndex;
 use elites_common::ids::RunId;
 use elites_common::metrics::ArchiveMetrics;
 use elites_common::policy;
@@ -82,7 +82,12 @@ pub struct Driver {
 
 impl Driver {
     /// A driver for `prepared`, continuing after `last_generation` (None: from the start).
-    pub fn new(run_id: RunId, prepared: PreparedRun, last_generation: Option<u64>, evaluations: u64) -> Self {
+    pub fn new(
+        run_id: RunId,
+        prepared: PreparedRun,
+        last_generation: Option<u64>,
+        evaluations: u64,
+    ) -> Self {
         let emitter = IsoLineEmitter::new(prepared.config.emitter.iso_line());
         Self {
             run_id,
@@ -103,7 +108,13 @@ impl Driver {
         &self.prepared.archive
     }
 
-    fn live_status(&self, state: RunState, last: Option<u64>, metrics: &ArchiveMetrics, digest: String) -> LiveStatus {
+    fn live_status(
+        &self,
+        state: RunState,
+        last: Option<u64>,
+        metrics: &ArchiveMetrics,
+        digest: String,
+    ) -> LiveStatus {
         let c = &self.prepared.config;
         LiveStatus {
             run_id: self.run_id.0.clone(),
@@ -171,7 +182,9 @@ impl Driver {
         engine.serve_run(self.run_id.clone(), Arc::clone(&self.prepared.spec));
         self.publish(engine, RunState::Running);
         let total = self.prepared.config.generations;
-        let result = self.generations(engine, store, shutdown, progress, total).await;
+        let result = self
+            .generations(engine, store, shutdown, progress, total)
+            .await;
         engine.end_generation();
         let outcome = match &result {
             Ok(RunOutcome::Finished) => RunState::Finished,
@@ -200,7 +213,9 @@ impl Driver {
             let started = Instant::now();
             let genomes = self.ask(g)?;
             let c = &self.prepared.config;
-            let seeds: Vec<u64> = (0..genomes.len() as u32).map(|i| seed::task_seed(c.seed, g, i)).collect();
+            let seeds: Vec<u64> = (0..genomes.len() as u32)
+                .map(|i| seed::task_seed(c.seed, g, i))
+                .collect();
             engine.begin_generation(
                 self.run_id.clone(),
                 g,
@@ -229,11 +244,18 @@ impl Driver {
             let record = self.tell(g, genomes, results, started).await?;
             // The commit is the generation boundary: once it returns, the generation
             // survives a crash; before, resume redoes it identically.
-            store.commit_generation(&self.run_id.0, &record.0, &record.1).await?;
+            store
+                .commit_generation(&self.run_id.0, &record.0, &record.1)
+                .await?;
             last_heartbeat = Instant::now();
             self.next_generation = g + 1;
             let metrics = self.prepared.archive.metrics(self.prepared.fitness_offset);
-            engine.set_status(self.live_status(RunState::Running, Some(g), &metrics, record.0.archive_digest.clone()));
+            engine.set_status(self.live_status(
+                RunState::Running,
+                Some(g),
+                &metrics,
+                record.0.archive_digest.clone(),
+            ));
             let secs = started.elapsed().as_secs_f64().max(1e-9);
             progress(&GenerationReport {
                 generation: g,

@@ -220,7 +220,11 @@ impl Engine {
 
     /// A poll: up to `free_slots` tasks. With free slots and nothing pending, waits up
     /// to the long-poll time for tasks to appear.
-    pub async fn poll(&self, worker: WorkerId, free_slots: u32) -> Result<Vec<WorkTask>, EngineError> {
+    pub async fn poll(
+        &self,
+        worker: WorkerId,
+        free_slots: u32,
+    ) -> Result<Vec<WorkTask>, EngineError> {
         let deadline = tokio::time::Instant::now() + self.shared.options.long_poll;
         loop {
             let notified = self.shared.work.notified();
@@ -263,7 +267,11 @@ impl Engine {
 
     /// Results reported by `worker`. Every result is checked before any is applied:
     /// a malformed one rejects the whole report (and counts as a failure of its task).
-    pub fn report(&self, worker: WorkerId, results: Vec<WorkResult>) -> Result<Vec<Verdict>, EngineError> {
+    pub fn report(
+        &self,
+        worker: WorkerId,
+        results: Vec<WorkResult>,
+    ) -> Result<Vec<Verdict>, EngineError> {
         let now = self.now_ms();
         let mut s = self.lock();
         let state = &mut *s;
@@ -360,7 +368,10 @@ impl Engine {
             tracing::warn!(worker = %w, "worker lost (no poll within the worker timeout)");
         }
         if !report.expired.is_empty() {
-            tracing::info!(tasks = report.expired.len(), "leases expired; tasks go back to pending");
+            tracing::info!(
+                tasks = report.expired.len(),
+                "leases expired; tasks go back to pending"
+            );
             self.shared.work.notify_waiters();
         }
     }
@@ -409,7 +420,11 @@ fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
     if served != Some(&r.run_id) {
         return Err(EngineError::UnknownRun(r.run_id.0.clone()));
     }
-    let Some(g) = state.current.as_ref().filter(|g| g.generation == r.task.generation) else {
+    let Some(g) = state
+        .current
+        .as_ref()
+        .filter(|g| g.generation == r.task.generation)
+    else {
         // A task of another generation of the served run: late, or from the future.
         return match state.current.as_ref() {
             Some(g) if r.task.generation > g.generation => Err(EngineError::UnknownTask {
@@ -426,7 +441,10 @@ fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
         });
     }
     if let Ok(e) = &r.outcome {
-        let invalid = |reason: String| EngineError::InvalidResult { task: r.task, reason };
+        let invalid = |reason: String| EngineError::InvalidResult {
+            task: r.task,
+            reason,
+        };
         if !e.fitness.is_finite() {
             return Err(invalid(format!("fitness {} is not finite", e.fitness)));
         }

@@ -3,7 +3,9 @@
 
 use crate::engine::{Engine, EngineError};
 use elites_common::ids::WorkerId;
-use elites_worker::{PollOutcome, Registration, SourceError, SpecBundle, TaskSource, Verdict, WorkResult};
+use elites_worker::{
+    PollOutcome, Registration, SourceError, SpecBundle, TaskSource, Verdict, WorkResult,
+};
 
 /// Embedded workers' view of the engine.
 #[derive(Debug, Clone)]
@@ -41,7 +43,11 @@ impl TaskSource for LocalSource {
         })
     }
 
-    async fn report(&self, worker: WorkerId, results: Vec<WorkResult>) -> Result<Vec<Verdict>, SourceError> {
+    async fn report(
+        &self,
+        worker: WorkerId,
+        results: Vec<WorkResult>,
+    ) -> Result<Vec<Verdict>, SourceError> {
         self.engine.report(worker, results).map_err(map)
     }
 

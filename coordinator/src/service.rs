@@ -21,7 +21,9 @@ use tonic::{Request, Response, Status};
 fn engine_status(e: EngineError) -> Status {
     match e {
         EngineError::UnknownWorker(_) => Status::not_found(e.to_string()),
-        EngineError::UnknownRun(_) | EngineError::UnknownTask { .. } => Status::not_found(e.to_string()),
+        EngineError::UnknownRun(_) | EngineError::UnknownTask { .. } => {
+            Status::not_found(e.to_string())
+        }
         EngineError::InvalidResult { .. } => Status::invalid_argument(e.to_string()),
     }
 }
@@ -86,7 +88,10 @@ fn result_from_proto(r: pb::TaskResult) -> Result<WorkResult, Status> {
 
 #[tonic::async_trait]
 impl WorkerService for WorkerApi {
-    async fn register(&self, request: Request<pb::RegisterRequest>) -> Result<Response<pb::RegisterReply>, Status> {
+    async fn register(
+        &self,
+        request: Request<pb::RegisterRequest>,
+    ) -> Result<Response<pb::RegisterReply>, Status> {
         let r = request.into_inner();
         check_version(r.protocol_version)?;
         let id = self.engine.register();
@@ -97,7 +102,10 @@ impl WorkerService for WorkerApi {
         }))
     }
 
-    async fn poll_work(&self, request: Request<pb::PollRequest>) -> Result<Response<pb::PollReply>, Status> {
+    async fn poll_work(
+        &self,
+        request: Request<pb::PollRequest>,
+    ) -> Result<Response<pb::PollReply>, Status> {
         let r = request.into_inner();
         check_version(r.protocol_version)?;
         let tasks = self
@@ -124,10 +132,17 @@ impl WorkerService for WorkerApi {
         }))
     }
 
-    async fn report_results(&self, request: Request<pb::ReportRequest>) -> Result<Response<pb::ReportReply>, Status> {
+    async fn report_results(
+        &self,
+        request: Request<pb::ReportRequest>,
+    ) -> Result<Response<pb::ReportReply>, Status> {
         let r = request.into_inner();
         check_version(r.protocol_version)?;
-        let results = r.results.into_iter().map(result_from_proto).collect::<Result<Vec<_>, _>>()?;
+        let results = r
+            .results
+            .into_iter()
+            .map(result_from_proto)
+            .collect::<Result<Vec<_>, _>>()?;
         let verdicts = self
             .engine
             .report(WorkerId(r.worker_id), results)
@@ -155,12 +170,18 @@ impl WorkerService for WorkerApi {
         Ok(Response::new(pb::EvaluationSpec {
             spec_hash: spec.hash.clone(),
             spec_json: spec.spec_json.clone(),
-            occupancy_centroids: spec.occupancy.as_ref().map_or_else(Vec::new, |c| f32s_to_bytes(c.as_slice())),
+            occupancy_centroids: spec
+                .occupancy
+                .as_ref()
+                .map_or_else(Vec::new, |c| f32s_to_bytes(c.as_slice())),
             occupancy_dim: spec.occupancy.as_ref().map_or(0, |c| c.dim() as u32),
         }))
     }
 
-    async fn goodbye(&self, request: Request<pb::GoodbyeRequest>) -> Result<Response<pb::GoodbyeReply>, Status> {
+    async fn goodbye(
+        &self,
+        request: Request<pb::GoodbyeRequest>,
+    ) -> Result<Response<pb::GoodbyeReply>, Status> {
         let id = WorkerId(request.into_inner().worker_id);
         self.engine.goodbye(id);
         tracing::info!(worker = %id, "worker said goodbye");
@@ -180,7 +201,11 @@ fn elite_to_proto(e: EliteRecord, include_genome: bool) -> pb::Elite {
         cell: e.cell,
         fitness: e.fitness,
         descriptor: f32s_to_bytes(&e.descriptor),
-        genome: if include_genome { f32s_to_bytes(&e.genome) } else { Vec::new() },
+        genome: if include_genome {
+            f32s_to_bytes(&e.genome)
+        } else {
+            Vec::new()
+        },
         reached_goal: e.reached_goal,
         generation: e.generation,
     }
@@ -191,10 +216,9 @@ impl StatusApi {
         if !run_id.is_empty() {
             return Ok(run_id);
         }
-        self.engine
-            .served_run()
-            .map(|r| r.0)
-            .ok_or_else(|| Status::failed_precondition("no run is being served; name one with run_id"))
+        self.engine.served_run().map(|r| r.0).ok_or_else(|| {
+            Status::failed_precondition("no run is being served; name one with run_id")
+        })
     }
 
     async fn report_for(&self, run_id: &str) -> Result<StatusReport, Status> {
@@ -212,7 +236,10 @@ type EliteStream = Pin<Box<dyn Stream<Item = Result<pb::Elite, Status>> + Send +
 
 #[tonic::async_trait]
 impl StatusService for StatusApi {
-    async fn list_runs(&self, _: Request<pb::ListRunsRequest>) -> Result<Response<pb::ListRunsReply>, Status> {
+    async fn list_runs(
+        &self,
+        _: Request<pb::ListRunsRequest>,
+    ) -> Result<Response<pb::ListRunsReply>, Status> {
         let runs = self.store.list_runs().await.map_err(store_status)?;
         let mut out = Vec::with_capacity(runs.len());
         for r in runs {
@@ -221,7 +248,10 @@ impl StatusService for StatusApi {
         Ok(Response::new(pb::ListRunsReply { runs: out }))
     }
 
-    async fn get_run_status(&self, request: Request<pb::GetRunStatusRequest>) -> Result<Response<pb::RunStatus>, Status> {
+    async fn get_run_status(
+        &self,
+        request: Request<pb::GetRunStatusRequest>,
+    ) -> Result<Response<pb::RunStatus>, Status> {
         let run_id = self.run_or_served(request.into_inner().run_id)?;
         Ok(Response::new(self.report_for(&run_id).await?.into()))
     }
@@ -236,17 +266,30 @@ impl StatusService for StatusApi {
         let run_id = self.run_or_served(r.run_id)?;
         let elites = self.store.elites(&run_id).await.map_err(store_status)?;
         let include = r.include_genome;
-        let stream = tokio_stream::iter(elites.into_iter().map(move |e| Ok(elite_to_proto(e, include))));
+        let stream = tokio_stream::iter(
+            elites
+                .into_iter()
+                .map(move |e| Ok(elite_to_proto(e, include))),
+        );
         Ok(Response::new(Box::pin(stream)))
     }
 
-    async fn get_elite(&self, request: Request<pb::GetEliteRequest>) -> Result<Response<pb::Elite>, Status> {
+    async fn get_elite(
+        &self,
+        request: Request<pb::GetEliteRequest>,
+    ) -> Result<Response<pb::Elite>, Status> {
         let r = request.into_inner();
         let run_id = self.run_or_served(r.run_id)?;
-        let elite = self.store.elite(&run_id, r.cell).await.map_err(store_status)?;
+        let elite = self
+            .store
+            .elite(&run_id, r.cell)
+            .await
+            .map_err(store_status)?;
         elite
             .map(|e| Response::new(elite_to_proto(e, true)))
-            .ok_or_else(|| Status::not_found(format!("cell {} of run `{run_id}` holds no elite", r.cell)))
+            .ok_or_else(|| {
+                Status::not_found(format!("cell {} of run `{run_id}` holds no elite", r.cell))
+            })
     }
 }
 
@@ -264,11 +307,17 @@ pub fn serve(
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1()
         .map_err(|e| ServeError(e.to_string()))?;
-    let worker = WorkerServiceServer::new(WorkerApi { engine: engine.clone() });
+    let worker = WorkerServiceServer::new(WorkerApi {
+        engine: engine.clone(),
+    });
     let status = StatusServiceServer::new(StatusApi { engine, store });
     Ok(async move {
-        health_reporter.set_serving::<WorkerServiceServer<WorkerApi>>().await;
-        health_reporter.set_serving::<StatusServiceServer<StatusApi>>().await;
+        health_reporter
+            .set_serving::<WorkerServiceServer<WorkerApi>>()
+            .await;
+        health_reporter
+            .set_serving::<StatusServiceServer<StatusApi>>()
+            .await;
         tonic::transport::Server::builder()
             .tcp_nodelay(true)
             .add_service(health)

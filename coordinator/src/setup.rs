@@ -91,7 +91,10 @@ fn dims(config: &RunConfig) -> Result<Dims, SetupError> {
     let spec = config.evaluation_spec();
     let bad = |e: &dyn std::fmt::Display| SetupError::Config(e.to_string());
     let environment = env::make(&config.env).map_err(|e| bad(&e))?;
-    let space = config.descriptor.space(environment.as_ref()).map_err(|e| bad(&e))?;
+    let space = config
+        .descriptor
+        .space(environment.as_ref())
+        .map_err(|e| bad(&e))?;
     let min_fitness = spec.min_fitness().map_err(|e| bad(&e))?;
     Ok(Dims {
         genome_len: spec.genome_len().map_err(|e| bad(&e))?,
@@ -121,7 +124,12 @@ pub fn prepare_new(
         let low = vec![-1.0f32; d.occupancy_dim];
         let high = vec![1.0f32; d.occupancy_dim];
         let mut rng = seed::rng(seed::derive(config.seed, Stream::OccupancyCvt, &[0]));
-        let samples = cvt::sample_uniform_box(config.descriptor.occupancy_cvt_samples, &low, &high, &mut rng);
+        let samples = cvt::sample_uniform_box(
+            config.descriptor.occupancy_cvt_samples,
+            &low,
+            &high,
+            &mut rng,
+        );
         let (c, _) = cvt::kmeans(
             &samples,
             d.occupancy_dim,
@@ -135,8 +143,12 @@ pub fn prepare_new(
     };
     let mut rng = seed::rng(seed::derive(config.seed, Stream::ArchiveCvt, &[0]));
     let samples = match &d.space {
-        DescriptorSpace::Box { low, high } => cvt::sample_uniform_box(config.archive.cvt_samples, low, high, &mut rng),
-        DescriptorSpace::Simplex { dim } => cvt::sample_dirichlet_ones(config.archive.cvt_samples, *dim, &mut rng),
+        DescriptorSpace::Box { low, high } => {
+            cvt::sample_uniform_box(config.archive.cvt_samples, low, high, &mut rng)
+        }
+        DescriptorSpace::Simplex { dim } => {
+            cvt::sample_dirichlet_ones(config.archive.cvt_samples, *dim, &mut rng)
+        }
     };
     let (centroids, _) = cvt::kmeans(
         &samples,
@@ -154,7 +166,8 @@ fn finish(
     centroids: Centroids,
     occupancy: Option<Centroids>,
 ) -> Result<PreparedRun, SetupError> {
-    let spec = SpecBundle::new(config.evaluation_spec(), occupancy).map_err(|e| SetupError::Config(e.to_string()))?;
+    let spec = SpecBundle::new(config.evaluation_spec(), occupancy)
+        .map_err(|e| SetupError::Config(e.to_string()))?;
     let archive = Archive::new(centroids, config.descriptor.archive_metric());
     Ok(PreparedRun {
         config,
@@ -182,7 +195,9 @@ pub fn prepare_resume(config: RunConfig, stored: StoredRun) -> Result<PreparedRu
     }
     let occupancy = stored.occupancy_centroids.map(blob).transpose()?;
     if config.descriptor.needs_occupancy_centroids() != occupancy.is_some() {
-        return Err(SetupError::Mismatch("occupancy centroids missing or unexpected".into()));
+        return Err(SetupError::Mismatch(
+            "occupancy centroids missing or unexpected".into(),
+        ));
     }
     let mut prepared = finish(config, d, centroids, occupancy)?;
     if prepared.spec.hash != stored.summary.spec_hash {

@@ -65,7 +65,9 @@ impl StatusReport {
     pub fn from_summary(summary: &RunSummary, now_ms: i64) -> Self {
         let config = RunConfig::parse(&summary.config_toml, "stored config", &[]).ok();
         let state = match summary.state {
-            RunState::Running if now_ms - summary.heartbeat_at_ms > STALE_AFTER_MS => RunState::Interrupted,
+            RunState::Running if now_ms - summary.heartbeat_at_ms > STALE_AFTER_MS => {
+                RunState::Interrupted
+            }
             s => s,
         };
         let latest = summary.latest.as_ref();
@@ -79,12 +81,16 @@ impl StatusReport {
             max_fitness: latest.and_then(|g| g.max_fitness),
             mean_fitness: latest.and_then(|g| g.mean_fitness),
             solved: latest.and_then(|g| g.solved),
-            archive_digest: latest.map_or_else(|| EMPTY_DIGEST.to_string(), |g| g.archive_digest.clone()),
+            archive_digest: latest
+                .map_or_else(|| EMPTY_DIGEST.to_string(), |g| g.archive_digest.clone()),
             evaluations: latest.map_or(0, |g| g.evaluations),
             filled: latest.map_or(0, |g| g.filled),
             cells: summary.archive_cells,
             connected_workers: None,
-            environment: config.as_ref().map(|c| c.env.name.clone()).unwrap_or_default(),
+            environment: config
+                .as_ref()
+                .map(|c| c.env.name.clone())
+                .unwrap_or_default(),
             descriptor: config.as_ref().map(descriptor_name).unwrap_or_default(),
             seed: summary.seed,
         }
@@ -116,13 +122,17 @@ impl StatusReport {
     /// A human-readable multi-line rendering.
     pub fn render(&self) -> String {
         let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |x| format!("{x:.4}"));
-        let generation = self.generation.map_or_else(|| "none".to_string(), |g| g.to_string());
+        let generation = self
+            .generation
+            .map_or_else(|| "none".to_string(), |g| g.to_string());
         let solved = match self.solved {
             Some(true) => "yes",
             Some(false) => "no",
             None => "n/a",
         };
-        let workers = self.connected_workers.map_or_else(|| "-".to_string(), |w| w.to_string());
+        let workers = self
+            .connected_workers
+            .map_or_else(|| "-".to_string(), |w| w.to_string());
         format!(
             "run          {}\nstate        {}\nenvironment  {} (descriptor {}, seed {})\n\
              generations  {} of {} committed (last: {})\ncoverage     {:.2}% ({} of {} cells)\nqd score     {:.4}\n\

@@ -162,7 +162,10 @@ impl Proc {
 
     /// What the process wrote to stderr so far.
     pub fn stderr(&self) -> String {
-        self.stderr.lock().unwrap_or_else(|e| e.into_inner()).clone()
+        self.stderr
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
     }
 
     /// Waits until stderr contains `needle`; returns the line that holds it.
@@ -173,7 +176,10 @@ impl Proc {
                 return Ok(line.to_string());
             }
             if let Some(status) = self.child.try_wait()? {
-                bail!("process exited ({status}) before printing `{needle}`:\n{}", self.stderr());
+                bail!(
+                    "process exited ({status}) before printing `{needle}`:\n{}",
+                    self.stderr()
+                );
             }
             if start.elapsed() > timeout {
                 bail!("timed out waiting for `{needle}`:\n{}", self.stderr());
@@ -185,7 +191,10 @@ impl Proc {
     /// The gRPC address a coordinator started with `--listen 127.0.0.1:0` bound.
     pub fn grpc_addr(&mut self) -> anyhow::Result<String> {
         let line = self.wait_for_line("serving gRPC on ", Duration::from_secs(120))?;
-        let rest = line.split("serving gRPC on ").nth(1).context("no address")?;
+        let rest = line
+            .split("serving gRPC on ")
+            .nth(1)
+            .context("no address")?;
         let addr = rest.split_whitespace().next().context("no address")?;
         Ok(format!("http://{addr}"))
     }
@@ -209,7 +218,11 @@ impl Proc {
                 return Ok(status.code());
             }
             if start.elapsed() > timeout {
-                bail!("process {} did not exit in {timeout:?}:\n{}", self.pid(), self.stderr());
+                bail!(
+                    "process {} did not exit in {timeout:?}:\n{}",
+                    self.pid(),
+                    self.stderr()
+                );
             }
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -224,7 +237,12 @@ impl Drop for Proc {
 }
 
 /// Waits until the newest run in `db` has committed at least generation `g`.
-pub fn wait_generation(db: &Path, cwd: &Path, g: u64, timeout: Duration) -> anyhow::Result<serde_json::Value> {
+pub fn wait_generation(
+    db: &Path,
+    cwd: &Path,
+    g: u64,
+    timeout: Duration,
+) -> anyhow::Result<serde_json::Value> {
     let start = Instant::now();
     loop {
         if db.exists()

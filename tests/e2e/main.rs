@@ -6,7 +6,9 @@
 mod harness;
 
 use anyhow::{Context, bail, ensure};
-use harness::{AS_ELITES, AS_WORKER, Proc, Sandbox, elites, small_config, status_db, wait_generation};
+use harness::{
+    AS_ELITES, AS_WORKER, Proc, Sandbox, elites, small_config, status_db, wait_generation,
+};
 use libtest_mimic::{Arguments, Failed, Trial};
 use std::sync::OnceLock;
 use std::time::Duration;
@@ -20,19 +22,36 @@ fn main() -> std::process::ExitCode {
     let first = args.next();
     match first.as_ref().and_then(|a| a.to_str()) {
         Some(AS_ELITES) => {
-            return elites_coordinator::cli::main_with_args(std::iter::once("elites".into()).chain(args));
+            return elites_coordinator::cli::main_with_args(
+                std::iter::once("elites".into()).chain(args),
+            );
         }
         Some(AS_WORKER) => {
-            return elites_worker::cli::main_with_args(std::iter::once("elites-worker".into()).chain(args));
+            return elites_worker::cli::main_with_args(
+                std::iter::once("elites-worker".into()).chain(args),
+            );
         }
         _ => {}
     }
     let tests = vec![
-        trial("embedded_and_remote_workers_agree", embedded_and_remote_workers_agree),
+        trial(
+            "embedded_and_remote_workers_agree",
+            embedded_and_remote_workers_agree,
+        ),
         trial("worker_sigkill_keeps_digest", worker_sigkill_keeps_digest),
         trial("worker_sigstop_keeps_digest", worker_sigstop_keeps_digest),
-        trial("coordinator_sigkill_then_resume_keeps_digest", coordinator_sigkill_then_resume_keeps_digest),
-        trial("sigint_then_resume_keeps_digest", sigint_then_resume_keeps_digest),
+        trial(
+            "coordinator_sigkill_then_resume_keeps_digest",
+            coordinator_sigkill_then_resume_keeps_digest,
+        ),
+        trial(
+            "sigint_then_resume_keeps_digest",
+            sigint_then_resume_keeps_digest,
+        ),
+        trial(
+            "workers_reconnect_to_a_restarted_coordinator",
+            workers_reconnect_to_a_restarted_coordinator,
+        ),
         trial("status_over_grpc", status_over_grpc),
         trial("bad_results_are_rejected", bad_results_are_rejected),
         trial("bad_config_changes_nothing", bad_config_changes_nothing),
@@ -43,7 +62,9 @@ fn main() -> std::process::ExitCode {
 }
 
 fn trial(name: &'static str, f: fn() -> anyhow::Result<()>) -> Trial {
-    Trial::test(name, move || f().map_err(|e| Failed::from(format!("{e:#}"))))
+    Trial::test(name, move || {
+        f().map_err(|e| Failed::from(format!("{e:#}")))
+    })
 }
 
 /// The digest of an uninterrupted run with one embedded worker: the reference.
@@ -70,16 +91,32 @@ fn run_embedded(workers: usize) -> anyhow::Result<String> {
         ],
         &sb.path(""),
     )?;
-    ensure!(out.code == Some(0), "run failed: {}\n{}", out.stdout, out.stderr);
+    ensure!(
+        out.code == Some(0),
+        "run failed: {}\n{}",
+        out.stdout,
+        out.stderr
+    );
     let s = status_db(&db, &sb.path(""))?;
     ensure!(s["state"] == "finished", "state {}", s["state"]);
-    ensure!(s["generation"].as_u64() == Some(GENERATIONS - 1), "generation {}", s["generation"]);
+    ensure!(
+        s["generation"].as_u64() == Some(GENERATIONS - 1),
+        "generation {}",
+        s["generation"]
+    );
     digest_of(&s)
 }
 
 fn digest_of(s: &serde_json::Value) -> anyhow::Result<String> {
-    let d = s["archive_digest"].as_str().context("no archive_digest")?.to_string();
-    ensure!(d.len() == 64 && d.chars().all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase()));
+    let d = s["archive_digest"]
+        .as_str()
+        .context("no archive_digest")?
+        .to_string();
+    ensure!(
+        d.len() == 64
+            && d.chars()
+                .all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase())
+    );
     Ok(d)
 }
 
@@ -98,16 +135,32 @@ impl Served {
         let sb = Sandbox::new(&small_config(GENERATIONS))?;
         let config = sb.config().display().to_string();
         let db = sb.path("runs.sqlite").display().to_string();
-        let mut args = vec!["serve", "--config", &config, "--db", &db, "--listen", "127.0.0.1:0"];
+        let mut args = vec![
+            "serve",
+            "--config",
+            &config,
+            "--db",
+            &db,
+            "--listen",
+            "127.0.0.1:0",
+        ];
         args.extend_from_slice(extra);
         let mut coordinator = Proc::elites(&args, &sb.path(""))?;
         let addr = coordinator.grpc_addr()?;
-        Ok(Self { sb, coordinator, addr })
+        Ok(Self {
+            sb,
+            coordinator,
+            addr,
+        })
     }
 
     fn finish(mut self) -> anyhow::Result<String> {
         let code = self.coordinator.wait(LONG)?;
-        ensure!(code == Some(0), "coordinator exited with {code:?}:\n{}", self.coordinator.stderr());
+        ensure!(
+            code == Some(0),
+            "coordinator exited with {code:?}:\n{}",
+            self.coordinator.stderr()
+        );
         let s = status_db(&self.db(), &self.sb.path(""))?;
         ensure!(s["state"] == "finished", "state {}", s["state"]);
         digest_of(&s)
@@ -117,7 +170,14 @@ impl Served {
 fn slow_worker(addr: &str, delay_ms: u64) -> anyhow::Result<Proc> {
     let mut c = std::process::Command::new(std::env::current_exe()?);
     c.arg(AS_WORKER)
-        .args(["--coordinator", addr, "--threads", "1", "--delay-ms", &delay_ms.to_string()])
+        .args([
+            "--coordinator",
+            addr,
+            "--threads",
+            "1",
+            "--delay-ms",
+            &delay_ms.to_string(),
+        ])
         .env("RUST_LOG", "info");
     Proc::spawn(c)
 }
@@ -142,7 +202,10 @@ fn worker_sigkill_keeps_digest() -> anyhow::Result<()> {
     wait_generation(&served.db(), &served.sb.path(""), 3, LONG)?;
     victim.signal("KILL")?;
     let digest = served.finish()?;
-    ensure!(digest == reference, "after SIGKILL of a worker: {digest}, reference {reference}");
+    ensure!(
+        digest == reference,
+        "after SIGKILL of a worker: {digest}, reference {reference}"
+    );
     Ok(())
 }
 
@@ -157,7 +220,10 @@ fn worker_sigstop_keeps_digest() -> anyhow::Result<()> {
     std::thread::sleep(Duration::from_millis(4_000));
     frozen.signal("CONT")?;
     let digest = served.finish()?;
-    ensure!(digest == reference, "after SIGSTOP of a worker: {digest}, reference {reference}");
+    ensure!(
+        digest == reference,
+        "after SIGSTOP of a worker: {digest}, reference {reference}"
+    );
     Ok(())
 }
 
@@ -172,8 +238,14 @@ fn coordinator_sigkill_then_resume_keeps_digest() -> anyhow::Result<()> {
     let seen = before["generation"].as_u64().context("generation")?;
     let after = status_db(&served.db(), &served.sb.path(""))?;
     let committed = after["generation"].as_u64().context("generation")?;
-    ensure!(committed >= seen, "committed generation went back from {seen} to {committed}");
-    ensure!(committed < GENERATIONS - 1, "the run finished before it was killed; the test proves nothing");
+    ensure!(
+        committed >= seen,
+        "committed generation went back from {seen} to {committed}"
+    );
+    ensure!(
+        committed < GENERATIONS - 1,
+        "the run finished before it was killed; the test proves nothing"
+    );
     ensure!(after["state"] != "finished");
     w1.signal("KILL")?;
     w2.signal("KILL")?;
@@ -181,18 +253,41 @@ fn coordinator_sigkill_then_resume_keeps_digest() -> anyhow::Result<()> {
     let run_id = after["run_id"].as_str().context("run_id")?.to_string();
     let db = served.db().display().to_string();
     // The killed coordinator's heartbeat is recent: resuming needs --force.
-    let refused = elites(&["resume", "--db", &db, "--run", &run_id, "--workers", "2"], &served.sb.path(""))?;
-    ensure!(refused.code != Some(0), "resume of a live-looking run should be refused");
-    ensure!(refused.stderr.contains("--force"), "{}", refused.stderr);
-    let out = elites(
-        &["resume", "--db", &db, "--run", &run_id, "--workers", "2", "--force"],
+    let refused = elites(
+        &["resume", "--db", &db, "--run", &run_id, "--workers", "2"],
         &served.sb.path(""),
     )?;
-    ensure!(out.code == Some(0), "resume failed: {}\n{}", out.stdout, out.stderr);
+    ensure!(
+        refused.code != Some(0),
+        "resume of a live-looking run should be refused"
+    );
+    ensure!(refused.stderr.contains("--force"), "{}", refused.stderr);
+    let out = elites(
+        &[
+            "resume",
+            "--db",
+            &db,
+            "--run",
+            &run_id,
+            "--workers",
+            "2",
+            "--force",
+        ],
+        &served.sb.path(""),
+    )?;
+    ensure!(
+        out.code == Some(0),
+        "resume failed: {}\n{}",
+        out.stdout,
+        out.stderr
+    );
     let s = status_db(&served.db(), &served.sb.path(""))?;
     ensure!(s["state"] == "finished");
     let digest = digest_of(&s)?;
-    ensure!(digest == reference, "resumed: {digest}, reference {reference}");
+    ensure!(
+        digest == reference,
+        "resumed: {digest}, reference {reference}"
+    );
     Ok(())
 }
 
@@ -204,17 +299,104 @@ fn sigint_then_resume_keeps_digest() -> anyhow::Result<()> {
     wait_generation(&served.db(), &served.sb.path(""), 2, LONG)?;
     served.coordinator.signal("INT")?;
     let code = served.coordinator.wait(LONG)?;
-    ensure!(code == Some(130), "interrupted run should exit with 130, got {code:?}");
+    ensure!(
+        code == Some(130),
+        "interrupted run should exit with 130, got {code:?}"
+    );
     let s = status_db(&served.db(), &served.sb.path(""))?;
     ensure!(s["state"] == "interrupted", "state {}", s["state"]);
     let run_id = s["run_id"].as_str().context("run_id")?.to_string();
     let db = served.db().display().to_string();
-    let out = elites(&["resume", "--db", &db, "--run", &run_id, "--workers", "1"], &served.sb.path(""))?;
-    ensure!(out.code == Some(0), "resume failed: {}\n{}", out.stdout, out.stderr);
+    let out = elites(
+        &["resume", "--db", &db, "--run", &run_id, "--workers", "1"],
+        &served.sb.path(""),
+    )?;
+    ensure!(
+        out.code == Some(0),
+        "resume failed: {}\n{}",
+        out.stdout,
+        out.stderr
+    );
     let digest = digest_of(&status_db(&served.db(), &served.sb.path(""))?)?;
-    ensure!(digest == reference, "resumed after SIGINT: {digest}, reference {reference}");
-    let again = elites(&["resume", "--db", &db, "--run", &run_id], &served.sb.path(""))?;
-    ensure!(again.code == Some(0) && again.stdout.contains("already finished"), "{}", again.stdout);
+    ensure!(
+        digest == reference,
+        "resumed after SIGINT: {digest}, reference {reference}"
+    );
+    let again = elites(
+        &["resume", "--db", &db, "--run", &run_id],
+        &served.sb.path(""),
+    )?;
+    ensure!(
+        again.code == Some(0) && again.stdout.contains("already finished"),
+        "{}",
+        again.stdout
+    );
+    Ok(())
+}
+
+fn free_port() -> anyhow::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
+}
+
+fn workers_reconnect_to_a_restarted_coordinator() -> anyhow::Result<()> {
+    let reference = reference_digest()?;
+    let sb = Sandbox::new(&small_config(GENERATIONS))?;
+    let listen = format!("127.0.0.1:{}", free_port()?);
+    let config = sb.config().display().to_string();
+    let db = sb.path("runs.sqlite");
+    let dbs = db.display().to_string();
+    let mut first = Proc::elites(
+        &[
+            "serve", "--config", &config, "--db", &dbs, "--listen", &listen,
+        ],
+        &sb.path(""),
+    )?;
+    let addr = first.grpc_addr()?;
+    let mut w1 = slow_worker(&addr, 4)?;
+    let mut w2 = slow_worker(&addr, 4)?;
+    let seen = wait_generation(&db, &sb.path(""), 4, LONG)?;
+    first.signal("KILL")?;
+    first.wait(LONG)?;
+    let run_id = seen["run_id"].as_str().context("run_id")?.to_string();
+    std::thread::sleep(Duration::from_millis(500));
+    let mut second = Proc::elites(
+        &[
+            "resume", "--db", &dbs, "--run", &run_id, "--listen", &listen, "--force",
+        ],
+        &sb.path(""),
+    )?;
+    let code = second.wait(LONG)?;
+    ensure!(
+        code == Some(0),
+        "resumed coordinator exited with {code:?}:\n{}",
+        second.stderr()
+    );
+    let digest = digest_of(&status_db(&db, &sb.path(""))?)?;
+    ensure!(
+        digest == reference,
+        "after a coordinator restart: {digest}, reference {reference}"
+    );
+    for w in [&mut w1, &mut w2] {
+        let registrations = w.stderr().matches("registered").count();
+        ensure!(
+            registrations >= 2,
+            "worker did not register again:\n{}",
+            w.stderr()
+        );
+        ensure!(
+            w.wait(Duration::from_millis(1)).is_err(),
+            "worker exited instead of reconnecting"
+        );
+    }
+    // Workers drain and exit on SIGTERM.
+    w1.signal("TERM")?;
+    ensure!(
+        w1.wait(Duration::from_secs(20))? == Some(0),
+        "{}",
+        w1.stderr()
+    );
     Ok(())
 }
 
@@ -222,7 +404,10 @@ fn status_over_grpc() -> anyhow::Result<()> {
     let served = Served::start(&[])?;
     let _w = slow_worker(&served.addr, 3)?;
     wait_generation(&served.db(), &served.sb.path(""), 1, LONG)?;
-    let out = elites(&["status", "--addr", &served.addr, "--json"], &served.sb.path(""))?;
+    let out = elites(
+        &["status", "--addr", &served.addr, "--json"],
+        &served.sb.path(""),
+    )?;
     ensure!(out.code == Some(0), "status --addr failed: {}", out.stderr);
     let s: serde_json::Value = serde_json::from_str(out.stdout.trim())?;
     for key in [
@@ -241,10 +426,14 @@ fn status_over_grpc() -> anyhow::Result<()> {
     ensure!(s["state"] == "running");
     ensure!(s["connected_workers"].as_u64() == Some(1), "{s}");
     ensure!(s["solved"].is_boolean());
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
     rt.block_on(async {
         use elites_proto::v1 as pb;
-        let channel = tonic::transport::Endpoint::from_shared(served.addr.clone())?.connect().await?;
+        let channel = tonic::transport::Endpoint::from_shared(served.addr.clone())?
+            .connect()
+            .await?;
         let mut health = tonic_health::pb::health_client::HealthClient::new(channel.clone());
         let h = health
             .check(tonic_health::pb::HealthCheckRequest {
@@ -271,11 +460,21 @@ fn status_over_grpc() -> anyhow::Result<()> {
             bail!("unexpected reflection reply");
         };
         let names: Vec<String> = list.service.into_iter().map(|s| s.name).collect();
-        for wanted in ["elites.v1.WorkerService", "elites.v1.StatusService", "grpc.health.v1.Health"] {
-            ensure!(names.iter().any(|n| n == wanted), "reflection lists {names:?}, not {wanted}");
+        for wanted in [
+            "elites.v1.WorkerService",
+            "elites.v1.StatusService",
+            "grpc.health.v1.Health",
+        ] {
+            ensure!(
+                names.iter().any(|n| n == wanted),
+                "reflection lists {names:?}, not {wanted}"
+            );
         }
         let mut status = pb::status_service_client::StatusServiceClient::new(channel);
-        let st = status.get_run_status(pb::GetRunStatusRequest::default()).await?.into_inner();
+        let st = status
+            .get_run_status(pb::GetRunStatusRequest::default())
+            .await?
+            .into_inner();
         let mut stream = status
             .stream_elites(pb::StreamElitesRequest {
                 run_id: st.run_id.clone(),
@@ -301,20 +500,31 @@ fn status_over_grpc() -> anyhow::Result<()> {
             .into_inner();
         ensure!(e.cell == cell && !e.genome.is_empty());
         let missing = status
-            .get_run_status(pb::GetRunStatusRequest { run_id: "nope".into() })
+            .get_run_status(pb::GetRunStatusRequest {
+                run_id: "nope".into(),
+            })
             .await;
         ensure!(matches!(missing, Err(s) if s.code() == tonic::Code::NotFound));
         Ok::<_, anyhow::Error>(())
     })?;
-    let runs = elites(&["runs", "--db", &served.db().display().to_string()], &served.sb.path(""))?;
-    ensure!(runs.code == Some(0) && runs.stdout.contains("point_maze"), "{}", runs.stdout);
+    let runs = elites(
+        &["runs", "--db", &served.db().display().to_string()],
+        &served.sb.path(""),
+    )?;
+    ensure!(
+        runs.code == Some(0) && runs.stdout.contains("point_maze"),
+        "{}",
+        runs.stdout
+    );
     Ok(())
 }
 
 fn bad_results_are_rejected() -> anyhow::Result<()> {
     let reference = reference_digest()?;
     let served = Served::start(&[])?;
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
     rt.block_on(async {
         use elites_proto::v1::{self as pb, worker_service_client::WorkerServiceClient};
         use elites_proto::{PROTOCOL_VERSION, f32s_to_bytes};
@@ -355,28 +565,49 @@ fn bad_results_are_rejected() -> anyhow::Result<()> {
             .await?
             .into_inner();
         let dim = spec.occupancy_centroids.len() / 4 / spec.occupancy_dim.max(1) as usize;
-        let report = |fitness: f32, descriptor: Vec<f32>, run: &str, index: u32| pb::ReportRequest {
-            worker_id: id,
-            protocol_version: PROTOCOL_VERSION,
-            results: vec![pb::TaskResult {
-                run_id: run.to_string(),
-                generation: task.generation,
-                index,
-                attempt: task.attempt,
-                outcome: Some(pb::task_result::Outcome::Evaluation(pb::Evaluation {
-                    fitness,
-                    descriptor: f32s_to_bytes(&descriptor),
-                    reached_goal: Some(false),
-                    steps: 1,
-                })),
-            }],
-        };
+        let report =
+            |fitness: f32, descriptor: Vec<f32>, run: &str, index: u32| pb::ReportRequest {
+                worker_id: id,
+                protocol_version: PROTOCOL_VERSION,
+                results: vec![pb::TaskResult {
+                    run_id: run.to_string(),
+                    generation: task.generation,
+                    index,
+                    attempt: task.attempt,
+                    outcome: Some(pb::task_result::Outcome::Evaluation(pb::Evaluation {
+                        fitness,
+                        descriptor: f32s_to_bytes(&descriptor),
+                        reached_goal: Some(false),
+                        steps: 1,
+                    })),
+                }],
+            };
         let cases = [
-            ("wrong dimensions", report(-1.0, vec![0.5; dim + 1], &task.run_id, task.index), tonic::Code::InvalidArgument),
-            ("NaN fitness", report(f32::NAN, vec![0.0; dim], &task.run_id, task.index), tonic::Code::InvalidArgument),
-            ("NaN descriptor", report(-1.0, vec![f32::NAN; dim], &task.run_id, task.index), tonic::Code::InvalidArgument),
-            ("unknown task", report(-1.0, vec![0.0; dim], &task.run_id, 10_000), tonic::Code::NotFound),
-            ("unknown run", report(-1.0, vec![0.0; dim], "no-such-run", task.index), tonic::Code::NotFound),
+            (
+                "wrong dimensions",
+                report(-1.0, vec![0.5; dim + 1], &task.run_id, task.index),
+                tonic::Code::InvalidArgument,
+            ),
+            (
+                "NaN fitness",
+                report(f32::NAN, vec![0.0; dim], &task.run_id, task.index),
+                tonic::Code::InvalidArgument,
+            ),
+            (
+                "NaN descriptor",
+                report(-1.0, vec![f32::NAN; dim], &task.run_id, task.index),
+                tonic::Code::InvalidArgument,
+            ),
+            (
+                "unknown task",
+                report(-1.0, vec![0.0; dim], &task.run_id, 10_000),
+                tonic::Code::NotFound,
+            ),
+            (
+                "unknown run",
+                report(-1.0, vec![0.0; dim], "no-such-run", task.index),
+                tonic::Code::NotFound,
+            ),
         ];
         for (what, request, code) in cases {
             match c.report_results(request).await {
@@ -390,7 +621,10 @@ fn bad_results_are_rejected() -> anyhow::Result<()> {
     let _w1 = Proc::worker(&served.addr, 1)?;
     let _w2 = Proc::worker(&served.addr, 1)?;
     let digest = served.finish()?;
-    ensure!(digest == reference, "after bad results: {digest}, reference {reference}");
+    ensure!(
+        digest == reference,
+        "after bad results: {digest}, reference {reference}"
+    );
     Ok(())
 }
 
@@ -400,30 +634,61 @@ fn bad_config_changes_nothing() -> anyhow::Result<()> {
     let db = sb.path("keep.sqlite");
     let dbs = db.display().to_string();
     let config = sb.config().display().to_string();
-    let out = elites(&["run", "--config", &config, "--db", &dbs, "--workers", "1"], &sb.path(""))?;
+    let out = elites(
+        &["run", "--config", &config, "--db", &dbs, "--workers", "1"],
+        &sb.path(""),
+    )?;
     ensure!(out.code == Some(0), "{}", out.stderr);
     let before = std::fs::read(&db)?;
     let cases: Vec<(Vec<String>, &str)> = vec![
-        (vec!["--set".into(), "emitter.iso_sigmaa=0.1".into()], "emitter.iso_sigmaa"),
-        (vec!["--set".into(), "archive.cells=0".into()], "archive.cells"),
+        (
+            vec!["--set".into(), "emitter.iso_sigmaa=0.1".into()],
+            "emitter.iso_sigmaa",
+        ),
+        (
+            vec!["--set".into(), "archive.cells=0".into()],
+            "archive.cells",
+        ),
         (vec!["--set".into(), "env.name=moon".into()], "env.name"),
-        (vec!["--set".into(), "policy.hidden=oops".into()], "policy.hidden"),
+        (
+            vec!["--set".into(), "policy.hidden=oops".into()],
+            "policy.hidden",
+        ),
     ];
     for (extra, key) in cases {
         let mut args = vec!["run", "--config", &config, "--db", &dbs, "--workers", "1"];
         args.extend(extra.iter().map(String::as_str));
         let out = elites(&args, &sb.path(""))?;
-        ensure!(out.code == Some(1), "{extra:?} should fail, got {:?}", out.code);
-        ensure!(out.stderr.contains(key), "error for {extra:?} does not name `{key}`: {}", out.stderr);
+        ensure!(
+            out.code == Some(1),
+            "{extra:?} should fail, got {:?}",
+            out.code
+        );
+        ensure!(
+            out.stderr.contains(key),
+            "error for {extra:?} does not name `{key}`: {}",
+            out.stderr
+        );
     }
-    std::fs::write(sb.path("bad.toml"), "[emitter]\nbatch_size = 128\nunknown_key = 1\n")?;
+    std::fs::write(
+        sb.path("bad.toml"),
+        "[emitter]\nbatch_size = 128\nunknown_key = 1\n",
+    )?;
     let bad = sb.path("bad.toml").display().to_string();
     let out = elites(&["run", "--config", &bad, "--db", &dbs], &sb.path(""))?;
-    ensure!(out.code == Some(1) && out.stderr.contains("emitter.unknown_key"), "{}", out.stderr);
+    ensure!(
+        out.code == Some(1) && out.stderr.contains("emitter.unknown_key"),
+        "{}",
+        out.stderr
+    );
     std::fs::write(sb.path("broken.toml"), "[emitter\n")?;
     let broken = sb.path("broken.toml").display().to_string();
     let out = elites(&["run", "--config", &broken, "--db", &dbs], &sb.path(""))?;
-    ensure!(out.code == Some(1) && out.stderr.contains("not valid TOML"), "{}", out.stderr);
+    ensure!(
+        out.code == Some(1) && out.stderr.contains("not valid TOML"),
+        "{}",
+        out.stderr
+    );
     let _ = std::fs::remove_file(sb.path("keep.sqlite-wal"));
     ensure!(std::fs::read(&db)? == before, "the database changed");
     let runs = elites(&["runs", "--db", &dbs, "--json"], &sb.path(""))?;
@@ -447,11 +712,18 @@ fn foreign_database_is_refused() -> anyhow::Result<()> {
     ] {
         let out = elites(&args, &sb.path(""))?;
         ensure!(out.code == Some(1), "{args:?}: {:?}", out.code);
-        ensure!(out.stderr.contains("not an elites database"), "{args:?}: {}", out.stderr);
+        ensure!(
+            out.stderr.contains("not an elites database"),
+            "{args:?}: {}",
+            out.stderr
+        );
     }
     ensure!(std::fs::read(&path)? == before, "the foreign file changed");
     let missing = sb.path("missing.sqlite");
-    let out = elites(&["status", "--db", &missing.display().to_string()], &sb.path(""))?;
+    let out = elites(
+        &["status", "--db", &missing.display().to_string()],
+        &sb.path(""),
+    )?;
     ensure!(out.code == Some(1) && !missing.exists(), "{}", out.stderr);
     Ok(())
 }
@@ -460,11 +732,22 @@ fn unknown_run_is_an_error() -> anyhow::Result<()> {
     let sb = Sandbox::new(&small_config(2))?;
     let db = sb.path("r.sqlite").display().to_string();
     let config = sb.config().display().to_string();
-    let out = elites(&["run", "--config", &config, "--db", &db, "--workers", "1"], &sb.path(""))?;
+    let out = elites(
+        &["run", "--config", &config, "--db", &db, "--workers", "1"],
+        &sb.path(""),
+    )?;
     ensure!(out.code == Some(0), "{}", out.stderr);
     let out = elites(&["status", "--db", &db, "--run", "r-nope"], &sb.path(""))?;
-    ensure!(out.code == Some(1) && out.stderr.contains("r-nope"), "{}", out.stderr);
+    ensure!(
+        out.code == Some(1) && out.stderr.contains("r-nope"),
+        "{}",
+        out.stderr
+    );
     let out = elites(&["resume", "--db", &db, "--run", "r-nope"], &sb.path(""))?;
-    ensure!(out.code == Some(1) && out.stderr.contains("r-nope"), "{}", out.stderr);
+    ensure!(
+        out.code == Some(1) && out.stderr.contains("r-nope"),
+        "{}",
+        out.stderr
+    );
     Ok(())
 }

@@ -20,7 +20,9 @@ pub struct GrpcSource {
 
 /// The coordinator address is not a valid URL.
 #[derive(Debug, thiserror::Error)]
-#[error("invalid coordinator address `{address}`: {message} (expected e.g. http://127.0.0.1:50051)")]
+#[error(
+    "invalid coordinator address `{address}`: {message} (expected e.g. http://127.0.0.1:50051)"
+)]
 pub struct AddressError {
     address: String,
     message: String,
@@ -60,8 +62,12 @@ fn map_status(status: &Status, worker: Option<WorkerId>) -> SourceError {
 }
 
 fn task_from_proto(t: pb::Task) -> Result<WorkTask, SourceError> {
-    let genome = bytes_to_f32s(&t.genome)
-        .ok_or_else(|| SourceError::Rejected(format!("task g{}/t{} has a malformed genome", t.generation, t.index)))?;
+    let genome = bytes_to_f32s(&t.genome).ok_or_else(|| {
+        SourceError::Rejected(format!(
+            "task g{}/t{} has a malformed genome",
+            t.generation, t.index
+        ))
+    })?;
     Ok(WorkTask {
         run_id: RunId(t.run_id),
         task: TaskId {
@@ -95,7 +101,10 @@ fn result_to_proto(r: WorkResult) -> pb::TaskResult {
 }
 
 /// Rebuilds a spec bundle from its wire form, checking its content hash.
-pub fn spec_from_proto(expected_hash: &str, spec: pb::EvaluationSpec) -> Result<SpecBundle, SourceError> {
+pub fn spec_from_proto(
+    expected_hash: &str,
+    spec: pb::EvaluationSpec,
+) -> Result<SpecBundle, SourceError> {
     let occupancy = if spec.occupancy_centroids.is_empty() {
         None
     } else {
@@ -106,7 +115,8 @@ pub fn spec_from_proto(expected_hash: &str, spec: pb::EvaluationSpec) -> Result<
                 .map_err(|e| SourceError::Rejected(e.to_string()))?,
         )
     };
-    SpecBundle::from_parts(expected_hash, &spec.spec_json, occupancy).map_err(|e| SourceError::Rejected(e.to_string()))
+    SpecBundle::from_parts(expected_hash, &spec.spec_json, occupancy)
+        .map_err(|e| SourceError::Rejected(e.to_string()))
 }
 
 impl TaskSource for GrpcSource {
@@ -140,14 +150,22 @@ impl TaskSource for GrpcSource {
             .await
             .map_err(|s| map_status(&s, Some(worker)))?
             .into_inner();
-        let tasks = reply.tasks.into_iter().map(task_from_proto).collect::<Result<Vec<_>, _>>()?;
+        let tasks = reply
+            .tasks
+            .into_iter()
+            .map(task_from_proto)
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(PollOutcome {
             tasks,
             retry_after: Duration::from_millis(u64::from(reply.retry_after_ms)),
         })
     }
 
-    async fn report(&self, worker: WorkerId, results: Vec<WorkResult>) -> Result<Vec<Verdict>, SourceError> {
+    async fn report(
+        &self,
+        worker: WorkerId,
+        results: Vec<WorkResult>,
+    ) -> Result<Vec<Verdict>, SourceError> {
         let reply = self
             .client
             .clone()
@@ -188,7 +206,9 @@ impl TaskSource for GrpcSource {
     async fn goodbye(&self, worker: WorkerId) -> Result<(), SourceError> {
         self.client
             .clone()
-            .goodbye(pb::GoodbyeRequest { worker_id: worker.0 })
+            .goodbye(pb::GoodbyeRequest {
+                worker_id: worker.0,
+            })
             .await
             .map_err(|s| map_status(&s, Some(worker)))?;
         Ok(())

@@ -127,8 +127,16 @@ pub async fn run_worker<S: TaskSource>(
     }
     drop(result_tx);
 
-    let reporter = tokio::spawn(report_loop(source.clone(), Arc::clone(&shared), result_rx, options.clone()));
-    let polled = poll_loop(&source, &shared, job_tx, capacity, threads, &options, &shutdown).await;
+    let reporter = tokio::spawn(report_loop(
+        source.clone(),
+        Arc::clone(&shared),
+        result_rx,
+        options.clone(),
+    ));
+    let polled = poll_loop(
+        &source, &shared, job_tx, capacity, threads, &options, &shutdown,
+    )
+    .await;
     // The job sender is dropped: threads finish what they hold, then the result
     // channel closes and the reporter returns after reporting everything.
     let _ = reporter.await;
@@ -178,7 +186,9 @@ fn rollout_thread(
             }
         }
         let outcome = match evaluators.get_mut(&spec.hash) {
-            Some(evaluator) => evaluator.evaluate(&task.genome, task.seed).map_err(|e| e.to_string()),
+            Some(evaluator) => evaluator
+                .evaluate(&task.genome, task.seed)
+                .map_err(|e| e.to_string()),
             None => Err("evaluator missing".to_string()),
         };
         if !delay.is_zero() {
@@ -194,7 +204,10 @@ fn rollout_thread(
     }
 }
 
-fn result(task: &WorkTask, outcome: Result<elites_common::evaluation::Evaluation, String>) -> WorkResult {
+fn result(
+    task: &WorkTask,
+    outcome: Result<elites_common::evaluation::Evaluation, String>,
+) -> WorkResult {
     WorkResult {
         run_id: task.run_id.clone(),
         task: task.task,
@@ -265,7 +278,10 @@ async fn poll_loop<S: TaskSource>(
                             Err(e) if e.is_fatal() => return Err(e.into()),
                             Err(e) => {
                                 // The lease expires and the task is handed out again.
-                                tracing::warn!("cannot fetch evaluation spec {}: {e}", task.spec_hash);
+                                tracing::warn!(
+                                    "cannot fetch evaluation spec {}: {e}",
+                                    task.spec_hash
+                                );
                                 continue;
                             }
                         },

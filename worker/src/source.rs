@@ -53,7 +53,10 @@ pub struct PollOutcome {
 /// coordinator's in-process source for its embedded workers.
 pub trait TaskSource: Clone + Send + Sync + 'static {
     /// Registers the worker.
-    fn register(&self, threads: u32) -> impl Future<Output = Result<Registration, SourceError>> + Send;
+    fn register(
+        &self,
+        threads: u32,
+    ) -> impl Future<Output = Result<Registration, SourceError>> + Send;
     /// Asks for up to `free_slots` tasks; also the worker's heartbeat.
     fn poll(
         &self,
