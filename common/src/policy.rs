@@ -352,32 +352,23 @@ const TILE: usize = 8;
 
 /// `out[o] = b[o] + sum_i x[i] * w[i * n_out + o]`, summed in increasing `i`.
 ///
-/// Columns are processed [`TILE`] at a time with the partial sums held in a fixed-size
-/// array, so that the loop compiles to lane-wise arithmetic; the order of the sum of each
-/// output is the same as the plain loop's.
+/// Each input adds its row of weights to the outputs, [`TILE`] outputs at a time through
+/// fixed-size arrays so that the loop compiles to lane-wise arithmetic.
 #[inline]
 fn dense(x: &[f32], w: &[f32], b: &[f32], out: &mut [f32]) {
     let n_out = out.len();
-    let mut c0 = 0;
-    while c0 + TILE <= n_out {
-        let mut acc = [0.0f32; TILE];
-        acc.copy_from_slice(&b[c0..c0 + TILE]);
-        for (i, &xi) in x.iter().enumerate() {
-            if let Some(row) = w[i * n_out + c0..].first_chunk::<TILE>() {
-                for j in 0..TILE {
-                    acc[j] += xi * row[j];
-                }
+    out.copy_from_slice(b);
+    for (&xi, row) in x.iter().zip(w.chunks_exact(n_out)) {
+        let (out_tiles, out_rest) = out.as_chunks_mut::<TILE>();
+        let (row_tiles, row_rest) = row.as_chunks::<TILE>();
+        for (o, r) in out_tiles.iter_mut().zip(row_tiles) {
+            for j in 0..TILE {
+                o[j] += xi * r[j];
             }
         }
-        out[c0..c0 + TILE].copy_from_slice(&acc);
-        c0 += TILE;
-    }
-    for o in c0..n_out {
-        let mut acc = b[o];
-        for (i, &xi) in x.iter().enumerate() {
-            acc += xi * w[i * n_out + o];
+        for (o, &r) in out_rest.iter_mut().zip(row_rest) {
+            *o += xi * r;
         }
-        out[o] = acc;
     }
 }
 

@@ -461,3 +461,143 @@ fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use elites_common::descriptor::DescriptorConfig;
+    use elites_common::env::EnvConfig;
+    use elites_common::evaluation::EvaluationSpec;
+    use elites_common::policy::PolicyConfig;
+
+    fn engine() -> Engine {
+        Engine::new(EngineOptions {
+            lease: LeaseConfig {
+                lease_timeout_ms: 10_000,
+                worker_timeout_ms: 10_000,
+                max_failures: 2,
+            },
+            heartbeat: Duration::from_millis(100),
+            long_poll: Duration::from_millis(200),
+        })
+    }
+
+    fn spec() -> Arc<SpecBundle> {
+        let spec = EvaluationSpec {
+            env: EnvConfig::default(),
+            policy: PolicyConfig::default(),
+            descriptor: DescriptorConfig {
+                kind: elites_common::descriptor::DescriptorKind::FinalXy,
+                ..DescriptorConfig::default()
+            },
+            episodes: 1,
+        };
+        Arc::new(SpecBundle::new(spec, None).unwrap())
+    }
+
+    fn start(e: &Engine, n: usize) -> RunId {
+        let run = RunId("r".into());
+        let s = spec();
+        e.serve_run(run.clone(), Arc::clone(&s));
+        let genomes = (0..n).map(|i| Arc::from(vec![i as f32; 3])).collect();
+        e.begin_generation(run.clone(), 0, s.hash.clone(), 2, genomes, (0..n as u64).collect());
+        run
+    }
+
+    fn ok(run: &RunId, t: &WorkTask, descriptor: Vec<f32>) -> WorkResult {
+        WorkResult {
+            run_id: run.clone(),
+            task: t.task,
+            attempt: t.attempt,
+            outcome: Ok(Evaluation {
+                fitness: t.task.index as f32,
+                descriptor,
+                reached_goal: None,
+                steps: 1,
+            }),
+        }
+    }
+
+    #[tokio::test]
+    async fn unknown_worker_must_register() {
+        let e = engine();
+        assert!(matches!(
+            e.poll(WorkerId(99), 1).await,
+            Err(EngineError::UnknownWorker(WorkerId(99)))
+        ));
+    }
+
+    #[tokio::test]
+    async fn results_come_back_in_task_order() {
+        let e = engine();
+        let run = start(&e, 3);
+        let w = e.register();
+        let tasks = e.poll(w, 3).await.unwrap();
+        assert_eq!(tasks.len(), 3);
+        assert_eq!(&*tasks[1].genome, &[1.0; 3]);
+        let reversed: Vec<WorkResult> = tasks.iter().rev().map(|t| ok(&run, t, vec![0.0, 0.0])).collect();
+        assert_eq!(e.report(w, reversed).unwrap(), vec![Verdict::Accepted; 3]);
+        let GenerationState::Complete(results) = e.check_generation() else {
+            panic!("generation should be complete");
+        };
+        assert_eq!(results.iter().map(|r| r.fitness).collect::<Vec<_>>(), vec![0.0, 1.0, 2.0]);
+    }
+
+    #[tokio::test]
+    async fn malformed_results_are_rejected_whole() {
+        let e = engine();
+        let run = start(&e, 2);
+        let w = e.register();
+        let tasks = e.poll(w, 2).await.unwrap();
+        let good = ok(&run, &tasks[0], vec![0.0, 0.0]);
+        let bad = ok(&run, &tasks[1], vec![0.0; 3]);
+        assert!(matches!(
+            e.report(w, vec![good.clone(), bad]),
+            Err(EngineError::InvalidResult { .. })
+        ));
+        // Nothing was applied: the good result is still accepted afterwards.
+        assert_eq!(e.report(w, vec![good.clone()]).unwrap(), vec![Verdict::Accepted]);
+        assert_eq!(e.report(w, vec![good]).unwrap(), vec![Verdict::Stale]);
+        let mut nan = ok(&run, &tasks[1], vec![0.0, 0.0]);
+        nan.attempt += 1;
+        if let Ok(ev) = nan.outcome.as_mut() {
+            ev.fitness = f32::NAN;
+        }
+        assert!(matches!(e.report(w, vec![nan]), Err(EngineError::InvalidResult { .. })));
+        let mut foreign = ok(&run, &tasks[1], vec![0.0, 0.0]);
+        foreign.run_id = RunId("other".into());
+        assert!(matches!(e.report(w, vec![foreign]), Err(EngineError::UnknownRun(_))));
+    }
+
+    #[tokio::test]
+    async fn long_poll_wakes_when_tasks_appear() {
+        let e = engine();
+        let w = e.register();
+        let waiter = {
+            let e = e.clone();
+            tokio::spawn(async move { e.poll(w, 4).await })
+        };
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        start(&e, 2);
+        let got = waiter.await.unwrap().unwrap();
+        assert_eq!(got.len(), 2);
+    }
+
+    #[tokio::test]
+    async fn repeated_failures_fail_the_generation() {
+        let e = engine();
+        let run = start(&e, 1);
+        let w = e.register();
+        for _ in 0..2 {
+            let t = e.poll(w, 1).await.unwrap().remove(0);
+            let r = WorkResult {
+                run_id: run.clone(),
+                task: t.task,
+                attempt: t.attempt,
+                outcome: Err("boom".into()),
+            };
+            e.report(w, vec![r]).unwrap();
+        }
+        assert!(matches!(e.check_generation(), GenerationState::Failed(m) if m.contains("boom")));
+    }
+}
