@@ -13,7 +13,9 @@
 //! [-1, 1]^4 into 500 centroids).
 
 use criterion::{Criterion, criterion_group};
-use elites_common::cvt::{KMeansParams, KMeansProgress, kmeans, sample_dirichlet_ones, sample_uniform_box};
+use elites_common::cvt::{
+    KMeansParams, KMeansProgress, kmeans, sample_dirichlet_ones, sample_uniform_box,
+};
 use elites_common::seed;
 use std::hint::black_box;
 use std::time::Instant;
@@ -31,12 +33,25 @@ fn bench_kmeans(c: &mut Criterion) {
     let mut g = c.benchmark_group("kmeans");
     g.sample_size(10);
     g.bench_function("dirichlet_10000x500_k1000", |b| {
-        b.iter(|| kmeans(black_box(&xs), 500, &KMeansParams::new(1000), 1, &mut |_| {}).unwrap())
+        b.iter(|| {
+            kmeans(
+                black_box(&xs),
+                500,
+                &KMeansParams::new(1000),
+                1,
+                &mut |_| {},
+            )
+            .unwrap()
+        })
     });
     g.finish();
     let mut g = c.benchmark_group("seeding");
     g.sample_size(10);
-    let seeding = KMeansParams { k: 1000, max_iter: 0, tol: 1e-4 };
+    let seeding = KMeansParams {
+        k: 1000,
+        max_iter: 0,
+        tol: 1e-4,
+    };
     g.bench_function("dirichlet_10000x500_k1000", |b| {
         b.iter(|| kmeans(black_box(&xs), 500, &seeding, 1, &mut |_| {}).unwrap())
     });
@@ -74,11 +89,24 @@ fn run_once() {
     let p = |k, max_iter, tol| KMeansParams { k, max_iter, tol };
     if wanted("dirichlet_10000x500_k1000") {
         let xs = dirichlet(10_000, 500);
-        once("dirichlet_10000x500_k1000", &xs, 500, &KMeansParams::new(1000));
+        once(
+            "dirichlet_10000x500_k1000",
+            &xs,
+            500,
+            &KMeansParams::new(1000),
+        );
     }
     if wanted("dirichlet_50000x500_k1000") {
         let xs = dirichlet(50_000, 500);
-        for params in [p(1000, 300, 1e-4), p(1000, 300, 1e-3), p(1000, 300, 1e-2), p(1000, 20, 1e-4), p(1000, 10, 1e-4), p(1000, 5, 1e-4), p(1000, 0, 1e-4)] {
+        for params in [
+            p(1000, 300, 1e-4),
+            p(1000, 300, 1e-3),
+            p(1000, 300, 1e-2),
+            p(1000, 20, 1e-4),
+            p(1000, 10, 1e-4),
+            p(1000, 5, 1e-4),
+            p(1000, 0, 1e-4),
+        ] {
             once("dirichlet_50000x500_k1000", &xs, 500, &params);
         }
     }

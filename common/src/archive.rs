@@ -81,7 +81,10 @@ pub enum ArchiveError {
     InvalidRow { row: usize, reason: InvalidElite },
     /// An elite to restore is invalid.
     #[error("elite restored into cell {cell}: {reason}")]
-    InvalidRestore { cell: CellIndex, reason: InvalidElite },
+    InvalidRestore {
+        cell: CellIndex,
+        reason: InvalidElite,
+    },
     /// The cell does not exist.
     #[error("cell {cell} is out of range: the archive has {cells} cells")]
     CellOutOfRange { cell: CellIndex, cells: usize },
@@ -100,7 +103,12 @@ impl Archive {
     /// An empty archive over `centroids`, finding cells with `metric`.
     pub fn new(centroids: Centroids, metric: Metric) -> Self {
         let cells = vec![None; centroids.len()];
-        Self { centroids, metric, cells, filled: 0 }
+        Self {
+            centroids,
+            metric,
+            cells,
+            filled: 0,
+        }
     }
 
     /// Inserts a batch; returns one [`Insertion`] per row, in batch order.
@@ -139,7 +147,10 @@ impl Archive {
                 }
                 Some(_) => AddStatus::NotAdded,
             };
-            out.push(Insertion { cell: cell_index(i), status });
+            out.push(Insertion {
+                cell: cell_index(i),
+                status,
+            });
         }
         Ok(out)
     }
@@ -153,7 +164,8 @@ impl Archive {
             .cells
             .get_mut(cell.0 as usize)
             .ok_or(ArchiveError::CellOutOfRange { cell, cells })?;
-        validate(&elite, self.centroids.dim()).map_err(|reason| ArchiveError::InvalidRestore { cell, reason })?;
+        validate(&elite, self.centroids.dim())
+            .map_err(|reason| ArchiveError::InvalidRestore { cell, reason })?;
         if slot.is_none() {
             self.filled += 1;
         }
@@ -229,7 +241,11 @@ impl Archive {
 
     /// Coverage, QD score and fitness statistics; see [`ArchiveMetrics`].
     pub fn metrics(&self, fitness_offset: f64) -> ArchiveMetrics {
-        ArchiveMetrics::compute(self.cells.len(), self.iter().map(|(_, e)| e), fitness_offset)
+        ArchiveMetrics::compute(
+            self.cells.len(),
+            self.iter().map(|(_, e)| e),
+            fitness_offset,
+        )
     }
 }
 
@@ -240,12 +256,21 @@ fn cell_index(i: usize) -> CellIndex {
 
 fn validate(e: &Elite, dim: usize) -> Result<(), InvalidElite> {
     if e.descriptor.len() != dim {
-        return Err(InvalidElite::DescriptorLength { expected: dim, actual: e.descriptor.len() });
+        return Err(InvalidElite::DescriptorLength {
+            expected: dim,
+            actual: e.descriptor.len(),
+        });
     }
     if !e.fitness.is_finite() {
-        return Err(InvalidElite::NotFinite { field: EliteField::Fitness, index: 0 });
+        return Err(InvalidElite::NotFinite {
+            field: EliteField::Fitness,
+            index: 0,
+        });
     }
-    for (field, values) in [(EliteField::Descriptor, &e.descriptor), (EliteField::Genome, &e.genome)] {
+    for (field, values) in [
+        (EliteField::Descriptor, &e.descriptor),
+        (EliteField::Genome, &e.genome),
+    ] {
         if let Some(index) = values.iter().position(|v| !v.is_finite()) {
             return Err(InvalidElite::NotFinite { field, index });
         }
@@ -260,11 +285,20 @@ mod tests {
 
     /// Cells at 0, 1, ..., k-1 on a line.
     fn line_archive(k: usize, metric: Metric) -> Archive {
-        Archive::new(Centroids::new(1, (0..k).map(|i| i as f32).collect()).unwrap(), metric)
+        Archive::new(
+            Centroids::new(1, (0..k).map(|i| i as f32).collect()).unwrap(),
+            metric,
+        )
     }
 
     fn elite(cell: f32, fitness: f32, tag: f32) -> Elite {
-        Elite { genome: vec![tag], fitness, descriptor: vec![cell], reached_goal: None, generation: 0 }
+        Elite {
+            genome: vec![tag],
+            fitness,
+            descriptor: vec![cell],
+            reached_goal: None,
+            generation: 0,
+        }
     }
 
     #[test]
@@ -311,20 +345,29 @@ mod tests {
             a.insert_batch(bad),
             Err(ArchiveError::InvalidRow {
                 row: 1,
-                reason: InvalidElite::NotFinite { field: EliteField::Fitness, index: 0 }
+                reason: InvalidElite::NotFinite {
+                    field: EliteField::Fitness,
+                    index: 0
+                }
             })
         );
         let mut wrong = elite(1.0, 5.0, 1.0);
         wrong.descriptor = vec![1.0, 2.0];
         let err = a.insert_batch(vec![wrong]).unwrap_err();
-        assert_eq!(err.to_string(), "batch row 0: descriptor has 2 values, the archive's dimension is 1");
+        assert_eq!(
+            err.to_string(),
+            "batch row 0: descriptor has 2 values, the archive's dimension is 1"
+        );
         let mut inf = elite(1.0, 5.0, 1.0);
         inf.genome = vec![0.0, f32::INFINITY];
         assert_eq!(
             a.insert_batch(vec![inf]),
             Err(ArchiveError::InvalidRow {
                 row: 0,
-                reason: InvalidElite::NotFinite { field: EliteField::Genome, index: 1 }
+                reason: InvalidElite::NotFinite {
+                    field: EliteField::Genome,
+                    index: 1
+                }
             })
         );
         assert_eq!(a, before);
@@ -340,11 +383,17 @@ mod tests {
         assert_eq!(a.get(CellIndex(1)).unwrap().genome, vec![8.0]);
         assert_eq!(
             a.restore(CellIndex(2), elite(0.0, 1.0, 1.0)),
-            Err(ArchiveError::CellOutOfRange { cell: CellIndex(2), cells: 2 })
+            Err(ArchiveError::CellOutOfRange {
+                cell: CellIndex(2),
+                cells: 2
+            })
         );
         assert!(matches!(
             a.restore(CellIndex(0), elite(f32::NAN, 1.0, 1.0)),
-            Err(ArchiveError::InvalidRestore { cell: CellIndex(0), .. })
+            Err(ArchiveError::InvalidRestore {
+                cell: CellIndex(0),
+                ..
+            })
         ));
         assert_eq!(a.get(CellIndex(0)), None);
     }
@@ -353,7 +402,10 @@ mod tests {
     fn digest_of_known_archives() {
         let mut a = line_archive(4, Metric::L1);
         // SHA-256 of the empty string.
-        assert_eq!(a.digest(), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+        assert_eq!(
+            a.digest(),
+            "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855"
+        );
         a.insert_batch(vec![Elite {
             genome: vec![1.0, -2.0],
             fitness: 0.5,
@@ -364,9 +416,13 @@ mod tests {
         .unwrap();
         // Bytes: 03000000 (cell 3), 0000003f (0.5), 01000000 00004040 (len 1, 3.0),
         // 02000000 0000803f 000000c0 (len 2, 1.0, -2.0).
-        let bytes = hex::decode("030000000000003f0100000000004040020000000000803f000000c0").unwrap();
+        let bytes =
+            hex::decode("030000000000003f0100000000004040020000000000803f000000c0").unwrap();
         assert_eq!(a.digest(), hex::encode(Sha256::digest(&bytes)));
-        assert_eq!(a.digest(), "fb71177d757186178d570b93265bdf8654efbede8592a14efa21d6b8f619eda6");
+        assert_eq!(
+            a.digest(),
+            "fb71177d757186178d570b93265bdf8654efbede8592a14efa21d6b8f619eda6"
+        );
     }
 
     #[test]
@@ -376,7 +432,8 @@ mod tests {
         goal.reached_goal = Some(true);
         let mut miss = elite(3.0, 3.0, 0.0);
         miss.reached_goal = Some(false);
-        a.insert_batch(vec![miss, goal, elite(0.0, -1.0, 0.0)]).unwrap();
+        a.insert_batch(vec![miss, goal, elite(0.0, -1.0, 0.0)])
+            .unwrap();
         let m = a.metrics(10.0);
         assert_eq!(m.filled, 3);
         assert_eq!(m.cells, 4);

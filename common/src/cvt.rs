@@ -6,7 +6,7 @@
 //! coordinates. [`Centroids::nearest`] is its argmin with ties to the lowest index, and
 //! every fast path in this module returns exactly that index:
 //!
-//! - the blocked kernel lays centroids out in groups of [`LANES`] and sums each lane in
+//! - the blocked kernel lays centroids out in groups of 16 and sums each lane in
 //!   the same order as [`distance`], so its values are bit-identical;
 //! - the GEMM kernel (L2, `||x||^2 - 2 x.c + ||c||^2` through `matrixmultiply::sgemm`)
 //!   and the sparse kernel (only the non-zero coordinates of `x`, with precomputed norms)
@@ -35,7 +35,7 @@ pub enum Metric {
 }
 
 /// Width of the blocked centroid layout and of the lane-wise accumulators.
-pub const LANES: usize = 16;
+const LANES: usize = 16;
 
 /// Unit roundoff of `f32` (2^-24).
 const UNIT_ROUNDOFF: f32 = f32::EPSILON / 2.0;
@@ -65,7 +65,7 @@ const MAX_FILTER_MAGNITUDE: f32 = f32::MAX / 64.0;
 pub struct Centroids {
     dim: usize,
     data: Vec<f32>,
-    /// Blocks of [`LANES`] centroids: value `(b * dim + t) * LANES + l` is coordinate `t`
+    /// Blocks of 16 centroids: value `(b * dim + t) * LANES + l` is coordinate `t`
     /// of centroid `b * LANES + l`; padding centroids are at infinity.
     blocks: Vec<f32>,
     /// `sum_t c_t^2` per centroid, padded with zeros to a whole number of blocks.
@@ -74,6 +74,8 @@ pub struct Centroids {
     abs_norms: Vec<f32>,
     max_sq_norm: f32,
     max_abs_norm: f32,
+    /// Every coordinate is `>= 0` (enables the cheaper sparse L1 identity).
+    non_negative: bool,
 }
 
 impl PartialEq for Centroids {
@@ -129,8 +131,11 @@ impl Centroids {
         if dim == 0 || data.is_empty() {
             return Err(CvtError::Empty);
         }
-        if data.len() % dim != 0 {
-            return Err(CvtError::BadShape { len: data.len(), dim });
+        if !data.len().is_multiple_of(dim) {
+            return Err(CvtError::BadShape {
+                len: data.len(),
+                dim,
+            });
         }
         if let Some(index) = data.iter().position(|v| !v.is_finite()) {
             return Err(CvtError::NotFinite { index });
@@ -155,7 +160,17 @@ impl Centroids {
         }
         let max_sq_norm = sq_norms.iter().fold(0.0f32, |m, &v| m.max(v));
         let max_abs_norm = abs_norms.iter().fold(0.0f32, |m, &v| m.max(v));
-        Self { dim, data, blocks, sq_norms, abs_norms, max_sq_norm, max_abs_norm }
+        let non_negative = data.iter().all(|&v| v >= 0.0);
+        Self {
+            dim,
+            data,
+            blocks,
+            sq_norms,
+            abs_norms,
+            max_sq_norm,
+            max_abs_norm,
+            non_negative,
+        }
     }
 
     /// Number of centroids.
@@ -228,7 +243,10 @@ impl Centroids {
             self.nearest_l2_gemm(xs, &norms)
         } else {
             xs.par_chunks_exact(self.dim)
-                .map_init(|| vec![0.0f32; self.blocks.len() / self.dim], |buf, x| self.nearest_one(x, metric, buf))
+                .map_init(
+                    || vec![0.0f32; self.blocks.len() / self.dim],
+                    |buf, x| self.nearest_one(x, metric, buf),
+                )
                 .collect()
         }
     }
@@ -251,7 +269,7 @@ impl Centroids {
                 Metric::L2 => (sq_norm_fast(x), self.max_sq_norm),
             };
             if mag + max_mag <= MAX_FILTER_MAGNITUDE {
-                self.sparse_filter(x, metric, buf);
+                self.sparse_filter(x, metric, mag, buf);
                 let margin = self.margin(mag + max_mag);
                 return self.recheck(x, metric, &buf[..self.len()], margin);
             }
@@ -259,9 +277,12 @@ impl Centroids {
         self.nearest_blocked(x, metric)
     }
 
-    /// Error margin of the filtered kernels for magnitudes summing to `mag`: twice the
-    /// sum of the worst-case errors of a filtered value and of [`distance`], times
-    /// [`MARGIN_FACTOR`]/8 of slack, plus an allowance for underflow.
+    /// Error margin of the filtered kernels, `16 (d + 8) u mag + (d + 8) f32::MIN_POSITIVE`
+    /// where `mag` is `|x| + max |c|` (L1 norms, or squared L2 norms) and `u = 2^-24`. The
+    /// argmin of [`distance`] is within `2 (filter error + distance error)` of the smallest
+    /// filter value; for every filter here that is at most `(8 d + 20) u mag` (worst-case
+    /// recursive-summation bounds), so the margin has a factor 2 of slack, and the second
+    /// term covers underflow.
     fn margin(&self, mag: f32) -> f32 {
         let terms = (self.dim + 8) as f32;
         MARGIN_FACTOR * terms * UNIT_ROUNDOFF * mag + terms * f32::MIN_POSITIVE
@@ -333,7 +354,11 @@ impl Centroids {
             let base = (b * LANES) as u32;
             for l in 0..LANES {
                 let less = acc[l] < best_d[l];
-                second[l] = if less { best_d[l] } else { second[l].min(acc[l]) };
+                second[l] = if less {
+                    best_d[l]
+                } else {
+                    second[l].min(acc[l])
+                };
                 best_d[l] = if less { acc[l] } else { best_d[l] };
                 best_i[l] = if less { base + l as u32 } else { best_i[l] };
             }
@@ -359,37 +384,68 @@ impl Centroids {
         (best, min, next)
     }
 
-    /// Filter values of a sparse row into `out` (one per padded centroid):
-    /// L1: `|c|_1 + sum_{x_t != 0} (|x_t - c_t| - |c_t|)`;
-    /// L2: `|c|^2 + sum_{x_t != 0} ((x_t - c_t)^2 - c_t^2)`.
-    fn sparse_filter(&self, x: &[f32], metric: Metric, out: &mut [f32]) {
+    /// Filter values of a sparse row into `out` (one per padded centroid), from the
+    /// non-zero coordinates of `x` only:
+    /// - L1, `x` and all centroids non-negative:
+    ///   `|c|_1 + |x|_1 - 2 sum_{x_t != 0} min(x_t, c_t)`;
+    /// - L1 otherwise: `|c|_1 + sum_{x_t != 0} (|x_t - c_t| - |c_t|)`;
+    /// - L2: `|c|^2 + |x|^2 - 2 sum_{x_t != 0} x_t c_t`.
+    ///
+    /// All are exact identities for `|x - c|_1` and `|x - c|^2`; the rounding differs
+    /// from [`distance`], which [`Centroids::recheck`] accounts for.
+    /// `x_mag` is `abs_sum_fast(x)` for L1 and `sq_norm_fast(x)` for L2.
+    fn sparse_filter(&self, x: &[f32], metric: Metric, x_mag: f32, out: &mut [f32]) {
         let dim = self.dim;
-        let support: Vec<(usize, f32)> =
-            x.iter().enumerate().filter(|(_, v)| **v != 0.0).map(|(t, &v)| (t, v)).collect();
-        for (b, (block, acc)) in self.blocks.chunks_exact(dim * LANES).zip(out.chunks_exact_mut(LANES)).enumerate() {
+        let support: Vec<(usize, f32)> = x
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| **v != 0.0)
+            .map(|(t, &v)| (t, v))
+            .collect();
+        let non_negative = self.non_negative && support.iter().all(|&(_, v)| v > 0.0);
+        for (b, (block, acc)) in self
+            .blocks
+            .chunks_exact(dim * LANES)
+            .zip(out.chunks_exact_mut(LANES))
+            .enumerate()
+        {
+            let lanes = b * LANES..(b + 1) * LANES;
             let mut a = [0.0f32; LANES];
             match metric {
+                Metric::L1 if non_negative => {
+                    for &(t, xt) in &support {
+                        let row = &block[t * LANES..(t + 1) * LANES];
+                        for l in 0..LANES {
+                            a[l] += if xt < row[l] { xt } else { row[l] };
+                        }
+                    }
+                    for ((o, &s), &n) in acc.iter_mut().zip(&a).zip(&self.abs_norms[lanes]) {
+                        *o = (n + x_mag) - 2.0 * s;
+                    }
+                }
                 Metric::L1 => {
-                    a.copy_from_slice(&self.abs_norms[b * LANES..(b + 1) * LANES]);
                     for &(t, xt) in &support {
                         let row = &block[t * LANES..(t + 1) * LANES];
                         for l in 0..LANES {
                             a[l] += (xt - row[l]).abs() - row[l].abs();
                         }
                     }
+                    for ((o, &s), &n) in acc.iter_mut().zip(&a).zip(&self.abs_norms[lanes]) {
+                        *o = n + s;
+                    }
                 }
                 Metric::L2 => {
-                    a.copy_from_slice(&self.sq_norms[b * LANES..(b + 1) * LANES]);
                     for &(t, xt) in &support {
                         let row = &block[t * LANES..(t + 1) * LANES];
                         for l in 0..LANES {
-                            let d = xt - row[l];
-                            a[l] += d * d - row[l] * row[l];
+                            a[l] += xt * row[l];
                         }
+                    }
+                    for ((o, &s), &n) in acc.iter_mut().zip(&a).zip(&self.sq_norms[lanes]) {
+                        *o = (n + x_mag) - 2.0 * s;
                     }
                 }
             }
-            acc.copy_from_slice(&a);
         }
     }
 
@@ -536,7 +592,10 @@ fn sq_dist_fast(a: &[f32], b: &[f32]) -> f32 {
 #[inline]
 fn min_fast(v: &[f32]) -> f32 {
     let chunks = v.chunks_exact(LANES);
-    let mut m = chunks.remainder().iter().fold(f32::INFINITY, |m, &x| m.min(x));
+    let mut m = chunks
+        .remainder()
+        .iter()
+        .fold(f32::INFINITY, |m, &x| m.min(x));
     let mut acc = [f32::INFINITY; LANES];
     for c in chunks {
         for l in 0..LANES {
@@ -571,7 +630,22 @@ fn gemm_abt(a: &[f32], m: usize, k: usize, b: &[f32], n: usize, out: &mut [f32])
     // m*n values written with row stride n. All indices stay inside the slices, `out` does
     // not alias the inputs (it is a unique borrow), and beta = 0 means `out` is not read.
     unsafe {
-        matrixmultiply::sgemm(m, k, n, 1.0, a.as_ptr(), k_s, 1, b.as_ptr(), 1, k_s, 0.0, out.as_mut_ptr(), n_s, 1);
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            k_s,
+            1,
+            b.as_ptr(),
+            1,
+            k_s,
+            0.0,
+            out.as_mut_ptr(),
+            n_s,
+            1,
+        );
     }
 }
 
@@ -643,13 +717,20 @@ pub struct KMeansParams {
 impl KMeansParams {
     /// `k` clusters, `max_iter` 300, `tol` 1e-4.
     pub fn new(k: usize) -> Self {
-        Self { k, ..Self::default() }
+        Self {
+            k,
+            ..Self::default()
+        }
     }
 }
 
 impl Default for KMeansParams {
     fn default() -> Self {
-        Self { k: 0, max_iter: 300, tol: 1e-4 }
+        Self {
+            k: 0,
+            max_iter: 300,
+            tol: 1e-4,
+        }
     }
 }
 
@@ -672,7 +753,11 @@ pub enum KMeansProgress {
     Seeding { done: usize, total: usize },
     /// Lloyd iteration `iteration` (from 1) moved the centres by `shift` (sum of squared
     /// shifts); the run stops once `shift <= threshold`.
-    Iteration { iteration: usize, shift: f64, threshold: f64 },
+    Iteration {
+        iteration: usize,
+        shift: f64,
+        threshold: f64,
+    },
 }
 
 /// Seeding refreshes the exact nearest-seed distances once the number of seeds not yet
@@ -703,7 +788,7 @@ const GEMM_MIN_PENDING: usize = 8;
 /// assignment no longer changes, or when the sum of squared centre shifts is at most
 /// `tol * mean_t var_t(samples)`, or after `max_iter` iterations. "Nearest" is the exact
 /// argmin, ties to the lowest index, of a fixed `f32` kernel: [`distance`] below 16
-/// dimensions, a [`LANES`]-lane sum from 16 up. Samples whose assignment provably cannot
+/// dimensions, a 16-lane sum from 16 up. Samples whose assignment provably cannot
 /// change are skipped using triangle-inequality bounds (Elkan's per-centre lower bounds
 /// from 16 dimensions while `samples x k` fits in 2^26 entries, Hamerly's single bound
 /// below 16), with floating-point error margins so that skipping never alters a result.
@@ -734,8 +819,11 @@ fn kmeans_impl(
     if k == 0 || dim == 0 {
         return Err(CvtError::NothingToCluster { k, dim });
     }
-    if samples.len() % dim != 0 {
-        return Err(CvtError::SampleShape { len: samples.len(), dim });
+    if !samples.len().is_multiple_of(dim) {
+        return Err(CvtError::SampleShape {
+            len: samples.len(),
+            dim,
+        });
     }
     let n = samples.len() / dim;
     if n < k {
@@ -748,7 +836,7 @@ fn kmeans_impl(
         return Err(CvtError::SampleNotFinite { index });
     }
     let norms: Vec<f32> = samples.par_chunks_exact(dim).map(sq_norm_fast).collect();
-    if let Some(row) = norms.iter().position(|v| !(*v <= MAX_FILTER_MAGNITUDE)) {
+    if let Some(row) = norms.iter().position(|v| v.partial_cmp(&MAX_FILTER_MAGNITUDE) != Some(std::cmp::Ordering::Less) && *v != MAX_FILTER_MAGNITUDE) {
         return Err(CvtError::SampleTooLarge { row });
     }
     let threshold = params.tol * mean_variance(samples, dim);
@@ -770,7 +858,11 @@ fn kmeans_impl(
         centroids = Centroids::prepare(dim, updated);
         let changed = lloyd.reassign(&centroids, &shifts);
         iterations = iteration;
-        progress(KMeansProgress::Iteration { iteration, shift, threshold });
+        progress(KMeansProgress::Iteration {
+            iteration,
+            shift,
+            threshold,
+        });
         if !changed || shift <= threshold {
             converged = true;
             break;
@@ -778,7 +870,14 @@ fn kmeans_impl(
     }
     lloyd.refresh_distances(&centroids);
     let inertia = lloyd.dist.iter().map(|&d| f64::from(d)).sum();
-    Ok((centroids, KMeansReport { iterations, inertia, converged }))
+    Ok((
+        centroids,
+        KMeansReport {
+            iterations,
+            inertia,
+            converged,
+        },
+    ))
 }
 
 /// Rows per chunk of the fixed-order parallel reductions.
@@ -808,7 +907,10 @@ fn mean_variance(samples: &[f32], dim: usize) -> f64 {
         }
         total
     };
-    let means: Vec<f64> = sum_cols(&|_, v| f64::from(v)).into_iter().map(|s| s / n as f64).collect();
+    let means: Vec<f64> = sum_cols(&|_, v| f64::from(v))
+        .into_iter()
+        .map(|s| s / n as f64)
+        .collect();
     let vars = sum_cols(&|t, v| {
         let d = f64::from(v) - means[t];
         d * d
@@ -909,15 +1011,26 @@ enum Recheck {
 }
 
 impl<'a> Lloyd<'a> {
-    fn new(samples: &'a [f32], dim: usize, norms: &'a [f32], centroids: &Centroids, use_bounds: bool) -> Self {
+    fn new(
+        samples: &'a [f32],
+        dim: usize,
+        norms: &'a [f32],
+        centroids: &Centroids,
+        use_bounds: bool,
+    ) -> Self {
         let n = norms.len();
         let k = centroids.len();
         let bounds = if !use_bounds {
             Bounds::Full
         } else if dim < HIGH_DIM {
-            Bounds::Hamerly { second: vec![0.0; n] }
+            Bounds::Hamerly {
+                second: vec![0.0; n],
+            }
         } else if n.saturating_mul(k) <= MAX_BOUND_ENTRIES {
-            Bounds::Elkan { lower: vec![0.0; n * k], cum: vec![0.0; k] }
+            Bounds::Elkan {
+                lower: vec![0.0; n * k],
+                cum: vec![0.0; k],
+            }
         } else {
             Bounds::Full
         };
@@ -972,7 +1085,14 @@ impl<'a> Lloyd<'a> {
             for (dst, &i) in gathered.chunks_exact_mut(dim).zip(chunk) {
                 dst.copy_from_slice(self.row(i));
             }
-            gemm_abt(&gathered[..m * dim], m, dim, &centroids.data, k, &mut dots[..m * k]);
+            gemm_abt(
+                &gathered[..m * dim],
+                m,
+                dim,
+                &centroids.data,
+                k,
+                &mut dots[..m * k],
+            );
             let results: Vec<(usize, f32)> = dots[..m * k]
                 .par_chunks_mut(k)
                 .zip(chunk.par_iter())
@@ -1008,8 +1128,14 @@ impl<'a> Lloyd<'a> {
                     base = i + 1;
                 }
                 // In f32: sqrt(max(0, v - e)) + cum, shrunk to stay below the true bound.
-                let err: Vec<f32> = chunk.iter().map(|&i| f32_up(self_err(dim, self.norms[i], centroids))).collect();
-                let cum_down: Vec<f32> = cum.iter().map(|&c| f32_down(c * (1.0 - BOUND_SLACK))).collect();
+                let err: Vec<f32> = chunk
+                    .iter()
+                    .map(|&i| f32_up(self_err(dim, self.norms[i], centroids)))
+                    .collect();
+                let cum_down: Vec<f32> = cum
+                    .iter()
+                    .map(|&c| f32_down(c * (1.0 - BOUND_SLACK)))
+                    .collect();
                 rows_of
                     .into_par_iter()
                     .zip(dots[..m * k].par_chunks(k))
@@ -1032,7 +1158,10 @@ impl<'a> Lloyd<'a> {
 
     /// Low-dimensional rows: exact blocked kernel with the two smallest distances.
     fn measure_rows_blocked(&mut self, centroids: &Centroids, rows: &[usize]) -> bool {
-        let results: Vec<(usize, f32, f32)> = rows.par_iter().map(|&i| centroids.nearest2_l2(self.row(i))).collect();
+        let results: Vec<(usize, f32, f32)> = rows
+            .par_iter()
+            .map(|&i| centroids.nearest2_l2(self.row(i)))
+            .collect();
         let mut changed = false;
         for (&i, (j, d, second)) in rows.iter().zip(results) {
             let e = self.err(i, centroids);
@@ -1061,7 +1190,10 @@ impl<'a> Lloyd<'a> {
                 for (c, s) in cum.iter_mut().zip(shifts) {
                     *c += s;
                 }
-                let cum_up: Vec<f32> = cum.iter().map(|&c| f32_up(c * (1.0 + 2.0 * BOUND_SLACK))).collect();
+                let cum_up: Vec<f32> = cum
+                    .iter()
+                    .map(|&c| f32_up(c * (1.0 + 2.0 * BOUND_SLACK)))
+                    .collect();
                 let cum: &[f64] = cum;
                 let max_evals = (k / 8).max(16);
                 lower
@@ -1075,7 +1207,8 @@ impl<'a> Lloyd<'a> {
                         let e = self_err(dim, norms[i], centroids);
                         let a = *label;
                         *upper = (*upper + shifts[a]) * (1.0 + BOUND_SLACK);
-                        let reach = |u: f64| f32_up((u * u + 2.0 * e).sqrt() * (1.0 + 2.0 * BOUND_SLACK));
+                        let reach =
+                            |u: f64| f32_up((u * u + 2.0 * e).sqrt() * (1.0 + 2.0 * BOUND_SLACK));
                         let mut up = reach(*upper);
                         viol.clear();
                         for (j, (&l, &c)) in lrow.iter().zip(&cum_up).enumerate() {
@@ -1145,7 +1278,11 @@ impl<'a> Lloyd<'a> {
                         let da = Self::kernel(&samples[i * dim..(i + 1) * dim], centroids.row(a));
                         *dist = da;
                         *upper = upper_from(da, e);
-                        if *s > reach(*upper) { Recheck::Same } else { Recheck::Full }
+                        if *s > reach(*upper) {
+                            Recheck::Same
+                        } else {
+                            Recheck::Full
+                        }
                     })
                     .collect()
             }
@@ -1168,7 +1305,9 @@ impl<'a> Lloyd<'a> {
             .par_iter_mut()
             .zip(self.labels.par_iter())
             .enumerate()
-            .for_each(|(i, (d, &a))| *d = Self::kernel(&samples[i * dim..(i + 1) * dim], centroids.row(a)));
+            .for_each(|(i, (d, &a))| {
+                *d = Self::kernel(&samples[i * dim..(i + 1) * dim], centroids.row(a))
+            });
     }
 
     /// New centres: means of the assigned samples, empty clusters relocated to the
@@ -1246,7 +1385,9 @@ impl<'a> Lloyd<'a> {
 /// twice the derived worst case.
 #[inline]
 fn self_err(dim: usize, norm: f32, centroids: &Centroids) -> f64 {
-    4.0 * (dim + 8) as f64 * f64::from(UNIT_ROUNDOFF) * (f64::from(norm) + f64::from(centroids.max_sq_norm))
+    4.0 * (dim + 8) as f64
+        * f64::from(UNIT_ROUNDOFF)
+        * (f64::from(norm) + f64::from(centroids.max_sq_norm))
 }
 
 /// State of the lazy k-means++ seeding.
@@ -1287,7 +1428,10 @@ impl Seeding<'_> {
         if pending.is_empty() {
             return;
         }
-        let seeds: Vec<f32> = pending.iter().flat_map(|&p| self.row(p).iter().copied()).collect();
+        let seeds: Vec<f32> = pending
+            .iter()
+            .flat_map(|&p| self.row(p).iter().copied())
+            .collect();
         let seed_norms: Vec<f32> = pending.iter().map(|&p| self.norms[p]).collect();
         let max_seed_norm = seed_norms.iter().fold(0.0f32, |m, &v| m.max(v));
         let p = pending.len();
@@ -1352,7 +1496,7 @@ impl Seeding<'_> {
         let mut rejections = 0;
         loop {
             let total = self.total();
-            if !(total > 0.0) {
+            if total.is_nan() || total <= 0.0 {
                 if !self.pending.is_empty() {
                     self.refresh();
                     continue;
@@ -1408,7 +1552,10 @@ fn seed_plus_plus(
         let chosen = st.draw(rng);
         seeds.push(chosen);
         st.pending.push(chosen);
-        progress(KMeansProgress::Seeding { done: seeds.len(), total: k });
+        progress(KMeansProgress::Seeding {
+            done: seeds.len(),
+            total: k,
+        });
     }
     seeds
 }
@@ -1429,7 +1576,10 @@ mod tests {
 
     #[test]
     fn rejects_bad_shapes() {
-        assert_eq!(Centroids::new(2, vec![1.0; 3]), Err(CvtError::BadShape { len: 3, dim: 2 }));
+        assert_eq!(
+            Centroids::new(2, vec![1.0; 3]),
+            Err(CvtError::BadShape { len: 3, dim: 2 })
+        );
         assert_eq!(Centroids::new(2, vec![]), Err(CvtError::Empty));
         assert_eq!(
             Centroids::new(1, vec![0.0, f32::NAN]),
@@ -1441,7 +1591,9 @@ mod tests {
     fn occupancy(rows: usize, dim: usize, steps: usize, rng: &mut impl Rng) -> Vec<f32> {
         let mut out = vec![0.0f32; rows * dim];
         for row in out.chunks_exact_mut(dim) {
-            let support: Vec<usize> = (0..rng.random_range(1..=steps.min(dim))).map(|_| rng.random_range(0..dim)).collect();
+            let support: Vec<usize> = (0..rng.random_range(1..=steps.min(dim)))
+                .map(|_| rng.random_range(0..dim))
+                .collect();
             for _ in 0..steps {
                 row[support[rng.random_range(0..support.len())]] += 1.0 / steps as f32;
             }
@@ -1483,7 +1635,14 @@ mod tests {
     #[test]
     fn nearest_batch_equals_nearest_on_random_sparse_and_tied_inputs() {
         let mut rng = seed::rng(1);
-        for &(dim, k) in &[(1usize, 1usize), (3, 5), (4, 40), (30, 17), (64, 100), (500, 64)] {
+        for &(dim, k) in &[
+            (1usize, 1usize),
+            (3, 5),
+            (4, 40),
+            (30, 17),
+            (64, 100),
+            (500, 64),
+        ] {
             let data: Vec<f32> = (0..dim * k).map(|_| rng.random_range(0.0..1.0)).collect();
             let c = Centroids::new(dim, data).unwrap();
             let mut xs: Vec<f32> = (0..dim * 40).map(|_| rng.random_range(-0.5..1.5)).collect();
@@ -1534,10 +1693,18 @@ mod tests {
         let mut buf = vec![0.0f32; k.div_ceil(LANES) * LANES];
         for x in xs.chunks_exact(dim) {
             for metric in [Metric::L1, Metric::L2] {
-                c.sparse_filter(x, metric, &mut buf);
+                let mag = match metric {
+                    Metric::L1 => abs_sum_fast(x),
+                    Metric::L2 => sq_norm_fast(x),
+                };
+                c.sparse_filter(x, metric, mag, &mut buf);
                 for j in 0..k {
                     let exact = distance(x, c.row(j), metric);
-                    assert!((buf[j] - exact).abs() <= 1e-5 * (1.0 + exact), "{metric:?} {} {exact}", buf[j]);
+                    assert!(
+                        (buf[j] - exact).abs() <= 1e-5 * (1.0 + exact),
+                        "{metric:?} {} {exact}",
+                        buf[j]
+                    );
                 }
                 let argmin = (0..k).fold(0, |b, j| if buf[j] < buf[b] { j } else { b });
                 let exact = c.nearest(x, metric);
@@ -1557,9 +1724,16 @@ mod tests {
         let xs = occupancy(200, dim, 200, &mut rng);
         let dense: Vec<f32> = sample_dirichlet_ones(200, dim, &mut rng);
         let run = |threads: usize| {
-            rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| {
-                (c.nearest_batch(&xs, Metric::L1), c.nearest_batch(&dense, Metric::L2))
-            })
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| {
+                    (
+                        c.nearest_batch(&xs, Metric::L1),
+                        c.nearest_batch(&dense, Metric::L2),
+                    )
+                })
         };
         assert_eq!(run(1), run(3));
     }
@@ -1572,7 +1746,7 @@ mod tests {
         assert_eq!(xs.len(), n * dim);
         let mut mean = vec![0.0f64; dim];
         for row in xs.chunks_exact(dim) {
-            assert!(row.iter().all(|&v| v >= 0.0 && v <= 1.0));
+            assert!(row.iter().all(|v| (0.0..=1.0).contains(v)));
             let s: f64 = row.iter().map(|&v| f64::from(v)).sum();
             assert!((s - 1.0).abs() < 1e-5, "{s}");
             for (m, &v) in mean.iter_mut().zip(row) {
@@ -1580,7 +1754,10 @@ mod tests {
             }
         }
         // E[x_t] = 1/dim, sd of the mean of n draws ~ 1/(dim sqrt(n)).
-        assert!(mean.iter().all(|m| (m - 1.0 / dim as f64).abs() < 5e-3), "{mean:?}");
+        assert!(
+            mean.iter().all(|m| (m - 1.0 / dim as f64).abs() < 5e-3),
+            "{mean:?}"
+        );
         assert_eq!(xs, sample_dirichlet_ones(n, dim, &mut seed::rng(5)));
         assert!(sample_dirichlet_ones(3, 0, &mut rng).is_empty());
     }
@@ -1605,7 +1782,8 @@ mod tests {
         for _ in 0..n {
             for c in centres.chunks_exact(dim) {
                 for &v in c {
-                    let noise: f32 = (0..4).map(|_| rng.random_range(-1.0f32..1.0)).sum::<f32>() * 0.5;
+                    let noise: f32 =
+                        (0..4).map(|_| rng.random_range(-1.0f32..1.0)).sum::<f32>() * 0.5;
                     out.push(v + s * noise);
                 }
             }
@@ -1615,17 +1793,26 @@ mod tests {
 
     fn recovers(dim: usize, k: usize, seed: u64) {
         let mut rng = seed::rng(seed);
-        let centres: Vec<f32> = (0..k * dim).map(|_| rng.random_range(-50.0f32..50.0)).collect();
+        let centres: Vec<f32> = (0..k * dim)
+            .map(|_| rng.random_range(-50.0f32..50.0))
+            .collect();
         let xs = blobs(&centres, dim, 60, 0.1, &mut rng);
         let (c, report) = kmeans(&xs, dim, &KMeansParams::new(k), seed, &mut |_| {}).unwrap();
         assert!(report.converged);
         for truth in centres.chunks_exact(dim) {
             let j = c.nearest(truth, Metric::L2);
-            assert!(distance(truth, c.row(j), Metric::L2) < 0.01 * dim as f32, "dim {dim}");
+            assert!(
+                distance(truth, c.row(j), Metric::L2) < 0.01 * dim as f32,
+                "dim {dim}"
+            );
         }
         // Inertia ~ samples * dim * var(noise) = 60 k * dim * 0.01 / 3.
         let expected = 60.0 * k as f64 * dim as f64 * 0.01 / 3.0;
-        assert!((report.inertia / expected - 1.0).abs() < 0.1, "{} vs {expected}", report.inertia);
+        assert!(
+            (report.inertia / expected - 1.0).abs() < 0.1,
+            "{} vs {expected}",
+            report.inertia
+        );
     }
 
     #[test]
@@ -1638,7 +1825,11 @@ mod tests {
     fn kmeans_is_deterministic_and_thread_independent() {
         let mut rng = seed::rng(8);
         let xs = sample_dirichlet_ones(3000, 40, &mut rng);
-        let params = KMeansParams { k: 64, max_iter: 20, tol: 1e-4 };
+        let params = KMeansParams {
+            k: 64,
+            max_iter: 20,
+            tol: 1e-4,
+        };
         let run = |threads: usize, seed: u64| {
             rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
@@ -1655,7 +1846,11 @@ mod tests {
         assert_eq!(ra, rc);
         assert_ne!(run(2, 12).0, a);
         let low = sample_uniform_box(4000, &[-1.0; 4], &[1.0; 4], &mut rng);
-        let small = KMeansParams { k: 50, max_iter: 30, tol: 1e-4 };
+        let small = KMeansParams {
+            k: 50,
+            max_iter: 30,
+            tol: 1e-4,
+        };
         let p = kmeans(&low, 4, &small, 3, &mut |_| {}).unwrap();
         assert_eq!(p, kmeans(&low, 4, &small, 3, &mut |_| {}).unwrap());
     }
@@ -1665,17 +1860,34 @@ mod tests {
         let mut rng = seed::rng(9);
         let xs = sample_uniform_box(3000, &[-1.0; 3], &[1.0; 3], &mut rng);
         let mut events = Vec::new();
-        let params = KMeansParams { k: 60, max_iter: 3, tol: 0.0 };
+        let params = KMeansParams {
+            k: 60,
+            max_iter: 3,
+            tol: 0.0,
+        };
         let (_, r) = kmeans(&xs, 3, &params, 1, &mut |p| events.push(p)).unwrap();
         assert_eq!(r.iterations, 3);
         assert!(!r.converged);
-        let seeding = events.iter().filter(|e| matches!(e, KMeansProgress::Seeding { .. })).count();
+        let seeding = events
+            .iter()
+            .filter(|e| matches!(e, KMeansProgress::Seeding { .. }))
+            .count();
         assert_eq!(seeding, 60);
-        assert_eq!(events[59], KMeansProgress::Seeding { done: 60, total: 60 });
+        assert_eq!(
+            events[59],
+            KMeansProgress::Seeding {
+                done: 60,
+                total: 60
+            }
+        );
         let iters: Vec<usize> = events
             .iter()
             .filter_map(|e| match e {
-                KMeansProgress::Iteration { iteration, threshold, .. } => {
+                KMeansProgress::Iteration {
+                    iteration,
+                    threshold,
+                    ..
+                } => {
                     assert_eq!(*threshold, 0.0);
                     Some(*iteration)
                 }
@@ -1685,7 +1897,11 @@ mod tests {
         assert_eq!(iters, vec![1, 2, 3]);
 
         // A huge tolerance stops after the first update.
-        let loose = KMeansParams { k: 60, max_iter: 300, tol: 1e9 };
+        let loose = KMeansParams {
+            k: 60,
+            max_iter: 300,
+            tol: 1e9,
+        };
         let (_, r) = kmeans(&xs, 3, &loose, 1, &mut |_| {}).unwrap();
         assert_eq!((r.iterations, r.converged), (1, true));
 
@@ -1694,7 +1910,12 @@ mod tests {
         let mut last = None;
         let (c, r) = kmeans(&xs, 3, &KMeansParams::new(60), 1, &mut |p| last = Some(p)).unwrap();
         assert!(r.converged && r.iterations < 300);
-        if let Some(KMeansProgress::Iteration { iteration, shift, threshold }) = last {
+        if let Some(KMeansProgress::Iteration {
+            iteration,
+            shift,
+            threshold,
+        }) = last
+        {
             assert_eq!(iteration, r.iterations);
             assert!((threshold / (1e-4 / 3.0) - 1.0).abs() < 0.05, "{threshold}");
             if shift > threshold {
@@ -1709,7 +1930,18 @@ mod tests {
         }
 
         // No iteration: the seeds are samples.
-        let (c, r) = kmeans(&xs, 3, &KMeansParams { k: 10, max_iter: 0, tol: 1e-4 }, 5, &mut |_| {}).unwrap();
+        let (c, r) = kmeans(
+            &xs,
+            3,
+            &KMeansParams {
+                k: 10,
+                max_iter: 0,
+                tol: 1e-4,
+            },
+            5,
+            &mut |_| {},
+        )
+        .unwrap();
         assert_eq!((r.iterations, r.converged), (0, false));
         for j in 0..10 {
             assert!(xs.chunks_exact(3).any(|x| x == c.row(j)));
@@ -1720,7 +1952,9 @@ mod tests {
     fn naive_inertia(xs: &[f32], c: &Centroids) -> f64 {
         xs.chunks_exact(c.dim())
             .map(|x| {
-                let d = (0..c.len()).map(|j| Lloyd::kernel(x, c.row(j))).fold(f32::INFINITY, f32::min);
+                let d = (0..c.len())
+                    .map(|j| Lloyd::kernel(x, c.row(j)))
+                    .fold(f32::INFINITY, f32::min);
                 f64::from(d)
             })
             .sum()
@@ -1731,7 +1965,18 @@ mod tests {
         let mut rng = seed::rng(10);
         for dim in [3, 32] {
             let xs = sample_dirichlet_ones(2000, dim, &mut rng);
-            let (c, r) = kmeans(&xs, dim, &KMeansParams { k: 40, max_iter: 5, tol: 0.0 }, 2, &mut |_| {}).unwrap();
+            let (c, r) = kmeans(
+                &xs,
+                dim,
+                &KMeansParams {
+                    k: 40,
+                    max_iter: 5,
+                    tol: 0.0,
+                },
+                2,
+                &mut |_| {},
+            )
+            .unwrap();
             assert_eq!(r.inertia, naive_inertia(&xs, &c));
         }
         // Below 16 dimensions the kernel is exactly `distance`.
@@ -1739,7 +1984,10 @@ mod tests {
         let c = Centroids::new(15, xs[..15 * 7].to_vec()).unwrap();
         for x in xs.chunks_exact(15) {
             for j in 0..7 {
-                assert_eq!(Lloyd::kernel(x, c.row(j)).to_bits(), distance(x, c.row(j), Metric::L2).to_bits());
+                assert_eq!(
+                    Lloyd::kernel(x, c.row(j)).to_bits(),
+                    distance(x, c.row(j), Metric::L2).to_bits()
+                );
             }
         }
     }
@@ -1748,13 +1996,31 @@ mod tests {
     fn bounds_never_change_the_result() {
         let mut rng = seed::rng(13);
         let cases: Vec<(Vec<f32>, usize, usize)> = vec![
-            (sample_uniform_box(3000, &[-1.0; 3], &[1.0; 3], &mut rng), 3, 60),
+            (
+                sample_uniform_box(3000, &[-1.0; 3], &[1.0; 3], &mut rng),
+                3,
+                60,
+            ),
             (sample_dirichlet_ones(3000, 40, &mut rng), 40, 80),
             (sample_dirichlet_ones(1500, 200, &mut rng), 200, 150),
-            (blobs(&sample_uniform_box(8, &[-5.0; 20], &[5.0; 20], &mut rng), 20, 100, 1.0, &mut rng), 20, 30),
+            (
+                blobs(
+                    &sample_uniform_box(8, &[-5.0; 20], &[5.0; 20], &mut rng),
+                    20,
+                    100,
+                    1.0,
+                    &mut rng,
+                ),
+                20,
+                30,
+            ),
         ];
         for (xs, dim, k) in cases {
-            let params = KMeansParams { k, max_iter: 100, tol: 0.0 };
+            let params = KMeansParams {
+                k,
+                max_iter: 100,
+                tol: 0.0,
+            };
             let mut shifts_a = Vec::new();
             let mut shifts_b = Vec::new();
             let a = kmeans_impl(&xs, dim, &params, 5, &mut |p| shifts_a.push(p), true).unwrap();
@@ -1768,7 +2034,10 @@ mod tests {
     #[test]
     fn kmeans_handles_duplicates_and_k_equal_n() {
         // Four distinct points, k = 6: seeding must still return 6 seeds.
-        let xs: Vec<f32> = [0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 5.0, 5.0, 1.0, 1.0, 0.0, 0.0, 9.0, 9.0, 5.0, 5.0].to_vec();
+        let xs: Vec<f32> = [
+            0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 5.0, 5.0, 1.0, 1.0, 0.0, 0.0, 9.0, 9.0, 5.0, 5.0,
+        ]
+        .to_vec();
         let (c, r) = kmeans(&xs, 2, &KMeansParams::new(6), 4, &mut |_| {}).unwrap();
         assert_eq!(c.len(), 6);
         assert_eq!(r.inertia, 0.0);
@@ -1781,18 +2050,39 @@ mod tests {
         let xs = vec![0.0f32; 20];
         let p = |k| KMeansParams::new(k);
         let none = &mut |_| {};
-        assert_eq!(kmeans(&xs, 2, &p(0), 0, none).unwrap_err(), CvtError::NothingToCluster { k: 0, dim: 2 });
-        assert_eq!(kmeans(&xs, 0, &p(1), 0, none).unwrap_err(), CvtError::NothingToCluster { k: 1, dim: 0 });
-        assert_eq!(kmeans(&xs, 3, &p(1), 0, none).unwrap_err(), CvtError::SampleShape { len: 20, dim: 3 });
-        assert_eq!(kmeans(&xs, 2, &p(11), 0, none).unwrap_err(), CvtError::TooFewSamples { samples: 10, k: 11 });
+        assert_eq!(
+            kmeans(&xs, 2, &p(0), 0, none).unwrap_err(),
+            CvtError::NothingToCluster { k: 0, dim: 2 }
+        );
+        assert_eq!(
+            kmeans(&xs, 0, &p(1), 0, none).unwrap_err(),
+            CvtError::NothingToCluster { k: 1, dim: 0 }
+        );
+        assert_eq!(
+            kmeans(&xs, 3, &p(1), 0, none).unwrap_err(),
+            CvtError::SampleShape { len: 20, dim: 3 }
+        );
+        assert_eq!(
+            kmeans(&xs, 2, &p(11), 0, none).unwrap_err(),
+            CvtError::TooFewSamples { samples: 10, k: 11 }
+        );
         let bad_tol = KMeansParams { tol: -1.0, ..p(2) };
-        assert_eq!(kmeans(&xs, 2, &bad_tol, 0, none).unwrap_err(), CvtError::InvalidTolerance { tol: -1.0 });
+        assert_eq!(
+            kmeans(&xs, 2, &bad_tol, 0, none).unwrap_err(),
+            CvtError::InvalidTolerance { tol: -1.0 }
+        );
         let mut nan = xs.clone();
         nan[7] = f32::NAN;
-        assert_eq!(kmeans(&nan, 2, &p(2), 0, none).unwrap_err(), CvtError::SampleNotFinite { index: 7 });
+        assert_eq!(
+            kmeans(&nan, 2, &p(2), 0, none).unwrap_err(),
+            CvtError::SampleNotFinite { index: 7 }
+        );
         let mut big = xs.clone();
         big[4] = 1e30;
-        assert_eq!(kmeans(&big, 2, &p(2), 0, none).unwrap_err(), CvtError::SampleTooLarge { row: 2 });
+        assert_eq!(
+            kmeans(&big, 2, &p(2), 0, none).unwrap_err(),
+            CvtError::SampleTooLarge { row: 2 }
+        );
         assert!(KMeansParams::default().k == 0 && KMeansParams::default().max_iter == 300);
     }
 
@@ -1816,7 +2106,12 @@ mod tests {
         let seeds = [0.0f32, 11.0, 4.0];
         let weight: Vec<f64> = xs
             .iter()
-            .map(|&x| seeds.iter().map(|&s| f64::from((x - s) * (x - s))).fold(f64::INFINITY, f64::min))
+            .map(|&x| {
+                seeds
+                    .iter()
+                    .map(|&s| f64::from((x - s) * (x - s)))
+                    .fold(f64::INFINITY, f64::min)
+            })
             .collect();
         let total: f64 = weight.iter().sum();
         let mut counts = [0usize; 8];
@@ -1831,7 +2126,10 @@ mod tests {
             let p = weight[i] / total;
             let got = counts[i] as f64 / trials as f64;
             let sd = (p * (1.0 - p) / trials as f64).sqrt();
-            assert!((got - p).abs() <= 5.0 * sd + 1e-9, "sample {i}: {got} vs {p}");
+            assert!(
+                (got - p).abs() <= 5.0 * sd + 1e-9,
+                "sample {i}: {got} vs {p}"
+            );
         }
     }
 }

@@ -262,7 +262,7 @@ const PAD: i32 = i32::MAX;
 /// than any member's own differences, and rounding is monotone, so the bound never exceeds
 /// the computed distance of a centroid in the box; a block is skipped only when its bound
 /// is strictly greater than the best distance.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct Occupancy {
     dim: usize,
     len: usize,
@@ -291,6 +291,16 @@ enum Node {
     },
     /// A block of centroids.
     Leaf { block: usize },
+}
+
+impl std::fmt::Debug for Occupancy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Occupancy")
+            .field("dim", &self.dim)
+            .field("len", &self.len)
+            .field("blocks", &self.index.len())
+            .finish_non_exhaustive()
+    }
 }
 
 impl Occupancy {

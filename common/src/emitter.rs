@@ -17,14 +17,20 @@ pub struct IsoLineConfig {
 
 impl Default for IsoLineConfig {
     fn default() -> Self {
-        Self { iso_sigma: 0.05, line_sigma: 0.1 }
+        Self {
+            iso_sigma: 0.05,
+            line_sigma: 0.1,
+        }
     }
 }
 
 impl IsoLineConfig {
     /// Both standard deviations must be finite and non-negative.
     pub fn validate(&self) -> Result<(), EmitterError> {
-        for (name, value) in [("iso_sigma", self.iso_sigma), ("line_sigma", self.line_sigma)] {
+        for (name, value) in [
+            ("iso_sigma", self.iso_sigma),
+            ("line_sigma", self.line_sigma),
+        ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(EmitterError::InvalidSigma { name, value });
             }
@@ -40,8 +46,15 @@ pub enum EmitterError {
     #[error("cannot emit offspring from an empty archive")]
     EmptyArchive,
     /// Two parents have genomes of different lengths.
-    #[error("parents in cells {first} and {second} have genomes of {first_len} and {second_len} values")]
-    GenomeLengthMismatch { first: CellIndex, first_len: usize, second: CellIndex, second_len: usize },
+    #[error(
+        "parents in cells {first} and {second} have genomes of {first_len} and {second_len} values"
+    )]
+    GenomeLengthMismatch {
+        first: CellIndex,
+        first_len: usize,
+        second: CellIndex,
+        second_len: usize,
+    },
     /// A standard deviation is negative or not finite.
     #[error("{name} must be finite and non-negative, got {value}")]
     InvalidSigma { name: &'static str, value: f32 },
@@ -77,7 +90,12 @@ impl IsoLineEmitter {
     /// (two `f64` uniforms per attempt, `libm` logarithm) and are produced in pairs; the
     /// second of a pair is used by the next normal, across offspring. Genes are computed
     /// in `f32` as `(x1 + iso_sigma * z) + (line_sigma * l) * (x2 - x1)`.
-    pub fn ask(&self, archive: &Archive, batch: usize, rng: &mut impl Rng) -> Result<Vec<Vec<f32>>, EmitterError> {
+    pub fn ask(
+        &self,
+        archive: &Archive,
+        batch: usize,
+        rng: &mut impl Rng,
+    ) -> Result<Vec<Vec<f32>>, EmitterError> {
         self.config.validate()?;
         let parents: Vec<(CellIndex, &Elite)> = archive.iter().collect();
         if parents.is_empty() {
@@ -144,7 +162,10 @@ mod tests {
 
     fn archive(genomes: &[Vec<f32>]) -> Archive {
         let k = genomes.len();
-        let mut a = Archive::new(Centroids::new(1, (0..k).map(|i| i as f32).collect()).unwrap(), Metric::L1);
+        let mut a = Archive::new(
+            Centroids::new(1, (0..k).map(|i| i as f32).collect()).unwrap(),
+            Metric::L1,
+        );
         let batch = genomes
             .iter()
             .enumerate()
@@ -161,14 +182,21 @@ mod tests {
     }
 
     fn parents() -> Archive {
-        archive(&[vec![0.0, 1.0, 2.0], vec![10.0, -10.0, 5.0], vec![-3.0, 3.0, 0.5]])
+        archive(&[
+            vec![0.0, 1.0, 2.0],
+            vec![10.0, -10.0, 5.0],
+            vec![-3.0, 3.0, 0.5],
+        ])
     }
 
     #[test]
     fn empty_archive_is_an_error() {
         let a = Archive::new(Centroids::new(1, vec![0.0]).unwrap(), Metric::L1);
         let e = IsoLineEmitter::new(IsoLineConfig::default());
-        assert_eq!(e.ask(&a, 4, &mut seed::rng(1)), Err(EmitterError::EmptyArchive));
+        assert_eq!(
+            e.ask(&a, 4, &mut seed::rng(1)),
+            Err(EmitterError::EmptyArchive)
+        );
     }
 
     #[test]
@@ -195,7 +223,9 @@ mod tests {
                 let l = g.sample(&mut rng) as f32;
                 let z: Vec<f32> = (0..x1.len()).map(|_| g.sample(&mut rng) as f32).collect();
                 (0..x1.len())
-                    .map(|j| x1[j] + config.iso_sigma * z[j] + (config.line_sigma * l) * (x2[j] - x1[j]))
+                    .map(|j| {
+                        x1[j] + config.iso_sigma * z[j] + (config.line_sigma * l) * (x2[j] - x1[j])
+                    })
                     .collect()
             })
             .collect()
@@ -206,10 +236,18 @@ mod tests {
         let a = parents();
         for config in [
             IsoLineConfig::default(),
-            IsoLineConfig { iso_sigma: 0.0, line_sigma: 0.3 },
-            IsoLineConfig { iso_sigma: 0.2, line_sigma: 0.0 },
+            IsoLineConfig {
+                iso_sigma: 0.0,
+                line_sigma: 0.3,
+            },
+            IsoLineConfig {
+                iso_sigma: 0.2,
+                line_sigma: 0.0,
+            },
         ] {
-            let got = IsoLineEmitter::new(config.clone()).ask(&a, 32, &mut seed::rng(3)).unwrap();
+            let got = IsoLineEmitter::new(config.clone())
+                .ask(&a, 32, &mut seed::rng(3))
+                .unwrap();
             assert_eq!(got, replay(&a, &config, 32, 3));
         }
     }
@@ -218,7 +256,10 @@ mod tests {
     fn line_only_offspring_lie_on_the_parent_line() {
         let a = parents();
         let genomes: Vec<&Vec<f32>> = a.iter().map(|(_, e)| &e.genome).collect();
-        let e = IsoLineEmitter::new(IsoLineConfig { iso_sigma: 0.0, line_sigma: 0.5 });
+        let e = IsoLineEmitter::new(IsoLineConfig {
+            iso_sigma: 0.0,
+            line_sigma: 0.5,
+        });
         for child in e.ask(&a, 64, &mut seed::rng(11)).unwrap() {
             // child = x1 + s (x2 - x1) for some parents x1, x2 and a scalar s.
             let on_a_line = genomes.iter().any(|x1| {
@@ -239,11 +280,15 @@ mod tests {
     #[test]
     fn iso_only_noise_has_the_configured_scale() {
         let a = archive(&[vec![1.0; 500]]);
-        let e = IsoLineEmitter::new(IsoLineConfig { iso_sigma: 0.05, line_sigma: 0.0 });
+        let e = IsoLineEmitter::new(IsoLineConfig {
+            iso_sigma: 0.05,
+            line_sigma: 0.0,
+        });
         let kids = e.ask(&a, 40, &mut seed::rng(5)).unwrap();
         let diffs: Vec<f64> = kids.iter().flatten().map(|&v| f64::from(v) - 1.0).collect();
         let mean = diffs.iter().sum::<f64>() / diffs.len() as f64;
-        let sd = (diffs.iter().map(|d| (d - mean) * (d - mean)).sum::<f64>() / diffs.len() as f64).sqrt();
+        let sd = (diffs.iter().map(|d| (d - mean) * (d - mean)).sum::<f64>() / diffs.len() as f64)
+            .sqrt();
         assert!(mean.abs() < 0.002, "{mean}");
         assert!((sd - 0.05).abs() < 0.002, "{sd}");
     }
@@ -252,7 +297,10 @@ mod tests {
     fn zero_sigmas_copy_a_parent() {
         let a = parents();
         let genomes: Vec<&Vec<f32>> = a.iter().map(|(_, e)| &e.genome).collect();
-        let e = IsoLineEmitter::new(IsoLineConfig { iso_sigma: 0.0, line_sigma: 0.0 });
+        let e = IsoLineEmitter::new(IsoLineConfig {
+            iso_sigma: 0.0,
+            line_sigma: 0.0,
+        });
         for child in e.ask(&a, 20, &mut seed::rng(2)).unwrap() {
             assert!(genomes.iter().any(|g| **g == child));
         }
@@ -261,21 +309,36 @@ mod tests {
     #[test]
     fn rejects_bad_config_and_mismatched_parents() {
         let a = parents();
-        let e = IsoLineEmitter::new(IsoLineConfig { iso_sigma: -1.0, line_sigma: 0.1 });
+        let e = IsoLineEmitter::new(IsoLineConfig {
+            iso_sigma: -1.0,
+            line_sigma: 0.1,
+        });
         assert_eq!(
             e.ask(&a, 1, &mut seed::rng(0)),
-            Err(EmitterError::InvalidSigma { name: "iso_sigma", value: -1.0 })
+            Err(EmitterError::InvalidSigma {
+                name: "iso_sigma",
+                value: -1.0
+            })
         );
         let mixed = archive(&[vec![0.0], vec![0.0, 1.0]]);
         let e = IsoLineEmitter::new(IsoLineConfig::default());
         let err = (0..20).find_map(|s| e.ask(&mixed, 8, &mut seed::rng(s)).err());
-        assert!(matches!(err, Some(EmitterError::GenomeLengthMismatch { .. })), "{err:?}");
+        assert!(
+            matches!(err, Some(EmitterError::GenomeLengthMismatch { .. })),
+            "{err:?}"
+        );
     }
 
     #[test]
     fn config_serde_defaults_and_rejects_unknown_fields() {
         let c: IsoLineConfig = serde_json::from_str(r#"{"iso_sigma": 0.01}"#).unwrap();
-        assert_eq!(c, IsoLineConfig { iso_sigma: 0.01, line_sigma: 0.1 });
+        assert_eq!(
+            c,
+            IsoLineConfig {
+                iso_sigma: 0.01,
+                line_sigma: 0.1
+            }
+        );
         assert!(serde_json::from_str::<IsoLineConfig>(r#"{"isosigma": 0.01}"#).is_err());
     }
 

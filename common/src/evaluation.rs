@@ -55,6 +55,12 @@ pub enum EvalError {
     /// An evaluation needs at least one episode.
     #[error("episodes must be at least 1")]
     ZeroEpisodes,
+    /// A genome value is NaN or infinite.
+    #[error("genome value {index} is not finite")]
+    NonFiniteGenome {
+        /// Position of the first such value.
+        index: usize,
+    },
     /// The genome does not fit the policy layout.
     #[error("genome has {got} values, the policy layout needs {expected}")]
     GenomeLength {
@@ -166,7 +172,8 @@ impl Evaluator {
         self.env.as_ref()
     }
 
-    /// Evaluates `genome` on the task with seed `task_seed`.
+    /// Evaluates `genome` on the task with seed `task_seed`; genomes of the wrong length or
+    /// with non-finite values are rejected.
     pub fn evaluate(&mut self, genome: &[f32], task_seed: u64) -> Result<Evaluation, EvalError> {
         let mut buffers = std::mem::take(&mut self.buffers);
         let result = self.evaluate_with_episodes(genome, task_seed, &mut buffers);
@@ -188,6 +195,9 @@ impl Evaluator {
                 expected,
                 got: genome.len(),
             });
+        }
+        if let Some(index) = genome.iter().position(|v| !v.is_finite()) {
+            return Err(EvalError::NonFiniteGenome { index });
         }
         episodes.resize_with(self.episodes as usize, Episode::default);
         self.descriptor.reset();
@@ -317,6 +327,12 @@ mod tests {
                 expected: n,
                 got: n - 1
             })
+        );
+        let mut bad = vec![0.0; n];
+        bad[3] = f32::NAN;
+        assert_eq!(
+            ev.evaluate(&bad, 0),
+            Err(EvalError::NonFiniteGenome { index: 3 })
         );
         let zero = EvaluationSpec {
             episodes: 0,

@@ -238,7 +238,13 @@ impl LeaseTable {
     }
 
     /// A result of (`task`, `attempt`) reported by `worker`.
-    pub fn complete(&mut self, worker: WorkerId, task: TaskId, attempt: u32, now_ms: u64) -> Completion {
+    pub fn complete(
+        &mut self,
+        worker: WorkerId,
+        task: TaskId,
+        attempt: u32,
+        now_ms: u64,
+    ) -> Completion {
         self.touch(worker, now_ms);
         let Some((index, holder)) = self.current(task, attempt) else {
             return Completion::Stale;
@@ -252,7 +258,13 @@ impl LeaseTable {
     }
 
     /// A failure of (`task`, `attempt`) reported by `worker`.
-    pub fn fail(&mut self, worker: WorkerId, task: TaskId, attempt: u32, now_ms: u64) -> FailureOutcome {
+    pub fn fail(
+        &mut self,
+        worker: WorkerId,
+        task: TaskId,
+        attempt: u32,
+        now_ms: u64,
+    ) -> FailureOutcome {
         self.touch(worker, now_ms);
         let Some((index, holder)) = self.current(task, attempt) else {
             return FailureOutcome::Stale;
@@ -317,7 +329,10 @@ impl LeaseTable {
             return report;
         };
         for index in 0..self.tasks.len() {
-            if let Slot::Leased { worker, deadline_ms } = self.tasks[index].slot
+            if let Slot::Leased {
+                worker,
+                deadline_ms,
+            } = self.tasks[index].slot
                 && now_ms >= deadline_ms
             {
                 self.tasks[index].slot = Slot::Pending;
@@ -370,10 +385,16 @@ mod tests {
         let mut t = table();
         t.begin_generation(3, 5);
         let a = t.poll(W1, 2, 0);
-        assert_eq!(a.iter().map(|l| l.task.index).collect::<Vec<_>>(), vec![0, 1]);
+        assert_eq!(
+            a.iter().map(|l| l.task.index).collect::<Vec<_>>(),
+            vec![0, 1]
+        );
         assert!(a.iter().all(|l| l.attempt == 1 && l.task.generation == 3));
         let b = t.poll(W2, 10, 0);
-        assert_eq!(b.iter().map(|l| l.task.index).collect::<Vec<_>>(), vec![2, 3, 4]);
+        assert_eq!(
+            b.iter().map(|l| l.task.index).collect::<Vec<_>>(),
+            vec![2, 3, 4]
+        );
         assert!(t.poll(W1, 1, 0).is_empty());
     }
 
@@ -398,8 +419,14 @@ mod tests {
         let again = t.poll(W2, 1, 100)[0];
         assert_eq!(again.task, first.task);
         assert_eq!(again.attempt, 2);
-        assert_eq!(t.complete(W1, first.task, first.attempt, 101), Completion::Stale);
-        assert_eq!(t.complete(W2, again.task, again.attempt, 101), Completion::Accepted);
+        assert_eq!(
+            t.complete(W1, first.task, first.attempt, 101),
+            Completion::Stale
+        );
+        assert_eq!(
+            t.complete(W2, again.task, again.attempt, 101),
+            Completion::Accepted
+        );
     }
 
     #[test]
@@ -416,7 +443,10 @@ mod tests {
         assert_eq!(t.connected_workers(), 1);
         // requeued in task order
         let again = t.poll(W2, 3, 1_002);
-        assert_eq!(again.iter().map(|l| l.task.index).collect::<Vec<_>>(), vec![0, 1, 2]);
+        assert_eq!(
+            again.iter().map(|l| l.task.index).collect::<Vec<_>>(),
+            vec![0, 1, 2]
+        );
     }
 
     #[test]
@@ -428,7 +458,10 @@ mod tests {
         let _ = t.poll(W1, 1, 0);
         assert_eq!(t.remove_worker(W1).len(), 2);
         let again = t.poll(W2, 4, 1);
-        assert_eq!(again.iter().map(|l| l.task.index).collect::<Vec<_>>(), vec![0, 3]);
+        assert_eq!(
+            again.iter().map(|l| l.task.index).collect::<Vec<_>>(),
+            vec![0, 3]
+        );
     }
 
     #[test]
@@ -436,7 +469,10 @@ mod tests {
         let mut t = table();
         t.begin_generation(0, 1);
         let l = t.poll(W1, 1, 0)[0];
-        assert_eq!(t.fail(W1, l.task, l.attempt, 1), FailureOutcome::Retried { failures: 1 });
+        assert_eq!(
+            t.fail(W1, l.task, l.attempt, 1),
+            FailureOutcome::Retried { failures: 1 }
+        );
         let l = t.poll(W1, 1, 2)[0];
         assert_eq!(t.fail(W1, l.task, l.attempt, 3), FailureOutcome::Exhausted);
         assert_eq!(t.fail(W1, l.task, l.attempt, 3), FailureOutcome::Stale);

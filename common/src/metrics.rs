@@ -28,7 +28,11 @@ pub struct ArchiveMetrics {
 impl ArchiveMetrics {
     /// Metrics of an archive of `cells` cells whose filled cells hold `elites`, in cell
     /// index order.
-    pub fn compute<'a>(cells: usize, elites: impl IntoIterator<Item = &'a Elite>, fitness_offset: f64) -> Self {
+    pub fn compute<'a>(
+        cells: usize,
+        elites: impl IntoIterator<Item = &'a Elite>,
+        fitness_offset: f64,
+    ) -> Self {
         let mut filled = 0usize;
         let mut qd_score = 0.0f64;
         let mut sum = 0.0f64;
@@ -42,7 +46,11 @@ impl ArchiveMetrics {
                 best = Some(e);
             }
         }
-        let coverage = if cells == 0 { 0.0 } else { 100.0 * filled as f64 / cells as f64 };
+        let coverage = if cells == 0 {
+            0.0
+        } else {
+            100.0 * filled as f64 / cells as f64
+        };
         Self {
             filled,
             cells,
@@ -60,12 +68,23 @@ mod tests {
     use super::*;
 
     fn elite(fitness: f32, reached_goal: Option<bool>) -> Elite {
-        Elite { genome: vec![0.0], fitness, descriptor: vec![0.0], reached_goal, generation: 0 }
+        Elite {
+            genome: vec![0.0],
+            fitness,
+            descriptor: vec![0.0],
+            reached_goal,
+            generation: 0,
+        }
     }
 
     #[test]
     fn hand_example() {
-        let elites = [elite(-1.0, Some(false)), elite(3.0, Some(true)), elite(3.0, Some(false)), elite(0.5, None)];
+        let elites = [
+            elite(-1.0, Some(false)),
+            elite(3.0, Some(true)),
+            elite(3.0, Some(false)),
+            elite(0.5, None),
+        ];
         let m = ArchiveMetrics::compute(10, &elites, 2.0);
         assert_eq!(m.filled, 4);
         assert_eq!(m.cells, 10);

@@ -115,6 +115,9 @@ pub enum PolicyError {
         /// Entries of the upper bound.
         high: usize,
     },
+    /// [`Policy::act`] was called before [`Policy::set_genome`].
+    #[error("no genome was loaded into the policy")]
+    NoGenome,
     /// The genome does not have [`MlpLayout::num_params`] values.
     #[error("genome has {got} values, the policy layout needs {expected}")]
     GenomeLength {
@@ -233,8 +236,16 @@ pub fn init_genome(layout: &MlpLayout, config: &PolicyConfig, rng: &mut impl Rng
     genome
 }
 
-/// A layout bound to action bounds, with reusable scratch buffers: [`Policy::act`] does not
-/// allocate.
+/// Outputs computed together in the forward pass.
+const TILE: usize = 8;
+
+/// A layout bound to action bounds and to one genome at a time, with reusable buffers:
+/// after [`Policy::set_genome`], [`Policy::act`] does not allocate.
+///
+/// `set_genome` repacks the weights so that every group of [`TILE`] outputs of a layer
+/// reads its bias and weights as contiguous `[TILE]` rows (outputs past `n_out` padded
+/// with zeros); the forward pass then accumulates `TILE` outputs at once in a fixed-size
+/// array. Each output is still `b[o] + sum_i x[i] * w[i][o]` summed in increasing `i`.
 #[derive(Debug, Clone)]
 pub struct Policy {
     layout: MlpLayout,
@@ -242,6 +253,12 @@ pub struct Policy {
     mid: Vec<f32>,
     /// Half width of the action box, `(high - low) / 2`.
     half: Vec<f32>,
+    /// Offset of each layer in `packed`.
+    offsets: Vec<usize>,
+    /// The loaded genome in tile order: per layer, per tile, the bias row then `n_in`
+    /// weight rows of `TILE` values.
+    packed: Vec<[f32; TILE]>,
+    loaded: bool,
     a: Vec<f32>,
     b: Vec<f32>,
 }
@@ -265,11 +282,20 @@ impl Policy {
         }
         let mid = low.iter().zip(high).map(|(l, h)| (l + h) / 2.0).collect();
         let half = low.iter().zip(high).map(|(l, h)| (h - l) / 2.0).collect();
+        let mut offsets = Vec::with_capacity(layout.widths.len() - 1);
+        let mut rows = 0usize;
+        for (n_in, n_out) in layout.layers() {
+            offsets.push(rows);
+            rows += n_out.div_ceil(TILE) * (n_in + 1);
+        }
         let width = layout.max_width();
         Ok(Self {
             layout,
             mid,
             half,
+            offsets,
+            packed: vec![[0.0; TILE]; rows],
+            loaded: false,
             a: vec![0.0; width],
             b: vec![0.0; width],
         })
@@ -280,24 +306,47 @@ impl Policy {
         &self.layout
     }
 
-    /// Computes the action of `genome` at `obs` into `action`.
+    /// Loads `genome` (laid out as in the module documentation) for the following
+    /// [`Policy::act`] calls.
+    pub fn set_genome(&mut self, genome: &[f32]) -> Result<(), PolicyError> {
+        let expected = self.layout.num_params;
+        if genome.len() != expected {
+            return Err(PolicyError::GenomeLength {
+                expected,
+                got: genome.len(),
+            });
+        }
+        let mut offset = 0;
+        for ((n_in, n_out), &start) in self.layout.layers().zip(&self.offsets) {
+            let weights = &genome[offset..offset + n_in * n_out];
+            let biases = &genome[offset + n_in * n_out..offset + n_in * n_out + n_out];
+            offset += n_in * n_out + n_out;
+            for tile in 0..n_out.div_ceil(TILE) {
+                let c0 = tile * TILE;
+                let cols = TILE.min(n_out - c0);
+                let rows = &mut self.packed[start + tile * (n_in + 1)..][..n_in + 1];
+                rows[0] = [0.0; TILE];
+                rows[0][..cols].copy_from_slice(&biases[c0..c0 + cols]);
+                for (i, row) in rows[1..].iter_mut().enumerate() {
+                    *row = [0.0; TILE];
+                    row[..cols].copy_from_slice(&weights[i * n_out + c0..i * n_out + c0 + cols]);
+                }
+            }
+        }
+        self.loaded = true;
+        Ok(())
+    }
+
+    /// Computes the action of the loaded genome at `obs` into `action`.
     ///
     /// The output layer's `tanh` value `t` is mapped to `mid + half * t` with
     /// `mid = (low + high) / 2` and `half = (high - low) / 2`, which equals
     /// `low + (t + 1) / 2 * (high - low)` and is exactly `t` for the box `[-1, 1]`.
-    pub fn act(
-        &mut self,
-        genome: &[f32],
-        obs: &[f32],
-        action: &mut [f32],
-    ) -> Result<(), PolicyError> {
-        let layout = &self.layout;
-        if genome.len() != layout.num_params {
-            return Err(PolicyError::GenomeLength {
-                expected: layout.num_params,
-                got: genome.len(),
-            });
+    pub fn act(&mut self, obs: &[f32], action: &mut [f32]) -> Result<(), PolicyError> {
+        if !self.loaded {
+            return Err(PolicyError::NoGenome);
         }
+        let layout = &self.layout;
         if obs.len() != layout.input() {
             return Err(PolicyError::ObservationLength {
                 expected: layout.input(),
@@ -311,23 +360,27 @@ impl Policy {
             });
         }
         let last = layout.widths.len() - 2;
-        let mut offset = 0;
         // `a` holds the input of the current layer (after the first), `b` receives its output.
-        for (l, pair) in layout.widths.windows(2).enumerate() {
-            let (n_in, n_out) = (pair[0], pair[1]);
-            let weights = &genome[offset..offset + n_in * n_out];
-            let biases = &genome[offset + n_in * n_out..offset + n_in * n_out + n_out];
-            offset += n_in * n_out + n_out;
+        for (l, ((n_in, n_out), &start)) in layout.layers().zip(&self.offsets).enumerate() {
             let input: &[f32] = if l == 0 { obs } else { &self.a[..n_in] };
             let out = &mut self.b[..n_out];
-            dense(input, weights, biases, out);
+            for (tile, out) in out.chunks_mut(TILE).enumerate() {
+                let rows = &self.packed[start + tile * (n_in + 1)..][..n_in + 1];
+                let mut acc = rows[0];
+                for (&xi, w) in input.iter().zip(&rows[1..]) {
+                    for j in 0..TILE {
+                        acc[j] += xi * w[j];
+                    }
+                }
+                out.copy_from_slice(&acc[..out.len()]);
+            }
             if l == last {
-                for (((y, &z), &m), &h) in action
+                let outputs = action
                     .iter_mut()
                     .zip(out.iter())
                     .zip(&self.mid)
-                    .zip(&self.half)
-                {
+                    .zip(&self.half);
+                for (((y, &z), &m), &h) in outputs {
                     *y = m + h * libm::tanhf(z);
                 }
             } else {
@@ -345,31 +398,6 @@ impl Policy {
 #[inline]
 fn relu(z: f32) -> f32 {
     if z > 0.0 { z } else { 0.0 }
-}
-
-/// Output columns computed together by [`dense`].
-const TILE: usize = 8;
-
-/// `out[o] = b[o] + sum_i x[i] * w[i * n_out + o]`, summed in increasing `i`.
-///
-/// Each input adds its row of weights to the outputs, [`TILE`] outputs at a time through
-/// fixed-size arrays so that the loop compiles to lane-wise arithmetic.
-#[inline]
-fn dense(x: &[f32], w: &[f32], b: &[f32], out: &mut [f32]) {
-    let n_out = out.len();
-    out.copy_from_slice(b);
-    for (&xi, row) in x.iter().zip(w.chunks_exact(n_out)) {
-        let (out_tiles, out_rest) = out.as_chunks_mut::<TILE>();
-        let (row_tiles, row_rest) = row.as_chunks::<TILE>();
-        for (o, r) in out_tiles.iter_mut().zip(row_tiles) {
-            for j in 0..TILE {
-                o[j] += xi * r[j];
-            }
-        }
-        for (o, &r) in out_rest.iter_mut().zip(row_rest) {
-            *o += xi * r;
-        }
-    }
 }
 
 #[cfg(test)]
@@ -418,7 +446,9 @@ mod tests {
         let mut p = Policy::new(layout, &[0.0], &[4.0]).unwrap();
         let obs = [0.4f32, -0.6];
         let mut a = [0.0f32];
-        p.act(&genome, &obs, &mut a).unwrap();
+        assert_eq!(p.act(&obs, &mut a), Err(PolicyError::NoGenome));
+        p.set_genome(&genome).unwrap();
+        p.act(&obs, &mut a).unwrap();
         let h0 = (0.1f32 + 0.4 * 1.0 + -0.6 * 0.5).max(0.0);
         let h1 = (-0.2f32 - 0.4 + -0.6 * 2.0).max(0.0);
         assert_eq!(h1, 0.0);
@@ -434,7 +464,8 @@ mod tests {
         let layout = MlpLayout::new(1, &[], 1).unwrap();
         let mut p = Policy::new(layout, &[-1.0], &[1.0]).unwrap();
         let mut a = [0.0f32];
-        p.act(&[0.7, 0.1], &[0.3], &mut a).unwrap();
+        p.set_genome(&[0.7, 0.1]).unwrap();
+        p.act(&[0.3], &mut a).unwrap();
         assert_eq!(a[0], libm::tanhf(0.1 + 0.3 * 0.7));
     }
 
@@ -445,23 +476,76 @@ mod tests {
         let mut p = Policy::new(layout, &[-1.0; 2], &[1.0; 2]).unwrap();
         let mut a = [0.0f32; 2];
         assert_eq!(
-            p.act(&vec![0.0; n + 1], &[0.0; 2], &mut a),
+            p.set_genome(&vec![0.0; n + 1]),
             Err(PolicyError::GenomeLength {
                 expected: n,
                 got: n + 1
             })
         );
+        p.set_genome(&vec![0.0; n]).unwrap();
         assert!(matches!(
-            p.act(&vec![0.0; n], &[0.0; 3], &mut a),
+            p.act(&[0.0; 3], &mut a),
             Err(PolicyError::ObservationLength { .. })
         ));
         assert!(matches!(
-            p.act(&vec![0.0; n], &[0.0; 2], &mut [0.0; 1]),
+            p.act(&[0.0; 2], &mut [0.0; 1]),
             Err(PolicyError::ActionLength { .. })
         ));
         let layout = MlpLayout::new(2, &[3], 2).unwrap();
         assert!(Policy::new(layout.clone(), &[-1.0], &[1.0; 2]).is_err());
         assert!(Policy::new(layout, &[1.0, -1.0], &[-1.0, 1.0]).is_err());
+    }
+
+    /// The forward pass written out from the documented genome layout.
+    fn reference_forward(layout: &MlpLayout, genome: &[f32], obs: &[f32]) -> Vec<f32> {
+        let mut x = obs.to_vec();
+        let mut offset = 0;
+        let layers = layout.layers().len();
+        for (l, (n_in, n_out)) in layout.layers().enumerate() {
+            let mut y = vec![0.0f32; n_out];
+            for (o, y) in y.iter_mut().enumerate() {
+                let mut acc = genome[offset + n_in * n_out + o];
+                for (i, &xi) in x.iter().enumerate() {
+                    acc += xi * genome[offset + i * n_out + o];
+                }
+                *y = if l + 1 == layers {
+                    libm::tanhf(acc)
+                } else {
+                    acc.max(0.0)
+                };
+            }
+            offset += n_in * n_out + n_out;
+            x = y;
+        }
+        x
+    }
+
+    #[test]
+    fn tiled_forward_equals_reference_bit_for_bit() {
+        for hidden in [vec![], vec![16, 16], vec![19, 8, 17], vec![1], vec![33]] {
+            let layout = MlpLayout::new(5, &hidden, 3).unwrap();
+            let config = PolicyConfig {
+                init: Init::Normal,
+                init_std: 0.7,
+                ..Default::default()
+            };
+            let mut p = Policy::new(layout.clone(), &[-1.0; 3], &[1.0; 3]).unwrap();
+            let mut rng = seed::rng(hidden.len() as u64);
+            let mut a = [0.0f32; 3];
+            for g in 0..3 {
+                let genome = init_genome(&layout, &config, &mut seed::rng(g));
+                p.set_genome(&genome).unwrap();
+                for _ in 0..10 {
+                    let obs: Vec<f32> = (0..5).map(|_| rng.random_range(-2.0f32..2.0)).collect();
+                    p.act(&obs, &mut a).unwrap();
+                    let want = reference_forward(&layout, &genome, &obs);
+                    assert_eq!(
+                        a.map(f32::to_bits).to_vec(),
+                        want.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -119,12 +119,7 @@ pub fn rollout(
             got: ad,
         });
     }
-    if genome.len() != layout.num_params() {
-        return Err(PolicyError::GenomeLength {
-            expected: layout.num_params(),
-            got: genome.len(),
-        });
-    }
+    policy.set_genome(genome)?;
     let length = env.episode_length() as usize;
     episode.clear(od, ad, length);
     episode.observations.resize(od, 0.0);
@@ -132,7 +127,7 @@ pub fn rollout(
     for t in 0..length {
         episode.actions.resize((t + 1) * ad, 0.0);
         let action = &mut episode.actions[t * ad..];
-        policy.act(genome, &episode.observations[t * od..], action)?;
+        policy.act(&episode.observations[t * od..], action)?;
         episode.observations.resize((t + 2) * od, 0.0);
         let next = &mut episode.observations[(t + 1) * od..];
         let step = env.step(&episode.actions[t * ad..], next);

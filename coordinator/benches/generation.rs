@@ -17,11 +17,11 @@ use elites_common::policy::Policy;
 use elites_common::rollout::{Episode, rollout};
 use elites_common::seed;
 use elites_coordinator::config::RunConfig;
-use elites_coordinator::driver::{Driver, changed_elites, unix_ms};
+use elites_coordinator::driver::{Driver, changed_elites, generation_record, unix_ms};
 use elites_coordinator::engine::{Engine, EngineOptions};
 use elites_coordinator::local::LocalSource;
 use elites_coordinator::setup;
-use elites_coordinator::storage::{GenerationRecord, NewRun, Store};
+use elites_coordinator::storage::{NewRun, Store};
 use elites_worker::{WorkerOptions, run_worker};
 use std::time::{Duration, Instant};
 use tokio_util::sync::CancellationToken;
@@ -156,24 +156,11 @@ fn main() {
         let insertions = archive.insert_batch(batch).expect("insert");
         let insert = t.elapsed();
         let t = Instant::now();
-        let digest = archive.digest();
+        std::hint::black_box(archive.digest());
         let digest_time = t.elapsed();
         let metrics = archive.metrics(2.3431 * 200.0);
         let changed = changed_elites(&archive, &insertions);
-        let record = GenerationRecord {
-            generation: g,
-            filled: metrics.filled as u64,
-            coverage: metrics.coverage,
-            qd_score: metrics.qd_score,
-            max_fitness: metrics.max_fitness,
-            mean_fitness: metrics.mean_fitness,
-            solved: metrics.solved,
-            evaluations: 0,
-            archive_digest: digest,
-            rng_state: Vec::new(),
-            committed_at_ms: unix_ms(),
-            duration_ms: 0,
-        };
+        let record = generation_record(&archive, &metrics, g, 0, Vec::new(), 0);
         let t = Instant::now();
         rt.block_on(store.commit_generation("bench", &record, &changed))
             .expect("commit");

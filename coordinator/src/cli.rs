@@ -459,7 +459,8 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
                 .map_or_else(|| "-".into(), |m| format!("{m:.3}")),
             r.evaluations_per_second
         ));
-        if shown.is_hidden() && (r.generation + 1).is_multiple_of((r.generations_total / 10).max(1)) {
+        if shown.is_hidden() && (r.generation + 1).is_multiple_of((r.generations_total / 10).max(1))
+        {
             eprintln!(
                 "generation {}/{}: coverage {:.1}%, qd score {:.1}, max fitness {}",
                 r.generation + 1,

@@ -1,7 +1,8 @@
 //! The generation loop: ask, lease, collect, tell in task order, commit.
 
-use crate::engine::{Engine, GenerationState, LiveStatus};
+use crate::engine::{Engine, GenerationState};
 use crate::setup::PreparedRun;
+use crate::status::{StatusReport, descriptor_name};
 use crate::storage::{EliteRecord, GenerationRecord, RunState, Store, StoreError};
 use elites_common::archive::{AddStatus, Archive, Elite, Insertion};
 use elites_common::emitter::IsoLineEmitter;
@@ -108,18 +109,13 @@ impl Driver {
         &self.prepared.archive
     }
 
-    fn live_status(
-        &self,
-        state: RunState,
-        last: Option<u64>,
-        metrics: &ArchiveMetrics,
-        digest: String,
-    ) -> LiveStatus {
+    /// The run's status for status queries (the live worker count is the engine's).
+    fn status(&self, state: RunState, metrics: &ArchiveMetrics, digest: String) -> StatusReport {
         let c = &self.prepared.config;
-        LiveStatus {
+        StatusReport {
             run_id: self.run_id.0.clone(),
             state: state.as_str().to_string(),
-            generation: last,
+            generation: self.next_generation.checked_sub(1),
             generations_total: c.generations,
             coverage: metrics.coverage,
             qd_score: metrics.qd_score,
@@ -130,19 +126,16 @@ impl Driver {
             evaluations: self.evaluations,
             filled: metrics.filled as u64,
             cells: metrics.cells as u64,
-            seed: c.seed,
+            connected_workers: None,
             environment: c.env.name.clone(),
-            descriptor: serde_json::to_value(c.descriptor.kind)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_string))
-                .unwrap_or_default(),
+            descriptor: descriptor_name(c),
+            seed: c.seed,
         }
     }
 
     fn publish(&self, engine: &Engine, state: RunState) {
         let metrics = self.prepared.archive.metrics(self.prepared.fitness_offset);
-        let last = self.next_generation.checked_sub(1);
-        engine.set_status(self.live_status(state, last, &metrics, self.prepared.archive.digest()));
+        engine.set_status(self.status(state, &metrics, self.prepared.archive.digest()));
     }
 
     /// The genomes of generation `g`: the random initial population, then Iso+LineDD offspring.
@@ -241,44 +234,38 @@ impl Driver {
                 }
             };
             engine.end_generation();
-            let record = self.tell(g, genomes, results, started).await?;
+            let n = results.len();
+            let told = self.tell(g, genomes, results, started)?;
             // The commit is the generation boundary: once it returns, the generation
             // survives a crash; before, resume redoes it identically.
             store
-                .commit_generation(&self.run_id.0, &record.0, &record.1)
+                .commit_generation(&self.run_id.0, &told.record, &told.changed)
                 .await?;
             last_heartbeat = Instant::now();
             self.next_generation = g + 1;
-            let metrics = self.prepared.archive.metrics(self.prepared.fitness_offset);
-            engine.set_status(self.live_status(
-                RunState::Running,
-                Some(g),
-                &metrics,
-                record.0.archive_digest.clone(),
-            ));
-            let secs = started.elapsed().as_secs_f64().max(1e-9);
+            let digest = told.record.archive_digest;
+            engine.set_status(self.status(RunState::Running, &told.metrics, digest.clone()));
             progress(&GenerationReport {
                 generation: g,
                 generations_total: total,
-                metrics,
+                metrics: told.metrics,
                 evaluations: self.evaluations,
-                evaluations_per_second: record.2 as f64 / secs,
-                digest: record.0.archive_digest,
+                evaluations_per_second: n as f64 / started.elapsed().as_secs_f64().max(1e-9),
+                digest,
             });
         }
         Ok(RunOutcome::Finished)
     }
 
-    /// Inserts the generation's results in task order; returns its record, the changed
-    /// cells and the number of evaluations.
-    async fn tell(
+    /// Inserts the generation's results in task order.
+    fn tell(
         &mut self,
         g: u64,
         genomes: Vec<Arc<[f32]>>,
         results: Vec<Evaluation>,
         started: Instant,
-    ) -> Result<(GenerationRecord, Vec<EliteRecord>, usize), RunError> {
-        let n = results.len();
+    ) -> Result<Told, RunError> {
+        let n = results.len() as u64;
         let batch: Vec<Elite> = genomes
             .into_iter()
             .zip(results)
@@ -291,26 +278,57 @@ impl Driver {
             })
             .collect();
         // A few milliseconds of CPU (the nearest-cell search is parallel inside).
-        let insertions = self.prepared.archive.insert_batch(batch);
-        let insertions = insertions.map_err(|e| RunError::Internal(e.to_string()))?;
-        let changed = changed_elites(&self.prepared.archive, &insertions);
-        self.evaluations += n as u64;
-        let metrics = self.prepared.archive.metrics(self.prepared.fitness_offset);
-        let record = GenerationRecord {
-            generation: g,
-            filled: metrics.filled as u64,
-            coverage: metrics.coverage,
-            qd_score: metrics.qd_score,
-            max_fitness: metrics.max_fitness,
-            mean_fitness: metrics.mean_fitness,
-            solved: metrics.solved,
-            evaluations: self.evaluations,
-            archive_digest: self.prepared.archive.digest(),
-            rng_state: rng_checkpoint(self.prepared.config.seed, g + 1),
-            committed_at_ms: unix_ms(),
-            duration_ms: started.elapsed().as_millis() as i64,
-        };
-        Ok((record, changed, n))
+        let archive = &mut self.prepared.archive;
+        let insertions = archive
+            .insert_batch(batch)
+            .map_err(|e| RunError::Internal(e.to_string()))?;
+        self.evaluations += n;
+        let metrics = archive.metrics(self.prepared.fitness_offset);
+        let record = generation_record(
+            archive,
+            &metrics,
+            g,
+            self.evaluations,
+            rng_checkpoint(self.prepared.config.seed, g + 1),
+            started.elapsed().as_millis() as i64,
+        );
+        Ok(Told {
+            changed: changed_elites(archive, &insertions),
+            record,
+            metrics,
+        })
+    }
+}
+
+/// What telling a generation produced.
+struct Told {
+    record: GenerationRecord,
+    changed: Vec<EliteRecord>,
+    metrics: ArchiveMetrics,
+}
+
+/// The committed record of generation `generation` of `archive`.
+pub fn generation_record(
+    archive: &Archive,
+    metrics: &ArchiveMetrics,
+    generation: u64,
+    evaluations: u64,
+    rng_state: Vec<u8>,
+    duration_ms: i64,
+) -> GenerationRecord {
+    GenerationRecord {
+        generation,
+        filled: metrics.filled as u64,
+        coverage: metrics.coverage,
+        qd_score: metrics.qd_score,
+        max_fitness: metrics.max_fitness,
+        mean_fitness: metrics.mean_fitness,
+        solved: metrics.solved,
+        evaluations,
+        archive_digest: archive.digest(),
+        rng_state,
+        committed_at_ms: unix_ms(),
+        duration_ms,
     }
 }
 

@@ -5,6 +5,7 @@
 //! their results. Results are kept per task index and handed back in task order, so
 //! nothing about arrival order, worker count or timing reaches the archive.
 
+use crate::status::StatusReport;
 use elites_common::evaluation::Evaluation;
 use elites_common::ids::{RunId, TaskId, WorkerId};
 use elites_common::lease::{Completion, FailureOutcome, LeaseConfig, LeaseTable};
@@ -29,43 +30,6 @@ pub enum EngineError {
     /// The result is malformed.
     #[error("invalid result for task {task}: {reason}")]
     InvalidResult { task: TaskId, reason: String },
-}
-
-/// A snapshot of the served run for status queries.
-#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
-pub struct LiveStatus {
-    /// Run id.
-    pub run_id: String,
-    /// `running`, `interrupted` or `finished`.
-    pub state: String,
-    /// Last committed generation.
-    pub generation: Option<u64>,
-    /// Generations the run will do.
-    pub generations_total: u64,
-    /// Percent of cells filled.
-    pub coverage: f64,
-    /// QD score of the archive.
-    pub qd_score: f64,
-    /// Best fitness.
-    pub max_fitness: Option<f64>,
-    /// Mean fitness of the elites.
-    pub mean_fitness: Option<f64>,
-    /// Whether the best elite reached the goal; `None` without a goal.
-    pub solved: Option<bool>,
-    /// Archive digest.
-    pub archive_digest: String,
-    /// Evaluations done.
-    pub evaluations: u64,
-    /// Filled cells.
-    pub filled: u64,
-    /// Cells of the archive.
-    pub cells: u64,
-    /// Run seed.
-    pub seed: u64,
-    /// Environment name.
-    pub environment: String,
-    /// Descriptor name.
-    pub descriptor: String,
 }
 
 /// Engine timing.
@@ -96,7 +60,7 @@ struct State {
     current: Option<Generation>,
     served_run: Option<RunId>,
     failure: Option<String>,
-    status: Option<LiveStatus>,
+    status: Option<StatusReport>,
 }
 
 struct Shared {
@@ -404,14 +368,17 @@ impl Engine {
     }
 
     /// Publishes the served run's status.
-    pub fn set_status(&self, status: LiveStatus) {
+    pub fn set_status(&self, status: StatusReport) {
         self.lock().status = Some(status);
     }
 
     /// The served run's status, with the live worker count.
-    pub fn status(&self) -> Option<(LiveStatus, usize)> {
+    pub fn status(&self) -> Option<StatusReport> {
         let s = self.lock();
-        s.status.clone().map(|st| (st, s.lease.connected_workers()))
+        s.status.clone().map(|mut st| {
+            st.connected_workers = Some(s.lease.connected_workers() as u64);
+            st
+        })
     }
 }
 
@@ -500,7 +467,14 @@ mod tests {
         let s = spec();
         e.serve_run(run.clone(), Arc::clone(&s));
         let genomes = (0..n).map(|i| Arc::from(vec![i as f32; 3])).collect();
-        e.begin_generation(run.clone(), 0, s.hash.clone(), 2, genomes, (0..n as u64).collect());
+        e.begin_generation(
+            run.clone(),
+            0,
+            s.hash.clone(),
+            2,
+            genomes,
+            (0..n as u64).collect(),
+        );
         run
     }
 
@@ -535,12 +509,19 @@ mod tests {
         let tasks = e.poll(w, 3).await.unwrap();
         assert_eq!(tasks.len(), 3);
         assert_eq!(&*tasks[1].genome, &[1.0; 3]);
-        let reversed: Vec<WorkResult> = tasks.iter().rev().map(|t| ok(&run, t, vec![0.0, 0.0])).collect();
+        let reversed: Vec<WorkResult> = tasks
+            .iter()
+            .rev()
+            .map(|t| ok(&run, t, vec![0.0, 0.0]))
+            .collect();
         assert_eq!(e.report(w, reversed).unwrap(), vec![Verdict::Accepted; 3]);
         let GenerationState::Complete(results) = e.check_generation() else {
             panic!("generation should be complete");
         };
-        assert_eq!(results.iter().map(|r| r.fitness).collect::<Vec<_>>(), vec![0.0, 1.0, 2.0]);
+        assert_eq!(
+            results.iter().map(|r| r.fitness).collect::<Vec<_>>(),
+            vec![0.0, 1.0, 2.0]
+        );
     }
 
     #[tokio::test]
@@ -556,17 +537,26 @@ mod tests {
             Err(EngineError::InvalidResult { .. })
         ));
         // Nothing was applied: the good result is still accepted afterwards.
-        assert_eq!(e.report(w, vec![good.clone()]).unwrap(), vec![Verdict::Accepted]);
+        assert_eq!(
+            e.report(w, vec![good.clone()]).unwrap(),
+            vec![Verdict::Accepted]
+        );
         assert_eq!(e.report(w, vec![good]).unwrap(), vec![Verdict::Stale]);
         let mut nan = ok(&run, &tasks[1], vec![0.0, 0.0]);
         nan.attempt += 1;
         if let Ok(ev) = nan.outcome.as_mut() {
             ev.fitness = f32::NAN;
         }
-        assert!(matches!(e.report(w, vec![nan]), Err(EngineError::InvalidResult { .. })));
+        assert!(matches!(
+            e.report(w, vec![nan]),
+            Err(EngineError::InvalidResult { .. })
+        ));
         let mut foreign = ok(&run, &tasks[1], vec![0.0, 0.0]);
         foreign.run_id = RunId("other".into());
-        assert!(matches!(e.report(w, vec![foreign]), Err(EngineError::UnknownRun(_))));
+        assert!(matches!(
+            e.report(w, vec![foreign]),
+            Err(EngineError::UnknownRun(_))
+        ));
     }
 
     #[tokio::test]

@@ -222,10 +222,10 @@ impl StatusApi {
     }
 
     async fn report_for(&self, run_id: &str) -> Result<StatusReport, Status> {
-        if let Some((live, workers)) = self.engine.status()
+        if let Some(live) = self.engine.status()
             && live.run_id == run_id
         {
-            return Ok(StatusReport::from_live(live, workers));
+            return Ok(live);
         }
         let summary = self.store.run_summary(run_id).await.map_err(store_status)?;
         Ok(StatusReport::from_summary(&summary, unix_ms()))

@@ -2,7 +2,6 @@
 //! gRPC) and `status --db` (from the database, no server needed).
 
 use crate::config::RunConfig;
-use crate::engine::LiveStatus;
 use crate::storage::{RunState, RunSummary};
 use elites_proto::v1 as pb;
 use serde::{Deserialize, Serialize};
@@ -53,7 +52,8 @@ pub struct StatusReport {
     pub seed: u64,
 }
 
-fn descriptor_name(config: &RunConfig) -> String {
+/// The configured descriptor's name, as in the config (`occupancy_l1`, ...).
+pub fn descriptor_name(config: &RunConfig) -> String {
     serde_json::to_value(config.descriptor.kind)
         .ok()
         .and_then(|v| v.as_str().map(str::to_string))
@@ -93,29 +93,6 @@ impl StatusReport {
                 .unwrap_or_default(),
             descriptor: config.as_ref().map(descriptor_name).unwrap_or_default(),
             seed: summary.seed,
-        }
-    }
-
-    /// The live status of the served run.
-    pub fn from_live(live: LiveStatus, workers: usize) -> Self {
-        Self {
-            run_id: live.run_id,
-            state: live.state,
-            generation: live.generation,
-            generations_total: live.generations_total,
-            coverage: live.coverage,
-            qd_score: live.qd_score,
-            max_fitness: live.max_fitness,
-            mean_fitness: live.mean_fitness,
-            solved: live.solved,
-            archive_digest: live.archive_digest,
-            evaluations: live.evaluations,
-            filled: live.filled,
-            cells: live.cells,
-            connected_workers: Some(workers as u64),
-            environment: live.environment,
-            descriptor: live.descriptor,
-            seed: live.seed,
         }
     }
 
