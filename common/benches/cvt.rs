@@ -3,7 +3,7 @@
 //! `cargo bench -p elites-common --bench cvt` runs the criterion benchmarks:
 //! - `kmeans/dirichlet_10000x500_k1000`: 10,000 Dirichlet(1) samples in 500 dimensions
 //!   into 1000 centroids, `max_iter` 300, `tol` 1e-4 (sample size 10);
-//! - `seeding/...`: the same with `max_iter` 0 (k-means++ only).
+//! - `seeding/...`: the same with `max_iter` 0 (k-means++ and one assignment pass).
 //!
 //! `ELITES_BENCH_ONCE=1 cargo bench -p elites-common --bench cvt` instead times each case
 //! of a run's start once (too slow for criterion's repetitions) and prints
@@ -18,7 +18,7 @@ use elites_common::cvt::{
 };
 use elites_common::seed;
 use std::hint::black_box;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 fn dirichlet(n: usize, dim: usize) -> Vec<f32> {
     sample_dirichlet_ones(n, dim, &mut seed::rng(0))
@@ -31,7 +31,7 @@ fn uniform(n: usize, dim: usize) -> Vec<f32> {
 fn bench_kmeans(c: &mut Criterion) {
     let xs = dirichlet(10_000, 500);
     let mut g = c.benchmark_group("kmeans");
-    g.sample_size(10);
+    g.sample_size(10).measurement_time(Duration::from_secs(10));
     g.bench_function("dirichlet_10000x500_k1000", |b| {
         b.iter(|| {
             kmeans(
@@ -46,7 +46,7 @@ fn bench_kmeans(c: &mut Criterion) {
     });
     g.finish();
     let mut g = c.benchmark_group("seeding");
-    g.sample_size(10);
+    g.sample_size(10).measurement_time(Duration::from_secs(10));
     let seeding = KMeansParams {
         k: 1000,
         max_iter: 0,
@@ -100,8 +100,9 @@ fn run_once() {
         let xs = dirichlet(50_000, 500);
         for params in [
             p(1000, 300, 1e-4),
-            p(1000, 300, 1e-3),
             p(1000, 300, 1e-2),
+            p(1000, 300, 1.0),
+            p(1000, 300, 20.0),
             p(1000, 20, 1e-4),
             p(1000, 10, 1e-4),
             p(1000, 5, 1e-4),

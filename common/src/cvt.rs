@@ -4,7 +4,7 @@
 //!
 //! The reference distance is [`distance`]: a plain left-to-right `f32` sum over the
 //! coordinates. [`Centroids::nearest`] is its argmin with ties to the lowest index, and
-//! every fast path in this module returns exactly that index:
+//! every fast path of [`Centroids::nearest_batch`] returns exactly that index:
 //!
 //! - the blocked kernel lays centroids out in groups of 16 and sums each lane in
 //!   the same order as [`distance`], so its values are bit-identical;
@@ -14,10 +14,11 @@
 //!   floating-point error bound of the smallest one is re-measured with [`distance`],
 //!   and the argmin is taken over those exact values.
 //!
-//! The filters' rounding depends on the CPU (FMA or not, SIMD width), the final answer
-//! does not. Parallel loops only split independent outputs; every reduction runs in a
-//! fixed order. So all results are pure functions of the inputs (and seed), independent
-//! of the thread count, the scheduling and the machine.
+//! [`kmeans`] uses the same filter-and-re-measure scheme with its own fixed kernel (see
+//! there). The filters' rounding depends on the CPU (FMA or not, SIMD width), the final
+//! answer does not. Parallel loops only split independent outputs; every reduction runs
+//! in a fixed order. So all results are pure functions of the inputs (and seed),
+//! independent of the thread count, the scheduling and the machine.
 
 use rand::Rng;
 use rayon::prelude::*;
@@ -50,8 +51,16 @@ const GEMM_MIN_ROWS: usize = 8;
 /// kernel is faster than a thin matrix product).
 const GEMM_MIN_DIM: usize = 24;
 
-/// Rows per GEMM call; bounds the `rows x centroids` scratch matrix.
+/// Most rows per GEMM call.
 const GEMM_BLOCK_ROWS: usize = 2048;
+
+/// Values of the `rows x centroids` GEMM scratch matrix (8 MiB).
+const GEMM_SCRATCH: usize = 2 << 20;
+
+/// Rows per GEMM call against `k` centroids.
+fn gemm_block_rows(k: usize) -> usize {
+    (GEMM_SCRATCH / k.max(1)).clamp(64, GEMM_BLOCK_ROWS)
+}
 
 /// Magnitudes (squared norms for L2, L1 norms for L1) above this disable the filtered
 /// kernels so that no intermediate can overflow; the exact kernel is used instead.
@@ -120,8 +129,8 @@ pub enum CvtError {
     /// A sample coordinate is NaN or infinite.
     #[error("sample value {index} is not finite")]
     SampleNotFinite { index: usize },
-    /// A sample is so large that its squared norm overflows `f32`.
-    #[error("sample {row} is too large: its squared norm overflows f32")]
+    /// A sample is so large that distances to it could overflow `f32`.
+    #[error("sample {row} is too large: its squared norm exceeds f32::MAX / 64")]
     SampleTooLarge { row: usize },
 }
 
@@ -474,9 +483,10 @@ impl Centroids {
         let k = self.len();
         let rows = xs.len() / dim;
         let mut out = Vec::with_capacity(rows);
-        let mut scratch = vec![0.0f32; GEMM_BLOCK_ROWS.min(rows) * k];
-        for start in (0..rows).step_by(GEMM_BLOCK_ROWS) {
-            let end = (start + GEMM_BLOCK_ROWS).min(rows);
+        let block_rows = gemm_block_rows(k);
+        let mut scratch = vec![0.0f32; block_rows.min(rows) * k];
+        for start in (0..rows).step_by(block_rows) {
+            let end = (start + block_rows).min(rows);
             let m = end - start;
             let block = &xs[start * dim..end * dim];
             let dots = &mut scratch[..m * k];
@@ -836,7 +846,10 @@ fn kmeans_impl(
         return Err(CvtError::SampleNotFinite { index });
     }
     let norms: Vec<f32> = samples.par_chunks_exact(dim).map(sq_norm_fast).collect();
-    if let Some(row) = norms.iter().position(|v| v.partial_cmp(&MAX_FILTER_MAGNITUDE) != Some(std::cmp::Ordering::Less) && *v != MAX_FILTER_MAGNITUDE) {
+    if let Some(row) = norms
+        .iter()
+        .position(|v| v.is_nan() || *v > MAX_FILTER_MAGNITUDE)
+    {
         return Err(CvtError::SampleTooLarge { row });
     }
     let threshold = params.tol * mean_variance(samples, dim);
@@ -1076,11 +1089,12 @@ impl<'a> Lloyd<'a> {
         }
         let dim = self.dim;
         let k = centroids.len();
-        let block_rows = GEMM_BLOCK_ROWS.min(rows.len());
-        let mut gathered = vec![0.0f32; block_rows * dim];
-        let mut dots = vec![0.0f32; block_rows * k];
+        let block_rows = gemm_block_rows(k);
+        let scratch_rows = block_rows.min(rows.len());
+        let mut gathered = vec![0.0f32; scratch_rows * dim];
+        let mut dots = vec![0.0f32; scratch_rows * k];
         let mut changed = false;
-        for chunk in rows.chunks(GEMM_BLOCK_ROWS) {
+        for chunk in rows.chunks(block_rows) {
             let m = chunk.len();
             for (dst, &i) in gathered.chunks_exact_mut(dim).zip(chunk) {
                 dst.copy_from_slice(self.row(i));
@@ -1698,12 +1712,11 @@ mod tests {
                     Metric::L2 => sq_norm_fast(x),
                 };
                 c.sparse_filter(x, metric, mag, &mut buf);
-                for j in 0..k {
+                for (j, &v) in buf.iter().enumerate().take(k) {
                     let exact = distance(x, c.row(j), metric);
                     assert!(
-                        (buf[j] - exact).abs() <= 1e-5 * (1.0 + exact),
-                        "{metric:?} {} {exact}",
-                        buf[j]
+                        (v - exact).abs() <= 1e-5 * (1.0 + exact),
+                        "{metric:?} {v} {exact}"
                     );
                 }
                 let argmin = (0..k).fold(0, |b, j| if buf[j] < buf[b] { j } else { b });
@@ -2043,6 +2056,28 @@ mod tests {
         assert_eq!(r.inertia, 0.0);
         let (c, _) = kmeans(&xs, 2, &KMeansParams::new(8), 4, &mut |_| {}).unwrap();
         assert_eq!(c.len(), 8);
+    }
+
+    #[test]
+    fn one_cluster_is_the_mean() {
+        let mut rng = seed::rng(14);
+        for dim in [1, 15, 16, 64] {
+            let xs = sample_uniform_box(300, &vec![0.0; dim], &vec![1.0; dim], &mut rng);
+            let (c, r) = kmeans(&xs, dim, &KMeansParams::new(1), 0, &mut |_| {}).unwrap();
+            assert!(r.converged && r.iterations <= 2, "{r:?}");
+            for t in 0..dim {
+                let mean = xs
+                    .iter()
+                    .skip(t)
+                    .step_by(dim)
+                    .map(|&v| f64::from(v))
+                    .sum::<f64>()
+                    / 300.0;
+                assert!((f64::from(c.row(0)[t]) - mean).abs() < 1e-6);
+            }
+            let (c, _) = kmeans(&xs, dim, &KMeansParams::new(2), 0, &mut |_| {}).unwrap();
+            assert_eq!(c.len(), 2);
+        }
     }
 
     #[test]
