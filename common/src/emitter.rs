@@ -2,6 +2,7 @@
 
 use crate::archive::{Archive, Elite};
 use crate::ids::CellIndex;
+use crate::normal::Gaussian;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -126,31 +127,6 @@ impl IsoLineEmitter {
             out.push(child);
         }
         Ok(out)
-    }
-}
-
-/// Standard normal draws by the Marsaglia polar method, bit-reproducible on every
-/// platform (`libm`, no platform math library).
-#[derive(Debug, Default)]
-struct Gaussian {
-    spare: Option<f64>,
-}
-
-impl Gaussian {
-    fn sample(&mut self, rng: &mut impl Rng) -> f64 {
-        if let Some(z) = self.spare.take() {
-            return z;
-        }
-        loop {
-            let u = 2.0 * rng.random::<f64>() - 1.0;
-            let v = 2.0 * rng.random::<f64>() - 1.0;
-            let s = u * u + v * v;
-            if s > 0.0 && s < 1.0 {
-                let f = libm::sqrt(-2.0 * libm::log(s) / s);
-                self.spare = Some(v * f);
-                return u * f;
-            }
-        }
     }
 }
 

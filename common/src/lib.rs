@@ -12,6 +12,7 @@ pub mod evaluation;
 pub mod ids;
 pub mod lease;
 pub mod metrics;
+pub mod normal;
 pub mod policy;
 pub mod rollout;
 pub mod seed;

@@ -15,8 +15,8 @@
 //! Transcendental functions come from `libm`, so that forward passes are bit-identical on
 //! every machine.
 
+use crate::normal::Gaussian;
 use rand::Rng;
-use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 /// How the weights of a fresh genome are drawn.
@@ -227,10 +227,8 @@ pub fn init_genome(layout: &MlpLayout, config: &PolicyConfig, rng: &mut impl Rng
         }
         Init::Normal => {
             let std = config.init_std;
-            genome.extend((0..layout.num_params()).map(|_| {
-                let z: f32 = StandardNormal.sample(rng);
-                z * std
-            }));
+            let mut normal = Gaussian::new();
+            genome.extend((0..layout.num_params()).map(|_| normal.sample(rng) as f32 * std));
         }
     }
     genome
