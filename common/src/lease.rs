@@ -167,7 +167,7 @@ impl LeaseTable {
         self.generation
     }
 
-    /// Records that `worker` is alive (registration or any message).
+    /// Registers `worker`, or records that it is alive.
     pub fn touch(&mut self, worker: WorkerId, now_ms: u64) {
         self.workers
             .entry(worker)
@@ -176,6 +176,13 @@ impl LeaseTable {
                 last_seen_ms: now_ms,
                 leases: BTreeSet::new(),
             });
+    }
+
+    /// Records a sign of life of a known worker; an unknown one stays unknown.
+    fn seen(&mut self, worker: WorkerId, now_ms: u64) {
+        if let Some(w) = self.workers.get_mut(&worker) {
+            w.last_seen_ms = now_ms;
+        }
     }
 
     /// Whether `worker` is known (registered and not lost or gone).
@@ -219,6 +226,7 @@ impl LeaseTable {
         leases
     }
 
+    /// The task's index and holder if (`task`, `attempt`) is the lease currently out.
     fn current(&self, task: TaskId, attempt: u32) -> Option<(usize, WorkerId)> {
         if self.generation != Some(task.generation) {
             return None;
@@ -237,7 +245,8 @@ impl LeaseTable {
         self.current(task, attempt).is_some()
     }
 
-    /// A result of (`task`, `attempt`) reported by `worker`.
+    /// A result of (`task`, `attempt`) reported by `worker`; accepted only from the
+    /// worker holding that lease.
     pub fn complete(
         &mut self,
         worker: WorkerId,
@@ -245,8 +254,9 @@ impl LeaseTable {
         attempt: u32,
         now_ms: u64,
     ) -> Completion {
-        self.touch(worker, now_ms);
-        let Some((index, holder)) = self.current(task, attempt) else {
+        self.seen(worker, now_ms);
+        let Some((index, holder)) = self.current(task, attempt).filter(|&(_, h)| h == worker)
+        else {
             return Completion::Stale;
         };
         self.tasks[index].slot = Slot::Done;
@@ -257,7 +267,8 @@ impl LeaseTable {
         Completion::Accepted
     }
 
-    /// A failure of (`task`, `attempt`) reported by `worker`.
+    /// A failure of (`task`, `attempt`) reported by `worker`; counted only from the
+    /// worker holding that lease.
     pub fn fail(
         &mut self,
         worker: WorkerId,
@@ -265,8 +276,9 @@ impl LeaseTable {
         attempt: u32,
         now_ms: u64,
     ) -> FailureOutcome {
-        self.touch(worker, now_ms);
-        let Some((index, holder)) = self.current(task, attempt) else {
+        self.seen(worker, now_ms);
+        let Some((index, holder)) = self.current(task, attempt).filter(|&(_, h)| h == worker)
+        else {
             return FailureOutcome::Stale;
         };
         if let Some(w) = self.workers.get_mut(&holder) {
@@ -407,6 +419,23 @@ mod tests {
         assert_eq!(t.complete(W1, l.task, l.attempt, 1), Completion::Accepted);
         assert_eq!(t.complete(W1, l.task, l.attempt, 2), Completion::Stale);
         assert!(t.is_complete());
+    }
+
+    #[test]
+    fn only_the_holder_completes_a_lease() {
+        let mut t = table();
+        t.begin_generation(0, 1);
+        let l = t.poll(W1, 1, 0)[0];
+        assert_eq!(t.complete(W2, l.task, l.attempt, 1), Completion::Stale);
+        assert_eq!(t.fail(W2, l.task, l.attempt, 1), FailureOutcome::Stale);
+        // An unknown worker does not become known by reporting.
+        assert!(!t.knows(WorkerId(9)));
+        assert_eq!(
+            t.complete(WorkerId(9), l.task, l.attempt, 1),
+            Completion::Stale
+        );
+        assert!(!t.knows(WorkerId(9)));
+        assert_eq!(t.complete(W1, l.task, l.attempt, 1), Completion::Accepted);
     }
 
     #[test]

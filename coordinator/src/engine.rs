@@ -238,6 +238,11 @@ impl Engine {
     ) -> Result<Vec<Verdict>, EngineError> {
         let now = self.now_ms();
         let mut s = self.lock();
+        if !s.lease.knows(worker) {
+            // A worker of an earlier coordinator process, or one given up as lost: its
+            // leases are gone; it must register again.
+            return Err(EngineError::UnknownWorker(worker));
+        }
         let state = &mut *s;
         for r in &results {
             if let Err(e) = validate(state, r) {
@@ -557,6 +562,29 @@ mod tests {
             e.report(w, vec![foreign]),
             Err(EngineError::UnknownRun(_))
         ));
+    }
+
+    #[tokio::test]
+    async fn leases_belong_to_their_worker() {
+        let e = engine();
+        let run = start(&e, 1);
+        let w = e.register();
+        let t = e.poll(w, 1).await.unwrap().remove(0);
+        // A worker of another coordinator process is refused and must register again.
+        assert!(matches!(
+            e.report(WorkerId(7), vec![ok(&run, &t, vec![0.0, 0.0])]),
+            Err(EngineError::UnknownWorker(WorkerId(7)))
+        ));
+        // Another registered worker cannot complete a lease it does not hold.
+        let other = e.register();
+        assert_eq!(
+            e.report(other, vec![ok(&run, &t, vec![0.0, 0.0])]).unwrap(),
+            vec![Verdict::Stale]
+        );
+        assert_eq!(
+            e.report(w, vec![ok(&run, &t, vec![0.0, 0.0])]).unwrap(),
+            vec![Verdict::Accepted]
+        );
     }
 
     #[tokio::test]

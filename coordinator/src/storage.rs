@@ -112,6 +112,15 @@ impl Store {
 
     /// Closes all connections, checkpointing the WAL. Other clones become unusable.
     pub async fn close(&self) {
+        // Fold the write-ahead log into the main file, so that after a clean exit the
+        // database is one self-contained file. A failure here loses nothing: the WAL
+        // stays and SQLite replays it on the next open.
+        if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+            .execute(&self.pool)
+            .await
+        {
+            tracing::debug!("checkpoint on close failed: {e}");
+        }
         self.pool.close().await;
     }
 

@@ -177,6 +177,8 @@ fn slow_worker(addr: &str, delay_ms: u64) -> anyhow::Result<Proc> {
             "1",
             "--delay-ms",
             &delay_ms.to_string(),
+            "--max-backoff-ms",
+            "200",
         ])
         .env("RUST_LOG", "info");
     Proc::spawn(c)
@@ -354,8 +356,9 @@ fn workers_reconnect_to_a_restarted_coordinator() -> anyhow::Result<()> {
         &sb.path(""),
     )?;
     let addr = first.grpc_addr()?;
-    let mut w1 = slow_worker(&addr, 4)?;
-    let mut w2 = slow_worker(&addr, 4)?;
+    // Slow enough that the resumed part of the run outlasts the workers' backoff.
+    let mut w1 = slow_worker(&addr, 10)?;
+    let mut w2 = slow_worker(&addr, 10)?;
     let seen = wait_generation(&db, &sb.path(""), 4, LONG)?;
     first.signal("KILL")?;
     first.wait(LONG)?;
@@ -382,8 +385,9 @@ fn workers_reconnect_to_a_restarted_coordinator() -> anyhow::Result<()> {
         let registrations = w.stderr().matches("registered").count();
         ensure!(
             registrations >= 2,
-            "worker did not register again:\n{}",
-            w.stderr()
+            "worker did not register again:\n{}\nresumed coordinator:\n{}",
+            w.stderr(),
+            second.stderr()
         );
         ensure!(
             w.wait(Duration::from_millis(1)).is_err(),
@@ -639,7 +643,14 @@ fn bad_config_changes_nothing() -> anyhow::Result<()> {
         &sb.path(""),
     )?;
     ensure!(out.code == Some(0), "{}", out.stderr);
-    let before = std::fs::read(&db)?;
+    let snapshot = || -> anyhow::Result<(Vec<u8>, Option<Vec<u8>>)> {
+        let wal = sb.path("keep.sqlite-wal");
+        Ok((
+            std::fs::read(&db)?,
+            wal.exists().then(|| std::fs::read(&wal)).transpose()?,
+        ))
+    };
+    let before = snapshot()?;
     let cases: Vec<(Vec<String>, &str)> = vec![
         (
             vec!["--set".into(), "emitter.iso_sigmaa=0.1".into()],
@@ -689,8 +700,7 @@ fn bad_config_changes_nothing() -> anyhow::Result<()> {
         "{}",
         out.stderr
     );
-    let _ = std::fs::remove_file(sb.path("keep.sqlite-wal"));
-    ensure!(std::fs::read(&db)? == before, "the database changed");
+    ensure!(snapshot()? == before, "the database changed");
     let runs = elites(&["runs", "--db", &dbs, "--json"], &sb.path(""))?;
     let list: serde_json::Value = serde_json::from_str(runs.stdout.trim())?;
     ensure!(list.as_array().map(Vec::len) == Some(1), "{list}");

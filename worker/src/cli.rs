@@ -20,6 +20,9 @@ pub struct Args {
     /// Tasks held per thread, queued ahead to hide network round trips.
     #[arg(long, default_value_t = 4)]
     pub tasks_per_thread: usize,
+    /// Longest wait between reconnection attempts when the coordinator is unreachable.
+    #[arg(long, default_value_t = 5000)]
+    pub max_backoff_ms: u64,
     /// Sleeps this long after each task (simulates a slow worker; for fault-injection tests).
     #[arg(long, default_value_t = 0, hide = true)]
     pub delay_ms: u64,
@@ -68,6 +71,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         let mut options = WorkerOptions {
             tasks_per_thread: args.tasks_per_thread.max(1),
             task_delay: std::time::Duration::from_millis(args.delay_ms),
+            max_backoff: std::time::Duration::from_millis(args.max_backoff_ms.max(1)),
             ..WorkerOptions::default()
         };
         if let Some(t) = args.threads {

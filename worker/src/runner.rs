@@ -355,6 +355,14 @@ async fn report_loop<S: TaskSource>(
                     tracing::error!("coordinator rejected {n} results: {msg}");
                     break;
                 }
+                Err(SourceError::UnknownWorker(_)) => {
+                    // The coordinator restarted or gave this worker up: the leases are
+                    // gone, the results would be stale. The poller registers again.
+                    tracing::info!(
+                        "dropping {n} results of leases the coordinator no longer knows"
+                    );
+                    break;
+                }
                 Err(e) => {
                     tracing::warn!("report failed (try {}): {e}", attempt + 1);
                     tokio::time::sleep(backoff).await;
