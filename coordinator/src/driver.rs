@@ -1,6 +1,6 @@
 //! The generation loop: ask, lease, collect, tell in task order, commit.
 
-use crate::engine::{Engine, GenerationState};
+use crate::engine::{Engine, GenerationState, GenerationTasks};
 use crate::setup::PreparedRun;
 use crate::status::{StatusReport, descriptor_name};
 use crate::storage::{EliteRecord, GenerationRecord, RunState, Store, StoreError};
@@ -209,14 +209,14 @@ impl Driver {
             let seeds: Vec<u64> = (0..genomes.len() as u32)
                 .map(|i| seed::task_seed(c.seed, g, i))
                 .collect();
-            engine.begin_generation(
-                self.run_id.clone(),
-                g,
-                self.prepared.spec.hash.clone(),
-                self.prepared.descriptor_dim,
-                genomes.clone(),
+            engine.begin_generation(GenerationTasks {
+                run_id: self.run_id.clone(),
+                generation: g,
+                spec_hash: self.prepared.spec.hash.clone(),
+                descriptor_dim: self.prepared.descriptor_dim,
+                genomes: genomes.clone(),
                 seeds,
-            );
+            });
             let results = loop {
                 match engine.check_generation() {
                     GenerationState::Complete(r) => break r,

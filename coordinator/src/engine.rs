@@ -43,13 +43,25 @@ pub struct EngineOptions {
     pub long_poll: Duration,
 }
 
+/// The tasks of one generation, in task order.
+#[derive(Debug, Clone)]
+pub struct GenerationTasks {
+    /// The run.
+    pub run_id: RunId,
+    /// The generation.
+    pub generation: u64,
+    /// Content hash of the evaluation spec.
+    pub spec_hash: String,
+    /// Length every result's descriptor must have.
+    pub descriptor_dim: usize,
+    /// Genome of each task.
+    pub genomes: Vec<Arc<[f32]>>,
+    /// Seed of each task.
+    pub seeds: Vec<u64>,
+}
+
 struct Generation {
-    run_id: RunId,
-    generation: u64,
-    spec_hash: String,
-    descriptor_dim: usize,
-    genomes: Vec<Arc<[f32]>>,
-    seeds: Vec<u64>,
+    tasks: GenerationTasks,
     results: Vec<Option<Evaluation>>,
 }
 
@@ -206,15 +218,15 @@ impl Engine {
                     return Ok(leases
                         .into_iter()
                         .filter_map(|l| {
-                            let g = g?;
+                            let t = &g?.tasks;
                             let i = l.task.index as usize;
                             Some(WorkTask {
-                                run_id: g.run_id.clone(),
+                                run_id: t.run_id.clone(),
                                 task: l.task,
                                 attempt: l.attempt,
-                                spec_hash: g.spec_hash.clone(),
-                                genome: Arc::clone(&g.genomes[i]),
-                                seed: g.seeds[i],
+                                spec_hash: t.spec_hash.clone(),
+                                genome: Arc::clone(&t.genomes[i]),
+                                seed: t.seeds[i],
                             })
                         })
                         .collect());
@@ -296,26 +308,13 @@ impl Engine {
     }
 
     /// Starts a generation: its tasks become pending.
-    pub fn begin_generation(
-        &self,
-        run_id: RunId,
-        generation: u64,
-        spec_hash: String,
-        descriptor_dim: usize,
-        genomes: Vec<Arc<[f32]>>,
-        seeds: Vec<u64>,
-    ) {
-        let n = genomes.len();
+    pub fn begin_generation(&self, tasks: GenerationTasks) {
+        let n = tasks.genomes.len();
         let mut s = self.lock();
-        s.lease.begin_generation(generation, n as u32);
+        s.lease.begin_generation(tasks.generation, n as u32);
         s.failure = None;
         s.current = Some(Generation {
-            run_id,
-            generation,
-            spec_hash,
-            descriptor_dim,
-            genomes,
-            seeds,
+            tasks,
             results: vec![None; n],
         });
         drop(s);
@@ -362,7 +361,7 @@ impl Engine {
             Some(r) => GenerationState::Complete(r),
             None => GenerationState::Failed(format!(
                 "generation {} ended with a task that has no result",
-                g.generation
+                g.tasks.generation
             )),
         }
     }
@@ -395,11 +394,12 @@ fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
     let Some(g) = state
         .current
         .as_ref()
+        .map(|g| &g.tasks)
         .filter(|g| g.generation == r.task.generation)
     else {
         // A task of another generation of the served run: late, or from the future.
         return match state.current.as_ref() {
-            Some(g) if r.task.generation > g.generation => Err(EngineError::UnknownTask {
+            Some(g) if r.task.generation > g.tasks.generation => Err(EngineError::UnknownTask {
                 run: r.run_id.0.clone(),
                 task: r.task,
             }),
@@ -472,14 +472,14 @@ mod tests {
         let s = spec();
         e.serve_run(run.clone(), Arc::clone(&s));
         let genomes = (0..n).map(|i| Arc::from(vec![i as f32; 3])).collect();
-        e.begin_generation(
-            run.clone(),
-            0,
-            s.hash.clone(),
-            2,
+        e.begin_generation(GenerationTasks {
+            run_id: run.clone(),
+            generation: 0,
+            spec_hash: s.hash.clone(),
+            descriptor_dim: 2,
             genomes,
-            (0..n as u64).collect(),
-        );
+            seeds: (0..n as u64).collect(),
+        });
         run
     }
 
