@@ -742,11 +742,24 @@ fn unknown_run_is_an_error() -> anyhow::Result<()> {
     let sb = Sandbox::new(&small_config(2))?;
     let db = sb.path("r.sqlite").display().to_string();
     let config = sb.config().display().to_string();
-    let out = elites(
-        &["run", "--config", &config, "--db", &db, "--workers", "1"],
-        &sb.path(""),
-    )?;
-    ensure!(out.code == Some(0), "{}", out.stderr);
+    let run = |extra: &[&str]| -> anyhow::Result<serde_json::Value> {
+        let mut args = vec!["run", "--config", &config, "--db", &db, "--workers", "1"];
+        args.extend_from_slice(extra);
+        let out = elites(&args, &sb.path(""))?;
+        ensure!(out.code == Some(0), "{}", out.stderr);
+        status_db(&sb.path("r.sqlite"), &sb.path(""))
+    };
+    let a = run(&[])?;
+    // --seed and --generations override the file; another seed gives another archive.
+    let b = run(&["--seed", "5", "--generations", "3"])?;
+    ensure!(
+        b["seed"] == 5 && b["generations_total"] == 3 && b["generation"] == 2,
+        "{b}"
+    );
+    ensure!(
+        a["archive_digest"] != b["archive_digest"],
+        "different seeds gave the same archive"
+    );
     let out = elites(&["status", "--db", &db, "--run", "r-nope"], &sb.path(""))?;
     ensure!(
         out.code == Some(1) && out.stderr.contains("r-nope"),
