@@ -307,24 +307,7 @@ impl Centroids {
         let mut best_d = [f32::INFINITY; LANES];
         let mut best_i = [0u32; LANES];
         for (b, block) in self.blocks.chunks_exact(dim * LANES).enumerate() {
-            let mut acc = [0.0f32; LANES];
-            match metric {
-                Metric::L1 => {
-                    for (row, &xt) in block.chunks_exact(LANES).zip(x) {
-                        for l in 0..LANES {
-                            acc[l] += (xt - row[l]).abs();
-                        }
-                    }
-                }
-                Metric::L2 => {
-                    for (row, &xt) in block.chunks_exact(LANES).zip(x) {
-                        for l in 0..LANES {
-                            let d = xt - row[l];
-                            acc[l] += d * d;
-                        }
-                    }
-                }
-            }
+            let acc = block_distances(block, x, metric);
             // Padding centroids are at infinity and never compare below.
             let base = (b * LANES) as u32;
             for l in 0..LANES {
@@ -353,13 +336,7 @@ impl Centroids {
         let mut best_i = [0u32; LANES];
         let mut second = [f32::INFINITY; LANES];
         for (b, block) in self.blocks.chunks_exact(dim * LANES).enumerate() {
-            let mut acc = [0.0f32; LANES];
-            for (row, &xt) in block.chunks_exact(LANES).zip(x) {
-                for l in 0..LANES {
-                    let d = xt - row[l];
-                    acc[l] += d * d;
-                }
-            }
+            let acc = block_distances(block, x, Metric::L2);
             let base = (b * LANES) as u32;
             for l in 0..LANES {
                 let less = acc[l] < best_d[l];
@@ -544,6 +521,32 @@ fn combine(mut acc: [f32; LANES], tail: f32) -> f32 {
         }
     }
     acc[0] + tail
+}
+
+/// Distances of `x` to the [`LANES`] centroids of one block of the blocked layout
+/// (coordinate-major: `block[t * LANES + l]` is coordinate `t` of centroid `l`), each
+/// summed over coordinates in order, as [`distance`] does.
+#[inline]
+fn block_distances(block: &[f32], x: &[f32], metric: Metric) -> [f32; LANES] {
+    let mut acc = [0.0f32; LANES];
+    match metric {
+        Metric::L1 => {
+            for (row, &xt) in block.chunks_exact(LANES).zip(x) {
+                for l in 0..LANES {
+                    acc[l] += (xt - row[l]).abs();
+                }
+            }
+        }
+        Metric::L2 => {
+            for (row, &xt) in block.chunks_exact(LANES).zip(x) {
+                for l in 0..LANES {
+                    let d = xt - row[l];
+                    acc[l] += d * d;
+                }
+            }
+        }
+    }
+    acc
 }
 
 /// `sum_t x_t^2`, lane-wise.

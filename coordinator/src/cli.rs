@@ -401,7 +401,7 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
         }
     };
     let run_id = driver.run_id().clone();
-    let config = driver_config(&driver, &store).await?;
+    let config = driver.config().clone();
     let engine = Engine::new(EngineOptions {
         lease: config.lease.lease_config(),
         heartbeat: Duration::from_millis(config.lease.heartbeat_ms),
@@ -506,15 +506,6 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::from(130))
         }
     }
-}
-
-async fn driver_config(driver: &Driver, store: &Store) -> anyhow::Result<RunConfig> {
-    let summary = store.run_summary(&driver.run_id().0).await?;
-    Ok(RunConfig::parse(
-        &summary.config_toml,
-        "stored config",
-        &[],
-    )?)
 }
 
 fn progress_bar(config: &RunConfig, quiet: bool) -> ProgressBar {

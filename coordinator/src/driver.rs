@@ -1,5 +1,6 @@
 //! The generation loop: ask, lease, collect, tell in task order, commit.
 
+use crate::config::RunConfig;
 use crate::engine::{Engine, GenerationState, GenerationTasks};
 use crate::setup::PreparedRun;
 use crate::status::{StatusReport, descriptor_name};
@@ -107,6 +108,11 @@ impl Driver {
     /// The archive in its current state.
     pub fn archive(&self) -> &Archive {
         &self.prepared.archive
+    }
+
+    /// The run's configuration.
+    pub fn config(&self) -> &RunConfig {
+        &self.prepared.config
     }
 
     /// The run's status for status queries (the live worker count is the engine's).

@@ -196,37 +196,37 @@ fn embedded_and_remote_workers_agree() -> anyhow::Result<()> {
     Ok(())
 }
 
-fn worker_sigkill_keeps_digest() -> anyhow::Result<()> {
+/// Runs the test config on `serve` with two slow workers, applies `fault` to one of
+/// them after generation 3, and checks the final digest against the reference.
+fn worker_fault_keeps_digest(
+    what: &str,
+    fault: impl FnOnce(&Proc) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
     let reference = reference_digest()?;
     let served = Served::start(&[])?;
     let victim = slow_worker(&served.addr, 3)?;
-    let _survivor = slow_worker(&served.addr, 3)?;
+    let _other = slow_worker(&served.addr, 3)?;
     wait_generation(&served.db(), &served.sb.path(""), 3, LONG)?;
-    victim.signal("KILL")?;
+    fault(&victim)?;
     let digest = served.finish()?;
     ensure!(
         digest == reference,
-        "after SIGKILL of a worker: {digest}, reference {reference}"
+        "after {what} of a worker: {digest}, reference {reference}"
     );
     Ok(())
 }
 
+fn worker_sigkill_keeps_digest() -> anyhow::Result<()> {
+    worker_fault_keeps_digest("SIGKILL", |w| w.signal("KILL"))
+}
+
 fn worker_sigstop_keeps_digest() -> anyhow::Result<()> {
-    let reference = reference_digest()?;
-    let served = Served::start(&[])?;
-    let frozen = slow_worker(&served.addr, 3)?;
-    let _other = slow_worker(&served.addr, 3)?;
-    wait_generation(&served.db(), &served.sb.path(""), 3, LONG)?;
-    frozen.signal("STOP")?;
-    // Longer than the lease (1.5 s) and worker (3 s) timeouts of the test config.
-    std::thread::sleep(Duration::from_millis(4_000));
-    frozen.signal("CONT")?;
-    let digest = served.finish()?;
-    ensure!(
-        digest == reference,
-        "after SIGSTOP of a worker: {digest}, reference {reference}"
-    );
-    Ok(())
+    worker_fault_keeps_digest("SIGSTOP", |w| {
+        w.signal("STOP")?;
+        // Longer than the lease (1.5 s) and worker (3 s) timeouts of the test config.
+        std::thread::sleep(Duration::from_millis(4_000));
+        w.signal("CONT")
+    })
 }
 
 fn coordinator_sigkill_then_resume_keeps_digest() -> anyhow::Result<()> {
