@@ -8,7 +8,7 @@
 //!
 //! - the blocked kernel lays centroids out in groups of 16 and sums each lane in
 //!   the same order as [`distance`], so its values are bit-identical;
-//! - the GEMM kernel (L2, `||x||^2 - 2 x.c + ||c||^2` through `matrixmultiply::sgemm`)
+//! - the GEMM kernel (L2, `||x||^2 - 2 x.c + ||c||^2` through [`crate::linalg::gemm`])
 //!   and the sparse kernel (only the non-zero coordinates of `x`, with precomputed norms)
 //!   are used as filters: every centroid whose filtered value is within a rigorous
 //!   floating-point error bound of the smallest one is re-measured with [`distance`],
@@ -20,6 +20,7 @@
 //! in a fixed order. So all results are pure functions of the inputs (and seed),
 //! independent of the thread count, the scheduling and the machine.
 
+use crate::linalg::Op;
 use rand::Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -622,44 +623,8 @@ fn min_fast(v: &[f32]) -> f32 {
 }
 
 /// `out (m x n) = a (m x k) * b^T` where `b` is `n x k`, all row-major.
-///
-/// The only unsafe code of the crate: `matrixmultiply` exposes raw-pointer GEMM. The
-/// shapes are checked against the slice lengths before the call.
-#[allow(unsafe_code)]
 fn gemm_abt(a: &[f32], m: usize, k: usize, b: &[f32], n: usize, out: &mut [f32]) {
-    assert_eq!(a.len(), m * k, "gemm: a is not m x k");
-    assert_eq!(b.len(), n * k, "gemm: b is not n x k");
-    assert_eq!(out.len(), m * n, "gemm: out is not m x n");
-    if m == 0 || n == 0 {
-        return;
-    }
-    if k == 0 {
-        out.fill(0.0);
-        return;
-    }
-    let (k_s, n_s) = (k as isize, n as isize);
-    // SAFETY: `a` holds m*k values read with row stride k and column stride 1; `b` holds
-    // n*k values read as the k x n matrix b^T (row stride 1, column stride k); `out` holds
-    // m*n values written with row stride n. All indices stay inside the slices, `out` does
-    // not alias the inputs (it is a unique borrow), and beta = 0 means `out` is not read.
-    unsafe {
-        matrixmultiply::sgemm(
-            m,
-            k,
-            n,
-            1.0,
-            a.as_ptr(),
-            k_s,
-            1,
-            b.as_ptr(),
-            1,
-            k_s,
-            0.0,
-            out.as_mut_ptr(),
-            n_s,
-            1,
-        );
-    }
+    crate::linalg::gemm(m, k, n, 1.0, a, Op::N, b, Op::T, 0.0, out);
 }
 
 // ---------------------------------------------------------------------------------------

@@ -5,6 +5,9 @@
 //! averaged over episodes (returns summed in `f64` in step order, averaged in episode order,
 //! then rounded to `f32`). The result is a pure function of the spec, the occupancy
 //! centroids, the genome and the task seed.
+//!
+//! With [`EvaluationSpec::transitions`] set, the evaluation also carries every step of its
+//! episodes, packed as described in [`crate::transition`].
 
 use serde::{Deserialize, Serialize};
 
@@ -14,6 +17,7 @@ use crate::env::{self, EnvConfig, EnvError, Environment};
 use crate::policy::{MlpLayout, Policy, PolicyConfig, PolicyError};
 use crate::rollout::{Episode, rollout};
 use crate::seed::{self, Stream};
+use crate::transition::TransitionLayout;
 
 /// Everything that defines how a genome is evaluated.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -27,6 +31,12 @@ pub struct EvaluationSpec {
     pub descriptor: DescriptorConfig,
     /// Episodes per evaluation (at least 1).
     pub episodes: u32,
+    /// Return packed transitions with the evaluation (see [`crate::transition`]).
+    ///
+    /// Left out of the JSON when false, so the spec (and its content hash) of runs that do
+    /// not ask for transitions is what it was before the field existed.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub transitions: bool,
 }
 
 impl Default for EvaluationSpec {
@@ -36,6 +46,7 @@ impl Default for EvaluationSpec {
             policy: PolicyConfig::default(),
             descriptor: DescriptorConfig::default(),
             episodes: 1,
+            transitions: false,
         }
     }
 }
@@ -93,6 +104,12 @@ impl EvaluationSpec {
         Ok(self.descriptor.dim(env.as_ref()))
     }
 
+    /// The row shape of the transitions of this spec's environment.
+    pub fn transition_layout(&self) -> Result<TransitionLayout, EvalError> {
+        let env = env::make(&self.env)?;
+        Ok(TransitionLayout::new(env.obs_dim(), env.action_dim()))
+    }
+
     /// Lowest possible fitness: the minimum reward per step times the episode length
     /// (`-2.3431 * 200` for the default PointMaze). Minus this is the QD-score offset.
     pub fn min_fitness(&self) -> Result<f32, EvalError> {
@@ -124,6 +141,9 @@ pub struct Evaluation {
     pub reached_goal: Option<bool>,
     /// Environment steps taken, summed over episodes.
     pub steps: u32,
+    /// The packed transitions of all episodes, in episode order (`steps` rows of the spec's
+    /// [`TransitionLayout`]); empty unless the spec asks for transitions.
+    pub transitions: Vec<f32>,
 }
 
 /// Evaluates genomes for one [`EvaluationSpec`], reusing its environment, policy scratch,
@@ -135,6 +155,7 @@ pub struct Evaluator {
     policy: Policy,
     descriptor: DescriptorAccumulator,
     buffers: Vec<Episode>,
+    transitions: Option<TransitionLayout>,
 }
 
 impl Evaluator {
@@ -150,10 +171,13 @@ impl Evaluator {
             DescriptorAccumulator::new(&spec.descriptor, env.as_ref(), occupancy.as_ref())?;
         Ok(Self {
             episodes: spec.episodes,
-            env,
             policy,
             descriptor,
             buffers: Vec::new(),
+            transitions: spec
+                .transitions
+                .then(|| TransitionLayout::new(env.obs_dim(), env.action_dim())),
+            env,
         })
     }
 
@@ -167,13 +191,19 @@ impl Evaluator {
         self.descriptor.dim()
     }
 
+    /// The transition layout, when the evaluator packs transitions.
+    pub fn transition_layout(&self) -> Option<TransitionLayout> {
+        self.transitions
+    }
+
     /// The environment (in the state the last episode left it).
     pub fn env(&self) -> &dyn Environment {
         self.env.as_ref()
     }
 
     /// Evaluates `genome` on the task with seed `task_seed`; genomes of the wrong length or
-    /// with non-finite values are rejected.
+    /// with non-finite values are rejected. When the spec asks for transitions they are
+    /// packed into [`Evaluation::transitions`], one allocation of exactly their size.
     pub fn evaluate(&mut self, genome: &[f32], task_seed: u64) -> Result<Evaluation, EvalError> {
         let mut buffers = std::mem::take(&mut self.buffers);
         let result = self.evaluate_with_episodes(genome, task_seed, &mut buffers);
@@ -219,11 +249,24 @@ impl Evaluator {
         let fitness = (returns / f64::from(self.episodes)) as f32;
         let mut descriptor = Vec::with_capacity(self.descriptor.dim());
         self.descriptor.finish(task_seed, &mut descriptor)?;
+        // One allocation of exactly the result's size; the episode buffers are the reused ones.
+        let transitions = match self.transitions {
+            Some(layout) => {
+                let rows: usize = episodes.iter().map(Episode::len).sum();
+                let mut data = Vec::with_capacity(rows * layout.width());
+                for episode in episodes.iter() {
+                    layout.pack_episode(episode, &mut data);
+                }
+                data
+            }
+            None => Vec::new(),
+        };
         Ok(Evaluation {
             fitness,
             descriptor,
             reached_goal,
             steps,
+            transitions,
         })
     }
 }
@@ -390,6 +433,69 @@ mod tests {
         let json = serde_json::to_string(&spec).unwrap();
         assert_eq!(serde_json::from_str::<EvaluationSpec>(&json).unwrap(), spec);
         assert!(serde_json::from_str::<EvaluationSpec>(r#"{"episode":2}"#).is_err());
+    }
+
+    #[test]
+    fn transitions_are_packed_in_episode_order_when_asked_for() {
+        let spec = EvaluationSpec {
+            episodes: 3,
+            transitions: true,
+            ..Default::default()
+        };
+        let layout = spec.transition_layout().unwrap();
+        assert_eq!(layout, TransitionLayout::new(2, 2));
+        let g = genome(&spec, 6);
+        let mut ev = Evaluator::new(&spec, Some(occupancy(500))).unwrap();
+        assert_eq!(ev.transition_layout(), Some(layout));
+        let mut episodes = Vec::new();
+        let r = ev.evaluate_with_episodes(&g, 8, &mut episodes).unwrap();
+        assert_eq!(r.transitions.len(), r.steps as usize * layout.width());
+        assert_eq!(r.transitions.capacity(), r.transitions.len());
+        layout.validate(&r.transitions, r.steps as usize).unwrap();
+        let mut expected = Vec::new();
+        for ep in &episodes {
+            layout.pack_episode(ep, &mut expected);
+        }
+        assert_eq!(r.transitions, expected);
+        // Everything else is what an evaluation without transitions gives.
+        let plain = EvaluationSpec {
+            transitions: false,
+            ..spec.clone()
+        };
+        let mut ev_plain = Evaluator::new(&plain, Some(occupancy(500))).unwrap();
+        assert_eq!(ev_plain.transition_layout(), None);
+        let p = ev_plain.evaluate(&g, 8).unwrap();
+        assert!(p.transitions.is_empty());
+        assert_eq!(
+            Evaluation {
+                transitions: Vec::new(),
+                ..r.clone()
+            },
+            p
+        );
+        // Reusing the evaluator gives the same transitions.
+        assert_eq!(ev.evaluate(&g, 8).unwrap(), r);
+    }
+
+    #[test]
+    fn transitions_flag_leaves_old_spec_json_alone() {
+        let spec = EvaluationSpec::default();
+        let json = serde_json::to_string(&spec).unwrap();
+        assert!(!json.contains("transitions"), "{json}");
+        let on = EvaluationSpec {
+            transitions: true,
+            ..Default::default()
+        };
+        let json_on = serde_json::to_string(&on).unwrap();
+        assert!(json_on.contains(r#""transitions":true"#), "{json_on}");
+        assert_eq!(
+            serde_json::from_str::<EvaluationSpec>(&json_on).unwrap(),
+            on
+        );
+        assert_eq!(serde_json::from_str::<EvaluationSpec>(&json).unwrap(), spec);
+        let explicit_off: EvaluationSpec =
+            serde_json::from_str(r#"{"transitions":false}"#).unwrap();
+        assert_eq!(explicit_off, spec);
     }
 
     #[test]

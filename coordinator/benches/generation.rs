@@ -1,7 +1,9 @@
 //! Time split of one generation at the PointMaze thesis setup (Table A.2: 128 offspring,
-//! 1000 cells, 500 occupancy centroids, [16, 16] policy, 200 steps), phase by phase on
-//! one core, then the wall time of whole generations through the engine with embedded
-//! workers and SQLite persistence.
+//! 1000 cells, 500 occupancy centroids, [16, 16] policy and critics, 200 steps), phase by
+//! phase on one core, for CVT-MAP-Elites and for PGA-MAP-Elites (300 critic steps, 63
+//! policy-gradient offspring of 100 steps, the greedy actor, 64 Iso+LineDD offspring),
+//! then the wall time of whole generations through the engine with embedded workers,
+//! the learner thread and SQLite persistence.
 //!
 //! Run: `cargo bench -p elites-coordinator --bench generation`
 //!
@@ -16,40 +18,59 @@ use elites_common::evaluation::Evaluation;
 use elites_common::policy::Policy;
 use elites_common::rollout::{Episode, rollout};
 use elites_common::seed;
+use elites_common::transition::TransitionLayout;
 use elites_coordinator::config::RunConfig;
 use elites_coordinator::driver::{Driver, changed_elites, generation_record, unix_ms};
 use elites_coordinator::engine::{Engine, EngineOptions};
+use elites_coordinator::learner::{Learner, LearnerCore};
 use elites_coordinator::local::LocalSource;
 use elites_coordinator::setup;
 use elites_coordinator::storage::{NewRun, Store};
 use elites_worker::{WorkerOptions, run_worker};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio_util::sync::CancellationToken;
 
-const WARM_GENERATIONS: u64 = 30;
-const MEASURED: u64 = 30;
-
-fn config() -> RunConfig {
-    RunConfig::parse(
+fn config(pga: bool, learner_threads: usize) -> RunConfig {
+    let mut text = String::from(
         "[archive]\ncells = 1000\ncvt_samples = 1000\n[descriptor]\noccupancy_cvt_samples = 500\n",
-        "bench",
-        &[],
-    )
-    .expect("bench config")
+    );
+    if pga {
+        text.push_str(&format!(
+            "[pga]\nenabled = true\ncritic_hidden = [16, 16]\nthreads = {learner_threads}\n"
+        ));
+    }
+    RunConfig::parse(&text, "bench", &[]).expect("bench config")
 }
 
 #[derive(Default)]
 struct Split {
+    critic: Duration,
+    pg: Duration,
     ask: Duration,
     rollout: Duration,
     descriptor: Duration,
+    transitions: Duration,
     insert: Duration,
     digest: Duration,
+    replay: Duration,
     persist: Duration,
 }
 
 fn main() {
-    let config = config();
+    split(false, 30, 30);
+    split(true, 20, 10);
+    for workers in [1usize, 2] {
+        whole(false, workers, 60);
+    }
+    for workers in [1usize, 2] {
+        whole(true, workers, 20);
+    }
+}
+
+/// Times each phase of `measured` generations after `warm` generations, on one core.
+fn split(pga: bool, warm: u64, measured: u64) {
+    let config = config(pga, 1);
     let prepared = setup::prepare_new(config.clone(), &mut |_, _| {}).expect("prepare");
     let spec = prepared.spec.spec.clone();
     let occupancy = prepared.spec.occupancy.clone();
@@ -82,7 +103,7 @@ fn main() {
             run_id: "bench".into(),
             config_toml: config.to_toml().expect("toml"),
             seed: 0,
-            generations_total: WARM_GENERATIONS + MEASURED,
+            generations_total: warm + measured,
             spec_hash: prepared.spec.hash.clone(),
             created_at_ms: unix_ms(),
             archive_centroids: elites_coordinator::storage::Blob2d {
@@ -99,12 +120,39 @@ fn main() {
     )
     .expect("create run");
 
+    let mut learner = pga.then(|| LearnerCore::new(&config).expect("learner"));
+    let transition_layout = TransitionLayout::new(environment.obs_dim(), environment.action_dim());
+    let mut rows = Vec::new();
     let mut split = Split::default();
     let mut steps = 0u64;
-    for g in 0..WARM_GENERATIONS + MEASURED {
-        let measure = g >= WARM_GENERATIONS;
+    for g in 0..warm + measured {
+        let measure = g >= warm;
+        let (mut critic, mut pg) = (Duration::ZERO, Duration::ZERO);
+        let mut learned: Vec<Vec<f32>> = Vec::new();
+        if let Some(core) = learner.as_mut().filter(|_| g > 0) {
+            let t = Instant::now();
+            core.train(g);
+            critic = t.elapsed();
+            let t = Instant::now();
+            let n_pg = config.pga.pg_offspring(config.emitter.batch_size);
+            let filled: Vec<Arc<[f32]>> = archive
+                .iter()
+                .map(|(_, e)| e.genome.as_slice().into())
+                .collect();
+            let parents: Vec<Arc<[f32]>> = (0..n_pg - 1)
+                .map(|i| Arc::clone(&filled[(i * 7919) % filled.len()]))
+                .collect();
+            learned = core
+                .improve(g, &parents)
+                .expect("improve")
+                .into_iter()
+                .map(|x| x.to_vec())
+                .collect();
+            learned.push(core.td3().greedy().to_vec());
+            pg = t.elapsed();
+        }
         let t = Instant::now();
-        let genomes: Vec<Vec<f32>> = if g == 0 {
+        let mut genomes: Vec<Vec<f32>> = if g == 0 {
             (0..config.emitter.initial_batch as u64)
                 .map(|i| {
                     let mut rng = seed::rng(i);
@@ -114,10 +162,18 @@ fn main() {
         } else {
             let mut rng = seed::rng(g);
             emitter
-                .ask(&archive, config.emitter.batch_size, &mut rng)
+                .ask(
+                    &archive,
+                    config.emitter.batch_size - learned.len(),
+                    &mut rng,
+                )
                 .expect("ask")
         };
         let ask = t.elapsed();
+        learned.append(&mut genomes);
+        let genomes = learned;
+        rows.clear();
+        let mut transitions_time = Duration::ZERO;
         let mut batch = Vec::with_capacity(genomes.len());
         let (mut rollout_time, mut descriptor_time) = (Duration::ZERO, Duration::ZERO);
         for (i, genome) in genomes.into_iter().enumerate() {
@@ -138,11 +194,17 @@ fn main() {
             acc.add_episode(&episode).expect("descriptor");
             acc.finish(task_seed, &mut descriptor).expect("descriptor");
             descriptor_time += t.elapsed();
+            if pga {
+                let t = Instant::now();
+                transition_layout.pack_episode(&episode, &mut rows);
+                transitions_time += t.elapsed();
+            }
             let e = Evaluation {
                 fitness: episode.total_reward() as f32,
                 descriptor: descriptor.clone(),
                 reached_goal: None,
                 steps: episode.len() as u32,
+                transitions: Vec::new(),
             };
             batch.push(Elite {
                 genome,
@@ -162,48 +224,86 @@ fn main() {
         let changed = changed_elites(&archive, &insertions);
         let record = generation_record(&archive, &metrics, g, 0, Vec::new(), 0);
         let t = Instant::now();
-        rt.block_on(store.commit_generation("bench", &record, &changed))
+        let commit = learner.as_mut().map(|core| {
+            core.tell(g, std::mem::take(&mut rows))
+                .expect("tell")
+                .commit
+        });
+        let replay = t.elapsed();
+        let t = Instant::now();
+        rt.block_on(store.commit_generation("bench", &record, &changed, commit.as_ref()))
             .expect("commit");
         let persist = t.elapsed();
         if measure {
+            split.critic += critic;
+            split.pg += pg;
             split.ask += ask;
             split.rollout += rollout_time;
             split.descriptor += descriptor_time;
+            split.transitions += transitions_time;
             split.insert += insert;
             split.digest += digest_time;
+            split.replay += replay;
             split.persist += persist;
         }
     }
-    let n = MEASURED as f64;
-    let rows = [
-        ("ask (Iso+LineDD, 128 offspring)", split.ask),
-        ("rollouts (128 x policy + PointMaze)", split.rollout),
-        ("occupancy descriptors (128)", split.descriptor),
-        ("archive insertion (128 into 1000 cells)", split.insert),
-        ("archive digest", split.digest),
-        ("persistence (one SQLite transaction)", split.persist),
-    ];
+    let n = measured as f64;
+    let mut rows = vec![];
+    if pga {
+        rows.push((
+            "critic training (300 critic + 150 greedy steps)",
+            split.critic,
+        ));
+        rows.push(("PG offspring (63 x 100 steps) + greedy actor", split.pg));
+    }
+    rows.push(("ask (Iso+LineDD)", split.ask));
+    rows.push(("rollouts (128 x policy + PointMaze)", split.rollout));
+    rows.push(("occupancy descriptors (128)", split.descriptor));
+    if pga {
+        rows.push(("transition packing (worker side)", split.transitions));
+    }
+    rows.push(("archive insertion (128 into 1000 cells)", split.insert));
+    rows.push(("archive digest", split.digest));
+    if pga {
+        rows.push(("replay append + learner checkpoint", split.replay));
+    }
+    rows.push(("persistence (one SQLite transaction)", split.persist));
     let total: f64 = rows.iter().map(|(_, d)| d.as_secs_f64()).sum::<f64>() / n;
     println!(
-        "time split of one generation, mean of {MEASURED} generations after {WARM_GENERATIONS} warm-up, one core"
+        "{}: time split of one generation, mean of {measured} generations after {warm} warm-up, one core",
+        if pga {
+            "PGA-MAP-Elites"
+        } else {
+            "CVT-MAP-Elites"
+        }
     );
     println!(
         "(average episode length {:.0} steps)",
-        steps as f64 / ((WARM_GENERATIONS + MEASURED) as f64 * 128.0)
+        steps as f64 / ((warm + measured) as f64 * 128.0)
     );
     for (name, d) in rows {
         let ms = d.as_secs_f64() / n * 1e3;
         println!(
-            "  {name:<42} {ms:>9.3} ms  {:>5.1}%",
+            "  {name:<48} {ms:>9.3} ms  {:>5.1}%",
             100.0 * ms / 1e3 / total
         );
     }
-    println!("  {:<42} {:>9.3} ms", "sum", total * 1e3);
+    println!("  {:<48} {:>9.3} ms", "sum", total * 1e3);
+}
 
-    // Whole generations through the engine: lease table, embedded workers, SQLite.
-    for workers in [1usize, 2] {
-        let mut c = config.clone();
-        c.generations = 60;
+/// Whole generations through the engine: lease table, embedded workers, the learner
+/// thread (two learner threads) and SQLite.
+fn whole(pga: bool, workers: usize, generations: u64) {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let dir = tempfile::tempdir().expect("tempdir");
+    {
+        let mut c = config(pga, 2);
+        c.generations = generations;
+        let learner =
+            pga.then(|| Learner::start(LearnerCore::new(&c).expect("learner")).expect("start"));
         let prepared = setup::prepare_new(c.clone(), &mut |_, _| {}).expect("prepare");
         let store = rt
             .block_on(Store::open(
@@ -246,6 +346,8 @@ fn main() {
                 prepared,
                 None,
                 0,
+                learner,
+                None,
             );
             let t = Instant::now();
             let never = CancellationToken::new();
@@ -261,7 +363,12 @@ fn main() {
             elapsed
         });
         println!(
-            "whole generation through the engine, {workers} embedded worker(s): {:.2} ms per generation ({:.0} evaluations/s)",
+            "{}: whole generation through the engine, {workers} embedded worker(s): {:.2} ms per generation ({:.0} evaluations/s)",
+            if pga {
+                "PGA-MAP-Elites"
+            } else {
+                "CVT-MAP-Elites"
+            },
             elapsed.as_secs_f64() * 1e3 / c.generations as f64,
             (c.generations as f64 * 128.0) / elapsed.as_secs_f64()
         );

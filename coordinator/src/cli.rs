@@ -3,11 +3,12 @@
 use crate::config::RunConfig;
 use crate::driver::{Driver, GenerationReport, RunOutcome, unix_ms};
 use crate::engine::{Engine, EngineOptions};
+use crate::learner::{Learner, LearnerCore};
 use crate::local::LocalSource;
 use crate::service;
 use crate::setup::{self, PreparedRun, Tessellation};
 use crate::status::{STALE_AFTER_MS, StatusReport};
-use crate::storage::{NewRun, RunState, Store};
+use crate::storage::{NewRun, ReplayChunk, RunState, Store};
 use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand};
 use elites_common::cvt::KMeansProgress;
@@ -318,6 +319,42 @@ async fn prepare(config: RunConfig, quiet: bool) -> anyhow::Result<PreparedRun> 
     Ok(prepared)
 }
 
+/// A learner's checkpoint and live replay chunks, as committed.
+struct StoredLearner {
+    state: Vec<u8>,
+    chunks: Vec<ReplayChunk>,
+}
+
+/// Reads the learner committed with generation `last` of `run`.
+async fn load_learner(store: &Store, run: &str, last: u64) -> anyhow::Result<StoredLearner> {
+    let (generation, state) = store.learner_state(run).await?.with_context(|| {
+        format!("run {run} has policy-gradient assistance on, but no learner state is stored")
+    })?;
+    if generation != last {
+        bail!(
+            "run {run}: the stored learner belongs to generation {generation}, but the last \
+             committed generation is {last}; the database is inconsistent"
+        );
+    }
+    let chunks = store.replay_chunks(run).await?;
+    Ok(StoredLearner { state, chunks })
+}
+
+/// The run's learner on its thread, fresh or from `stored` (None without PGA).
+fn start_learner(
+    config: &RunConfig,
+    stored: Option<StoredLearner>,
+) -> anyhow::Result<Option<Learner>> {
+    if !config.pga.enabled {
+        return Ok(None);
+    }
+    let core = match stored {
+        Some(s) => LearnerCore::resume(config, &s.state, &s.chunks)?,
+        None => LearnerCore::new(config)?,
+    };
+    Ok(Some(Learner::start(core)?))
+}
+
 async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
     let db_name = plan.db.display().to_string();
     let (store, driver) = match plan.start {
@@ -341,7 +378,8 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
                 })
                 .await?;
             eprintln!("run {run_id} created in {db_name}");
-            (store, Driver::new(run_id, prepared, None, 0))
+            let learner = start_learner(&prepared.config, None)?;
+            (store, Driver::new(run_id, prepared, None, 0, learner, None))
         }
         Start::Resume { run, force } => {
             let store = Store::open_existing(&plan.db).await?;
@@ -376,6 +414,13 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
             )?;
             let evaluations = summary.latest.as_ref().map_or(0, |g| g.evaluations);
             let prepared = setup::prepare_resume(config, stored)?;
+            let learner = match summary.last_generation {
+                Some(last) if prepared.config.pga.enabled => {
+                    let stored = load_learner(&store, &run, last).await?;
+                    start_learner(&prepared.config, Some(stored))?
+                }
+                _ => start_learner(&prepared.config, None)?,
+            };
             let digest = prepared.archive.digest();
             if let Some(latest) = &summary.latest
                 && latest.archive_digest != digest
@@ -396,7 +441,14 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
             );
             (
                 store,
-                Driver::new(RunId(run), prepared, summary.last_generation, evaluations),
+                Driver::new(
+                    RunId(run),
+                    prepared,
+                    summary.last_generation,
+                    evaluations,
+                    learner,
+                    summary.learner.clone(),
+                ),
             )
         }
     };

@@ -2,9 +2,10 @@
 
 use crate::config::RunConfig;
 use crate::engine::{Engine, GenerationState, GenerationTasks};
+use crate::learner::{self, Learner, LearnerError};
 use crate::setup::PreparedRun;
-use crate::status::{StatusReport, descriptor_name};
-use crate::storage::{EliteRecord, GenerationRecord, RunState, Store, StoreError};
+use crate::status::{LearnerReport, StatusReport, descriptor_name};
+use crate::storage::{EliteRecord, GenerationRecord, LearnerRecord, RunState, Store, StoreError};
 use elites_common::archive::{AddStatus, Archive, Elite, Insertion};
 use elites_common::emitter::IsoLineEmitter;
 use elites_common::evaluation::Evaluation;
@@ -13,6 +14,8 @@ use elites_common::ids::RunId;
 use elites_common::metrics::ArchiveMetrics;
 use elites_common::policy;
 use elites_common::seed::{self, Stream};
+use elites_common::td3::TrainStats;
+use rand::Rng;
 use std::collections::BTreeSet;
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -30,6 +33,9 @@ pub enum RunError {
     /// An internal step failed.
     #[error("{0}")]
     Internal(String),
+    /// The policy-gradient learner failed.
+    #[error(transparent)]
+    Learner(#[from] LearnerError),
 }
 
 /// How a run ended.
@@ -80,15 +86,31 @@ pub struct Driver {
     emitter: IsoLineEmitter,
     next_generation: u64,
     evaluations: u64,
+    learner: Option<Learner>,
+    learner_record: Option<LearnerRecord>,
+}
+
+/// The genomes of a generation and where they came from.
+struct Asked {
+    genomes: Vec<Arc<[f32]>>,
+    /// Task index of the greedy actor, if it is evaluated this generation.
+    greedy: Option<usize>,
+    /// The learner's training figures of this generation.
+    stats: Option<TrainStats>,
 }
 
 impl Driver {
     /// A driver for `prepared`, continuing after `last_generation` (None: from the start).
+    ///
+    /// `learner` is the run's policy-gradient learner when the config enables it (in the
+    /// state committed with `last_generation`), and `learner_record` its last figures.
     pub fn new(
         run_id: RunId,
         prepared: PreparedRun,
         last_generation: Option<u64>,
         evaluations: u64,
+        learner: Option<Learner>,
+        learner_record: Option<LearnerRecord>,
     ) -> Self {
         let emitter = IsoLineEmitter::new(prepared.config.emitter.iso_line());
         Self {
@@ -97,6 +119,8 @@ impl Driver {
             next_generation: last_generation.map_or(0, |g| g + 1),
             evaluations,
             prepared,
+            learner,
+            learner_record,
         }
     }
 
@@ -136,7 +160,20 @@ impl Driver {
             environment: c.env.name.clone(),
             descriptor: descriptor_name(c),
             seed: c.seed,
+            learner: self.learner_report(),
         }
+    }
+
+    fn learner_report(&self) -> Option<LearnerReport> {
+        let capacity = self.learner.as_ref()?.capacity();
+        self.learner_record.as_ref().map(|r| LearnerReport {
+            critic_loss: r.critic_loss,
+            mean_q: r.mean_q,
+            greedy_fitness: r.greedy_fitness,
+            replay_size: r.replay_size,
+            replay_capacity: capacity,
+            critic_steps: r.critic_steps,
+        })
     }
 
     fn publish(&self, engine: &Engine, state: RunState) {
@@ -144,8 +181,10 @@ impl Driver {
         engine.set_status(self.status(state, &metrics, self.prepared.archive.digest()));
     }
 
-    /// The genomes of generation `g`: the random initial population, then Iso+LineDD offspring.
-    fn ask(&self, g: u64) -> Result<Vec<Arc<[f32]>>, RunError> {
+    /// The genomes of generation `g`: the random initial population; then, with the
+    /// learner, its policy-gradient offspring and the greedy actor, and Iso+LineDD
+    /// offspring for the rest of the batch.
+    async fn ask(&self, g: u64) -> Result<Asked, RunError> {
         let c = &self.prepared.config;
         if g == 0 {
             let layout = self
@@ -154,20 +193,66 @@ impl Driver {
                 .spec
                 .layout()
                 .map_err(|e| RunError::Internal(e.to_string()))?;
-            Ok((0..c.emitter.initial_batch as u64)
+            let genomes = (0..c.emitter.initial_batch as u64)
                 .map(|i| {
                     let mut rng = seed::rng(seed::derive(c.seed, Stream::InitialPopulation, &[i]));
                     policy::init_genome(&layout, &c.policy, &mut rng).into()
                 })
-                .collect())
-        } else {
-            let mut rng = seed::rng(seed::derive(c.seed, Stream::Emitter, &[g]));
-            let offspring = self
-                .emitter
-                .ask(&self.prepared.archive, c.emitter.batch_size, &mut rng)
-                .map_err(|e| RunError::Internal(e.to_string()))?;
-            Ok(offspring.into_iter().map(Into::into).collect())
+                .collect();
+            return Ok(Asked {
+                genomes,
+                greedy: None,
+                stats: None,
+            });
         }
+        let batch = c.emitter.batch_size;
+        let mut genomes = Vec::with_capacity(batch);
+        let (mut greedy, mut stats) = (None, None);
+        if let Some(learner) = &self.learner {
+            let n_pg = c.pga.pg_offspring(batch);
+            let parents = self.pg_parents(g, n_pg.saturating_sub(1));
+            let emitted = learner.emit(g, parents).await?;
+            genomes.extend(emitted.offspring);
+            if n_pg > 0 {
+                greedy = Some(genomes.len());
+                genomes.push(emitted.greedy);
+            }
+            stats = Some(emitted.stats);
+        }
+        let mut rng = seed::rng(seed::derive(c.seed, Stream::Emitter, &[g]));
+        let offspring = self
+            .emitter
+            .ask(&self.prepared.archive, batch - genomes.len(), &mut rng)
+            .map_err(|e| RunError::Internal(e.to_string()))?;
+        genomes.extend(offspring.into_iter().map(Into::into));
+        Ok(Asked {
+            genomes,
+            greedy,
+            stats,
+        })
+    }
+
+    /// `n` elites drawn uniformly with replacement from the filled cells (in cell order),
+    /// one `random_range` each from the generation's parent stream.
+    fn pg_parents(&self, g: u64, n: usize) -> Vec<Arc<[f32]>> {
+        let c = &self.prepared.config;
+        let filled: Vec<&[f32]> = self
+            .prepared
+            .archive
+            .iter()
+            .map(|(_, e)| e.genome.as_slice())
+            .collect();
+        if filled.is_empty() {
+            return Vec::new();
+        }
+        let mut rng = seed::rng(seed::derive(
+            c.seed,
+            Stream::Learner,
+            &[learner::PARENTS, g],
+        ));
+        (0..n)
+            .map(|_| filled[rng.random_range(0..filled.len())].into())
+            .collect()
     }
 
     /// Runs generations until the last one is committed or `shutdown` is cancelled.
@@ -210,7 +295,8 @@ impl Driver {
             }
             let g = self.next_generation;
             let started = Instant::now();
-            let genomes = self.ask(g)?;
+            let asked = self.ask(g).await?;
+            let genomes = asked.genomes.clone();
             let c = &self.prepared.config;
             let seeds: Vec<u64> = (0..genomes.len() as u32)
                 .map(|i| seed::task_seed(c.seed, g, i))
@@ -241,12 +327,20 @@ impl Driver {
             };
             engine.end_generation();
             let n = results.len();
-            let told = self.tell(g, genomes, results, started)?;
+            let told = self.tell(g, asked, results, started).await?;
             // The commit is the generation boundary: once it returns, the generation
             // survives a crash; before, resume redoes it identically.
             store
-                .commit_generation(&self.run_id.0, &told.record, &told.changed)
+                .commit_generation(
+                    &self.run_id.0,
+                    &told.record,
+                    &told.changed,
+                    told.learner.as_ref(),
+                )
                 .await?;
+            if told.record.learner.is_some() {
+                self.learner_record = told.record.learner.clone();
+            }
             last_heartbeat = Instant::now();
             self.next_generation = g + 1;
             let digest = told.record.archive_digest;
@@ -263,16 +357,28 @@ impl Driver {
         Ok(RunOutcome::Finished)
     }
 
-    /// Inserts the generation's results in task order.
-    fn tell(
+    /// Inserts the generation's results in task order and hands their transitions to
+    /// the learner.
+    async fn tell(
         &mut self,
         g: u64,
-        genomes: Vec<Arc<[f32]>>,
-        results: Vec<Evaluation>,
+        asked: Asked,
+        mut results: Vec<Evaluation>,
         started: Instant,
     ) -> Result<Told, RunError> {
         let n = results.len() as u64;
-        let batch: Vec<Elite> = genomes
+        let transitions = self.learner.as_ref().map(|_| {
+            let total = results.iter().map(|e| e.transitions.len()).sum();
+            let mut rows = Vec::with_capacity(total);
+            for e in &mut results {
+                rows.extend_from_slice(&e.transitions);
+                e.transitions = Vec::new();
+            }
+            rows
+        });
+        let greedy_fitness = asked.greedy.and_then(|i| results.get(i)).map(|e| e.fitness);
+        let batch: Vec<Elite> = asked
+            .genomes
             .into_iter()
             .zip(results)
             .map(|(genome, e)| Elite {
@@ -290,7 +396,20 @@ impl Driver {
             .map_err(|e| RunError::Internal(e.to_string()))?;
         self.evaluations += n;
         let metrics = archive.metrics(self.prepared.fitness_offset);
-        let record = generation_record(
+        let changed = changed_elites(archive, &insertions);
+        let (learner_commit, learner_record) = match (&self.learner, transitions) {
+            (Some(learner), Some(rows)) => {
+                let told = learner.tell(g, rows).await?;
+                let record = asked
+                    .stats
+                    .filter(|s| s.critic_steps > 0)
+                    .map(|s| learner::record(&told, &s, greedy_fitness));
+                (Some(told.commit), record)
+            }
+            _ => (None, None),
+        };
+        let archive = &self.prepared.archive;
+        let mut record = generation_record(
             archive,
             &metrics,
             g,
@@ -298,10 +417,12 @@ impl Driver {
             rng_checkpoint(self.prepared.config.seed, g + 1),
             started.elapsed().as_millis() as i64,
         );
+        record.learner = learner_record;
         Ok(Told {
-            changed: changed_elites(archive, &insertions),
+            changed,
             record,
             metrics,
+            learner: learner_commit,
         })
     }
 }
@@ -311,6 +432,7 @@ struct Told {
     record: GenerationRecord,
     changed: Vec<EliteRecord>,
     metrics: ArchiveMetrics,
+    learner: Option<crate::storage::LearnerCommit>,
 }
 
 /// The committed record of generation `generation` of `archive`.
@@ -335,6 +457,7 @@ pub fn generation_record(
         rng_state,
         committed_at_ms: unix_ms(),
         duration_ms,
+        learner: None,
     }
 }
 

@@ -9,6 +9,7 @@ use crate::status::StatusReport;
 use elites_common::evaluation::Evaluation;
 use elites_common::ids::{RunId, TaskId, WorkerId};
 use elites_common::lease::{Completion, FailureOutcome, LeaseConfig, LeaseTable};
+use elites_common::transition::TransitionLayout;
 use elites_worker::{SpecBundle, Verdict, WorkResult, WorkTask};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -62,6 +63,8 @@ pub struct GenerationTasks {
 
 struct Generation {
     tasks: GenerationTasks,
+    /// The row shape results' transitions must have, when the spec asks for them.
+    transitions: Option<TransitionLayout>,
     results: Vec<Option<Evaluation>>,
 }
 
@@ -308,13 +311,29 @@ impl Engine {
     }
 
     /// Starts a generation: its tasks become pending.
+    ///
+    /// Results are checked against the spec served under `tasks.spec_hash` (see
+    /// [`Engine::serve_run`]): when it asks for transitions, every result must carry
+    /// exactly its `steps` rows of them; otherwise none.
     pub fn begin_generation(&self, tasks: GenerationTasks) {
         let n = tasks.genomes.len();
         let mut s = self.lock();
+        let wanted = s.specs.get(&tasks.spec_hash).filter(|b| b.spec.transitions);
+        // A layout error cannot happen for a spec that passed validation; should it, the
+        // generation fails instead of accepting transitions nobody can check.
+        let (transitions, failure) = match wanted.map(|b| b.spec.transition_layout()) {
+            None => (None, None),
+            Some(Ok(layout)) => (Some(layout), None),
+            Some(Err(e)) => (
+                None,
+                Some(format!("cannot lay out the transitions of the spec: {e}")),
+            ),
+        };
         s.lease.begin_generation(tasks.generation, n as u32);
-        s.failure = None;
+        s.failure = failure;
         s.current = Some(Generation {
             tasks,
+            transitions,
             results: vec![None; n],
         });
         drop(s);
@@ -391,11 +410,10 @@ fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
     if served != Some(&r.run_id) {
         return Err(EngineError::UnknownRun(r.run_id.0.clone()));
     }
-    let Some(g) = state
+    let Some(generation) = state
         .current
         .as_ref()
-        .map(|g| &g.tasks)
-        .filter(|g| g.generation == r.task.generation)
+        .filter(|g| g.tasks.generation == r.task.generation)
     else {
         // A task of another generation of the served run: late, or from the future.
         return match state.current.as_ref() {
@@ -406,6 +424,7 @@ fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
             _ => Ok(()),
         };
     };
+    let g = &generation.tasks;
     if r.task.index as usize >= g.genomes.len() {
         return Err(EngineError::UnknownTask {
             run: r.run_id.0.clone(),
@@ -429,6 +448,18 @@ fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
         }
         if let Some(i) = e.descriptor.iter().position(|v| !v.is_finite()) {
             return Err(invalid(format!("descriptor value {i} is not finite")));
+        }
+        match generation.transitions {
+            Some(layout) => layout
+                .validate(&e.transitions, e.steps as usize)
+                .map_err(|t| invalid(t.to_string()))?,
+            None if !e.transitions.is_empty() => {
+                return Err(invalid(format!(
+                    "{} transition values reported, but the run's spec asks for none",
+                    e.transitions.len()
+                )));
+            }
+            None => {}
         }
     }
     Ok(())
@@ -455,6 +486,11 @@ mod tests {
     }
 
     fn spec() -> Arc<SpecBundle> {
+        spec_with(false)
+    }
+
+    /// PointMaze (2-d observations and actions), final-position descriptor, one episode.
+    fn spec_with(transitions: bool) -> Arc<SpecBundle> {
         let spec = EvaluationSpec {
             env: EnvConfig::default(),
             policy: PolicyConfig::default(),
@@ -463,13 +499,17 @@ mod tests {
                 ..DescriptorConfig::default()
             },
             episodes: 1,
+            transitions,
         };
         Arc::new(SpecBundle::new(spec, None).unwrap())
     }
 
     fn start(e: &Engine, n: usize) -> RunId {
+        start_with(e, n, spec())
+    }
+
+    fn start_with(e: &Engine, n: usize, s: Arc<SpecBundle>) -> RunId {
         let run = RunId("r".into());
-        let s = spec();
         e.serve_run(run.clone(), Arc::clone(&s));
         let genomes = (0..n).map(|i| Arc::from(vec![i as f32; 3])).collect();
         e.begin_generation(GenerationTasks {
@@ -493,8 +533,136 @@ mod tests {
                 descriptor,
                 reached_goal: None,
                 steps: 1,
+                transitions: Vec::new(),
             }),
         }
+    }
+
+    fn with_transitions(run: &RunId, t: &WorkTask, steps: u32, data: Vec<f32>) -> WorkResult {
+        let mut r = ok(run, t, vec![0.0, 0.0]);
+        if let Ok(e) = r.outcome.as_mut() {
+            e.steps = steps;
+            e.transitions = data;
+        }
+        r
+    }
+
+    /// Two valid PointMaze transition rows, the second terminal.
+    fn two_rows() -> Vec<f32> {
+        let row = |terminal: f32| [0.1, 0.2, 0.5, -0.5, -1.0, 0.15, 0.25, terminal];
+        let data = [row(0.0), row(1.0)].concat();
+        TransitionLayout::new(2, 2).validate(&data, 2).unwrap();
+        data
+    }
+
+    fn rejection(e: &Engine, w: WorkerId, r: WorkResult) -> String {
+        match e.report(w, vec![r]) {
+            Err(EngineError::InvalidResult { reason, .. }) => reason,
+            other => panic!("expected an invalid result, got {other:?}"),
+        }
+    }
+
+    #[tokio::test]
+    async fn transitions_are_required_and_checked_when_the_spec_asks_for_them() {
+        let e = engine();
+        let run = start_with(&e, 6, spec_with(true));
+        let w = e.register();
+        let tasks = e.poll(w, 6).await.unwrap();
+        let good = two_rows();
+        let mut nan = good.clone();
+        nan[8 + 5] = f32::NAN;
+        let mut half = good.clone();
+        half[7] = 0.5;
+        let cases = [
+            (Vec::new(), 2, "0 values, expected 2 rows of 8"),
+            (good[..8].to_vec(), 2, "8 values, expected 2 rows of 8"),
+            (good.clone(), 3, "16 values, expected 3 rows of 8"),
+            (nan, 2, "row 1, column 5 (next_obs[0]) is not finite"),
+            (half, 2, "row 0, column 7 (terminal) is 0.5"),
+        ];
+        for (i, (data, steps, needle)) in cases.into_iter().enumerate() {
+            let reason = rejection(&e, w, with_transitions(&run, &tasks[i + 1], steps, data));
+            assert!(reason.contains(needle), "case {i}: {reason}");
+        }
+        assert_eq!(
+            e.report(w, vec![with_transitions(&run, &tasks[0], 2, good.clone())])
+                .unwrap(),
+            vec![Verdict::Accepted]
+        );
+        // Like any malformed result, each rejection failed its attempt: the task is
+        // handed out again, and a valid result of the new attempt is accepted.
+        let retried = e.poll(w, 6).await.unwrap();
+        assert_eq!(retried.len(), 5);
+        for t in &retried {
+            assert_eq!(t.attempt, tasks[t.task.index as usize].attempt + 1);
+        }
+        let results = retried
+            .iter()
+            .map(|t| with_transitions(&run, t, 2, good.clone()))
+            .collect();
+        assert_eq!(e.report(w, results).unwrap(), vec![Verdict::Accepted; 5]);
+        let GenerationState::Complete(results) = e.check_generation() else {
+            panic!("generation should be complete");
+        };
+        assert!(results.iter().all(|r| r.transitions == good));
+    }
+
+    #[tokio::test]
+    async fn transitions_are_refused_when_the_spec_does_not_ask_for_them() {
+        let e = engine();
+        let run = start(&e, 2);
+        let w = e.register();
+        let tasks = e.poll(w, 2).await.unwrap();
+        let reason = rejection(&e, w, with_transitions(&run, &tasks[0], 2, two_rows()));
+        assert!(reason.contains("asks for none"), "{reason}");
+        assert_eq!(
+            e.report(w, vec![ok(&run, &tasks[1], vec![0.0, 0.0])])
+                .unwrap(),
+            vec![Verdict::Accepted]
+        );
+    }
+
+    #[tokio::test]
+    async fn real_evaluations_with_transitions_are_accepted_unchanged() {
+        use elites_common::evaluation::Evaluator;
+        use elites_common::policy::init_genome;
+        let e = engine();
+        let bundle = spec_with(true);
+        let run = start_with(&e, 2, Arc::clone(&bundle));
+        let w = e.register();
+        let tasks = e.poll(w, 2).await.unwrap();
+        let mut evaluator = Evaluator::new(&bundle.spec, None).unwrap();
+        let layout = bundle.spec.transition_layout().unwrap();
+        let evaluations: Vec<Evaluation> = tasks
+            .iter()
+            .map(|t| {
+                let mut rng = elites_common::seed::rng(t.seed);
+                let genome = init_genome(
+                    &bundle.spec.layout().unwrap(),
+                    &bundle.spec.policy,
+                    &mut rng,
+                );
+                evaluator.evaluate(&genome, t.seed).unwrap()
+            })
+            .collect();
+        for ev in &evaluations {
+            assert_eq!(layout.rows(&ev.transitions), ev.steps as usize);
+        }
+        let results = tasks
+            .iter()
+            .zip(&evaluations)
+            .map(|(t, ev)| WorkResult {
+                run_id: run.clone(),
+                task: t.task,
+                attempt: t.attempt,
+                outcome: Ok(ev.clone()),
+            })
+            .collect();
+        assert_eq!(e.report(w, results).unwrap(), vec![Verdict::Accepted; 2]);
+        let GenerationState::Complete(results) = e.check_generation() else {
+            panic!("generation should be complete");
+        };
+        assert_eq!(results, evaluations);
     }
 
     #[tokio::test]

@@ -4,6 +4,7 @@ pub mod cli;
 pub mod config;
 pub mod driver;
 pub mod engine;
+pub mod learner;
 pub mod local;
 pub mod service;
 pub mod setup;

@@ -51,6 +51,8 @@ pub struct WorkerApi {
     engine: Engine,
 }
 
+/// A reported result from its wire form. Only the wire format is checked here (float
+/// arrays must be whole f32s); the engine checks the content against the run.
 fn result_from_proto(r: pb::TaskResult) -> Result<WorkResult, Status> {
     let task = TaskId {
         generation: r.generation,
@@ -64,11 +66,18 @@ fn result_from_proto(r: pb::TaskResult) -> Result<WorkResult, Status> {
                     e.descriptor.len()
                 ))
             })?;
+            let transitions = bytes_to_f32s(&e.transitions).ok_or_else(|| {
+                Status::invalid_argument(format!(
+                    "invalid result for task {task}: transitions of {} bytes are not a whole number of f32",
+                    e.transitions.len()
+                ))
+            })?;
             Ok(Evaluation {
                 fitness: e.fitness,
                 descriptor,
                 reached_goal: e.reached_goal,
                 steps: e.steps,
+                transitions,
             })
         }
         Some(Outcome::Error(message)) => Err(message),
@@ -333,3 +342,183 @@ pub fn serve(
 #[derive(Debug, thiserror::Error)]
 #[error("cannot build the gRPC server: {0}")]
 pub struct ServeError(String);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use elites_common::evaluation::{EvaluationSpec, Evaluator};
+    use elites_common::policy::init_genome;
+    use elites_common::rollout::Episode;
+    use elites_common::seed::{self, mix64};
+    use elites_common::transition::TransitionLayout;
+    use prost::Message;
+
+    /// Uniform in `[-scale, scale)`, from a SplitMix64 stream.
+    fn uniform(state: &mut u64, scale: f32) -> f32 {
+        *state = mix64(*state);
+        ((*state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * scale
+    }
+
+    /// Uniform in `0..n`, from a SplitMix64 stream.
+    fn below(state: &mut u64, n: u64) -> usize {
+        *state = mix64(*state);
+        (*state % n) as usize
+    }
+
+    /// A random episode of the given shapes: random length and values, its last step
+    /// terminal or not at random.
+    fn random_episode(state: &mut u64, obs_dim: usize, action_dim: usize) -> Episode {
+        let len = below(state, 40);
+        let done = below(state, 2) == 1;
+        let mut v = |n: usize, scale: f32| (0..n).map(|_| uniform(state, scale)).collect();
+        Episode {
+            obs_dim,
+            action_dim,
+            observations: v(len * obs_dim, 1e3),
+            actions: v(len * action_dim, 1.0),
+            rewards: v(len, 10.0),
+            dones: (0..len).map(|t| done && t + 1 == len).collect(),
+            final_observation: v(obs_dim, 1e3),
+            final_position: None,
+            reached_goal: None,
+        }
+    }
+
+    fn result(evaluation: Evaluation) -> WorkResult {
+        WorkResult {
+            run_id: RunId("r".into()),
+            task: TaskId {
+                generation: 3,
+                index: 7,
+            },
+            attempt: 1,
+            outcome: Ok(evaluation),
+        }
+    }
+
+    /// Worker encoding -> protobuf bytes -> coordinator decoding.
+    fn over_the_wire(r: WorkResult) -> Result<WorkResult, Status> {
+        let bytes = elites_worker::grpc::result_to_proto(r).encode_to_vec();
+        result_from_proto(pb::TaskResult::decode(bytes.as_slice()).unwrap())
+    }
+
+    fn bits(v: &[f32]) -> Vec<u32> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    #[test]
+    fn random_episodes_round_trip_through_the_wire() {
+        let mut state = 0x5eed;
+        for case in 0..200 {
+            let (obs_dim, action_dim) = (1 + below(&mut state, 6), 1 + below(&mut state, 4));
+            let n = 1 + below(&mut state, 3);
+            let episodes: Vec<Episode> = (0..n)
+                .map(|_| random_episode(&mut state, obs_dim, action_dim))
+                .collect();
+            let layout = TransitionLayout::new(obs_dim, action_dim);
+            let mut data = Vec::new();
+            for ep in &episodes {
+                layout.pack_episode(ep, &mut data);
+            }
+            let steps: usize = episodes.iter().map(Episode::len).sum();
+            let sent = Evaluation {
+                fitness: uniform(&mut state, 100.0),
+                descriptor: vec![0.25, -0.5],
+                reached_goal: Some(case % 2 == 0),
+                steps: steps as u32,
+                transitions: data,
+            };
+            let back = over_the_wire(result(sent.clone())).unwrap();
+            let got = back.outcome.unwrap();
+            assert_eq!(
+                bits(&got.transitions),
+                bits(&sent.transitions),
+                "case {case}"
+            );
+            assert_eq!(got, sent);
+            layout
+                .validate(&got.transitions, got.steps as usize)
+                .unwrap();
+            let mut rows = layout.iter_rows(&got.transitions);
+            for ep in &episodes {
+                for t in 0..ep.len() {
+                    let row = rows.next().unwrap();
+                    assert_eq!(layout.obs(row), ep.observation(t));
+                    assert_eq!(layout.action(row), ep.action(t));
+                    assert_eq!(layout.reward(row), ep.rewards[t]);
+                    assert_eq!(layout.next_obs(row), ep.next_observation(t));
+                    assert_eq!(layout.terminal(row), ep.dones[t]);
+                }
+            }
+            assert!(rows.next().is_none());
+        }
+    }
+
+    #[test]
+    fn real_evaluations_round_trip_through_the_wire() {
+        let spec = EvaluationSpec {
+            episodes: 2,
+            transitions: true,
+            descriptor: elites_common::descriptor::DescriptorConfig {
+                kind: elites_common::descriptor::DescriptorKind::FinalXy,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let layout = spec.transition_layout().unwrap();
+        let mut evaluator = Evaluator::new(&spec, None).unwrap();
+        for s in 0..4 {
+            let genome = init_genome(&spec.layout().unwrap(), &spec.policy, &mut seed::rng(s));
+            let sent = evaluator.evaluate(&genome, s).unwrap();
+            let got = over_the_wire(result(sent.clone()))
+                .unwrap()
+                .outcome
+                .unwrap();
+            assert_eq!(got, sent);
+            layout
+                .validate(&got.transitions, got.steps as usize)
+                .unwrap();
+        }
+    }
+
+    #[test]
+    fn evaluations_without_transitions_send_none() {
+        let sent = Evaluation {
+            fitness: 1.0,
+            descriptor: vec![0.5],
+            reached_goal: None,
+            steps: 10,
+            transitions: Vec::new(),
+        };
+        let proto = elites_worker::grpc::result_to_proto(result(sent.clone()));
+        let Some(Outcome::Evaluation(e)) = &proto.outcome else {
+            panic!("expected an evaluation");
+        };
+        assert!(e.transitions.is_empty());
+        assert_eq!(
+            over_the_wire(result(sent.clone())).unwrap().outcome,
+            Ok(sent)
+        );
+    }
+
+    #[test]
+    fn transitions_of_partial_floats_are_refused() {
+        let mut proto = elites_worker::grpc::result_to_proto(result(Evaluation {
+            fitness: 1.0,
+            descriptor: vec![0.5],
+            reached_goal: None,
+            steps: 1,
+            transitions: vec![0.0; 8],
+        }));
+        if let Some(Outcome::Evaluation(e)) = proto.outcome.as_mut() {
+            e.transitions.pop();
+        }
+        let err = result_from_proto(proto).unwrap_err();
+        assert_eq!(err.code(), tonic::Code::InvalidArgument);
+        assert!(
+            err.message().contains("transitions of 31 bytes"),
+            "{}",
+            err.message()
+        );
+    }
+}

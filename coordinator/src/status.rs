@@ -50,6 +50,69 @@ pub struct StatusReport {
     pub descriptor: String,
     /// Run seed.
     pub seed: u64,
+    /// The policy-gradient learner's figures; null when the run has no learner.
+    pub learner: Option<LearnerReport>,
+}
+
+/// Figures of a run's policy-gradient (TD3) learner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LearnerReport {
+    /// Mean TD3 critic loss over the last generation's critic steps.
+    pub critic_loss: f64,
+    /// Mean Q1 over the last generation's actor-step batches.
+    pub mean_q: f64,
+    /// Fitness of the greedy actor's evaluation in the last generation.
+    pub greedy_fitness: Option<f64>,
+    /// Rows (transitions) in the replay buffer.
+    pub replay_size: u64,
+    /// Rows the replay buffer holds at most.
+    pub replay_capacity: u64,
+    /// Critic steps taken so far in the run.
+    pub critic_steps: u64,
+}
+
+impl LearnerReport {
+    /// The one-line human rendering (without label).
+    pub fn render(&self) -> String {
+        let greedy = self
+            .greedy_fitness
+            .map_or_else(|| "-".to_string(), |x| format!("{x:.4}"));
+        format!(
+            "critic loss {:.4}, mean q {:.4}, greedy fitness {}, replay {} of {}, {} critic steps",
+            self.critic_loss,
+            self.mean_q,
+            greedy,
+            self.replay_size,
+            self.replay_capacity,
+            self.critic_steps
+        )
+    }
+}
+
+impl From<LearnerReport> for pb::LearnerStatus {
+    fn from(l: LearnerReport) -> Self {
+        pb::LearnerStatus {
+            critic_loss: l.critic_loss,
+            mean_q: l.mean_q,
+            greedy_fitness: l.greedy_fitness,
+            replay_size: l.replay_size,
+            replay_capacity: l.replay_capacity,
+            critic_steps: l.critic_steps,
+        }
+    }
+}
+
+impl From<pb::LearnerStatus> for LearnerReport {
+    fn from(l: pb::LearnerStatus) -> Self {
+        LearnerReport {
+            critic_loss: l.critic_loss,
+            mean_q: l.mean_q,
+            greedy_fitness: l.greedy_fitness,
+            replay_size: l.replay_size,
+            replay_capacity: l.replay_capacity,
+            critic_steps: l.critic_steps,
+        }
+    }
 }
 
 /// The configured descriptor's name, as in the config (`occupancy_l1`, ...).
@@ -93,10 +156,19 @@ impl StatusReport {
                 .unwrap_or_default(),
             descriptor: config.as_ref().map(descriptor_name).unwrap_or_default(),
             seed: summary.seed,
+            learner: summary.learner.as_ref().map(|l| LearnerReport {
+                critic_loss: l.critic_loss,
+                mean_q: l.mean_q,
+                greedy_fitness: l.greedy_fitness,
+                replay_size: l.replay_size,
+                replay_capacity: config.as_ref().map_or(0, |c| c.pga.replay_capacity as u64),
+                critic_steps: l.critic_steps,
+            }),
         }
     }
 
-    /// A human-readable multi-line rendering.
+    /// A human-readable multi-line rendering; the `learner:` line only for runs with a
+    /// learner.
     pub fn render(&self) -> String {
         let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |x| format!("{x:.4}"));
         let generation = self
@@ -110,11 +182,15 @@ impl StatusReport {
         let workers = self
             .connected_workers
             .map_or_else(|| "-".to_string(), |w| w.to_string());
+        let learner = self
+            .learner
+            .as_ref()
+            .map_or_else(String::new, |l| format!("learner:     {}\n", l.render()));
         format!(
             "run          {}\nstate        {}\nenvironment  {} (descriptor {}, seed {})\n\
              generations  {} of {} committed (last: {})\ncoverage     {:.2}% ({} of {} cells)\nqd score     {:.4}\n\
              max fitness  {}\nmean fitness {}\nsolved       {}\nevaluations  {}\nworkers      {}\n\
-             digest       {}",
+             {}digest       {}",
             self.run_id,
             self.state,
             self.environment,
@@ -132,6 +208,7 @@ impl StatusReport {
             solved,
             self.evaluations,
             workers,
+            learner,
             self.archive_digest
         )
     }
@@ -157,6 +234,7 @@ impl From<StatusReport> for pb::RunStatus {
             seed: s.seed,
             environment: s.environment,
             descriptor: s.descriptor,
+            learner: s.learner.map(Into::into),
         }
     }
 }
@@ -181,6 +259,101 @@ impl From<pb::RunStatus> for StatusReport {
             environment: s.environment,
             descriptor: s.descriptor,
             seed: s.seed,
+            learner: s.learner.map(Into::into),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(learner: Option<LearnerReport>) -> StatusReport {
+        StatusReport {
+            run_id: "run-1".into(),
+            state: "running".into(),
+            generation: Some(4),
+            generations_total: 10,
+            coverage: 12.5,
+            qd_score: 100.0,
+            max_fitness: Some(-3.0),
+            mean_fitness: Some(-7.5),
+            solved: Some(false),
+            archive_digest: EMPTY_DIGEST.into(),
+            evaluations: 500,
+            filled: 125,
+            cells: 1000,
+            connected_workers: Some(2),
+            environment: "point_maze".into(),
+            descriptor: "final_xy".into(),
+            seed: 7,
+            learner,
+        }
+    }
+
+    fn learner() -> LearnerReport {
+        LearnerReport {
+            critic_loss: 0.125,
+            mean_q: -4.5,
+            greedy_fitness: Some(-12.25),
+            replay_size: 4000,
+            replay_capacity: 1_000_000,
+            critic_steps: 300,
+        }
+    }
+
+    #[test]
+    fn learner_line_only_when_present() {
+        let without = report(None).render();
+        assert!(!without.contains("learner"), "{without}");
+        let with = report(Some(learner())).render();
+        assert!(
+            with.contains(
+                "learner:     critic loss 0.1250, mean q -4.5000, greedy fitness -12.2500, \
+                 replay 4000 of 1000000, 300 critic steps\n"
+            ),
+            "{with}"
+        );
+        assert_eq!(with.lines().count(), without.lines().count() + 1);
+        assert!(with.lines().last().unwrap().starts_with("digest"));
+        let no_greedy = LearnerReport {
+            greedy_fitness: None,
+            ..learner()
+        };
+        assert!(
+            report(Some(no_greedy))
+                .render()
+                .contains("greedy fitness -,")
+        );
+    }
+
+    #[test]
+    fn learner_in_json() {
+        let json = serde_json::to_value(report(Some(learner()))).unwrap();
+        assert_eq!(json["learner"]["critic_loss"], 0.125);
+        assert_eq!(json["learner"]["mean_q"], -4.5);
+        assert_eq!(json["learner"]["greedy_fitness"], -12.25);
+        assert_eq!(json["learner"]["replay_size"], 4000);
+        assert_eq!(json["learner"]["replay_capacity"], 1_000_000);
+        assert_eq!(json["learner"]["critic_steps"], 300);
+        let json = serde_json::to_value(report(None)).unwrap();
+        assert!(json["learner"].is_null());
+        // Reports written before the field existed still read.
+        let mut old = json.clone();
+        old.as_object_mut().unwrap().remove("learner");
+        assert_eq!(
+            serde_json::from_value::<StatusReport>(old).unwrap(),
+            report(None)
+        );
+    }
+
+    #[test]
+    fn proto_round_trip() {
+        for l in [None, Some(learner())] {
+            let r = report(l);
+            let proto = pb::RunStatus::from(r.clone());
+            assert_eq!(proto.learner.is_some(), r.learner.is_some());
+            assert_eq!(StatusReport::from(proto), r);
         }
     }
 }

@@ -3,7 +3,14 @@
 //! The store knows nothing of the algorithm: it keeps plain records ([`NewRun`], [`EliteRecord`],
 //! [`GenerationRecord`], ...) that the engine converts to and from its own types. One committed
 //! generation is one transaction: the generation row (metrics and checkpoint), the changed
-//! elites of the current archive and the run's row move together or not at all.
+//! elites of the current archive, the run's row and, for runs with a gradient learner, the
+//! learner state and the replay buffer's new rows move together or not at all.
+//!
+//! Replay buffer: a run's FIFO buffer is stored as a rolling window of per-generation
+//! [`ReplayChunk`]s. Each commit appends the chunk of rows that generation inserted and deletes
+//! the chunks whose rows the FIFO has all overwritten, so a commit writes one chunk, never the
+//! whole buffer. SQLite reuses the pages freed by the deletes (within the same transaction),
+//! so the file settles at about the size of one full buffer per run and does not grow further.
 //!
 //! Durability: the database runs in WAL mode with `synchronous=NORMAL`. A committed generation
 //! survives the death of the process (including `SIGKILL`); an operating-system crash or power
@@ -30,12 +37,13 @@ use sqlx::sqlite::{
     SqliteRow, SqliteSynchronous,
 };
 use sqlx::{Connection, Row};
+use tokio_stream::StreamExt;
 
 use codec::Corruption;
 pub use error::StoreError;
 pub use records::{
-    Blob2d, EliteRecord, GenerationRecord, NewRun, ParseRunStateError, RunState, RunSummary,
-    StoredRun,
+    Blob2d, EliteRecord, GenerationRecord, LearnerCommit, LearnerRecord, NewRun,
+    ParseRunStateError, ReplayChunk, RunState, RunSummary, StoredRun,
 };
 
 /// `PRAGMA application_id` of an elites database (`"ELIT"` in ASCII).
@@ -63,12 +71,15 @@ const SUMMARY_SELECT: &str = "SELECT r.run_id, r.state, r.seed, r.generations_to
      g.qd_score AS g_qd_score, g.max_fitness AS g_max_fitness, g.mean_fitness AS g_mean_fitness, \
      g.solved AS g_solved, g.evaluations AS g_evaluations, g.archive_digest AS g_archive_digest, \
      g.rng_state AS g_rng_state, g.committed_at_ms AS g_committed_at_ms, \
-     g.duration_ms AS g_duration_ms \
+     g.duration_ms AS g_duration_ms, g.critic_loss AS g_critic_loss, g.mean_q AS g_mean_q, \
+     g.greedy_fitness AS g_greedy_fitness, g.replay_size AS g_replay_size, \
+     g.critic_steps AS g_critic_steps \
      FROM runs r LEFT JOIN generations g \
      ON g.run_id = r.run_id AND g.generation = r.last_generation";
 
 const GENERATION_COLUMNS: &str = "generation, filled, coverage, qd_score, max_fitness, \
-     mean_fitness, solved, evaluations, archive_digest, rng_state, committed_at_ms, duration_ms";
+     mean_fitness, solved, evaluations, archive_digest, rng_state, committed_at_ms, duration_ms, \
+     critic_loss, mean_q, greedy_fitness, replay_size, critic_steps";
 
 const ELITE_COLUMNS: &str = "cell, fitness, descriptor, genome, reached_goal, generation";
 
@@ -247,13 +258,25 @@ impl Store {
     /// the last committed one (0 for the first), upserts the `changed` elites into the current
     /// archive, appends the generation row and updates the run (last generation, evaluations,
     /// state `running`, heartbeat at `record.committed_at_ms`). On any error nothing changes.
+    ///
+    /// With `learner`, the same transaction also replaces the run's learner state (see
+    /// [`Self::learner_state`]), appends its replay chunk and deletes the run's chunks that lie
+    /// wholly before [`LearnerCommit::keep_from_row`]. The chunk must belong to
+    /// `record.generation`, start where the run's stored chunks end and have their row width,
+    /// and `keep_from_row` must not pass the end of the rows; otherwise
+    /// [`StoreError::Invalid`]. Once a run has committed learner state, every later commit must
+    /// carry it, so that the stored state never lags the archive.
     pub async fn commit_generation(
         &self,
         run_id: &str,
         record: &GenerationRecord,
         changed: &[EliteRecord],
+        learner: Option<&LearnerCommit>,
     ) -> Result<(), StoreError> {
         let generation = EncodedGeneration::new(record)?;
+        let learner = learner
+            .map(|commit| EncodedLearnerCommit::new(commit, record.generation))
+            .transpose()?;
         let mut seen = HashSet::with_capacity(changed.len());
         let elites = changed
             .iter()
@@ -297,6 +320,17 @@ impl Store {
                 ),
             });
         }
+        if let Some(learner) = &learner {
+            self.check_replay_chunk(&mut tx, run_id, learner).await?;
+        } else if self.has_learner_state(&mut tx, run_id).await? {
+            return Err(StoreError::Invalid {
+                what: format!(
+                    "run `{run_id}` has a learner, but generation {} was committed without its \
+                     learner state",
+                    record.generation
+                ),
+            });
+        }
 
         for elite in &elites {
             sqlx::query(
@@ -319,7 +353,7 @@ impl Store {
 
         sqlx::query(&format!(
             "INSERT INTO generations (run_id, {GENERATION_COLUMNS}) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
         ))
         .bind(run_id)
         .bind(generation.generation)
@@ -334,8 +368,48 @@ impl Store {
         .bind(&record.rng_state)
         .bind(record.committed_at_ms)
         .bind(record.duration_ms)
+        .bind(record.learner.as_ref().map(|l| l.critic_loss))
+        .bind(record.learner.as_ref().map(|l| l.mean_q))
+        .bind(record.learner.as_ref().and_then(|l| l.greedy_fitness))
+        .bind(generation.learner.as_ref().map(|l| l.replay_size))
+        .bind(generation.learner.as_ref().map(|l| l.critic_steps))
         .execute(&mut *tx)
         .await?;
+
+        if let Some(learner) = &learner {
+            // After the generation row: both learner tables reference it.
+            sqlx::query(
+                "INSERT INTO learner_state (run_id, generation, state) VALUES (?, ?, ?) \
+                 ON CONFLICT (run_id) DO UPDATE SET generation = excluded.generation, \
+                 state = excluded.state",
+            )
+            .bind(run_id)
+            .bind(generation.generation)
+            .bind(learner.state)
+            .execute(&mut *tx)
+            .await?;
+            // Delete before inserting, so that the new chunk reuses the freed pages.
+            sqlx::query("DELETE FROM replay_chunks WHERE run_id = ? AND first_row + rows <= ?")
+                .bind(run_id)
+                .bind(learner.keep_from_row)
+                .execute(&mut *tx)
+                .await?;
+            if let Some(chunk) = &learner.chunk
+                && chunk.end_row > learner.keep_from_row
+            {
+                sqlx::query(
+                    "INSERT INTO replay_chunks (run_id, generation, first_row, rows, data) \
+                     VALUES (?, ?, ?, ?, ?)",
+                )
+                .bind(run_id)
+                .bind(generation.generation)
+                .bind(chunk.first_row)
+                .bind(chunk.rows)
+                .bind(chunk.data)
+                .execute(&mut *tx)
+                .await?;
+            }
+        }
 
         sqlx::query(
             "UPDATE runs SET last_generation = ?, evaluations = ?, state = ?, \
@@ -483,6 +557,165 @@ impl Store {
             .collect()
     }
 
+    /// The run's learner state and the generation that committed it; `None` for a run that
+    /// never committed one.
+    pub async fn learner_state(&self, run_id: &str) -> Result<Option<(u64, Vec<u8>)>, StoreError> {
+        let mut tx = self.pool.begin().await?;
+        self.require_run(&mut tx, run_id).await?;
+        let row = sqlx::query("SELECT generation, state FROM learner_state WHERE run_id = ?")
+            .bind(run_id)
+            .fetch_optional(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        let Some(row) = row else {
+            return Ok(None);
+        };
+        let generation = codec::i64_to_u64(row.try_get("generation")?, "learner state generation")
+            .map_err(|c| self.corrupt(c))?;
+        Ok(Some((generation, row.try_get("state")?)))
+    }
+
+    /// The run's stored replay chunks, in row order; empty for a run without a learner.
+    ///
+    /// The chunks are checked to be contiguous (each starts at the end row of the previous
+    /// one; [`StoreError::ReplayGap`] otherwise) and of one row width. The first chunk may
+    /// start before the FIFO's oldest live row: chunks are only deleted once wholly
+    /// overwritten. Rows are streamed from SQLite, so the peak memory is about the result.
+    pub async fn replay_chunks(&self, run_id: &str) -> Result<Vec<ReplayChunk>, StoreError> {
+        let mut tx = self.pool.begin().await?;
+        self.require_run(&mut tx, run_id).await?;
+        let mut chunks: Vec<ReplayChunk> = Vec::new();
+        {
+            let mut rows = sqlx::query(
+                "SELECT generation, first_row, rows, data FROM replay_chunks \
+                 WHERE run_id = ? ORDER BY first_row",
+            )
+            .bind(run_id)
+            .fetch(&mut *tx);
+            while let Some(row) = rows.next().await {
+                let chunk = self.decode_chunk(run_id, &row?)?;
+                if let Some(previous) = chunks.last() {
+                    if chunk.first_row != previous.end_row() {
+                        return Err(StoreError::ReplayGap {
+                            run: run_id.to_owned(),
+                            expected: previous.end_row(),
+                            found: chunk.first_row,
+                            path: self.path.to_path_buf(),
+                        });
+                    }
+                    if row_width(&chunk) != row_width(previous) {
+                        return Err(self.corrupt(Corruption(format!(
+                            "run `{run_id}`: replay chunk of generation {} has rows of {} \
+                             bytes, the previous one of {}",
+                            chunk.generation,
+                            row_width(&chunk),
+                            row_width(previous)
+                        ))));
+                    }
+                }
+                chunks.push(chunk);
+            }
+        }
+        tx.commit().await?;
+        Ok(chunks)
+    }
+
+    /// Whether the run has committed learner state.
+    async fn has_learner_state(
+        &self,
+        conn: &mut SqliteConnection,
+        run_id: &str,
+    ) -> Result<bool, StoreError> {
+        Ok(sqlx::query("SELECT 1 FROM learner_state WHERE run_id = ?")
+            .bind(run_id)
+            .fetch_optional(conn)
+            .await?
+            .is_some())
+    }
+
+    /// Checks a learner commit against the run's newest stored chunk: the new chunk continues
+    /// it with rows of the same width, and `keep_from_row` does not pass the end of the rows.
+    async fn check_replay_chunk(
+        &self,
+        conn: &mut SqliteConnection,
+        run_id: &str,
+        learner: &EncodedLearnerCommit<'_>,
+    ) -> Result<(), StoreError> {
+        let last = sqlx::query(
+            "SELECT first_row + rows AS end_row, length(data) / rows AS width \
+             FROM replay_chunks WHERE run_id = ? ORDER BY first_row DESC LIMIT 1",
+        )
+        .bind(run_id)
+        .fetch_optional(conn)
+        .await?
+        .map(|row| {
+            Ok::<_, sqlx::Error>((
+                row.try_get::<i64, _>("end_row")?,
+                row.try_get::<i64, _>("width")?,
+            ))
+        })
+        .transpose()?;
+        let invalid = |what: String| StoreError::Invalid {
+            what: format!("run `{run_id}`: {what}"),
+        };
+        if let (Some(chunk), Some((end_row, width))) = (&learner.chunk, last) {
+            if chunk.first_row != end_row {
+                return Err(invalid(format!(
+                    "the replay chunk of generation {} starts at row {}, but the stored chunks \
+                     end at row {end_row}",
+                    chunk.generation, chunk.first_row
+                )));
+            }
+            if chunk.width != width {
+                return Err(invalid(format!(
+                    "the replay chunk of generation {} has rows of {} bytes, the stored ones \
+                     of {width}",
+                    chunk.generation, chunk.width
+                )));
+            }
+        }
+        let end_row = learner
+            .chunk
+            .as_ref()
+            .map(|c| c.end_row)
+            .or(last.map(|(end_row, _)| end_row));
+        if let Some(end_row) = end_row
+            && learner.keep_from_row > end_row
+        {
+            return Err(invalid(format!(
+                "keep_from_row {} is past the end of the replay rows ({end_row})",
+                learner.keep_from_row
+            )));
+        }
+        Ok(())
+    }
+
+    fn decode_chunk(&self, run_id: &str, row: &SqliteRow) -> Result<ReplayChunk, StoreError> {
+        let generation: i64 = row.try_get("generation")?;
+        let first_row: i64 = row.try_get("first_row")?;
+        let rows: i64 = row.try_get("rows")?;
+        let data: Vec<u8> = row.try_get("data")?;
+        let decoded = (|| {
+            let what = format!("replay chunk of generation {generation} of run `{run_id}`");
+            let chunk = ReplayChunk {
+                generation: codec::i64_to_u64(generation, &what)?,
+                first_row: codec::i64_to_u64(first_row, &format!("first row of the {what}"))?,
+                rows: codec::i64_to_u64(rows, &format!("row count of the {what}"))?,
+                data,
+            };
+            let row_multiple = chunk.rows.checked_mul(4).filter(|n| *n > 0);
+            if !row_multiple.is_some_and(|n| (chunk.data.len() as u64).is_multiple_of(n)) {
+                return Err(Corruption(format!(
+                    "the {what} has {} bytes for {} rows",
+                    chunk.data.len(),
+                    chunk.rows
+                )));
+            }
+            Ok(chunk)
+        })();
+        decoded.map_err(|c| self.corrupt(c))
+    }
+
     async fn summary_on(
         &self,
         conn: &mut SqliteConnection,
@@ -545,7 +778,9 @@ impl Store {
                 Some(decode_generation(row, "g_").map_err(|c| self.corrupt(c))?)
             }
         };
+        let learner = latest.as_ref().and_then(|g| g.learner.clone());
         Ok(RunSummary {
+            learner,
             state,
             seed: codec::seed_from_i64(row.try_get("seed")?),
             generations_total: codec::i64_to_u64(
@@ -612,6 +847,13 @@ struct EncodedGeneration {
     generation: i64,
     filled: i64,
     evaluations: i64,
+    learner: Option<EncodedLearnerRecord>,
+}
+
+/// Integer fields of a learner record.
+struct EncodedLearnerRecord {
+    replay_size: i64,
+    critic_steps: i64,
 }
 
 impl EncodedGeneration {
@@ -624,10 +866,98 @@ impl EncodedGeneration {
         if let Some(v) = record.mean_fitness {
             codec::check_not_nan(v, "mean fitness")?;
         }
+        let learner = match &record.learner {
+            Some(learner) => {
+                codec::check_not_nan(learner.critic_loss, "critic loss")?;
+                codec::check_not_nan(learner.mean_q, "mean Q")?;
+                if let Some(v) = learner.greedy_fitness {
+                    codec::check_not_nan(v, "greedy fitness")?;
+                }
+                Some(EncodedLearnerRecord {
+                    replay_size: codec::u64_to_i64(learner.replay_size, "replay size")?,
+                    critic_steps: codec::u64_to_i64(learner.critic_steps, "critic steps")?,
+                })
+            }
+            None => None,
+        };
         Ok(EncodedGeneration {
             generation: codec::u64_to_i64(record.generation, "generation")?,
             filled: codec::u64_to_i64(record.filled, "filled cell count")?,
             evaluations: codec::u64_to_i64(record.evaluations, "evaluations")?,
+            learner,
+        })
+    }
+}
+
+/// A learner commit, range-checked before the transaction starts.
+struct EncodedLearnerCommit<'a> {
+    state: &'a [u8],
+    chunk: Option<EncodedChunk<'a>>,
+    keep_from_row: i64,
+}
+
+/// A replay chunk as bound to SQL parameters.
+struct EncodedChunk<'a> {
+    generation: u64,
+    first_row: i64,
+    rows: i64,
+    end_row: i64,
+    /// Bytes per row.
+    width: i64,
+    data: &'a [u8],
+}
+
+impl<'a> EncodedLearnerCommit<'a> {
+    fn new(commit: &'a LearnerCommit, generation: u64) -> Result<Self, StoreError> {
+        let chunk = match &commit.chunk {
+            Some(chunk) => {
+                let what = format!("replay chunk of generation {}", chunk.generation);
+                let invalid = |why: String| StoreError::Invalid {
+                    what: format!("{what}: {why}"),
+                };
+                if chunk.generation != generation {
+                    return Err(invalid(format!(
+                        "it is committed with generation {generation}"
+                    )));
+                }
+                if chunk.rows == 0 {
+                    return Err(invalid(
+                        "it has no rows (commit `chunk: None` instead)".to_owned(),
+                    ));
+                }
+                let len = chunk.data.len() as u64;
+                if len == 0
+                    || !chunk
+                        .rows
+                        .checked_mul(4)
+                        .is_some_and(|n| len.is_multiple_of(n))
+                {
+                    return Err(invalid(format!(
+                        "its {len} bytes are not {} rows of little-endian f32",
+                        chunk.rows
+                    )));
+                }
+                let end_row = chunk.first_row.checked_add(chunk.rows).ok_or_else(|| {
+                    invalid(format!(
+                        "its end row overflows (first row {})",
+                        chunk.first_row
+                    ))
+                })?;
+                Some(EncodedChunk {
+                    generation: chunk.generation,
+                    first_row: codec::u64_to_i64(chunk.first_row, &format!("first row of {what}"))?,
+                    rows: codec::u64_to_i64(chunk.rows, &format!("row count of {what}"))?,
+                    end_row: codec::u64_to_i64(end_row, &format!("end row of {what}"))?,
+                    width: codec::u64_to_i64(len / chunk.rows, &format!("row width of {what}"))?,
+                    data: &chunk.data,
+                })
+            }
+            None => None,
+        };
+        Ok(EncodedLearnerCommit {
+            state: &commit.state,
+            chunk,
+            keep_from_row: codec::u64_to_i64(commit.keep_from_row, "keep_from_row")?,
         })
     }
 }
@@ -689,7 +1019,53 @@ fn decode_generation(row: &SqliteRow, prefix: &str) -> Result<GenerationRecord, 
         rng_state: row.try_get(col("rng_state").as_str()).map_err(get_err)?,
         committed_at_ms: int("committed_at_ms")?,
         duration_ms: int("duration_ms")?,
+        learner: decode_learner(row, prefix, generation)?,
     })
+}
+
+/// Reads the learner columns of a generation row: all NULL (no learner) or all set, except
+/// `greedy_fitness`, which may be NULL on its own.
+fn decode_learner(
+    row: &SqliteRow,
+    prefix: &str,
+    generation: u64,
+) -> Result<Option<LearnerRecord>, Corruption> {
+    let get_err = |e: sqlx::Error| Corruption(format!("generation row {generation}: {e}"));
+    let col = |name: &str| format!("{prefix}{name}");
+    let opt_real = |name: &str| {
+        row.try_get::<Option<f64>, _>(col(name).as_str())
+            .map_err(get_err)
+    };
+    let opt_int = |name: &str| {
+        row.try_get::<Option<i64>, _>(col(name).as_str())
+            .map_err(get_err)
+    };
+    let greedy_fitness = opt_real("greedy_fitness")?;
+    match (
+        opt_real("critic_loss")?,
+        opt_real("mean_q")?,
+        opt_int("replay_size")?,
+        opt_int("critic_steps")?,
+    ) {
+        (None, None, None, None) if greedy_fitness.is_none() => Ok(None),
+        (Some(critic_loss), Some(mean_q), Some(replay_size), Some(critic_steps)) => {
+            Ok(Some(LearnerRecord {
+                critic_loss,
+                mean_q,
+                greedy_fitness,
+                replay_size: codec::i64_to_u64(replay_size, "replay size")?,
+                critic_steps: codec::i64_to_u64(critic_steps, "critic steps")?,
+            }))
+        }
+        _ => Err(Corruption(format!(
+            "generation row {generation}: learner figures are partly NULL"
+        ))),
+    }
+}
+
+/// Bytes per row of a (validated) replay chunk.
+fn row_width(chunk: &ReplayChunk) -> u64 {
+    chunk.data.len() as u64 / chunk.rows
 }
 
 /// Refuses, from the first bytes alone, a file that cannot be a SQLite database.

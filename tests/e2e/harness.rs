@@ -48,6 +48,23 @@ heartbeat_ms = 300
     )
 }
 
+/// [`small_config`] with PGA-MAP-Elites on: a replay buffer smaller than one
+/// generation's transitions (so the persisted window rolls every generation), small
+/// critics and few steps.
+pub fn small_pga_config(generations: u64) -> String {
+    small_config(generations)
+        + r#"
+[pga]
+enabled = true
+replay_capacity = 2500
+critic_hidden = [8, 8]
+critic_steps = 20
+pg_steps = 10
+batch_size = 32
+threads = 2
+"#
+}
+
 /// A temporary directory with a config file in it.
 pub struct Sandbox {
     dir: tempfile::TempDir,

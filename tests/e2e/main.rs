@@ -7,7 +7,8 @@ mod harness;
 
 use anyhow::{Context, bail, ensure};
 use harness::{
-    AS_ELITES, AS_WORKER, Proc, Sandbox, elites, small_config, status_db, wait_generation,
+    AS_ELITES, AS_WORKER, Proc, Sandbox, elites, small_config, small_pga_config, status_db,
+    wait_generation,
 };
 use libtest_mimic::{Arguments, Failed, Trial};
 use std::sync::OnceLock;
@@ -38,6 +39,14 @@ fn main() -> std::process::ExitCode {
             "embedded_and_remote_workers_agree",
             embedded_and_remote_workers_agree,
         ),
+        trial(
+            "pga_embedded_and_remote_workers_agree",
+            pga_embedded_and_remote_workers_agree,
+        ),
+        trial(
+            "pga_coordinator_sigkill_then_resume_keeps_digest",
+            pga_coordinator_sigkill_then_resume_keeps_digest,
+        ),
         trial("worker_sigkill_keeps_digest", worker_sigkill_keeps_digest),
         trial("worker_sigstop_keeps_digest", worker_sigstop_keeps_digest),
         trial(
@@ -67,30 +76,59 @@ fn trial(name: &'static str, f: fn() -> anyhow::Result<()>) -> Trial {
     })
 }
 
+/// Which test configuration a run uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Algo {
+    /// CVT-MAP-Elites with Iso+LineDD.
+    MapElites,
+    /// PGA-MAP-Elites.
+    Pga,
+}
+
+impl Algo {
+    fn config(self, generations: u64) -> String {
+        match self {
+            Algo::MapElites => small_config(generations),
+            Algo::Pga => small_pga_config(generations),
+        }
+    }
+}
+
 /// The digest of an uninterrupted run with one embedded worker: the reference.
 fn reference_digest() -> anyhow::Result<String> {
     static DIGEST: OnceLock<Result<String, String>> = OnceLock::new();
     DIGEST
-        .get_or_init(|| run_embedded(1).map_err(|e| format!("{e:#}")))
+        .get_or_init(|| run_embedded(1, Algo::MapElites, &[]).map_err(|e| format!("{e:#}")))
         .clone()
         .map_err(anyhow::Error::msg)
 }
 
-fn run_embedded(workers: usize) -> anyhow::Result<String> {
-    let sb = Sandbox::new(&small_config(GENERATIONS))?;
+/// The reference digest of the PGA test configuration.
+fn pga_reference_digest() -> anyhow::Result<String> {
+    static DIGEST: OnceLock<Result<String, String>> = OnceLock::new();
+    DIGEST
+        .get_or_init(|| run_embedded(1, Algo::Pga, &[]).map_err(|e| format!("{e:#}")))
+        .clone()
+        .map_err(anyhow::Error::msg)
+}
+
+fn run_embedded(workers: usize, algo: Algo, extra: &[&str]) -> anyhow::Result<String> {
+    let sb = Sandbox::new(&algo.config(GENERATIONS))?;
     let db = sb.path("run.sqlite");
-    let out = elites(
-        &[
-            "run",
-            "--config",
-            &sb.config().display().to_string(),
-            "--db",
-            &db.display().to_string(),
-            "--workers",
-            &workers.to_string(),
-        ],
-        &sb.path(""),
-    )?;
+    let config = sb.config().display().to_string();
+    let db_arg = db.display().to_string();
+    let workers = workers.to_string();
+    let mut args = vec![
+        "run",
+        "--config",
+        &config,
+        "--db",
+        &db_arg,
+        "--workers",
+        &workers,
+    ];
+    args.extend_from_slice(extra);
+    let out = elites(&args, &sb.path(""))?;
     ensure!(
         out.code == Some(0),
         "run failed: {}\n{}",
@@ -104,7 +142,29 @@ fn run_embedded(workers: usize) -> anyhow::Result<String> {
         "generation {}",
         s["generation"]
     );
+    if algo == Algo::Pga {
+        check_learner_status(&s)?;
+    }
     digest_of(&s)
+}
+
+/// The status of a PGA run shows its learner's figures.
+fn check_learner_status(s: &serde_json::Value) -> anyhow::Result<()> {
+    let l = &s["learner"];
+    ensure!(l.is_object(), "no learner figures in {s}");
+    ensure!(l["replay_capacity"] == 2500, "{l}");
+    ensure!(l["replay_size"] == 2500, "the buffer should be full: {l}");
+    ensure!(
+        l["critic_steps"].as_u64() == Some(20 * (GENERATIONS - 1)),
+        "critic steps {l}"
+    );
+    ensure!(l["critic_loss"].as_f64().is_some_and(f64::is_finite), "{l}");
+    ensure!(l["mean_q"].as_f64().is_some_and(f64::is_finite), "{l}");
+    ensure!(
+        l["greedy_fitness"].as_f64().is_some_and(f64::is_finite),
+        "{l}"
+    );
+    Ok(())
 }
 
 fn digest_of(s: &serde_json::Value) -> anyhow::Result<String> {
@@ -132,7 +192,11 @@ impl Served {
     }
 
     fn start(extra: &[&str]) -> anyhow::Result<Self> {
-        let sb = Sandbox::new(&small_config(GENERATIONS))?;
+        Self::start_with(Algo::MapElites, extra)
+    }
+
+    fn start_with(algo: Algo, extra: &[&str]) -> anyhow::Result<Self> {
+        let sb = Sandbox::new(&algo.config(GENERATIONS))?;
         let config = sb.config().display().to_string();
         let db = sb.path("runs.sqlite").display().to_string();
         let mut args = vec![
@@ -184,9 +248,28 @@ fn slow_worker(addr: &str, delay_ms: u64) -> anyhow::Result<Proc> {
     Proc::spawn(c)
 }
 
+/// PGA-MAP-Elites gives the same archive with 1 or 2 embedded workers, 1 or 2 learner
+/// threads, and remote workers.
+fn pga_embedded_and_remote_workers_agree() -> anyhow::Result<()> {
+    let one = pga_reference_digest()?;
+    let two = run_embedded(2, Algo::Pga, &["--set", "pga.threads=1"])?;
+    ensure!(
+        one == two,
+        "1 worker: {one}, 2 workers and 1 learner thread: {two}"
+    );
+    let plain = reference_digest()?;
+    ensure!(one != plain, "PGA and MAP-Elites runs should differ");
+    let served = Served::start_with(Algo::Pga, &[])?;
+    let _w1 = Proc::worker(&served.addr, 1)?;
+    let _w2 = Proc::worker(&served.addr, 2)?;
+    let remote = served.finish()?;
+    ensure!(one == remote, "embedded: {one}, remote workers: {remote}");
+    Ok(())
+}
+
 fn embedded_and_remote_workers_agree() -> anyhow::Result<()> {
     let one = reference_digest()?;
-    let two = run_embedded(2)?;
+    let two = run_embedded(2, Algo::MapElites, &[])?;
     ensure!(one == two, "1 worker: {one}, 2 workers: {two}");
     let served = Served::start(&[])?;
     let _w1 = Proc::worker(&served.addr, 1)?;
@@ -230,8 +313,17 @@ fn worker_sigstop_keeps_digest() -> anyhow::Result<()> {
 }
 
 fn coordinator_sigkill_then_resume_keeps_digest() -> anyhow::Result<()> {
-    let reference = reference_digest()?;
-    let mut served = Served::start(&[])?;
+    sigkill_then_resume(Algo::MapElites, &reference_digest()?)
+}
+
+fn pga_coordinator_sigkill_then_resume_keeps_digest() -> anyhow::Result<()> {
+    sigkill_then_resume(Algo::Pga, &pga_reference_digest()?)
+}
+
+/// Kills the coordinator of a served run with SIGKILL mid-run, resumes it, and checks
+/// the final digest against `reference`.
+fn sigkill_then_resume(algo: Algo, reference: &str) -> anyhow::Result<()> {
+    let mut served = Served::start_with(algo, &[])?;
     let mut w1 = slow_worker(&served.addr, 4)?;
     let mut w2 = slow_worker(&served.addr, 4)?;
     let before = wait_generation(&served.db(), &served.sb.path(""), 6, LONG)?;
@@ -290,6 +382,9 @@ fn coordinator_sigkill_then_resume_keeps_digest() -> anyhow::Result<()> {
         digest == reference,
         "resumed: {digest}, reference {reference}"
     );
+    if algo == Algo::Pga {
+        check_learner_status(&s)?;
+    }
     Ok(())
 }
 
@@ -583,6 +678,7 @@ fn bad_results_are_rejected() -> anyhow::Result<()> {
                         descriptor: f32s_to_bytes(&descriptor),
                         reached_goal: Some(false),
                         steps: 1,
+                        transitions: Vec::new(),
                     })),
                 }],
             };

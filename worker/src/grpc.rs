@@ -81,13 +81,15 @@ fn task_from_proto(t: pb::Task) -> Result<WorkTask, SourceError> {
     })
 }
 
-fn result_to_proto(r: WorkResult) -> pb::TaskResult {
+/// The wire form of a result: float arrays (descriptor, transitions) as little-endian bytes.
+pub fn result_to_proto(r: WorkResult) -> pb::TaskResult {
     let outcome = match r.outcome {
         Ok(e) => Outcome::Evaluation(pb::Evaluation {
             fitness: e.fitness,
             descriptor: f32s_to_bytes(&e.descriptor),
             reached_goal: e.reached_goal,
             steps: e.steps,
+            transitions: f32s_to_bytes(&e.transitions),
         }),
         Err(message) => Outcome::Error(message),
     };
@@ -212,5 +214,76 @@ impl TaskSource for GrpcSource {
             .await
             .map_err(|s| map_status(&s, Some(worker)))?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use elites_common::evaluation::{Evaluation, EvaluationSpec, Evaluator};
+    use elites_common::policy::init_genome;
+    use elites_common::seed;
+
+    fn work_result(outcome: Result<Evaluation, String>) -> WorkResult {
+        WorkResult {
+            run_id: RunId("r".into()),
+            task: TaskId {
+                generation: 2,
+                index: 5,
+            },
+            attempt: 3,
+            outcome,
+        }
+    }
+
+    #[test]
+    fn results_carry_transitions_as_little_endian_f32() {
+        let spec = EvaluationSpec {
+            transitions: true,
+            episodes: 2,
+            descriptor: elites_common::descriptor::DescriptorConfig {
+                kind: elites_common::descriptor::DescriptorKind::FinalXy,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let layout = spec.transition_layout().unwrap();
+        let genome = init_genome(&spec.layout().unwrap(), &spec.policy, &mut seed::rng(1));
+        let evaluation = Evaluator::new(&spec, None)
+            .unwrap()
+            .evaluate(&genome, 9)
+            .unwrap();
+        let p = result_to_proto(work_result(Ok(evaluation.clone())));
+        assert_eq!((p.generation, p.index, p.attempt), (2, 5, 3));
+        let Some(Outcome::Evaluation(e)) = p.outcome else {
+            panic!("expected an evaluation");
+        };
+        assert_eq!(e.steps, evaluation.steps);
+        assert_eq!(e.transitions.len(), 4 * evaluation.transitions.len());
+        assert_eq!(
+            &e.transitions[..4],
+            &evaluation.transitions[0].to_le_bytes()
+        );
+        let back = bytes_to_f32s(&e.transitions).unwrap();
+        layout.validate(&back, e.steps as usize).unwrap();
+        assert_eq!(back, evaluation.transitions);
+        assert_eq!(bytes_to_f32s(&e.descriptor).unwrap(), evaluation.descriptor);
+    }
+
+    #[test]
+    fn results_without_transitions_send_empty_bytes() {
+        let p = result_to_proto(work_result(Ok(Evaluation {
+            fitness: 1.0,
+            descriptor: vec![0.5, 0.25],
+            reached_goal: Some(true),
+            steps: 4,
+            transitions: Vec::new(),
+        })));
+        let Some(Outcome::Evaluation(e)) = p.outcome else {
+            panic!("expected an evaluation");
+        };
+        assert!(e.transitions.is_empty());
+        let p = result_to_proto(work_result(Err("boom".into())));
+        assert_eq!(p.outcome, Some(Outcome::Error("boom".into())));
     }
 }

@@ -125,3 +125,31 @@ pub fn spec_hash(spec_json: &str, occupancy: Option<&Centroids>) -> String {
     }
     hex::encode(h.finalize())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn transitions_flag_changes_the_hash_only_when_set() {
+        let plain = SpecBundle::new(EvaluationSpec::default(), None).unwrap();
+        // Specs of runs without transitions serialise (and hash) as before the flag existed.
+        assert!(
+            !plain.spec_json.contains("transitions"),
+            "{}",
+            plain.spec_json
+        );
+        let on = SpecBundle::new(
+            EvaluationSpec {
+                transitions: true,
+                ..Default::default()
+            },
+            None,
+        )
+        .unwrap();
+        assert_ne!(on.hash, plain.hash);
+        let back = SpecBundle::from_parts(&on.hash, &on.spec_json, None).unwrap();
+        assert!(back.spec.transitions);
+        assert_eq!(back.hash, on.hash);
+    }
+}

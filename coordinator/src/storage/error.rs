@@ -41,6 +41,20 @@ pub enum StoreError {
         got: u64,
     },
 
+    /// The stored replay chunks of a run do not cover one contiguous range of rows: the chunk
+    /// after the one ending at row `expected` starts at row `found`.
+    #[error(
+        "run `{run}` in {}: replay chunks are not contiguous: a chunk ends before row \
+         {expected} but the next one starts at row {found}",
+        path.display()
+    )]
+    ReplayGap {
+        run: String,
+        expected: u64,
+        found: u64,
+        path: PathBuf,
+    },
+
     /// A record handed to the store cannot be stored faithfully; nothing was written.
     #[error("invalid record: {what}")]
     Invalid { what: String },

@@ -137,6 +137,69 @@ pub struct GenerationRecord {
     pub committed_at_ms: i64,
     /// Wall time the generation took, in milliseconds.
     pub duration_ms: i64,
+    /// Figures of the run's gradient learner after this generation; `None` for runs without a
+    /// learner (and for every generation committed before schema 2).
+    pub learner: Option<LearnerRecord>,
+}
+
+/// Per-generation figures of a PGA-MAP-Elites learner (TD3 critics and greedy actor), stored
+/// with the generation row for status and history.
+///
+/// Floating-point values are stored exactly (including `-0.0`); NaN is refused.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnerRecord {
+    /// Mean critic loss over this generation's training steps.
+    pub critic_loss: f64,
+    /// Mean Q value over this generation's training batches.
+    pub mean_q: f64,
+    /// Fitness of the greedy actor, when it was evaluated in this generation.
+    pub greedy_fitness: Option<f64>,
+    /// Number of transitions held by the replay buffer after this generation.
+    pub replay_size: u64,
+    /// Cumulative number of critic training steps up to and including this generation.
+    pub critic_steps: u64,
+}
+
+/// The transitions one generation appended to a run's FIFO replay buffer.
+///
+/// Rows are numbered by the buffer's total-insert counter (the first row ever inserted is 0),
+/// so the chunk holds rows `first_row .. first_row + rows`. `data` is `rows` rows of equal
+/// width, little-endian `f32`, opaque to the store (it only checks that the length is a
+/// positive multiple of `4 * rows`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ReplayChunk {
+    /// The generation that appended these rows.
+    pub generation: u64,
+    /// The buffer's total-insert counter before this chunk.
+    pub first_row: u64,
+    /// Number of rows; positive.
+    pub rows: u64,
+    /// `rows * width` little-endian `f32` values.
+    pub data: Vec<u8>,
+}
+
+impl ReplayChunk {
+    /// The total-insert counter after this chunk: `first_row + rows`.
+    pub fn end_row(&self) -> u64 {
+        self.first_row.saturating_add(self.rows)
+    }
+}
+
+/// The learner's part of one generation commit (see
+/// [`Store::commit_generation`](super::Store::commit_generation)).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LearnerCommit {
+    /// The learner state after this generation (opaque, versioned by its producer); replaces
+    /// the run's previous one.
+    pub state: Vec<u8>,
+    /// The rows this generation appended to the replay buffer; `None` when it appended none.
+    /// Its `generation` must be the committed generation and its `first_row` must continue
+    /// the run's stored chunks.
+    pub chunk: Option<ReplayChunk>,
+    /// The oldest row still held by the FIFO (total inserts minus the rows it holds). Every
+    /// chunk of the run with `first_row + rows <= keep_from_row` is deleted; a chunk that is
+    /// only partly overwritten is kept whole.
+    pub keep_from_row: u64,
 }
 
 /// What a run listing shows about a run, read from one row per run.
@@ -164,6 +227,9 @@ pub struct RunSummary {
     pub archive_cells: u64,
     /// The resolved configuration the run was created with (TOML).
     pub config_toml: String,
+    /// Learner figures of [`Self::latest`] (a copy of its `learner`), `None` for runs without
+    /// a learner or before the first commit.
+    pub learner: Option<LearnerRecord>,
 }
 
 /// A run as needed to resume it: summary, fixed data and the current archive.

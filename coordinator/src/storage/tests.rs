@@ -62,6 +62,7 @@ fn generation(generation: u64) -> GenerationRecord {
         rng_state: vec![generation as u8, 0, 255, 7],
         committed_at_ms: 2_000 + generation as i64,
         duration_ms: 40 + generation as i64,
+        learner: None,
     }
 }
 
@@ -95,11 +96,16 @@ fn assert_same_generation(got: &GenerationRecord, want: &GenerationRecord) {
 /// Commits generations 0..3 of `run`; returns the expected current archive, in cell order.
 async fn commit_three(store: &Store, run: &str) -> Vec<EliteRecord> {
     store
-        .commit_generation(run, &generation(0), &[elite(2, 1.0, 0), elite(0, -0.0, 0)])
+        .commit_generation(
+            run,
+            &generation(0),
+            &[elite(2, 1.0, 0), elite(0, -0.0, 0)],
+            None,
+        )
         .await
         .unwrap();
     store
-        .commit_generation(run, &generation(1), &[elite(1, 2.0, 1)])
+        .commit_generation(run, &generation(1), &[elite(1, 2.0, 1)], None)
         .await
         .unwrap();
     // Cell 2 improves; cell 3 is new.
@@ -108,6 +114,7 @@ async fn commit_three(store: &Store, run: &str) -> Vec<EliteRecord> {
             run,
             &generation(2),
             &[elite(2, 3.5, 2), elite(3, f32::INFINITY, 2)],
+            None,
         )
         .await
         .unwrap();
@@ -160,6 +167,7 @@ async fn create_and_reopen_round_trip() {
             spec_hash: "hash-r1".to_owned(),
             archive_cells: run.archive_centroids.rows() as u64,
             config_toml: run.config_toml.clone(),
+            learner: None,
         }
     );
     assert_eq!(store.run_summary("r1").await.unwrap(), summary);
@@ -226,7 +234,7 @@ async fn out_of_order_commit_is_refused_and_changes_nothing() {
     store.create_run(&new_run("r1", 7)).await.unwrap();
 
     let err = store
-        .commit_generation("r1", &generation(1), &[elite(0, 1.0, 1)])
+        .commit_generation("r1", &generation(1), &[elite(0, 1.0, 1)], None)
         .await
         .unwrap_err();
     assert!(
@@ -249,7 +257,7 @@ async fn out_of_order_commit_is_refused_and_changes_nothing() {
     let before = store.load_run("r1").await.unwrap();
     for bad in [0, 1, 2, 4, 9] {
         let err = store
-            .commit_generation("r1", &generation(bad), &[elite(0, 9.0, bad)])
+            .commit_generation("r1", &generation(bad), &[elite(0, 9.0, bad)], None)
             .await
             .unwrap_err();
         assert!(
@@ -278,7 +286,8 @@ async fn failed_transaction_leaves_previous_state() {
     stray.archive_digest = "stray".to_owned();
     sqlx::query(&format!(
         "INSERT INTO generations (run_id, {GENERATION_COLUMNS}) \
-         VALUES ('r1', 3, 1, 0.5, 0.5, NULL, NULL, NULL, 1, 'stray', x'', 0, 0)"
+         VALUES ('r1', 3, 1, 0.5, 0.5, NULL, NULL, NULL, 1, 'stray', x'', 0, 0, \
+         NULL, NULL, NULL, NULL, NULL)"
     ))
     .execute(&store.pool)
     .await
@@ -289,6 +298,7 @@ async fn failed_transaction_leaves_previous_state() {
             "r1",
             &generation(3),
             &[elite(0, 100.0, 3), elite(1, 100.0, 3)],
+            None,
         )
         .await
         .unwrap_err();
@@ -336,7 +346,7 @@ async fn invalid_records_are_refused_before_writing() {
     ];
     for (record, elites) in cases {
         let err = store
-            .commit_generation("r1", &record, &elites)
+            .commit_generation("r1", &record, &elites, None)
             .await
             .unwrap_err();
         assert!(matches!(err, StoreError::Invalid { .. }), "{err:?}");
@@ -418,13 +428,15 @@ async fn unknown_run_errors_name_the_run_and_the_file() {
         store.elites("abc").await.unwrap_err(),
         store.elite("abc", 0).await.unwrap_err(),
         store.generations("abc").await.unwrap_err(),
+        store.learner_state("abc").await.unwrap_err(),
+        store.replay_chunks("abc").await.unwrap_err(),
         store.heartbeat("abc", 5).await.unwrap_err(),
         store
             .set_state("abc", RunState::Finished, 5)
             .await
             .unwrap_err(),
         store
-            .commit_generation("abc", &generation(0), &[])
+            .commit_generation("abc", &generation(0), &[], None)
             .await
             .unwrap_err(),
     ];
@@ -481,7 +493,7 @@ async fn state_and_heartbeat_updates() {
 
     // Resuming and committing makes the run running again.
     store
-        .commit_generation("r1", &generation(0), &[])
+        .commit_generation("r1", &generation(0), &[], None)
         .await
         .unwrap();
     let summary = store.run_summary("r1").await.unwrap();
@@ -648,7 +660,7 @@ async fn two_runs_in_one_file_are_independent() {
     let want_a = commit_three(&store, "a").await;
     // Run b starts at generation 0 on its own and its cells do not collide with a's.
     store
-        .commit_generation("b", &generation(0), &[elite(0, 50.0, 0)])
+        .commit_generation("b", &generation(0), &[elite(0, 50.0, 0)], None)
         .await
         .unwrap();
     store
@@ -766,4 +778,731 @@ async fn corrupt_blobs_and_states_are_reported() {
     let err = store.run_summary("r1").await.unwrap_err();
     assert!(matches!(err, StoreError::Corrupt { .. }), "{err:?}");
     assert!(err.to_string().contains("paused"), "{err}");
+}
+
+/// Bytes per replay row in the learner tests (three f32).
+const ROW_BYTES: usize = 12;
+
+/// The rows a generation appends: `rows` rows of distinct little-endian f32 (NaN and -0.0
+/// included, to check the bytes come back untouched).
+fn chunk(generation: u64, first_row: u64, rows: u64) -> ReplayChunk {
+    let mut data = Vec::with_capacity(rows as usize * ROW_BYTES);
+    for row in first_row..first_row + rows {
+        for value in [row as f32, -0.0, f32::from_bits(0x7fc0_0000 | row as u32)] {
+            data.extend_from_slice(&value.to_le_bytes());
+        }
+    }
+    ReplayChunk {
+        generation,
+        first_row,
+        rows,
+        data,
+    }
+}
+
+fn learner_record(generation: u64) -> LearnerRecord {
+    LearnerRecord {
+        critic_loss: if generation == 0 {
+            -0.0
+        } else {
+            0.5 / (generation as f64)
+        },
+        mean_q: -1.25 * generation as f64,
+        greedy_fitness: if generation.is_multiple_of(2) {
+            None
+        } else {
+            Some(f64::NEG_INFINITY)
+        },
+        replay_size: 4 * (generation + 1),
+        critic_steps: 100 * generation,
+    }
+}
+
+fn learner_generation(generation: u64) -> GenerationRecord {
+    GenerationRecord {
+        learner: Some(learner_record(generation)),
+        ..self::generation(generation)
+    }
+}
+
+fn learner_state_bytes(generation: u64) -> Vec<u8> {
+    let mut state = b"td3-v1".to_vec();
+    state.extend((0..1000u32).map(|i| (i as u64 * 31 + generation) as u8));
+    state
+}
+
+/// Commits generation `g` of a learner run with a FIFO of `capacity` rows that gained `rows`
+/// rows (starting at `first_row`) in this generation.
+async fn commit_learner(
+    store: &Store,
+    run: &str,
+    g: u64,
+    first_row: u64,
+    rows: u64,
+    capacity: u64,
+) -> Result<(), StoreError> {
+    let end = first_row + rows;
+    store
+        .commit_generation(
+            run,
+            &learner_generation(g),
+            &[elite((g % 4) as u32, g as f32, g)],
+            Some(&LearnerCommit {
+                state: learner_state_bytes(g),
+                chunk: (rows > 0).then(|| chunk(g, first_row, rows)),
+                keep_from_row: end.saturating_sub(capacity),
+            }),
+        )
+        .await
+}
+
+/// `(generation, first_row, rows)` of the stored chunks.
+async fn chunk_spans(store: &Store, run: &str) -> Vec<(u64, u64, u64)> {
+    store
+        .replay_chunks(run)
+        .await
+        .unwrap()
+        .iter()
+        .map(|c| (c.generation, c.first_row, c.rows))
+        .collect()
+}
+
+#[tokio::test]
+async fn learner_state_and_replay_chunks_round_trip_across_reopen() {
+    let dir = TempDir::new().unwrap();
+    let path = db_path(&dir);
+    let store = Store::open(&path).await.unwrap();
+    store.create_run(&new_run("pga", 3)).await.unwrap();
+    store.create_run(&new_run("plain", 4)).await.unwrap();
+    assert_eq!(store.learner_state("pga").await.unwrap(), None);
+    assert!(store.replay_chunks("pga").await.unwrap().is_empty());
+
+    // A large capacity: nothing is overwritten. Generation 2 adds no rows.
+    commit_learner(&store, "pga", 0, 0, 5, 1_000).await.unwrap();
+    commit_learner(&store, "pga", 1, 5, 3, 1_000).await.unwrap();
+    commit_learner(&store, "pga", 2, 8, 0, 1_000).await.unwrap();
+    commit_learner(&store, "pga", 3, 8, 7, 1_000).await.unwrap();
+    commit_three(&store, "plain").await;
+    store.close().await;
+
+    let store = Store::open_existing(&path).await.unwrap();
+    assert_eq!(
+        store.learner_state("pga").await.unwrap(),
+        Some((3, learner_state_bytes(3)))
+    );
+    assert_eq!(
+        store.replay_chunks("pga").await.unwrap(),
+        vec![chunk(0, 0, 5), chunk(1, 5, 3), chunk(3, 8, 7)]
+    );
+    let history = store.generations("pga").await.unwrap();
+    assert_eq!(history.len(), 4);
+    for (g, record) in history.iter().enumerate() {
+        assert_same_generation(record, &learner_generation(g as u64));
+        let learner = record.learner.as_ref().unwrap();
+        let want = learner_record(g as u64);
+        assert_eq!(learner.critic_loss.to_bits(), want.critic_loss.to_bits());
+    }
+
+    // The summary carries the last generation's figures; runs without a learner have none.
+    let summary = store.run_summary("pga").await.unwrap();
+    assert_eq!(summary.learner, Some(learner_record(3)));
+    assert_eq!(summary.latest.unwrap().learner, Some(learner_record(3)));
+    let listed = store.list_runs().await.unwrap();
+    assert_eq!(listed[0].learner, Some(learner_record(3)));
+    assert_eq!(listed[1].learner, None);
+    assert_eq!(
+        store.load_run("pga").await.unwrap().summary.learner,
+        Some(learner_record(3))
+    );
+    assert_eq!(store.learner_state("plain").await.unwrap(), None);
+    assert!(store.replay_chunks("plain").await.unwrap().is_empty());
+    assert!(
+        store
+            .generations("plain")
+            .await
+            .unwrap()
+            .iter()
+            .all(|g| g.learner.is_none())
+    );
+
+    // A generation's figures may come without an evaluated greedy actor, and -0.0 survives.
+    let first = &store.generations("pga").await.unwrap()[0];
+    let figures = first.learner.as_ref().unwrap();
+    assert_eq!(figures.greedy_fitness, None);
+    assert_eq!(figures.critic_loss.to_bits(), (-0.0f64).to_bits());
+}
+
+#[tokio::test]
+async fn rolling_window_deletes_only_wholly_overwritten_chunks() {
+    let dir = TempDir::new().unwrap();
+    let path = db_path(&dir);
+    let store = Store::open(&path).await.unwrap();
+    store.create_run(&new_run("r1", 1)).await.unwrap();
+    store.create_run(&new_run("other", 2)).await.unwrap();
+    // A FIFO of 10 rows, 4 new rows per generation.
+    commit_learner(&store, "other", 0, 0, 4, 10).await.unwrap();
+    commit_learner(&store, "r1", 0, 0, 4, 10).await.unwrap();
+    commit_learner(&store, "r1", 1, 4, 4, 10).await.unwrap();
+    // Rows 0..2 are overwritten: chunk 0 is only partly behind and stays.
+    commit_learner(&store, "r1", 2, 8, 4, 10).await.unwrap();
+    assert_eq!(
+        chunk_spans(&store, "r1").await,
+        vec![(0, 0, 4), (1, 4, 4), (2, 8, 4)]
+    );
+    // keep_from_row 6: chunk 0 (rows 0..4) goes, chunk 1 (4..8) is partly live and stays.
+    commit_learner(&store, "r1", 3, 12, 4, 10).await.unwrap();
+    assert_eq!(
+        chunk_spans(&store, "r1").await,
+        vec![(1, 4, 4), (2, 8, 4), (3, 12, 4)]
+    );
+    // No new rows; keep_from_row exactly at the end of chunk 1 deletes it.
+    store
+        .commit_generation(
+            "r1",
+            &learner_generation(4),
+            &[],
+            Some(&LearnerCommit {
+                state: learner_state_bytes(4),
+                chunk: None,
+                keep_from_row: 8,
+            }),
+        )
+        .await
+        .unwrap();
+    assert_eq!(chunk_spans(&store, "r1").await, vec![(2, 8, 4), (3, 12, 4)]);
+    // A chunk larger than the FIFO: every older chunk goes, the new one stays whole.
+    commit_learner(&store, "r1", 5, 16, 12, 10).await.unwrap();
+    assert_eq!(chunk_spans(&store, "r1").await, vec![(5, 16, 12)]);
+    let chunks = store.replay_chunks("r1").await.unwrap();
+    assert_eq!(chunks, vec![chunk(5, 16, 12)]);
+    assert_eq!(
+        store.learner_state("r1").await.unwrap(),
+        Some((5, learner_state_bytes(5)))
+    );
+    // The other run's chunks are not touched by r1's deletes.
+    assert_eq!(chunk_spans(&store, "other").await, vec![(0, 0, 4)]);
+    store.close().await;
+
+    let store = Store::open_existing(&path).await.unwrap();
+    assert_eq!(store.replay_chunks("r1").await.unwrap(), chunks);
+    let stored: i64 = sqlx::query_scalar("SELECT count(*) FROM replay_chunks")
+        .fetch_one(&store.pool)
+        .await
+        .unwrap();
+    assert_eq!(stored, 2);
+}
+
+/// Everything a learner commit can change, to compare before and after a failed one (elites
+/// as bit patterns: their genomes hold NaN).
+async fn learner_snapshot(
+    store: &Store,
+    run: &str,
+) -> (
+    RunSummary,
+    Vec<(u32, u32, Vec<u32>, u64)>,
+    Vec<GenerationRecord>,
+    Option<(u64, Vec<u8>)>,
+    Vec<ReplayChunk>,
+) {
+    (
+        store.run_summary(run).await.unwrap(),
+        store
+            .elites(run)
+            .await
+            .unwrap()
+            .iter()
+            .map(|e| (e.cell, e.fitness.to_bits(), bits(&e.genome), e.generation))
+            .collect(),
+        store.generations(run).await.unwrap(),
+        store.learner_state(run).await.unwrap(),
+        store.replay_chunks(run).await.unwrap(),
+    )
+}
+
+#[tokio::test]
+async fn failed_learner_commit_leaves_state_and_chunks_untouched() {
+    let dir = TempDir::new().unwrap();
+    let store = Store::open(&db_path(&dir)).await.unwrap();
+    store.create_run(&new_run("r1", 1)).await.unwrap();
+    for g in 0..3 {
+        commit_learner(&store, "r1", g, 4 * g, 4, 10).await.unwrap();
+    }
+    let before = learner_snapshot(&store, "r1").await;
+    assert_eq!(before.4.len(), 3);
+
+    // A stray generation-3 row makes the generation insert fail inside the transaction; the
+    // commit would also have deleted chunk 0 (keep_from_row 6) and replaced the state.
+    sqlx::query(&format!(
+        "INSERT INTO generations (run_id, {GENERATION_COLUMNS}) \
+         VALUES ('r1', 3, 1, 0.5, 0.5, NULL, NULL, NULL, 1, 'stray', x'', 0, 0, \
+         NULL, NULL, NULL, NULL, NULL)"
+    ))
+    .execute(&store.pool)
+    .await
+    .unwrap();
+    let err = commit_learner(&store, "r1", 3, 12, 4, 10)
+        .await
+        .unwrap_err();
+    assert!(matches!(err, StoreError::Sqlx(_)), "{err:?}");
+    let mut after = learner_snapshot(&store, "r1").await;
+    assert_eq!(after.2.pop().unwrap().archive_digest, "stray");
+    assert_eq!(after, before);
+    sqlx::query("DELETE FROM generations WHERE run_id = 'r1' AND generation = 3")
+        .execute(&store.pool)
+        .await
+        .unwrap();
+
+    // Out of order.
+    let err = commit_learner(&store, "r1", 5, 12, 4, 10)
+        .await
+        .unwrap_err();
+    assert!(matches!(err, StoreError::OutOfOrder { .. }), "{err:?}");
+    assert_eq!(learner_snapshot(&store, "r1").await, before);
+
+    // Invalid learner commits, refused before or inside the transaction.
+    let commit = |chunk: Option<ReplayChunk>, keep_from_row: u64| LearnerCommit {
+        state: learner_state_bytes(3),
+        chunk,
+        keep_from_row,
+    };
+    let mut bad_width = chunk(3, 12, 4);
+    bad_width.data.truncate(4 * 8);
+    let mut ragged = chunk(3, 12, 4);
+    ragged.data.pop();
+    let cases = vec![
+        (
+            learner_generation(3),
+            commit(Some(chunk(2, 12, 4)), 6),
+            "generation 3",
+        ),
+        (
+            learner_generation(3),
+            commit(Some(chunk(3, 13, 4)), 6),
+            "row 12",
+        ),
+        (
+            learner_generation(3),
+            commit(Some(chunk(3, 8, 4)), 6),
+            "row 12",
+        ),
+        (learner_generation(3), commit(Some(bad_width), 6), "bytes"),
+        (learner_generation(3), commit(Some(ragged), 6), "f32"),
+        (
+            learner_generation(3),
+            commit(
+                Some(ReplayChunk {
+                    rows: 0,
+                    data: vec![],
+                    ..chunk(3, 12, 0)
+                }),
+                6,
+            ),
+            "no rows",
+        ),
+        (
+            learner_generation(3),
+            commit(Some(chunk(3, 12, 4)), 17),
+            "keep_from_row",
+        ),
+        (learner_generation(3), commit(None, 13), "keep_from_row"),
+        (
+            learner_generation(3),
+            commit(
+                Some(ReplayChunk {
+                    generation: 3,
+                    first_row: u64::MAX - 1,
+                    rows: 4,
+                    data: vec![0; 4 * ROW_BYTES],
+                }),
+                6,
+            ),
+            "overflows",
+        ),
+        (
+            GenerationRecord {
+                learner: Some(LearnerRecord {
+                    critic_loss: f64::NAN,
+                    ..learner_record(3)
+                }),
+                ..generation(3)
+            },
+            commit(Some(chunk(3, 12, 4)), 6),
+            "critic loss",
+        ),
+        (
+            GenerationRecord {
+                learner: Some(LearnerRecord {
+                    critic_steps: u64::MAX,
+                    ..learner_record(3)
+                }),
+                ..generation(3)
+            },
+            commit(Some(chunk(3, 12, 4)), 6),
+            "critic steps",
+        ),
+    ];
+    for (record, learner, needle) in &cases {
+        let err = store
+            .commit_generation("r1", record, &[elite(0, 50.0, 3)], Some(learner))
+            .await
+            .unwrap_err();
+        assert!(matches!(err, StoreError::Invalid { .. }), "{err:?}");
+        assert!(err.to_string().contains(needle), "{needle}: {err}");
+    }
+    // A run with a learner cannot commit a generation without its state.
+    let err = store
+        .commit_generation("r1", &learner_generation(3), &[], None)
+        .await
+        .unwrap_err();
+    assert!(matches!(err, StoreError::Invalid { .. }), "{err:?}");
+    assert!(err.to_string().contains("learner state"), "{err}");
+    assert_eq!(learner_snapshot(&store, "r1").await, before);
+
+    // The valid commit still goes through afterwards.
+    commit_learner(&store, "r1", 3, 12, 4, 10).await.unwrap();
+    assert_eq!(
+        chunk_spans(&store, "r1").await,
+        vec![(1, 4, 4), (2, 8, 4), (3, 12, 4)]
+    );
+}
+
+#[tokio::test]
+async fn non_contiguous_replay_chunks_are_reported() {
+    let dir = TempDir::new().unwrap();
+    let path = db_path(&dir);
+    let store = Store::open(&path).await.unwrap();
+    store.create_run(&new_run("r1", 1)).await.unwrap();
+    for g in 0..4 {
+        commit_learner(&store, "r1", g, 4 * g, 4, 100)
+            .await
+            .unwrap();
+    }
+    // Lose a chunk in the middle (the store never does this).
+    sqlx::query("DELETE FROM replay_chunks WHERE run_id = 'r1' AND generation = 1")
+        .execute(&store.pool)
+        .await
+        .unwrap();
+    let err = store.replay_chunks("r1").await.unwrap_err();
+    assert!(
+        matches!(
+            &err,
+            StoreError::ReplayGap { run, expected: 4, found: 8, .. } if run == "r1"
+        ),
+        "{err:?}"
+    );
+    let message = err.to_string();
+    assert!(message.contains("`r1`"), "{message}");
+    assert!(message.contains("row 4"), "{message}");
+    assert!(message.contains("row 8"), "{message}");
+    assert!(message.contains(&path.display().to_string()), "{message}");
+
+    // Overlapping chunks are a gap too, and so is a change of row width.
+    sqlx::query("UPDATE replay_chunks SET first_row = 3 WHERE run_id = 'r1' AND generation = 2")
+        .execute(&store.pool)
+        .await
+        .unwrap();
+    let err = store.replay_chunks("r1").await.unwrap_err();
+    assert!(
+        matches!(
+            err,
+            StoreError::ReplayGap {
+                expected: 4,
+                found: 3,
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    sqlx::query(
+        "UPDATE replay_chunks SET first_row = 4, data = zeroblob(4 * 4 * 4) \
+         WHERE run_id = 'r1' AND generation = 2",
+    )
+    .execute(&store.pool)
+    .await
+    .unwrap();
+    let err = store.replay_chunks("r1").await.unwrap_err();
+    assert!(matches!(err, StoreError::Corrupt { .. }), "{err:?}");
+    assert!(err.to_string().contains("bytes"), "{err}");
+}
+
+#[tokio::test]
+async fn partly_null_learner_figures_are_corrupt() {
+    let dir = TempDir::new().unwrap();
+    let store = Store::open(&db_path(&dir)).await.unwrap();
+    store.create_run(&new_run("r1", 1)).await.unwrap();
+    commit_learner(&store, "r1", 0, 0, 4, 10).await.unwrap();
+
+    // The schema refuses partial figures ...
+    let err = sqlx::query("UPDATE generations SET mean_q = NULL WHERE run_id = 'r1'")
+        .execute(&store.pool)
+        .await
+        .unwrap_err();
+    assert!(err.to_string().contains("CHECK"), "{err}");
+    // ... and the reader reports them if they get in anyway.
+    let mut conn = store.pool.acquire().await.unwrap();
+    sqlx::query("PRAGMA ignore_check_constraints = ON")
+        .execute(&mut *conn)
+        .await
+        .unwrap();
+    sqlx::query("UPDATE generations SET mean_q = NULL WHERE run_id = 'r1'")
+        .execute(&mut *conn)
+        .await
+        .unwrap();
+    drop(conn);
+    for err in [
+        store.run_summary("r1").await.unwrap_err(),
+        store.generations("r1").await.unwrap_err(),
+    ] {
+        assert!(matches!(err, StoreError::Corrupt { .. }), "{err:?}");
+        assert!(err.to_string().contains("partly NULL"), "{err}");
+    }
+}
+
+/// Creates at `path` the database an elites build with only schema 1 made: application id,
+/// WAL, the 0001 migration applied by sqlx, one run with two generations and an elite.
+async fn create_schema1_database(path: &Path) {
+    let migrations = TempDir::new().unwrap();
+    std::fs::write(
+        migrations.path().join("0001_initial.sql"),
+        include_str!("../../migrations/0001_initial.sql"),
+    )
+    .unwrap();
+    let schema1 = sqlx::migrate::Migrator::new(migrations.path())
+        .await
+        .unwrap();
+    assert_eq!(schema1.iter().count(), 1);
+
+    let mut conn = SqliteConnection::connect_with(
+        &SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true)
+            .journal_mode(sqlx::sqlite::SqliteJournalMode::Wal),
+    )
+    .await
+    .unwrap();
+    sqlx::query(&format!("PRAGMA application_id = {APPLICATION_ID}"))
+        .execute(&mut conn)
+        .await
+        .unwrap();
+    schema1.run(&mut conn).await.unwrap();
+    let statements = [
+        "INSERT INTO runs (run_id, state, config_toml, seed, generations_total, spec_hash, \
+         created_at_ms, heartbeat_at_ms, last_generation, evaluations, archive_cells, \
+         archive_dim, archive_centroids, occupancy_dim, occupancy_centroids) \
+         VALUES ('old', 'interrupted', '[run]', -1, 10, 'hash-old', 1000, 2001, 1, 200, 2, 1, \
+         x'0000803f00000040', NULL, NULL)",
+        "INSERT INTO generations (run_id, generation, filled, coverage, qd_score, max_fitness, \
+         mean_fitness, solved, evaluations, archive_digest, rng_state, committed_at_ms, \
+         duration_ms) VALUES ('old', 0, 1, 0.5, 1.5, 1.5, 1.5, NULL, 100, 'd0', x'00', 2000, 5)",
+        "INSERT INTO generations (run_id, generation, filled, coverage, qd_score, max_fitness, \
+         mean_fitness, solved, evaluations, archive_digest, rng_state, committed_at_ms, \
+         duration_ms) VALUES ('old', 1, 1, 0.5, 2.5, 2.5, 2.5, NULL, 200, 'd1', x'01', 2001, 5)",
+        "INSERT INTO elites (run_id, cell, fitness, descriptor, genome, reached_goal, \
+         generation) VALUES ('old', 1, 2.5, x'0000003f', x'0000803f', NULL, 1)",
+    ];
+    for statement in statements {
+        sqlx::query(statement).execute(&mut conn).await.unwrap();
+    }
+    conn.close().await.unwrap();
+}
+
+#[tokio::test]
+async fn schema1_database_migrates_on_open() {
+    let dir = TempDir::new().unwrap();
+    let path = db_path(&dir);
+    create_schema1_database(&path).await;
+
+    let store = Store::open_existing(&path).await.unwrap();
+    let versions: Vec<i64> =
+        sqlx::query_scalar("SELECT version FROM _sqlx_migrations ORDER BY version")
+            .fetch_all(&store.pool)
+            .await
+            .unwrap();
+    assert_eq!(versions, vec![1, 2]);
+    let id: i64 = sqlx::query_scalar("PRAGMA application_id")
+        .fetch_one(&store.pool)
+        .await
+        .unwrap();
+    assert_eq!(id, i64::from(APPLICATION_ID));
+
+    // The old rows read back with no learner.
+    let summary = store.run_summary("old").await.unwrap();
+    assert_eq!(summary.seed, u64::MAX);
+    assert_eq!(summary.last_generation, Some(1));
+    assert_eq!(summary.learner, None);
+    let latest = summary.latest.unwrap();
+    assert_eq!((latest.qd_score, latest.learner), (2.5, None));
+    let history = store.generations("old").await.unwrap();
+    assert_eq!(history.len(), 2);
+    assert!(history.iter().all(|g| g.learner.is_none()));
+    assert_eq!(store.elites("old").await.unwrap()[0].fitness, 2.5);
+    assert_eq!(store.learner_state("old").await.unwrap(), None);
+    assert!(store.replay_chunks("old").await.unwrap().is_empty());
+
+    // The migrated run goes on without a learner; a new run in the same file has one.
+    store
+        .commit_generation(
+            "old",
+            &GenerationRecord {
+                evaluations: 300,
+                ..generation(2)
+            },
+            &[],
+            None,
+        )
+        .await
+        .unwrap();
+    store.create_run(&new_run("new", 5)).await.unwrap();
+    commit_learner(&store, "new", 0, 0, 4, 10).await.unwrap();
+    store.close().await;
+
+    // Reopening runs no migration twice and keeps everything.
+    let store = Store::open(&path).await.unwrap();
+    assert_eq!(store.generations("old").await.unwrap().len(), 3);
+    assert_eq!(
+        store.run_summary("new").await.unwrap().learner,
+        Some(learner_record(0))
+    );
+    assert_eq!(chunk_spans(&store, "new").await, vec![(0, 0, 4)]);
+}
+
+#[tokio::test]
+async fn learner_tables_are_not_foreign_objects() {
+    // A foreign database that happens to have tables named like ours is still not ours.
+    let dir = TempDir::new().unwrap();
+    let path = db_path(&dir);
+    let mut conn = SqliteConnection::connect_with(
+        &SqliteConnectOptions::new()
+            .filename(&path)
+            .create_if_missing(true),
+    )
+    .await
+    .unwrap();
+    sqlx::query("CREATE TABLE replay_chunks (x)")
+        .execute(&mut conn)
+        .await
+        .unwrap();
+    conn.close().await.unwrap();
+    let contents = std::fs::read(&path).unwrap();
+    let err = Store::open(&path).await.unwrap_err();
+    assert!(matches!(err, StoreError::NotOurs { .. }), "{err:?}");
+    assert_eq!(std::fs::read(&path).unwrap(), contents);
+}
+
+/// Commits `generations` generations of a learner run with a `state_bytes` state and chunks of
+/// `chunk_rows` rows of `row_bytes` bytes into a FIFO of `capacity` rows; returns each commit's
+/// wall time and the database's page count after each commit.
+async fn rolling_commits(
+    store: &Store,
+    generations: u64,
+    state_bytes: usize,
+    chunk_rows: u64,
+    row_bytes: usize,
+    capacity: u64,
+) -> (Vec<std::time::Duration>, Vec<i64>) {
+    store.create_run(&new_run("roll", 1)).await.unwrap();
+    let mut times = Vec::new();
+    let mut pages = Vec::new();
+    for g in 0..generations {
+        let first_row = g * chunk_rows;
+        let fill = (g % 251) as u8;
+        let commit = LearnerCommit {
+            state: vec![fill; state_bytes],
+            chunk: Some(ReplayChunk {
+                generation: g,
+                first_row,
+                rows: chunk_rows,
+                data: vec![fill; chunk_rows as usize * row_bytes],
+            }),
+            keep_from_row: (first_row + chunk_rows).saturating_sub(capacity),
+        };
+        let started = std::time::Instant::now();
+        store
+            .commit_generation("roll", &learner_generation(g), &[], Some(&commit))
+            .await
+            .unwrap();
+        times.push(started.elapsed());
+        pages.push(
+            sqlx::query_scalar("PRAGMA page_count")
+                .fetch_one(&store.pool)
+                .await
+                .unwrap(),
+        );
+    }
+    (times, pages)
+}
+
+#[tokio::test]
+async fn rolling_window_reuses_freed_pages() {
+    let dir = TempDir::new().unwrap();
+    let store = Store::open(&db_path(&dir)).await.unwrap();
+    // 8 chunks of 32 KB live at a time.
+    let (_, pages) = rolling_commits(&store, 40, 4_000, 1_000, 32, 8_000).await;
+    assert_eq!(store.replay_chunks("roll").await.unwrap().len(), 8);
+    // Once the window is full, the deleted chunks' pages take the new ones: the file stops
+    // growing (a page or two of b-tree slack aside).
+    let full = pages[10];
+    assert!(
+        pages[10..].iter().all(|p| *p <= full + 4),
+        "page counts after the window filled: {:?}",
+        &pages[10..]
+    );
+}
+
+/// Commit time of a PGA-MAP-Elites PointMaze generation: a 50 KB learner state and an 800 KB
+/// replay chunk (25,600 transitions of 8 f32) into a FIFO of 1,000,000 rows, then the resume
+/// read of the full buffer. Run with
+/// `cargo test -p elites-coordinator --release learner_commit_timing -- --ignored --nocapture`.
+#[tokio::test]
+#[ignore = "timing; prints with --nocapture"]
+async fn learner_commit_timing() {
+    const ROWS: u64 = 25_600;
+    const CAPACITY: u64 = 1_000_000;
+    const GENERATIONS: u64 = 80;
+    let dir = TempDir::new().unwrap();
+    let path = db_path(&dir);
+    let store = Store::open(&path).await.unwrap();
+    let (times, pages) = rolling_commits(&store, GENERATIONS, 50 * 1024, ROWS, 32, CAPACITY).await;
+    let filled = CAPACITY.div_ceil(ROWS) as usize; // first generation with a delete
+    let report = |name: &str, times: &[std::time::Duration]| {
+        let mut ms: Vec<f64> = times.iter().map(|t| t.as_secs_f64() * 1e3).collect();
+        ms.sort_by(f64::total_cmp);
+        println!(
+            "{name}: mean {:.2} ms, median {:.2} ms, max {:.2} ms over {} commits",
+            ms.iter().sum::<f64>() / ms.len() as f64,
+            ms[ms.len() / 2],
+            ms[ms.len() - 1],
+            ms.len()
+        );
+    };
+    report("filling the FIFO (no deletes)", &times[1..filled]);
+    report(
+        "steady state (one chunk deleted per commit)",
+        &times[filled..],
+    );
+    let page_size: i64 = sqlx::query_scalar("PRAGMA page_size")
+        .fetch_one(&store.pool)
+        .await
+        .unwrap();
+    let mib = |pages: i64| (pages * page_size) as f64 / (1024.0 * 1024.0);
+    println!(
+        "database size: {:.1} MiB when the FIFO filled, {:.1} MiB after {GENERATIONS} generations",
+        mib(pages[filled]),
+        mib(pages[pages.len() - 1])
+    );
+    let started = std::time::Instant::now();
+    let chunks = store.replay_chunks("roll").await.unwrap();
+    let rows: u64 = chunks.iter().map(|c| c.rows).sum();
+    println!(
+        "replay_chunks (resume read): {} chunks, {rows} rows, {:.1} ms",
+        chunks.len(),
+        started.elapsed().as_secs_f64() * 1e3
+    );
+    let started = std::time::Instant::now();
+    store.close().await;
+    println!(
+        "close (WAL checkpoint): {:.1} ms, file {:.1} MiB",
+        started.elapsed().as_secs_f64() * 1e3,
+        std::fs::metadata(&path).unwrap().len() as f64 / (1024.0 * 1024.0)
+    );
 }

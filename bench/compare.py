@@ -1,0 +1,179 @@
+"""Tables for the side-by-side benchmarks (standard library only).
+
+  compare.py learner RUST_BENCHER_OUTPUT TORCH_JSONL
+      RUST_BENCHER_OUTPUT: `cargo bench -p elites-common --bench learner --
+      --output-format bencher` output, lines like
+        test learner/critic_step/point_maze ... bench:       12,345 ns/iter (+/- 67)
+      TORCH_JSONL: bench/td3_torch.py output.
+      Prints case, step, elites us, torch us, torch/elites.
+
+  compare.py pga --final-xy DB --occupancy DB --qdax QDAX_JSONL
+      DB: elites run databases (SQLite); per-generation wall times from
+      `SELECT generation, duration_ms FROM generations ORDER BY generation`, generation 0
+      (the initial population, no training) skipped. QDAX_JSONL: bench/qdax_pga.py output.
+      Prints median/mean ms per generation and qdax/elites for final-xy.
+"""
+
+import argparse
+import json
+import re
+import sqlite3
+import statistics
+import sys
+
+BENCHER_LINE = re.compile(
+    r"^test\s+(?P<name>\S+)\s+\.\.\.\s+bench:\s+(?P<ns>[\d,]+(?:\.\d+)?)\s+ns/iter"
+    r"(?:\s+\(\+/-\s+(?P<dev>[\d,]+(?:\.\d+)?)\))?"
+)
+
+
+def parse_bencher(text):
+    """{(step, case): (ns, dev_ns)} from `learner/<step>/<case>` bencher lines."""
+    out = {}
+    for line in text.splitlines():
+        m = BENCHER_LINE.match(line.strip())
+        if not m:
+            continue
+        parts = m.group("name").split("/")
+        if len(parts) != 3 or parts[0] != "learner":
+            continue
+        ns = float(m.group("ns").replace(",", ""))
+        dev = float(m.group("dev").replace(",", "")) if m.group("dev") else None
+        out[(parts[1], parts[2])] = (ns, dev)
+    return out
+
+
+def parse_jsonl(text):
+    rows = []
+    for line in text.splitlines():
+        line = line.strip()
+        if line.startswith("{"):
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                pass
+    return rows
+
+
+def fmt(x, digits=1):
+    return "-" if x is None else f"{x:,.{digits}f}"
+
+
+def print_table(header, rows):
+    widths = [max(len(str(c)) for c in col) for col in zip(header, *rows)]
+    line = lambda cells: "  ".join(str(c).rjust(w) if i else str(c).ljust(w) for i, (c, w) in enumerate(zip(cells, widths)))
+    print(line(header))
+    print("  ".join("-" * w for w in widths))
+    for r in rows:
+        print(line(r))
+
+
+def learner(args):
+    rust = parse_bencher(open(args.rust).read())
+    torch_rows = [r for r in parse_jsonl(open(args.torch).read()) if "us_per_step" in r]
+    torch = {}
+    for r in torch_rows:
+        key = (r["step"], r["case"])
+        # With --adam all, keep the fastest Adam implementation.
+        if key not in torch or r["us_per_step"] < torch[key]["us_per_step"]:
+            torch[key] = r
+    order = [(s, c) for c in ("point_maze", "ant") for s in ("critic_step", "pg_step")]
+    keys = order + sorted((set(rust) | set(torch)) - set(order))
+    rows = []
+    for step, case in keys:
+        if (step, case) not in rust and (step, case) not in torch:
+            continue
+        r_us = rust[(step, case)][0] / 1000 if (step, case) in rust else None
+        t = torch.get((step, case))
+        t_us = t["us_per_step"] if t else None
+        ratio = f"{t_us / r_us:.2f}" if r_us and t_us else "-"
+        rows.append((case, step, fmt(r_us), fmt(t_us), ratio))
+    threads = sorted({r["threads"] for r in torch.values()})
+    print(f"# learner steps, batch 256, fp32; torch threads: {','.join(map(str, threads)) or '-'}")
+    print_table(("case", "step", "elites us", "torch us", "torch/elites"), rows)
+    if not rust:
+        print("# no learner/<step>/<case> bencher lines in the Rust output", file=sys.stderr)
+    return 0
+
+
+def generation_times(db):
+    con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+    try:
+        rows = con.execute("SELECT generation, duration_ms FROM generations ORDER BY generation").fetchall()
+        last = con.execute(
+            "SELECT coverage, max_fitness FROM generations ORDER BY generation DESC LIMIT 1"
+        ).fetchone()
+    finally:
+        con.close()
+    ms = [float(d) for g, d in rows if g != 0]
+    if not ms:
+        raise SystemExit(f"{db}: no generation after 0")
+    return {
+        "median_ms": statistics.median(ms),
+        "mean_ms": statistics.fmean(ms),
+        "generations": len(ms),
+        "coverage": last[0] if last else None,
+        "max_fitness": last[1] if last else None,
+    }
+
+
+def pga(args):
+    final_xy = generation_times(args.final_xy)
+    occupancy = generation_times(args.occupancy) if args.occupancy else None
+    qdax_rows = [r for r in parse_jsonl(open(args.qdax).read()) if "seconds_per_generation_median" in r]
+    qdax = None
+    if qdax_rows:
+        q = qdax_rows[-1]
+        qdax = {
+            "median_ms": q["seconds_per_generation_median"] * 1000,
+            "mean_ms": q["mean"] * 1000,
+            "generations": q["generations"],
+            "coverage": q.get("coverage"),
+            "max_fitness": q.get("max_fitness"),
+        }
+    rows = []
+    for name, r in (
+        ("elites final_xy", final_xy),
+        ("elites occupancy_l1", occupancy),
+        ("qdax final_xy", qdax),
+    ):
+        if r is None:
+            continue
+        rows.append(
+            (
+                name,
+                fmt(r["median_ms"]),
+                fmt(r["mean_ms"]),
+                r["generations"],
+                fmt(r["coverage"], 1),
+                fmt(r["max_fitness"], 2),
+            )
+        )
+    print("# PGA-MAP-Elites on PointMaze, one core; ms per generation (generation 0 / compile excluded)")
+    print_table(("run", "median ms", "mean ms", "gens", "coverage %", "max fitness"), rows)
+    if qdax:
+        print(f"qdax/elites (final_xy, median): {qdax['median_ms'] / final_xy['median_ms']:.2f}")
+        print(f"qdax/elites (final_xy, mean):   {qdax['mean_ms'] / final_xy['mean_ms']:.2f}")
+    if occupancy:
+        print(f"elites occupancy_l1/final_xy (median): {occupancy['median_ms'] / final_xy['median_ms']:.2f}")
+    return 0
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    p = sub.add_parser("learner")
+    p.add_argument("rust")
+    p.add_argument("torch")
+    p.set_defaults(fn=learner)
+    p = sub.add_parser("pga")
+    p.add_argument("--final-xy", required=True)
+    p.add_argument("--occupancy")
+    p.add_argument("--qdax", required=True)
+    p.set_defaults(fn=pga)
+    args = parser.parse_args()
+    sys.exit(args.fn(args))
+
+
+if __name__ == "__main__":
+    main()

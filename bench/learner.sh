@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Learner steps side by side: elites-common's `learner` bench (one TD3 critic update and
+# one offspring policy-gradient step, batch 256) against bench/td3_torch.py with one
+# thread, then a table of the ratio torch/elites.
+# Usage: bench/learner.sh
+#   ELITES_LEARNER_OUTPUT=FILE  use a saved `--output-format bencher` output instead of
+#                               running cargo bench (for re-tabulating)
+#   TORCH_ARGS="..."            extra arguments for td3_torch.py (e.g. "--adam all")
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv=bench/.venv-torch
+if [ ! -x "$venv/bin/python" ]; then
+    python3 -m venv "$venv"
+    "$venv/bin/pip" install --quiet -r bench/requirements-torch.txt
+fi
+py="$venv/bin/python"
+tmp="$(mktemp -d)"
+trap 'rm -rf "$tmp"' EXIT
+echo "# $(uptime)"
+if [ -n "${ELITES_LEARNER_OUTPUT:-}" ]; then
+    cp "$ELITES_LEARNER_OUTPUT" "$tmp/elites.txt"
+else
+    # Our learner step is single-threaded; criterion's bencher lines go to stdout.
+    cargo bench -p elites-common --bench learner -- --output-format bencher | tee "$tmp/elites.txt"
+fi
+# shellcheck disable=SC2086
+"$py" bench/td3_torch.py --threads 1 ${TORCH_ARGS:-} | tee "$tmp/torch.jsonl"
+echo "# $(uptime)"
+echo
+"$py" bench/compare.py learner "$tmp/elites.txt" "$tmp/torch.jsonl"

@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# PGA-MAP-Elites on PointMaze, one core, side by side: `elites run` with the final-xy
+# descriptor (the same task as QDax's pointmaze) and with the occupancy descriptor
+# (configs/point_maze_pga.toml), then bench/qdax_pga.py; prints ms per generation and
+# the ratio qdax/elites for final-xy.
+# Usage: bench/pga_qdax.sh [GENERATIONS]   (default 20; generation 0 and QDax's compile
+#                                          generation are not counted)
+#   ELITES_DB_FINAL_XY=DB ELITES_DB_OCCUPANCY=DB  re-use existing run databases instead of
+#                                                 running elites
+set -euo pipefail
+cd "$(dirname "$0")/.."
+gens="${1:-20}"
+venv=bench/.venv-qdax
+if [ ! -x "$venv/bin/python" ]; then
+    python3 -m venv "$venv"
+    "$venv/bin/pip" install --quiet -r bench/requirements-qdax.txt
+fi
+py="$venv/bin/python"
+tmp="$(mktemp -d)"
+trap 'rm -rf "$tmp"' EXIT
+echo "# $(uptime)"
+
+run_elites() { # config db
+    echo "# elites run --config $1 --generations $gens (taskset -c 0)"
+    local t0=$SECONDS
+    taskset -c 0 "${CARGO_TARGET_DIR:-target}/release/elites" run --config "$1" --workers 1 --set pga.threads=1 \
+        --generations "$gens" --db "$2" --quiet
+    echo "# wall $((SECONDS - t0)) s including CVT and generation 0"
+}
+
+db_xy="${ELITES_DB_FINAL_XY:-}"
+db_occ="${ELITES_DB_OCCUPANCY:-}"
+if [ -z "$db_xy" ] || [ -z "$db_occ" ]; then
+    cargo build --release --bin elites
+fi
+if [ -z "$db_xy" ]; then
+    db_xy="$tmp/final_xy.sqlite"
+    run_elites bench/configs/pga_point_maze_final_xy.toml "$db_xy"
+fi
+if [ -z "$db_occ" ]; then
+    db_occ="$tmp/occupancy.sqlite"
+    run_elites configs/point_maze_pga.toml "$db_occ"
+fi
+
+echo "# qdax_pga.py --generations $gens (taskset -c 0)"
+taskset -c 0 "$py" bench/qdax_pga.py --threads 1 --generations "$gens" 2> "$tmp/qdax.err" \
+    | tee "$tmp/qdax.jsonl" || { cat "$tmp/qdax.err" >&2; exit 1; }
+echo "# $(uptime)"
+echo
+python3 bench/compare.py pga --final-xy "$db_xy" --occupancy "$db_occ" --qdax "$tmp/qdax.jsonl"

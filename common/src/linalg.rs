@@ -1,0 +1,921 @@
+//! Dense single-precision matrix products on row-major slices.
+//!
+//! Two entry points:
+//!
+//! - [`gemm`], over `matrixmultiply::sgemm` (which picks AVX/FMA or SSE kernels at run
+//!   time), for large general products (the CVT distance filter). Each output element is
+//!   accumulated in the same order for a given CPU whatever the number of threads, so
+//!   results are reproducible on one machine; machines with different SIMD features (FMA
+//!   or not) may differ in the last bits.
+//! - [`product`], hand-written register-blocked kernels for the small products of the
+//!   learner's networks (a batch of a few hundred rows through layers a few dozen wide),
+//!   where packing, allocation and dispatch of a general GEMM cost more than the
+//!   arithmetic. They are **bit-identical on every machine**: each output element is its
+//!   initial value (zero or a bias) followed by `+ a[i][p] * b[p][j]` for `p = 0, 1, ..,
+//!   k - 1`, each a separately rounded `f32` multiply and add (never fused). The tile
+//!   shape and the SIMD width chosen at run time ([`Isa`]) only change how many elements
+//!   are computed side by side, never the operations of one element.
+//!
+//! The module also holds the learner's other vectorised element-wise kernels ([`tanh`],
+//! the ReLU mask, column sums) and the [`multiversion!`] macro that compiles one generic
+//! body for several SIMD levels and picks the widest the CPU has.
+
+/// How an operand is read: as stored, or transposed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Op {
+    /// The stored row-major matrix.
+    N,
+    /// Its transpose.
+    T,
+}
+
+/// `c (m x n) = alpha * op(a) * op(b) + beta * c`, all matrices row-major and contiguous.
+///
+/// `a` is stored as `m x k` (`Op::N`) or `k x m` (`Op::T`); `b` as `k x n` (`Op::N`) or
+/// `n x k` (`Op::T`). With `beta == 0` the previous content of `c` is ignored.
+///
+/// # Panics
+/// If a slice length does not match its shape (a programming error of the caller).
+#[allow(clippy::too_many_arguments)]
+pub fn gemm(
+    m: usize,
+    k: usize,
+    n: usize,
+    alpha: f32,
+    a: &[f32],
+    op_a: Op,
+    b: &[f32],
+    op_b: Op,
+    beta: f32,
+    c: &mut [f32],
+) {
+    assert_eq!(a.len(), m * k, "gemm: a does not hold m x k values");
+    assert_eq!(b.len(), k * n, "gemm: b does not hold k x n values");
+    assert_eq!(c.len(), m * n, "gemm: c does not hold m x n values");
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if beta == 0.0 {
+            c.fill(0.0);
+        } else {
+            c.iter_mut().for_each(|v| *v *= beta);
+        }
+        return;
+    }
+    let (rsa, csa) = match op_a {
+        Op::N => (k as isize, 1),
+        Op::T => (1, m as isize),
+    };
+    let (rsb, csb) = match op_b {
+        Op::N => (n as isize, 1),
+        Op::T => (1, k as isize),
+    };
+    sgemm(m, k, n, alpha, a, rsa, csa, b, rsb, csb, beta, c, n as isize);
+}
+
+/// `matrixmultiply` takes raw pointers and strides.
+#[allow(unsafe_code, clippy::too_many_arguments)]
+fn sgemm(
+    m: usize,
+    k: usize,
+    n: usize,
+    alpha: f32,
+    a: &[f32],
+    rsa: isize,
+    csa: isize,
+    b: &[f32],
+    rsb: isize,
+    csb: isize,
+    beta: f32,
+    c: &mut [f32],
+    rsc: isize,
+) {
+    // SAFETY: `gemm` checked that `a` holds m*k, `b` k*n and `c` m*n values; the strides
+    // describe row-major storage of exactly those shapes (transposed reads swap the
+    // strides), so every index stays inside its slice. `c` is a unique borrow and so does
+    // not alias `a` or `b`.
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            alpha,
+            a.as_ptr(),
+            rsa,
+            csa,
+            b.as_ptr(),
+            rsb,
+            csb,
+            beta,
+            c.as_mut_ptr(),
+            rsc,
+            1,
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Run-time SIMD dispatch.
+
+/// A SIMD level the kernels are compiled for; ordered from narrowest to widest.
+///
+/// Only the number of lanes differs between levels (no FMA is ever used), so every level
+/// gives bit-identical results; the widest one the CPU has is merely the fastest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Isa {
+    /// The target's baseline (SSE2 on x86-64).
+    Base,
+    /// x86-64 AVX (256-bit float lanes).
+    Avx,
+    /// x86-64 AVX2 (256-bit integer lanes too).
+    Avx2,
+    /// x86-64 AVX-512F (512-bit lanes).
+    Avx512,
+}
+
+impl Isa {
+    /// The widest level this CPU supports.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return Isa::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return Isa::Avx2;
+            }
+            if std::arch::is_x86_feature_detected!("avx") {
+                return Isa::Avx;
+            }
+        }
+        Isa::Base
+    }
+
+    /// Every level this CPU supports, narrowest first.
+    pub fn available() -> Vec<Self> {
+        let top = Self::detect();
+        [Isa::Base, Isa::Avx, Isa::Avx2, Isa::Avx512]
+            .into_iter()
+            .filter(|&l| l <= top)
+            .collect()
+    }
+}
+
+/// Defines `fn $name(isa: Isa, args..)` that runs `$body` compiled for the widest SIMD
+/// level that is both at most `isa` and supported by the CPU (checked at the call).
+///
+/// `$body` (usually a call of an `#[inline(always)]` generic function) is compiled once
+/// per level inside a `#[target_feature]` function, so LLVM vectorises the same source
+/// with 512-, 256- or 128-bit lanes. Per-level bodies may differ (`avx512 => .., avx2 =>
+/// .., avx => .., base => ..`), e.g. to pick a register tile that fits the level's
+/// register file; they must compute the same thing.
+macro_rules! multiversion {
+    (
+        $(#[$attr:meta])*
+        $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? { all => $body:expr $(,)? }
+    ) => {
+        $crate::linalg::multiversion! {
+            $(#[$attr])*
+            $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+                avx512 => $body,
+                avx2 => $body,
+                avx => $body,
+                base => $body,
+            }
+        }
+    };
+    (
+        $(#[$attr:meta])*
+        $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? {
+            avx512 => $avx512:expr,
+            avx2 => $avx2:expr,
+            avx => $avx:expr,
+            base => $base:expr $(,)?
+        }
+    ) => {
+        $(#[$attr])*
+        // The only unsafe code: calling a `#[target_feature]` function, after checking
+        // that the CPU has the feature.
+        #[allow(unsafe_code, clippy::too_many_arguments)]
+        $vis fn $name(isa: $crate::linalg::Isa, $($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                #[allow(clippy::too_many_arguments)]
+                fn avx512($($arg: $ty),*) $(-> $ret)? { $avx512 }
+                #[target_feature(enable = "avx2")]
+                #[allow(clippy::too_many_arguments)]
+                fn avx2($($arg: $ty),*) $(-> $ret)? { $avx2 }
+                #[target_feature(enable = "avx")]
+                #[allow(clippy::too_many_arguments)]
+                fn avx($($arg: $ty),*) $(-> $ret)? { $avx }
+                if isa >= $crate::linalg::Isa::Avx512
+                    && std::arch::is_x86_feature_detected!("avx512f")
+                {
+                    // SAFETY: the CPU supports AVX-512F (checked just above), which is
+                    // all that calling a `target_feature(enable = "avx512f")` function
+                    // requires; the function itself is safe code.
+                    return unsafe { avx512($($arg),*) };
+                }
+                if isa >= $crate::linalg::Isa::Avx2 && std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU supports AVX2 (checked just above); see above.
+                    return unsafe { avx2($($arg),*) };
+                }
+                if isa >= $crate::linalg::Isa::Avx && std::arch::is_x86_feature_detected!("avx") {
+                    // SAFETY: the CPU supports AVX (checked just above); see above.
+                    return unsafe { avx($($arg),*) };
+                }
+            }
+            let _ = isa;
+            $base
+        }
+    };
+}
+pub(crate) use multiversion;
+
+// ---------------------------------------------------------------------------------------
+// Small products.
+
+/// Column tile width of [`product`], and the unit to which padded operands are rounded.
+pub const NR: usize = 16;
+
+/// `n` rounded up to a multiple of [`NR`].
+pub fn padded(n: usize) -> usize {
+    n.div_ceil(NR) * NR
+}
+
+/// One small product `c (m x n) = init + op(a) * b`, optionally through a ReLU, for
+/// [`product`].
+///
+/// - `a` is read as `m x k`: with `Op::N`, element `(i, p)` is `a[i * lda + p]`; with
+///   `Op::T`, it is `a[p * lda + i]` (the row-major storage of its `k x m` transpose).
+/// - `b` is `k x n` with row stride `ldb`, **padded**: every row must have
+///   `padded(n)` readable columns (`ldb >= padded(n)`); the columns past `n` may hold
+///   anything (they only reach output columns that are not stored).
+/// - `bias`, when given, is the initial value of every row (at least `padded(n)` values,
+///   the same caveat); otherwise the initial value is zero.
+#[derive(Debug, Clone, Copy)]
+pub struct Product<'a> {
+    /// Rows of the output.
+    pub m: usize,
+    /// The inner dimension.
+    pub k: usize,
+    /// Columns of the output.
+    pub n: usize,
+    /// The left operand.
+    pub a: &'a [f32],
+    /// Row stride of `a` as stored.
+    pub lda: usize,
+    /// Whether `a` is stored transposed.
+    pub op_a: Op,
+    /// The right operand, `k x padded(n)` readable.
+    pub b: &'a [f32],
+    /// Row stride of `b`.
+    pub ldb: usize,
+    /// Initial value of each output row, or zero.
+    pub bias: Option<&'a [f32]>,
+    /// Whether outputs go through `max(0, z)` (NaN maps to 0).
+    pub relu: bool,
+}
+
+impl Product<'_> {
+    /// Panics unless every access of the kernels stays inside the operands.
+    fn check(&self, c: &[f32], ldc: usize) {
+        let (m, k, n) = (self.m, self.k, self.n);
+        if m == 0 || n == 0 {
+            return;
+        }
+        let np = padded(n);
+        assert!(ldc >= n, "product: ldc < n");
+        assert!(c.len() >= (m - 1) * ldc + n, "product: c too short");
+        if let Some(bias) = self.bias {
+            assert!(bias.len() >= np, "product: bias shorter than padded(n)");
+        }
+        if k == 0 {
+            return;
+        }
+        match self.op_a {
+            Op::N => {
+                assert!(self.lda >= k, "product: lda < k");
+                assert!(self.a.len() >= (m - 1) * self.lda + k, "product: a too short");
+            }
+            Op::T => {
+                assert!(self.lda >= m, "product: lda < m");
+                assert!(self.a.len() >= (k - 1) * self.lda + m, "product: a too short");
+            }
+        }
+        assert!(self.ldb >= np, "product: ldb < padded(n)");
+        assert!(self.b.len() >= (k - 1) * self.ldb + np, "product: b too short");
+    }
+}
+
+/// Computes `p` into `c` (row stride `ldc`; only the `m x n` output is written), on the
+/// widest SIMD level of the CPU. See [`Product`] and the module documentation for the
+/// (machine-independent) order of operations.
+///
+/// # Panics
+/// If an operand is too short for its shape and strides.
+pub fn product(p: &Product<'_>, c: &mut [f32], ldc: usize) {
+    product_on(Isa::detect(), p, c, ldc);
+}
+
+/// [`product`] on at most the SIMD level `isa` (for tests and benchmarks: every level
+/// gives the same bits).
+///
+/// # Panics
+/// As [`product`].
+pub fn product_on(isa: Isa, p: &Product<'_>, c: &mut [f32], ldc: usize) {
+    p.check(c, ldc);
+    if p.m == 0 || p.n == 0 {
+        return;
+    }
+    product_kernel(isa, p, c, ldc);
+}
+
+multiversion! {
+    // Row tiles: 8 x 16 accumulators on AVX-512 (8 zmm), 4 x 16 on AVX (8 ymm), 2 x 16
+    // on SSE2 (8 xmm), leaving registers for the `b` row and the broadcasts.
+    fn product_kernel(p: &Product<'_>, c: &mut [f32], ldc: usize) {
+        avx512 => rows_of_tiles::<8>(p, c, ldc),
+        avx2 => rows_of_tiles::<4>(p, c, ldc),
+        avx => rows_of_tiles::<4>(p, c, ldc),
+        base => rows_of_tiles::<2>(p, c, ldc),
+    }
+}
+
+/// All output rows in tiles of `MR` rows, then the leftover rows in tiles of 4, 2, 1.
+#[inline(always)]
+fn rows_of_tiles<const MR: usize>(p: &Product<'_>, c: &mut [f32], ldc: usize) {
+    let m = p.m;
+    let mut i0 = 0;
+    while i0 + MR <= m {
+        row_tile::<MR>(p, i0, MR, c, ldc);
+        i0 += MR;
+    }
+    if i0 == m {
+        return;
+    }
+    // A transposed `a` padded to at least `i0 + MR` columns: one full tile whose extra
+    // rows read padding and are not stored.
+    if p.op_a == Op::T && i0 + MR <= p.lda && (p.k == 0 || p.a.len() >= (p.k - 1) * p.lda + i0 + MR)
+    {
+        row_tile::<MR>(p, i0, m - i0, c, ldc);
+        return;
+    }
+    if MR > 4 {
+        while i0 + 4 <= m {
+            row_tile::<4>(p, i0, 4, c, ldc);
+            i0 += 4;
+        }
+    }
+    if MR > 2 {
+        while i0 + 2 <= m {
+            row_tile::<2>(p, i0, 2, c, ldc);
+            i0 += 2;
+        }
+    }
+    while i0 < m {
+        row_tile::<1>(p, i0, 1, c, ldc);
+        i0 += 1;
+    }
+}
+
+/// Output rows `i0 .. i0 + rows` (`rows <= MR`; the tile computes `MR`), all columns.
+#[inline(always)]
+fn row_tile<const MR: usize>(p: &Product<'_>, i0: usize, rows: usize, c: &mut [f32], ldc: usize) {
+    let mut j0 = 0;
+    while j0 < p.n {
+        let mut acc = match p.bias {
+            Some(bias) => [lanes(&bias[j0..]); MR],
+            None => [[0.0; NR]; MR],
+        };
+        if p.k > 0 {
+            let b = &p.b[j0..];
+            match p.op_a {
+                Op::N => k_loop_rows::<MR>(p.k, &p.a[i0 * p.lda..], p.lda, b, p.ldb, &mut acc),
+                Op::T => k_loop_cols::<MR>(p.k, &p.a[i0..], p.lda, b, p.ldb, &mut acc),
+            }
+        }
+        if p.relu {
+            for v in acc.iter_mut().flatten() {
+                *v = relu(*v);
+            }
+        }
+        let cols = NR.min(p.n - j0);
+        for (r, acc) in acc.iter().enumerate().take(rows) {
+            let start = (i0 + r) * ldc + j0;
+            if cols == NR {
+                let dst: &mut [f32; NR] = (&mut c[start..start + NR]).try_into().unwrap();
+                *dst = *acc;
+            } else {
+                c[start..start + cols].copy_from_slice(&acc[..cols]);
+            }
+        }
+        j0 += NR;
+    }
+}
+
+/// The first `NR` values of `v`.
+#[inline(always)]
+fn lanes(v: &[f32]) -> [f32; NR] {
+    v[..NR].try_into().unwrap()
+}
+
+/// `acc[r][j] += a(r, p) * b[p][j]` for `p = 0..k`, `a` read row-wise: `a(r, p) = a[r *
+/// lda + p]`.
+#[inline(always)]
+fn k_loop_rows<const MR: usize>(
+    k: usize,
+    a: &[f32],
+    lda: usize,
+    b: &[f32],
+    ldb: usize,
+    acc: &mut [[f32; NR]; MR],
+) {
+    let rows: [&[f32]; MR] = std::array::from_fn(|r| &a[r * lda..r * lda + k]);
+    for p in 0..k {
+        let bp = lanes(&b[p * ldb..]);
+        for (acc, row) in acc.iter_mut().zip(&rows) {
+            let x = row[p];
+            for (c, &y) in acc.iter_mut().zip(&bp) {
+                *c += x * y;
+            }
+        }
+    }
+}
+
+/// `acc[r][j] += a(r, p) * b[p][j]` for `p = 0..k`, `a` read column-wise: `a(r, p) =
+/// a[p * lda + r]`.
+#[inline(always)]
+fn k_loop_cols<const MR: usize>(
+    k: usize,
+    a: &[f32],
+    lda: usize,
+    b: &[f32],
+    ldb: usize,
+    acc: &mut [[f32; NR]; MR],
+) {
+    for p in 0..k {
+        let ap: [f32; MR] = a[p * lda..p * lda + MR].try_into().unwrap();
+        let bp = lanes(&b[p * ldb..]);
+        for (acc, &x) in acc.iter_mut().zip(&ap) {
+            for (c, &y) in acc.iter_mut().zip(&bp) {
+                *c += x * y;
+            }
+        }
+    }
+}
+
+/// ReLU; maps NaN to 0 like the policy's forward pass.
+#[inline(always)]
+fn relu(z: f32) -> f32 {
+    if z > 0.0 { z } else { 0.0 }
+}
+
+// ---------------------------------------------------------------------------------------
+// Element-wise kernels of the learner.
+
+/// `d[i] = 0` wherever `x[i] <= 0` (or NaN): the backward pass through a ReLU whose
+/// output was `x`. Both slices have the same length.
+///
+/// # Panics
+/// If the lengths differ.
+pub fn relu_mask(d: &mut [f32], x: &[f32]) {
+    assert_eq!(d.len(), x.len(), "relu_mask: lengths differ");
+    relu_mask_kernel(Isa::detect(), d, x);
+}
+
+multiversion! {
+    fn relu_mask_kernel(d: &mut [f32], x: &[f32]) {
+        all => {
+            for (d, &x) in d.iter_mut().zip(x) {
+                *d = if x > 0.0 { *d } else { 0.0 };
+            }
+        }
+    }
+}
+
+/// `out[j] = sum over rows i of d[i * ld + j]` for `j < out.len()`, rows `0..rows` in
+/// increasing order (one separately rounded add per row, starting from zero).
+///
+/// # Panics
+/// If `ld < padded(out.len())` or `d` holds fewer than `rows` padded rows.
+pub fn column_sums(d: &[f32], ld: usize, rows: usize, out: &mut [f32]) {
+    let n = out.len();
+    assert!(ld >= padded(n), "column_sums: ld < padded(n)");
+    if rows > 0 {
+        assert!(d.len() >= (rows - 1) * ld + padded(n), "column_sums: d too short");
+    }
+    column_sums_kernel(Isa::detect(), d, ld, rows, out);
+}
+
+multiversion! {
+    fn column_sums_kernel(d: &[f32], ld: usize, rows: usize, out: &mut [f32]) {
+        all => column_sums_generic(d, ld, rows, out)
+    }
+}
+
+/// Four column tiles at a time, so that four independent add chains are in flight.
+#[inline(always)]
+fn column_sums_generic(d: &[f32], ld: usize, rows: usize, out: &mut [f32]) {
+    const GROUP: usize = 4;
+    let n = out.len();
+    let mut j0 = 0;
+    while j0 < n {
+        let tiles = padded(n - j0).min(GROUP * NR) / NR;
+        let mut acc = [[0.0f32; NR]; GROUP];
+        for i in 0..rows {
+            let row = &d[i * ld + j0..];
+            for (t, acc) in acc.iter_mut().enumerate().take(tiles) {
+                let v = lanes(&row[t * NR..]);
+                for (a, &v) in acc.iter_mut().zip(&v) {
+                    *a += v;
+                }
+            }
+        }
+        let cols = (n - j0).min(GROUP * NR);
+        for (dst, &s) in out[j0..j0 + cols].iter_mut().zip(acc.iter().flatten()) {
+            *dst = s;
+        }
+        j0 += GROUP * NR;
+    }
+}
+
+/// `tanh` of every element, in place (see [`tanh`]).
+pub fn tanh_in_place(xs: &mut [f32]) {
+    tanh_kernel(Isa::detect(), xs);
+}
+
+multiversion! {
+    fn tanh_kernel(xs: &mut [f32]) {
+        all => {
+            for x in xs.iter_mut() {
+                *x = tanh(*x);
+            }
+        }
+    }
+}
+
+/// `ln 2` split for Cody-Waite reduction: `LN2_HI` has 21 trailing zero bits, so
+/// `n * LN2_HI` is exact for the `|n| <= 64` used here (fdlibm's constants).
+const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+const LN2_LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+/// `1.5 * 2^52`: adding it rounds an `f64` of magnitude below `2^51` to an integer,
+/// which then sits in the low mantissa bits.
+const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0;
+/// Below this `tanh(x)` rounds to `x` in `f32` (`x^3 / 3 < ulp(x) / 2`).
+const TANH_TINY: f32 = 1.0 / 4096.0;
+
+/// A deterministic `tanh` for `f32`, evaluated in `f64` with separately rounded basic
+/// operations only (so it gives the same bits on every machine and SIMD width, and
+/// vectorises): `sign(x) * (1 - 2 / (exp(2|x|) + 1))`, with `exp` by Cody-Waite range
+/// reduction and a degree-11 Taylor polynomial; `x` itself for `|x| < 2^-12`.
+///
+/// The `f64` result has a relative error below `1e-12` before its final rounding, so
+/// the value is the correctly rounded `tanh` or one ulp from it. `tanh(±0) = ±0`,
+/// `tanh(±inf) = ±1`, NaN stays NaN.
+#[inline(always)]
+pub fn tanh(x: f32) -> f32 {
+    let ax = x.abs();
+    let y = 2.0 * f64::from(ax);
+    // tanh(20) is 1 in f32 already; the clamp keeps NaN (the comparison is false).
+    let y = if y > 40.0 { 40.0 } else { y };
+    let kf = y * std::f64::consts::LOG2_E + ROUND_MAGIC;
+    let n = kf - ROUND_MAGIC;
+    let r = (y - n * LN2_HI) - n * LN2_LO;
+    // exp(r) for |r| <= 0.35: Taylor to r^11 (truncation below 1e-14 relative).
+    const C: [f64; 12] = [
+        1.0,
+        1.0,
+        1.0 / 2.0,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5040.0,
+        1.0 / 40320.0,
+        1.0 / 362_880.0,
+        1.0 / 3_628_800.0,
+        1.0 / 39_916_800.0,
+    ];
+    let mut e = C[11];
+    for &c in C[..11].iter().rev() {
+        e = e * r + c;
+    }
+    // 2^n, n in 0..=58, from its bits (the low bits of `kf` hold n).
+    let n_bits = kf.to_bits().wrapping_sub(ROUND_MAGIC.to_bits());
+    let scale = f64::from_bits(n_bits.wrapping_add(1023) << 52);
+    let e = e * scale;
+    let t = (1.0 - 2.0 / (e + 1.0)) as f32;
+    let t = f32::copysign(t, x);
+    if ax < TANH_TINY { x } else { t }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    fn naive(m: usize, k: usize, n: usize, a: &[f32], op_a: Op, b: &[f32], op_b: Op) -> Vec<f64> {
+        let at = |i: usize, p: usize| match op_a {
+            Op::N => a[i * k + p],
+            Op::T => a[p * m + i],
+        };
+        let bt = |p: usize, j: usize| match op_b {
+            Op::N => b[p * n + j],
+            Op::T => b[j * k + p],
+        };
+        let mut c = vec![0.0f64; m * n];
+        for i in 0..m {
+            for j in 0..n {
+                c[i * n + j] = (0..k)
+                    .map(|p| f64::from(at(i, p)) * f64::from(bt(p, j)))
+                    .sum();
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn all_transpositions_match_the_definition() {
+        let mut rng = crate::seed::rng(3);
+        for &(m, k, n) in &[
+            (1, 1, 1),
+            (3, 5, 2),
+            (17, 9, 33),
+            (64, 37, 64),
+            (256, 2, 16),
+        ] {
+            let a: Vec<f32> = (0..m * k).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let b: Vec<f32> = (0..k * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+            for op_a in [Op::N, Op::T] {
+                for op_b in [Op::N, Op::T] {
+                    let want = naive(m, k, n, &a, op_a, &b, op_b);
+                    let mut c = vec![1.0f32; m * n];
+                    gemm(m, k, n, 2.0, &a, op_a, &b, op_b, 0.5, &mut c);
+                    for (got, w) in c.iter().zip(&want) {
+                        let w = 2.0 * w + 0.5;
+                        assert!((f64::from(*got) - w).abs() < 1e-4 * (1.0 + w.abs()));
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn empty_inner_dimension_scales_c() {
+        let mut c = vec![2.0f32; 4];
+        gemm(2, 0, 2, 1.0, &[], Op::N, &[], Op::N, 0.5, &mut c);
+        assert_eq!(c, vec![1.0; 4]);
+        gemm(2, 0, 2, 1.0, &[], Op::N, &[], Op::N, 0.0, &mut c);
+        assert_eq!(c, vec![0.0; 4]);
+    }
+
+    /// A strided operand filled with `fill` outside its `rows x cols` values.
+    fn strided(rows: usize, cols: usize, ld: usize, fill: f32, rng: &mut impl Rng) -> Vec<f32> {
+        let mut v = vec![fill; rows.max(1) * ld];
+        for r in 0..rows {
+            for c in 0..cols {
+                v[r * ld + c] = rng.random_range(-1.0..1.0);
+            }
+        }
+        v
+    }
+
+    /// The documented order of operations, one element at a time, in `f32`.
+    fn sequential(p: &Product<'_>) -> Vec<f32> {
+        let mut c = vec![0.0f32; p.m * p.n];
+        for i in 0..p.m {
+            for j in 0..p.n {
+                let mut acc = p.bias.map_or(0.0, |b| b[j]);
+                for q in 0..p.k {
+                    let a = match p.op_a {
+                        Op::N => p.a[i * p.lda + q],
+                        Op::T => p.a[q * p.lda + i],
+                    };
+                    let prod = a * p.b[q * p.ldb + j];
+                    acc += prod;
+                }
+                c[i * p.n + j] = if p.relu { relu(acc) } else { acc };
+            }
+        }
+        c
+    }
+
+    /// Against an f64 reference and, bit for bit, against the sequential `f32` order, on
+    /// every SIMD level of this CPU, for ragged shapes, both layouts of `a`, padding full
+    /// of NaN (which must not leak) and output strides wider than `n` (whose extra
+    /// columns must stay untouched).
+    #[test]
+    fn products_match_the_definition_bit_for_bit_on_every_level() {
+        let mut rng = crate::seed::rng(11);
+        let ms = [1, 2, 3, 5, 7, 8, 9, 16, 17, 33];
+        let ks = [0, 1, 2, 3, 5, 16, 37, 64];
+        let ns = [1, 2, 4, 8, 15, 16, 17, 37, 64];
+        let mut cases = 0;
+        for &m in &ms {
+            for &k in &ks {
+                for &n in &ns {
+                    for op_a in [Op::N, Op::T] {
+                        let variant = cases % 4;
+                        cases += 1;
+                        let pad = if variant % 2 == 0 { 0 } else { 3 };
+                        let a = match op_a {
+                            Op::N => strided(m, k, k + pad, f32::NAN, &mut rng),
+                            Op::T => strided(k, m, padded(m) + pad, f32::NAN, &mut rng),
+                        };
+                        let lda = match op_a {
+                            Op::N => k + pad,
+                            Op::T => padded(m) + pad,
+                        };
+                        // Trim the storage to exactly what the shape needs.
+                        let a_len = match op_a {
+                            Op::N => (m - 1) * lda + k,
+                            Op::T => k.saturating_sub(1) * lda + m,
+                        };
+                        let a = &a[..a_len.max(if k == 0 { 0 } else { 1 })];
+                        let ldb = padded(n) + if variant < 2 { 0 } else { NR };
+                        let b = strided(k, n, ldb, f32::NAN, &mut rng);
+                        let b = &b[..k.saturating_sub(1) * ldb + if k == 0 { 0 } else { padded(n) }];
+                        let mut bias = strided(1, n, padded(n), f32::NAN, &mut rng);
+                        bias.truncate(padded(n));
+                        let p = Product {
+                            m,
+                            k,
+                            n,
+                            a,
+                            lda,
+                            op_a,
+                            b,
+                            ldb,
+                            bias: (variant != 1).then_some(&bias[..]),
+                            relu: variant == 2,
+                        };
+                        let want = sequential(&p);
+                        let ldc = n + 2;
+                        for isa in Isa::available() {
+                            let mut c = vec![7.0f32; m * ldc];
+                            product_on(isa, &p, &mut c, ldc);
+                            for i in 0..m {
+                                for j in 0..n {
+                                    let (got, w) = (c[i * ldc + j], want[i * n + j]);
+                                    assert_eq!(
+                                        got.to_bits(),
+                                        w.to_bits(),
+                                        "{isa:?} m={m} k={k} n={n} {op_a:?} variant {variant} at ({i},{j})"
+                                    );
+                                }
+                                assert_eq!(c[i * ldc + n..i * ldc + ldc], [7.0, 7.0]);
+                            }
+                        }
+                        // And the f64 definition (bias and ReLU included).
+                        for i in 0..m {
+                            for j in 0..n {
+                                let (mut dot, mut mag) = (0.0f64, 0.0f64);
+                                for q in 0..k {
+                                    let av = match op_a {
+                                        Op::N => a[i * lda + q],
+                                        Op::T => a[q * lda + i],
+                                    };
+                                    let t = f64::from(av) * f64::from(b[q * ldb + j]);
+                                    dot += t;
+                                    mag += t.abs();
+                                }
+                                if let Some(bias) = p.bias {
+                                    dot += f64::from(bias[j]);
+                                    mag += f64::from(bias[j]).abs();
+                                }
+                                if p.relu {
+                                    dot = dot.max(0.0);
+                                }
+                                let got = f64::from(want[i * n + j]);
+                                let tol = (k as f64 + 2.0) * f64::from(f32::EPSILON) * mag + 1e-30;
+                                assert!((got - dot).abs() <= tol, "m={m} k={k} n={n}: {got} vs {dot}");
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The learner's shapes (batch 256 through 29/37 -> 64 -> 64 -> 8/1), on every level.
+    #[test]
+    fn learner_shapes_agree_on_every_level() {
+        let mut rng = crate::seed::rng(12);
+        for &(m, k, n, op_a) in &[
+            (256, 37, 64, Op::N),
+            (256, 64, 64, Op::N),
+            (256, 64, 1, Op::N),
+            (64, 256, 64, Op::T),
+            (29, 256, 64, Op::T),
+            (256, 64, 37, Op::N),
+        ] {
+            let lda = match op_a {
+                Op::N => k,
+                Op::T => padded(m),
+            };
+            let rows = if op_a == Op::N { m } else { k };
+            let a = strided(rows, if op_a == Op::N { k } else { m }, lda, 0.0, &mut rng);
+            let b = strided(k, n, padded(n), 0.0, &mut rng);
+            let bias = strided(1, n, padded(n), 0.0, &mut rng);
+            let p = Product {
+                m,
+                k,
+                n,
+                a: &a,
+                lda,
+                op_a,
+                b: &b,
+                ldb: padded(n),
+                bias: Some(&bias),
+                relu: true,
+            };
+            let want = sequential(&p);
+            for isa in Isa::available() {
+                let mut c = vec![0.0f32; m * n];
+                product_on(isa, &p, &mut c, n);
+                assert!(c.iter().zip(&want).all(|(x, y)| x.to_bits() == y.to_bits()), "{isa:?} {m}x{k}x{n}");
+            }
+        }
+    }
+
+    #[test]
+    fn element_wise_kernels_agree_on_every_level() {
+        let mut rng = crate::seed::rng(13);
+        let x: Vec<f32> = (0..1003).map(|_| rng.random_range(-3.0..3.0)).collect();
+        let d: Vec<f32> = (0..1003).map(|_| rng.random_range(-3.0..3.0)).collect();
+        let tanh_ref: Vec<f32> = x.iter().map(|&v| tanh(v)).collect();
+        let mask_ref: Vec<f32> = d.iter().zip(&x).map(|(&d, &x)| if x > 0.0 { d } else { 0.0 }).collect();
+        let (rows, n, ld) = (17, 37, 48);
+        let mat = strided(rows, n, ld, f32::NAN, &mut rng);
+        let sums_ref: Vec<f32> = (0..n)
+            .map(|j| (0..rows).fold(0.0f32, |s, i| s + mat[i * ld + j]))
+            .collect();
+        for isa in Isa::available() {
+            let mut t = x.clone();
+            tanh_kernel(isa, &mut t);
+            assert!(t.iter().zip(&tanh_ref).all(|(a, b)| a.to_bits() == b.to_bits()), "{isa:?}");
+            let mut m = d.clone();
+            relu_mask_kernel(isa, &mut m, &x);
+            assert_eq!(m, mask_ref, "{isa:?}");
+            let mut s = vec![0.0f32; n];
+            column_sums_kernel(isa, &mat, ld, rows, &mut s);
+            assert!(s.iter().zip(&sums_ref).all(|(a, b)| a.to_bits() == b.to_bits()), "{isa:?}");
+        }
+    }
+
+    /// Distance in units in the last place between two finite `f32` of the same sign.
+    fn ulps(a: f32, b: f32) -> u32 {
+        let key = |x: f32| {
+            let bits = x.to_bits() as i64;
+            if bits < 0x8000_0000 { bits } else { 0x8000_0000 - bits }
+        };
+        (key(a) - key(b)).unsigned_abs() as u32
+    }
+
+    /// Against `libm::tanhf` (which the rollout policy uses) and against the `f64`
+    /// `libm::tanh` rounded to `f32`, on a dense sweep of bit patterns of the whole range
+    /// and the edge cases.
+    #[test]
+    fn tanh_is_within_an_ulp_of_the_rounded_truth_and_close_to_libm() {
+        let (mut worst_libm, mut worst_truth) = (0u32, 0u32);
+        // Every 61st positive bit pattern up to +inf (excluded), and its negation.
+        let mut bits = 0u32;
+        while bits < 0x7f80_0000 {
+            for x in [f32::from_bits(bits), -f32::from_bits(bits)] {
+                let got = tanh(x);
+                let truth = libm::tanh(f64::from(x)) as f32;
+                worst_truth = worst_truth.max(ulps(got, truth));
+                worst_libm = worst_libm.max(ulps(got, libm::tanhf(x)));
+                assert_eq!(got.is_sign_negative(), x.is_sign_negative(), "{x}");
+            }
+            bits += 61;
+        }
+        assert!(worst_truth <= 1, "{worst_truth} ulp from the rounded f64 tanh");
+        assert!(worst_libm <= 3, "{worst_libm} ulp from libm::tanhf");
+        // Dense around the branch points of both implementations.
+        for centre in [TANH_TINY, 0.2554, 0.5493, 1.0, 9.0, 10.0, 20.0] {
+            let c = centre.to_bits();
+            for b in c - 2000..c + 2000 {
+                let x = f32::from_bits(b);
+                assert!(ulps(tanh(x), libm::tanh(f64::from(x)) as f32) <= 1, "{x}");
+                assert!(ulps(tanh(x), libm::tanhf(x)) <= 3, "{x}");
+            }
+        }
+        assert_eq!(tanh(0.0).to_bits(), 0.0f32.to_bits());
+        assert_eq!(tanh(-0.0).to_bits(), (-0.0f32).to_bits());
+        let sub = f32::from_bits(1);
+        assert_eq!(tanh(sub), sub);
+        assert_eq!(tanh(-sub), -sub);
+        assert_eq!(tanh(f32::MIN_POSITIVE), f32::MIN_POSITIVE);
+        assert_eq!(tanh(f32::INFINITY), 1.0);
+        assert_eq!(tanh(f32::NEG_INFINITY), -1.0);
+        assert_eq!(tanh(f32::MAX), 1.0);
+        assert_eq!(tanh(-1e30), -1.0);
+        assert_eq!(tanh(25.0), 1.0);
+        assert!(tanh(f32::NAN).is_nan());
+        assert!(tanh(-f32::NAN).is_nan());
+    }
+}

@@ -1,0 +1,189 @@
+//! The Adam optimiser (Kingma & Ba), as optax and PyTorch implement it.
+
+use crate::linalg::{Isa, multiversion};
+use serde::{Deserialize, Serialize};
+
+/// First-moment decay.
+const BETA1: f64 = 0.9;
+/// Second-moment decay.
+const BETA2: f64 = 0.999;
+/// Denominator offset.
+const EPS: f32 = 1e-8;
+
+/// Adam's state for one parameter vector: the moment estimates and the bias-correction
+/// powers `beta1^t`, `beta2^t` (kept as running products, so they are the same on every
+/// machine).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AdamState {
+    /// Steps taken.
+    pub t: u64,
+    /// `beta1^t`.
+    pub beta1_pow: f64,
+    /// `beta2^t`.
+    pub beta2_pow: f64,
+    /// First moments, one per parameter.
+    pub m: Vec<f32>,
+    /// Second moments, one per parameter.
+    pub v: Vec<f32>,
+}
+
+/// Adam with learning rate `lr`, `beta1 = 0.9`, `beta2 = 0.999`, `eps = 1e-8`.
+///
+/// A step is `m = b1 m + (1 - b1) g`, `v = b2 v + (1 - b2) g^2`,
+/// `p -= lr * (m / (1 - b1^t)) / (sqrt(v / (1 - b2^t)) + eps)`, in `f32` per element.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Adam {
+    lr: f32,
+    state: AdamState,
+}
+
+impl Adam {
+    /// A fresh optimiser for `n` parameters.
+    pub fn new(n: usize, lr: f32) -> Self {
+        Self {
+            lr,
+            state: AdamState::new(n),
+        }
+    }
+
+    /// An optimiser continuing from `state`.
+    pub fn from_state(state: AdamState, lr: f32) -> Self {
+        Self { lr, state }
+    }
+
+    /// The state (for checkpoints).
+    pub fn state(&self) -> &AdamState {
+        &self.state
+    }
+
+    /// Forgets all moments: the next step is a first step again.
+    pub fn reset(&mut self) {
+        let s = &mut self.state;
+        s.t = 0;
+        s.beta1_pow = 1.0;
+        s.beta2_pow = 1.0;
+        s.m.fill(0.0);
+        s.v.fill(0.0);
+    }
+
+    /// One step of `params` along `grad` (see [`AdamState::step`]).
+    ///
+    /// # Panics
+    /// If `params` or `grad` do not have the optimiser's length.
+    pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
+        self.state.step(self.lr, params, grad);
+    }
+}
+
+impl AdamState {
+    /// The state of a fresh optimiser for `n` parameters.
+    pub fn new(n: usize) -> Self {
+        Self {
+            t: 0,
+            beta1_pow: 1.0,
+            beta2_pow: 1.0,
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+        }
+    }
+
+    /// One Adam step of `params` along `grad` with learning rate `lr`.
+    ///
+    /// # Panics
+    /// If `params` or `grad` do not have the state's length.
+    pub fn step(&mut self, lr: f32, params: &mut [f32], grad: &[f32]) {
+        let s = self;
+        assert_eq!(params.len(), s.m.len(), "adam: parameter count changed");
+        assert_eq!(grad.len(), s.m.len(), "adam: gradient of another shape");
+        s.t += 1;
+        s.beta1_pow *= BETA1;
+        s.beta2_pow *= BETA2;
+        let (c1, c2) = ((1.0 - s.beta1_pow) as f32, (1.0 - s.beta2_pow) as f32);
+        adam_kernel(Isa::detect(), lr, c1, c2, params, grad, &mut s.m, &mut s.v);
+    }
+}
+
+multiversion! {
+    fn adam_kernel(
+        lr: f32,
+        c1: f32,
+        c2: f32,
+        params: &mut [f32],
+        grad: &[f32],
+        m: &mut [f32],
+        v: &mut [f32],
+    ) {
+        all => adam_update(lr, c1, c2, params, grad, m, v)
+    }
+}
+
+/// The element-wise update; every element runs the same separately rounded `f32`
+/// operations in the same order, so SIMD width does not change the bits.
+#[inline(always)]
+fn adam_update(
+    lr: f32,
+    c1: f32,
+    c2: f32,
+    params: &mut [f32],
+    grad: &[f32],
+    m: &mut [f32],
+    v: &mut [f32],
+) {
+    let (b1, b2) = (BETA1 as f32, BETA2 as f32);
+    let n = params.len();
+    let (grad, m, v) = (&grad[..n], &mut m[..n], &mut v[..n]);
+    for i in 0..n {
+        let g = grad[i];
+        let mi = b1 * m[i] + (1.0 - b1) * g;
+        let vi = b2 * v[i] + (1.0 - b2) * g * g;
+        m[i] = mi;
+        v[i] = vi;
+        let m_hat = mi / c1;
+        let v_hat = vi / c2;
+        params[i] -= lr * m_hat / (v_hat.sqrt() + EPS);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Adam's first step moves every parameter by `lr` against the gradient's sign.
+    #[test]
+    fn first_step_is_lr_times_sign() {
+        let mut adam = Adam::new(3, 0.01);
+        let mut p = vec![1.0f32, 1.0, 1.0];
+        adam.step(&mut p, &[2.0, -0.5, 0.0]);
+        assert!((p[0] - 0.99).abs() < 1e-6);
+        assert!((p[1] - 1.01).abs() < 1e-6);
+        assert_eq!(p[2], 1.0);
+    }
+
+    /// Against a direct f64 transcription of the update rule.
+    #[test]
+    fn matches_reference_over_many_steps() {
+        let lr = 1e-3f64;
+        let mut adam = Adam::new(2, lr as f32);
+        let mut p = vec![0.3f32, -0.7];
+        let (mut pr, mut m, mut v) = ([0.3f64, -0.7], [0.0f64; 2], [0.0f64; 2]);
+        for t in 1..=200 {
+            let g: Vec<f32> = p.iter().map(|x| 2.0 * x - 0.1).collect();
+            let gr: Vec<f64> = pr.iter().map(|x| 2.0 * x - 0.1).collect();
+            adam.step(&mut p, &g);
+            for i in 0..2 {
+                m[i] = 0.9 * m[i] + 0.1 * gr[i];
+                v[i] = 0.999 * v[i] + 0.001 * gr[i] * gr[i];
+                let mh = m[i] / (1.0 - 0.9f64.powi(t));
+                let vh = v[i] / (1.0 - 0.999f64.powi(t));
+                pr[i] -= lr * mh / (vh.sqrt() + 1e-8);
+            }
+        }
+        for i in 0..2 {
+            assert!((f64::from(p[i]) - pr[i]).abs() < 1e-5, "{p:?} vs {pr:?}");
+        }
+        assert_eq!(adam.state().t, 200);
+        adam.reset();
+        assert_eq!(adam.state().t, 0);
+        assert!(adam.state().m.iter().all(|&x| x == 0.0));
+    }
+}

@@ -1,0 +1,449 @@
+//! A batched multi-layer perceptron: ReLU hidden layers, `tanh` or linear output.
+//!
+//! Every product runs on [`crate::linalg::product`] (machine-independent results). The
+//! hidden activations and the back-propagated gradients are kept with their rows padded
+//! to a multiple of [`NR`] columns, which the kernels read without any repacking; only
+//! the weights of layers whose width is not a multiple of `NR` (and the transposed
+//! weights of the backward pass) are copied into zero-padded scratch, once per call.
+
+use crate::linalg::{self, NR, Op, Product, padded};
+use crate::policy::MlpLayout;
+
+/// The output layer's activation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Output {
+    /// `tanh`, for actors (actions in `[-1, 1]`).
+    Tanh,
+    /// The identity, for critics.
+    Linear,
+}
+
+/// Shapes of an MLP and where each layer's weights and biases sit in the flat
+/// parameter vector (the genome layout of [`crate::policy`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mlp {
+    layout: MlpLayout,
+    output: Output,
+    /// Per layer: `(n_in, n_out, offset of the weights)`; the biases follow the weights.
+    layers: Vec<(usize, usize, usize)>,
+}
+
+/// Activations and gradient scratch of one network for batches of up to
+/// `capacity` rows; reused across calls.
+#[derive(Debug, Clone, Default)]
+pub struct Cache {
+    batch: usize,
+    capacity: usize,
+    /// The widths (input, hidden.., output) the buffers are sized for.
+    widths: Vec<usize>,
+    /// The last input, rows padded to `padded(input_dim)` (read transposed by the
+    /// weight gradient of the first layer).
+    input: Vec<f32>,
+    /// `acts[l]`: the activated output of layer `l`; rows padded to `padded(n_out)`,
+    /// except the last layer's, which are `output_dim` wide (the returned outputs).
+    acts: Vec<Vec<f32>>,
+    /// dL/dz of the current layer, rows padded.
+    delta: Vec<f32>,
+    /// dL/dx of the current layer (the next `delta`), rows padded.
+    back: Vec<f32>,
+    /// Zero-padded (or transposed) weights of one layer.
+    pack: Vec<f32>,
+    /// Zero-padded biases of one layer.
+    bias: Vec<f32>,
+}
+
+impl Mlp {
+    /// The network of `layout` with the given output activation.
+    pub fn new(layout: MlpLayout, output: Output) -> Self {
+        let mut layers = Vec::new();
+        let mut offset = 0;
+        for (n_in, n_out) in layout.layers() {
+            layers.push((n_in, n_out, offset));
+            offset += n_in * n_out + n_out;
+        }
+        Self {
+            layout,
+            output,
+            layers,
+        }
+    }
+
+    /// The shape.
+    pub fn layout(&self) -> &MlpLayout {
+        &self.layout
+    }
+
+    /// Length of the parameter vector.
+    pub fn num_params(&self) -> usize {
+        self.layout.num_params()
+    }
+
+    /// Input width.
+    pub fn input_dim(&self) -> usize {
+        self.layout.input()
+    }
+
+    /// Output width.
+    pub fn output_dim(&self) -> usize {
+        self.layout.output()
+    }
+
+    /// A cache for batches of up to `capacity` rows.
+    pub fn cache(&self, capacity: usize) -> Cache {
+        let mut cache = Cache::default();
+        self.reserve(&mut cache, capacity);
+        cache
+    }
+
+    /// The widths input, hidden.., output.
+    fn widths(&self) -> impl Iterator<Item = usize> + '_ {
+        std::iter::once(self.input_dim()).chain(self.layers.iter().map(|&(_, o, _)| o))
+    }
+
+    fn reserve(&self, cache: &mut Cache, capacity: usize) {
+        if cache.capacity >= capacity && cache.widths.iter().copied().eq(self.widths()) {
+            return;
+        }
+        let capacity = capacity.max(cache.capacity);
+        let last = self.layers.len() - 1;
+        let widest = self.widths().map(padded).max().unwrap_or(0);
+        let pack = self
+            .layers
+            .iter()
+            .map(|&(i, o, _)| (i * padded(o)).max(o * padded(i)))
+            .max()
+            .unwrap_or(0);
+        cache.capacity = capacity;
+        cache.widths = self.widths().collect();
+        cache.input = vec![0.0; padded(self.input_dim()) * capacity];
+        cache.acts = self
+            .layers
+            .iter()
+            .enumerate()
+            .map(|(l, &(_, o, _))| vec![0.0; if l == last { o } else { padded(o) } * capacity])
+            .collect();
+        cache.delta = vec![0.0; widest * capacity];
+        cache.back = vec![0.0; widest * capacity];
+        cache.pack = vec![0.0; pack];
+        cache.bias = vec![0.0; widest];
+    }
+
+    /// Forward pass of `batch` rows of `input` (`batch x input_dim`, row-major) through
+    /// the network with parameters `params`; returns the `batch x output_dim` outputs
+    /// and keeps the activations in `cache` for [`Mlp::backward`].
+    ///
+    /// # Panics
+    /// If `params` or `input` do not have the network's shape.
+    pub fn forward<'c>(
+        &self,
+        params: &[f32],
+        input: &[f32],
+        batch: usize,
+        cache: &'c mut Cache,
+    ) -> &'c [f32] {
+        assert_eq!(params.len(), self.num_params(), "mlp: parameter count");
+        assert_eq!(input.len(), batch * self.input_dim(), "mlp: input shape");
+        self.reserve(cache, batch);
+        cache.batch = batch;
+        let n_in0 = self.input_dim();
+        let ld0 = padded(n_in0);
+        if n_in0 > 0 {
+            for (dst, src) in cache.input.chunks_exact_mut(ld0).zip(input.chunks_exact(n_in0)) {
+                dst[..n_in0].copy_from_slice(src);
+            }
+        }
+        let last = self.layers.len() - 1;
+        let Cache {
+            acts, pack, bias, ..
+        } = cache;
+        for (l, &(n_in, n_out, w)) in self.layers.iter().enumerate() {
+            let (done, rest) = acts.split_at_mut(l);
+            let (x, lda) = if l == 0 {
+                (input, n_in)
+            } else {
+                (&done[l - 1][..batch * padded(n_in)], padded(n_in))
+            };
+            // Hidden outputs are computed over their padded width (zero weights and
+            // biases give zero, ReLU keeps it); the last layer only over its own.
+            let (n, ldc) = if l == last {
+                (n_out, n_out)
+            } else {
+                (padded(n_out), padded(n_out))
+            };
+            let weights = &params[w..w + n_in * n_out];
+            let b_raw = &params[w + n_in * n_out..w + n_in * n_out + n_out];
+            let (b, ldb, bias) = if n_out % NR == 0 {
+                (weights, n_out, b_raw)
+            } else {
+                let ldb = padded(n_out);
+                let packed = &mut pack[..n_in * ldb];
+                for (dst, src) in packed.chunks_exact_mut(ldb).zip(weights.chunks_exact(n_out)) {
+                    dst[..n_out].copy_from_slice(src);
+                    dst[n_out..].fill(0.0);
+                }
+                let padded_bias = &mut bias[..ldb];
+                padded_bias[..n_out].copy_from_slice(b_raw);
+                padded_bias[n_out..].fill(0.0);
+                (&pack[..n_in * ldb], ldb, &bias[..ldb])
+            };
+            let y = &mut rest[0][..batch * ldc];
+            linalg::product(
+                &Product {
+                    m: batch,
+                    k: n_in,
+                    n,
+                    a: x,
+                    lda,
+                    op_a: Op::N,
+                    b,
+                    ldb,
+                    bias: Some(bias),
+                    relu: l < last,
+                },
+                y,
+                ldc,
+            );
+            if l == last && self.output == Output::Tanh {
+                linalg::tanh_in_place(y);
+            }
+        }
+        &cache.acts[last][..batch * self.output_dim()]
+    }
+
+    /// Backward pass of the last [`Mlp::forward`] in `cache`, given `d_output`, the
+    /// gradient of the loss with respect to the outputs (`batch x output_dim`).
+    ///
+    /// Writes the parameter gradient into `grad` (overwritten, genome layout) and the
+    /// input gradient into `d_input` (`batch x input_dim`), each only when given.
+    ///
+    /// # Panics
+    /// If a slice does not have the network's shape.
+    pub fn backward(
+        &self,
+        params: &[f32],
+        cache: &mut Cache,
+        d_output: &[f32],
+        mut grad: Option<&mut [f32]>,
+        d_input: Option<&mut [f32]>,
+    ) {
+        let batch = cache.batch;
+        assert_eq!(params.len(), self.num_params(), "mlp: parameter count");
+        assert_eq!(d_output.len(), batch * self.output_dim(), "mlp: output shape");
+        if let Some(g) = grad.as_deref() {
+            assert_eq!(g.len(), self.num_params(), "mlp: gradient length");
+        }
+        if let Some(di) = d_input.as_deref() {
+            assert_eq!(di.len(), batch * self.input_dim(), "mlp: input gradient shape");
+        }
+        let last = self.layers.len() - 1;
+        let Cache {
+            input,
+            acts,
+            delta,
+            back,
+            pack,
+            ..
+        } = cache;
+        // `delta` holds dL/dz of the current layer (before its activation), rows padded.
+        let n_out = self.output_dim();
+        if n_out > 0 {
+            let ldd = padded(n_out);
+            let out = &acts[last][..batch * n_out];
+            let rows = delta.chunks_exact_mut(ldd).zip(d_output.chunks_exact(n_out));
+            match self.output {
+                Output::Tanh => {
+                    for ((d, g), a) in rows.zip(out.chunks_exact(n_out)) {
+                        for ((d, &g), &a) in d.iter_mut().zip(g).zip(a) {
+                            *d = g * (1.0 - a * a);
+                        }
+                    }
+                }
+                Output::Linear => {
+                    for (d, g) in rows {
+                        d[..n_out].copy_from_slice(g);
+                    }
+                }
+            }
+        }
+        let mut d_input = d_input;
+        for l in (0..self.layers.len()).rev() {
+            let (n_in, n_out, w) = self.layers[l];
+            let (ldx, ldd) = (padded(n_in), padded(n_out));
+            let x = if l == 0 {
+                &input[..batch * ldx]
+            } else {
+                &acts[l - 1][..batch * ldx]
+            };
+            let d = &delta[..batch * ldd];
+            if let Some(g) = grad.as_deref_mut() {
+                let (gw, rest) = g[w..].split_at_mut(n_in * n_out);
+                // dW = x^T delta: `x` read transposed (its padded rows make full tiles).
+                linalg::product(
+                    &Product {
+                        m: n_in,
+                        k: batch,
+                        n: n_out,
+                        a: x,
+                        lda: ldx,
+                        op_a: Op::T,
+                        b: d,
+                        ldb: ldd,
+                        bias: None,
+                        relu: false,
+                    },
+                    gw,
+                    n_out,
+                );
+                linalg::column_sums(d, ldd, batch, &mut rest[..n_out]);
+            }
+            let di = if l == 0 { d_input.take() } else { None };
+            if l == 0 && di.is_none() {
+                continue;
+            }
+            // dX = delta W^T, with W^T packed as `n_out x padded(n_in)`, zero-padded.
+            let weights = &params[w..w + n_in * n_out];
+            let wt = &mut pack[..n_out * ldx];
+            for (j, row) in wt.chunks_exact_mut(ldx).enumerate() {
+                for (dst, src) in row.iter_mut().zip(weights.chunks_exact(n_out)) {
+                    *dst = src[j];
+                }
+                row[n_in..].fill(0.0);
+            }
+            let dx_product = Product {
+                m: batch,
+                k: n_out,
+                n: if l == 0 { n_in } else { ldx },
+                a: d,
+                lda: ldd,
+                op_a: Op::N,
+                b: &pack[..n_out * ldx],
+                ldb: ldx,
+                bias: None,
+                relu: false,
+            };
+            match di {
+                Some(di) => linalg::product(&dx_product, di, n_in),
+                None => {
+                    let dx = &mut back[..batch * ldx];
+                    linalg::product(&dx_product, dx, ldx);
+                    // Through the ReLU of layer l - 1, whose output is this layer's input.
+                    linalg::relu_mask(dx, x);
+                    std::mem::swap(delta, back);
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::{Policy, PolicyConfig, init_genome};
+    use crate::seed;
+    use rand::Rng;
+
+    fn random(n: usize, rng: &mut impl Rng) -> Vec<f32> {
+        (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect()
+    }
+
+    /// `sum(out * w)` for fixed weights `w`: a scalar loss whose output gradient is `w`.
+    fn loss(mlp: &Mlp, params: &[f32], input: &[f32], batch: usize, w: &[f32]) -> f64 {
+        let mut cache = mlp.cache(batch);
+        let out = mlp.forward(params, input, batch, &mut cache);
+        out.iter()
+            .zip(w)
+            .map(|(&o, &w)| f64::from(o) * f64::from(w))
+            .sum()
+    }
+
+    fn check_gradients(hidden: &[usize], input: usize, output: usize, head: Output, seed: u64) {
+        let mut rng = seed::rng(seed);
+        let layout = MlpLayout::new(input, hidden, output).unwrap();
+        let mlp = Mlp::new(layout.clone(), head);
+        let params = init_genome(&layout, &PolicyConfig::default(), &mut rng);
+        // Non-zero biases so every ReLU sees both signs.
+        let params: Vec<f32> = params
+            .iter()
+            .map(|p| p + rng.random_range(-0.2..0.2))
+            .collect();
+        let batch = 7;
+        let x = random(batch * input, &mut rng);
+        let w = random(batch * output, &mut rng);
+        let mut cache = mlp.cache(batch);
+        mlp.forward(&params, &x, batch, &mut cache);
+        let mut grad = vec![0.0f32; params.len()];
+        let mut dx = vec![0.0f32; x.len()];
+        mlp.backward(&params, &mut cache, &w, Some(&mut grad), Some(&mut dx));
+        let h = 1e-3f32;
+        // Relative error below 1e-3, with a small absolute floor for near-zero gradients.
+        let close = |analytic: f32, numeric: f64| {
+            let a = f64::from(analytic);
+            (a - numeric).abs() <= 1e-3 * a.abs().max(numeric.abs()) + 2e-5
+        };
+        for i in 0..params.len() {
+            let (mut p, mut m) = (params.clone(), params.clone());
+            p[i] += h;
+            m[i] -= h;
+            let numeric = (loss(&mlp, &p, &x, batch, &w) - loss(&mlp, &m, &x, batch, &w))
+                / (f64::from(p[i]) - f64::from(m[i]));
+            assert!(
+                close(grad[i], numeric),
+                "param {i}: {} vs {numeric}",
+                grad[i]
+            );
+        }
+        for i in 0..x.len() {
+            let (mut p, mut m) = (x.clone(), x.clone());
+            p[i] += h;
+            m[i] -= h;
+            let numeric = (loss(&mlp, &params, &p, batch, &w) - loss(&mlp, &params, &m, batch, &w))
+                / (f64::from(p[i]) - f64::from(m[i]));
+            assert!(close(dx[i], numeric), "input {i}: {} vs {numeric}", dx[i]);
+        }
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        check_gradients(&[5, 4], 3, 2, Output::Tanh, 1);
+        check_gradients(&[6, 6], 4, 1, Output::Linear, 2);
+        check_gradients(&[], 3, 2, Output::Linear, 3);
+        check_gradients(&[9], 2, 3, Output::Tanh, 4);
+    }
+
+    /// The actor network computes the same actions as the rollout policy (unit box).
+    #[test]
+    fn tanh_network_agrees_with_the_policy() {
+        let mut rng = seed::rng(8);
+        let layout = MlpLayout::new(2, &[16, 16], 2).unwrap();
+        let genome = init_genome(&layout, &PolicyConfig::default(), &mut rng);
+        let mlp = Mlp::new(layout.clone(), Output::Tanh);
+        let mut policy = Policy::new(layout, &[-1.0, -1.0], &[1.0, 1.0]).unwrap();
+        policy.set_genome(&genome).unwrap();
+        let batch = 33;
+        let x = random(batch * 2, &mut rng);
+        let mut cache = mlp.cache(4);
+        let out = mlp.forward(&genome, &x, batch, &mut cache).to_vec();
+        for b in 0..batch {
+            let mut a = [0.0f32; 2];
+            policy.act(&x[b * 2..b * 2 + 2], &mut a).unwrap();
+            for j in 0..2 {
+                assert!((a[j] - out[b * 2 + j]).abs() < 1e-5);
+            }
+        }
+    }
+
+    #[test]
+    fn batches_are_row_independent() {
+        let mut rng = seed::rng(9);
+        let layout = MlpLayout::new(4, &[8, 8], 1).unwrap();
+        let params = init_genome(&layout, &PolicyConfig::default(), &mut rng);
+        let mlp = Mlp::new(layout, Output::Linear);
+        let x = random(10 * 4, &mut rng);
+        let mut cache = mlp.cache(10);
+        let all = mlp.forward(&params, &x, 10, &mut cache).to_vec();
+        for b in 0..10 {
+            let one = mlp.forward(&params, &x[b * 4..b * 4 + 4], 1, &mut cache)[0];
+            assert!((one - all[b]).abs() < 1e-6);
+        }
+    }
+}
