@@ -91,6 +91,8 @@ def learner(args):
     threads = sorted({r["threads"] for r in torch.values()})
     print(f"# learner steps, batch 256, fp32; torch threads: {','.join(map(str, threads)) or '-'}")
     print_table(("case", "step", "elites us", "torch us", "torch/elites"), rows)
+    if any(r.get("target_update") for r in torch.values()):
+        print("# torch critic_step includes the soft update of both target critics (--no-target-update: without)")
     if not rust:
         print("# no learner/<step>/<case> bencher lines in the Rust output", file=sys.stderr)
     return 0

@@ -10,7 +10,7 @@ replay sampling, only the update itself. The networks:
 
 critic_step: TD3 target with clipped policy noise and the min of the two target
 critics, loss = MSE(Q1) + MSE(Q2), one Adam step (lr 3e-4) over both critics, then a
-soft update (tau 0.005) of both target critics.
+soft update (tau 0.005) of both target critics (--no-target-update leaves it out).
 pg_step: loss = -mean(Q1(s, actor(s))) with the critic frozen, one Adam step (lr 1e-3)
 on the actor.
 
@@ -87,7 +87,7 @@ def make_batch(obs, act, gen):
     return s, a, r, term, s2
 
 
-def make_critic_step(obs, act, h1, h2, adam_impl, gen):
+def make_critic_step(obs, act, h1, h2, adam_impl, gen, target_update=True):
     actor = mlp(obs, h1, h2, act, tanh=True)
     q1 = mlp(obs + act, h1, h2, 1, tanh=False)
     q2 = mlp(obs + act, h1, h2, 1, tanh=False)
@@ -111,8 +111,9 @@ def make_critic_step(obs, act, h1, h2, adam_impl, gen):
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-        with torch.no_grad():
-            torch._foreach_lerp_(target_params, params, TAU)
+        if target_update:
+            with torch.no_grad():
+                torch._foreach_lerp_(target_params, params, TAU)
 
     return step
 
@@ -158,6 +159,11 @@ def main():
         choices=("fused", "foreach", "for", "all"),
         help="torch.optim.Adam implementation (fused is the fastest on these sizes; all = time each)",
     )
+    parser.add_argument(
+        "--no-target-update",
+        action="store_true",
+        help="leave the soft update of the target critics out of critic_step",
+    )
     args = parser.parse_args()
 
     torch.set_num_threads(args.threads)
@@ -183,8 +189,10 @@ def main():
         for kind in args.step_kinds.split(","):
             for adam in adams:
                 gen = torch.Generator().manual_seed(1)
-                make = make_critic_step if kind == "critic_step" else make_pg_step
-                step = make(obs, act, h1, h2, adam, gen)
+                if kind == "critic_step":
+                    step = make_critic_step(obs, act, h1, h2, adam, gen, not args.no_target_update)
+                else:
+                    step = make_pg_step(obs, act, h1, h2, adam, gen)
                 median, all_runs = time_step(step, args.steps, args.warmup, args.repeats)
                 print(
                     json.dumps(
@@ -194,6 +202,7 @@ def main():
                             "step": kind,
                             "threads": args.threads,
                             "adam": adam,
+                            "target_update": kind == "critic_step" and not args.no_target_update,
                             "batch": BATCH,
                             "us_per_step": round(median * 1e6, 3),
                             "us_per_step_min": round(min(all_runs) * 1e6, 3),

@@ -9,14 +9,17 @@
 #   OUT_DIR  where the databases and logs go (default: a new temporary directory)
 # Extra arguments for `elites run` can be passed in ELITES_ARGS, e.g.
 #   ELITES_ARGS="--workers 2 --set pga.threads=2" scripts/pga_seeds.sh
+# ELITES_BIN runs a given `elites` binary instead of building target/release/elites.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 config="${1:-configs/point_maze_pga.toml}"
 seeds="${2:-10}"
 out="${3:-$(mktemp -d -t elites-seeds.XXXXXX)}"
 mkdir -p "$out"
-cargo build --release --locked --bin elites >&2
-elites=target/release/elites
+if [ -z "${ELITES_BIN:-}" ]; then
+    cargo build --release --locked --bin elites >&2
+fi
+elites="${ELITES_BIN:-target/release/elites}"
 echo "# config $config, $seeds seeds, output in $out, $(nproc) cores" >&2
 for ((s = 0; s < seeds; s++)); do
     db="$out/seed$s.sqlite"

@@ -249,10 +249,12 @@ pub fn padded(n: usize) -> usize {
 /// [`product`].
 ///
 /// - `a` is read as `m x k`: with `Op::N`, element `(i, p)` is `a[i * lda + p]`; with
-///   `Op::T`, it is `a[p * lda + i]` (the row-major storage of its `k x m` transpose).
-/// - `b` is `k x n` with row stride `ldb`, **padded**: every row must have
-///   `padded(n)` readable columns (`ldb >= padded(n)`); the columns past `n` may hold
-///   anything (they only reach output columns that are not stored).
+///   `Op::T`, it is `a[p * lda + i]` (the row-major storage of its `k x m` transpose,
+///   which must then hold `k` full rows of `lda` values; columns past `m` may be read
+///   and hold anything).
+/// - `b` is `k x n`, stored as `k` full rows of `ldb` values, **padded**: `ldb >=
+///   padded(n)`, and the columns past `n` may hold anything (they only reach output
+///   columns that are not stored).
 /// - `bias`, when given, is the initial value of every row (at least `padded(n)` values,
 ///   the same caveat); otherwise the initial value is zero.
 #[derive(Debug, Clone, Copy)]
@@ -277,6 +279,10 @@ pub struct Product<'a> {
     pub bias: Option<&'a [f32]>,
     /// Whether outputs go through `max(0, z)` (NaN maps to 0).
     pub relu: bool,
+    /// When given (laid out like the output: row stride `ldc`), an output is kept where
+    /// the mask is `> 0` and set to zero elsewhere (the backward pass through a ReLU whose
+    /// outputs are the mask).
+    pub mask: Option<&'a [f32]>,
 }
 
 impl Product<'_> {
@@ -292,6 +298,9 @@ impl Product<'_> {
         if let Some(bias) = self.bias {
             assert!(bias.len() >= np, "product: bias shorter than padded(n)");
         }
+        if let Some(mask) = self.mask {
+            assert!(mask.len() >= (m - 1) * ldc + n, "product: mask too short");
+        }
         if k == 0 {
             return;
         }
@@ -302,11 +311,11 @@ impl Product<'_> {
             }
             Op::T => {
                 assert!(self.lda >= m, "product: lda < m");
-                assert!(self.a.len() >= (k - 1) * self.lda + m, "product: a too short");
+                assert!(self.a.len() >= k * self.lda, "product: a too short");
             }
         }
         assert!(self.ldb >= np, "product: ldb < padded(n)");
-        assert!(self.b.len() >= (k - 1) * self.ldb + np, "product: b too short");
+        assert!(self.b.len() >= k * self.ldb, "product: b too short");
     }
 }
 
@@ -334,23 +343,30 @@ pub fn product_on(isa: Isa, p: &Product<'_>, c: &mut [f32], ldc: usize) {
 }
 
 multiversion! {
-    // Row tiles: 8 x 16 accumulators on AVX-512 (8 zmm), 4 x 16 on AVX (8 ymm), 2 x 16
-    // on SSE2 (8 xmm), leaving registers for the `b` row and the broadcasts.
+    // Register tiles of `MR` rows x `NB` column blocks of `NR`, at most `BUDGET` blocks
+    // in all: 16 zmm accumulators on AVX-512 (8 x 2 blocks; of 32 registers), 8 ymm on
+    // AVX (4 x 1; of 16) and 8 xmm on SSE2 (2 x 1; of 16), leaving room for the `b` row
+    // and the broadcasts; short products (few rows) trade rows for column blocks.
     fn product_kernel(p: &Product<'_>, c: &mut [f32], ldc: usize) {
-        avx512 => rows_of_tiles::<8>(p, c, ldc),
-        avx2 => rows_of_tiles::<4>(p, c, ldc),
-        avx => rows_of_tiles::<4>(p, c, ldc),
-        base => rows_of_tiles::<2>(p, c, ldc),
+        avx512 => rows_of_tiles::<8, 16>(p, c, ldc),
+        avx2 => rows_of_tiles::<4, 4>(p, c, ldc),
+        avx => rows_of_tiles::<4, 4>(p, c, ldc),
+        base => rows_of_tiles::<2, 2>(p, c, ldc),
     }
 }
 
-/// All output rows in tiles of `MR` rows, then the leftover rows in tiles of 4, 2, 1.
+/// All output rows in tiles of `MR` rows, then the leftover rows in tiles of 4, 2, 1;
+/// `BUDGET` is the number of `NR`-wide accumulator rows a tile may hold.
 #[inline(always)]
-fn rows_of_tiles<const MR: usize>(p: &Product<'_>, c: &mut [f32], ldc: usize) {
+fn rows_of_tiles<const MR: usize, const BUDGET: usize>(
+    p: &Product<'_>,
+    c: &mut [f32],
+    ldc: usize,
+) {
     let m = p.m;
     let mut i0 = 0;
     while i0 + MR <= m {
-        row_tile::<MR>(p, i0, MR, c, ldc);
+        tile_row::<MR, BUDGET>(p, i0, MR, c, ldc);
         i0 += MR;
     }
     if i0 == m {
@@ -358,61 +374,144 @@ fn rows_of_tiles<const MR: usize>(p: &Product<'_>, c: &mut [f32], ldc: usize) {
     }
     // A transposed `a` padded to at least `i0 + MR` columns: one full tile whose extra
     // rows read padding and are not stored.
-    if p.op_a == Op::T && i0 + MR <= p.lda && (p.k == 0 || p.a.len() >= (p.k - 1) * p.lda + i0 + MR)
-    {
-        row_tile::<MR>(p, i0, m - i0, c, ldc);
+    if p.op_a == Op::T && i0 + MR <= p.lda {
+        tile_row::<MR, BUDGET>(p, i0, m - i0, c, ldc);
         return;
     }
     if MR > 4 {
         while i0 + 4 <= m {
-            row_tile::<4>(p, i0, 4, c, ldc);
+            tile_row::<4, BUDGET>(p, i0, 4, c, ldc);
             i0 += 4;
         }
     }
     if MR > 2 {
         while i0 + 2 <= m {
-            row_tile::<2>(p, i0, 2, c, ldc);
+            tile_row::<2, BUDGET>(p, i0, 2, c, ldc);
             i0 += 2;
         }
     }
     while i0 < m {
-        row_tile::<1>(p, i0, 1, c, ldc);
+        tile_row::<1, BUDGET>(p, i0, 1, c, ldc);
         i0 += 1;
     }
 }
 
-/// Output rows `i0 .. i0 + rows` (`rows <= MR`; the tile computes `MR`), all columns.
+/// Output rows `i0 .. i0 + rows` (`rows <= MR`), all columns: groups of `NB = BUDGET /
+/// MR` (at most 4) column blocks, then single blocks.
 #[inline(always)]
-fn row_tile<const MR: usize>(p: &Product<'_>, i0: usize, rows: usize, c: &mut [f32], ldc: usize) {
-    let mut j0 = 0;
-    while j0 < p.n {
-        let mut acc = match p.bias {
-            Some(bias) => [lanes(&bias[j0..]); MR],
-            None => [[0.0; NR]; MR],
+fn tile_row<const MR: usize, const BUDGET: usize>(
+    p: &Product<'_>,
+    i0: usize,
+    rows: usize,
+    c: &mut [f32],
+    ldc: usize,
+) {
+    let blocks = padded(p.n) / NR;
+    let mut j = 0;
+    if BUDGET / MR >= 4 {
+        while j + 4 <= blocks {
+            tile::<MR, 4>(p, i0, rows, j * NR, c, ldc);
+            j += 4;
+        }
+    }
+    if BUDGET / MR >= 2 {
+        while j + 2 <= blocks {
+            tile::<MR, 2>(p, i0, rows, j * NR, c, ldc);
+            j += 2;
+        }
+    }
+    while j < blocks {
+        tile::<MR, 1>(p, i0, rows, j * NR, c, ldc);
+        j += 1;
+    }
+}
+
+/// `0, 1, .., 7`, read through [`std::hint::black_box`] by [`k_loop_cols`].
+const LANE_INDEX: [usize; 8] = [0, 1, 2, 3, 4, 5, 6, 7];
+
+/// An accumulator tile: `MR` rows of `NB` blocks of `NR` columns.
+type Tile<const MR: usize, const NB: usize> = [[[f32; NR]; NB]; MR];
+
+/// The tile at rows `i0 .. i0 + rows` (`rows <= MR`; the tile computes `MR`) and columns
+/// `j0 .. j0 + NB * NR` (those below `n` are stored).
+#[inline(always)]
+fn tile<const MR: usize, const NB: usize>(
+    p: &Product<'_>,
+    i0: usize,
+    rows: usize,
+    j0: usize,
+    c: &mut [f32],
+    ldc: usize,
+) {
+    let mut acc: Tile<MR, NB> = match p.bias {
+        Some(bias) => [std::array::from_fn(|t| lanes(&bias[j0 + t * NR..])); MR],
+        None => [[[0.0; NR]; NB]; MR],
+    };
+    if p.k > 0 {
+        acc = match p.op_a {
+            Op::N => k_loop_rows(p, i0, j0, acc),
+            Op::T => k_loop_cols(p, i0, j0, std::hint::black_box(&LANE_INDEX), acc),
         };
-        if p.k > 0 {
-            let b = &p.b[j0..];
-            match p.op_a {
-                Op::N => k_loop_rows::<MR>(p.k, &p.a[i0 * p.lda..], p.lda, b, p.ldb, &mut acc),
-                Op::T => k_loop_cols::<MR>(p.k, &p.a[i0..], p.lda, b, p.ldb, &mut acc),
+    }
+    let cols = (NB * NR).min(p.n - j0);
+    let at = (i0 * ldc + j0, ldc);
+    if rows == MR && cols == NB * NR {
+        // Full tile. Block-wise stores (with the activation fused in), so that LLVM
+        // vectorises along rows and keeps `acc` in registers.
+        for (r, acc) in acc.iter().enumerate() {
+            let start = at.0 + r * ldc;
+            let dst = &mut c[start..start + NB * NR];
+            match p.mask {
+                None => {
+                    for (t, acc) in acc.iter().enumerate() {
+                        let dst: &mut [f32; NR] =
+                            (&mut dst[t * NR..t * NR + NR]).try_into().unwrap();
+                        for (d, &v) in dst.iter_mut().zip(acc) {
+                            *d = if p.relu { relu(v) } else { v };
+                        }
+                    }
+                }
+                Some(mask) => {
+                    let mask = &mask[start..start + NB * NR];
+                    for (t, acc) in acc.iter().enumerate() {
+                        let dst: &mut [f32; NR] =
+                            (&mut dst[t * NR..t * NR + NR]).try_into().unwrap();
+                        let mask = lanes(&mask[t * NR..]);
+                        for ((d, &v), &x) in dst.iter_mut().zip(acc).zip(&mask) {
+                            let v = if p.relu { relu(v) } else { v };
+                            *d = if x > 0.0 { v } else { 0.0 };
+                        }
+                    }
+                }
             }
         }
-        if p.relu {
-            for v in acc.iter_mut().flatten() {
-                *v = relu(*v);
-            }
+    } else {
+        store_part(acc, rows, cols, p, c, at);
+    }
+}
+
+/// The first `rows x cols` values of a tile at `c[at.0..]` (row stride `at.1`). Out of
+/// line and by value, so that its dynamic loops do not push the caller's accumulators
+/// into memory.
+#[inline(never)]
+fn store_part<const MR: usize, const NB: usize>(
+    acc: Tile<MR, NB>,
+    rows: usize,
+    cols: usize,
+    p: &Product<'_>,
+    c: &mut [f32],
+    at: (usize, usize),
+) {
+    for (r, acc) in acc.iter().enumerate().take(rows) {
+        let start = at.0 + r * at.1;
+        for (j, (d, &v)) in c[start..start + cols].iter_mut().zip(acc.iter().flatten()).enumerate() {
+            let v = if p.relu { relu(v) } else { v };
+            *d = match p.mask {
+                Some(mask) if mask[start + j] > 0.0 => v,
+                Some(_) => 0.0,
+                None => v,
+            };
         }
-        let cols = NR.min(p.n - j0);
-        for (r, acc) in acc.iter().enumerate().take(rows) {
-            let start = (i0 + r) * ldc + j0;
-            if cols == NR {
-                let dst: &mut [f32; NR] = (&mut c[start..start + NR]).try_into().unwrap();
-                *dst = *acc;
-            } else {
-                c[start..start + cols].copy_from_slice(&acc[..cols]);
-            }
-        }
-        j0 += NR;
     }
 }
 
@@ -422,49 +521,65 @@ fn lanes(v: &[f32]) -> [f32; NR] {
     v[..NR].try_into().unwrap()
 }
 
-/// `acc[r][j] += a(r, p) * b[p][j]` for `p = 0..k`, `a` read row-wise: `a(r, p) = a[r *
-/// lda + p]`.
+/// `acc[r][.][j] += a(i0 + r, q) * b[q][j0 + j]` for `q = 0..k`, `a` read row-wise: `a(i,
+/// q) = a[i * lda + q]`.
+///
+/// The tile goes in and out by value: behind a `&mut`, LLVM keeps it in memory and
+/// stores it on every step.
 #[inline(always)]
-fn k_loop_rows<const MR: usize>(
-    k: usize,
-    a: &[f32],
-    lda: usize,
-    b: &[f32],
-    ldb: usize,
-    acc: &mut [[f32; NR]; MR],
-) {
-    let rows: [&[f32]; MR] = std::array::from_fn(|r| &a[r * lda..r * lda + k]);
-    for p in 0..k {
-        let bp = lanes(&b[p * ldb..]);
+fn k_loop_rows<const MR: usize, const NB: usize>(
+    p: &Product<'_>,
+    i0: usize,
+    j0: usize,
+    mut acc: Tile<MR, NB>,
+) -> Tile<MR, NB> {
+    let (k, lda) = (p.k, p.lda);
+    let rows: [&[f32]; MR] = std::array::from_fn(|r| &p.a[(i0 + r) * lda..(i0 + r) * lda + k]);
+    for (q, b_row) in p.b.chunks_exact(p.ldb).take(k).enumerate() {
+        let b_row = &b_row[j0..j0 + NB * NR];
+        let bp: [[f32; NR]; NB] = std::array::from_fn(|t| lanes(&b_row[t * NR..]));
         for (acc, row) in acc.iter_mut().zip(&rows) {
-            let x = row[p];
-            for (c, &y) in acc.iter_mut().zip(&bp) {
-                *c += x * y;
+            let x = row[q];
+            for (acc, bp) in acc.iter_mut().zip(&bp) {
+                for (c, &y) in acc.iter_mut().zip(bp) {
+                    *c += x * y;
+                }
             }
         }
     }
+    acc
 }
 
-/// `acc[r][j] += a(r, p) * b[p][j]` for `p = 0..k`, `a` read column-wise: `a(r, p) =
-/// a[p * lda + r]`.
+/// `acc[r][.][j] += a(i0 + r, q) * b[q][j0 + j]` for `q = 0..k`, `a` read column-wise:
+/// `a(i, q) = a[q * lda + i]`, so the `MR` values of one step are adjacent in memory.
+///
+/// They are read through the opaque `lane_index` (the identity): seeing adjacent loads,
+/// LLVM's SLP vectoriser would otherwise vectorise across the tile's rows (narrow
+/// vectors, broadcasts of `b`, spilled accumulators) instead of along `b`'s row.
 #[inline(always)]
-fn k_loop_cols<const MR: usize>(
-    k: usize,
-    a: &[f32],
-    lda: usize,
-    b: &[f32],
-    ldb: usize,
-    acc: &mut [[f32; NR]; MR],
-) {
-    for p in 0..k {
-        let ap: [f32; MR] = a[p * lda..p * lda + MR].try_into().unwrap();
-        let bp = lanes(&b[p * ldb..]);
-        for (acc, &x) in acc.iter_mut().zip(&ap) {
-            for (c, &y) in acc.iter_mut().zip(&bp) {
-                *c += x * y;
+fn k_loop_cols<const MR: usize, const NB: usize>(
+    p: &Product<'_>,
+    i0: usize,
+    j0: usize,
+    lane_index: &[usize; 8],
+    mut acc: Tile<MR, NB>,
+) -> Tile<MR, NB> {
+    let lane: [usize; MR] = std::array::from_fn(|r| lane_index[r % 8] % MR);
+    let a_rows = p.a.chunks_exact(p.lda);
+    for (a_row, b_row) in a_rows.zip(p.b.chunks_exact(p.ldb)).take(p.k) {
+        let ap: &[f32; MR] = a_row[i0..i0 + MR].try_into().unwrap();
+        let b_row = &b_row[j0..j0 + NB * NR];
+        let bp: [[f32; NR]; NB] = std::array::from_fn(|t| lanes(&b_row[t * NR..]));
+        for (acc, &l) in acc.iter_mut().zip(&lane) {
+            let x = ap[l];
+            for (acc, bp) in acc.iter_mut().zip(&bp) {
+                for (c, &y) in acc.iter_mut().zip(bp) {
+                    *c += x * y;
+                }
             }
         }
     }
+    acc
 }
 
 /// ReLU; maps NaN to 0 like the policy's forward pass.
@@ -475,26 +590,6 @@ fn relu(z: f32) -> f32 {
 
 // ---------------------------------------------------------------------------------------
 // Element-wise kernels of the learner.
-
-/// `d[i] = 0` wherever `x[i] <= 0` (or NaN): the backward pass through a ReLU whose
-/// output was `x`. Both slices have the same length.
-///
-/// # Panics
-/// If the lengths differ.
-pub fn relu_mask(d: &mut [f32], x: &[f32]) {
-    assert_eq!(d.len(), x.len(), "relu_mask: lengths differ");
-    relu_mask_kernel(Isa::detect(), d, x);
-}
-
-multiversion! {
-    fn relu_mask_kernel(d: &mut [f32], x: &[f32]) {
-        all => {
-            for (d, &x) in d.iter_mut().zip(x) {
-                *d = if x > 0.0 { *d } else { 0.0 };
-            }
-        }
-    }
-}
 
 /// `out[j] = sum over rows i of d[i * ld + j]` for `j < out.len()`, rows `0..rows` in
 /// increasing order (one separately rounded add per row, starting from zero).
@@ -525,20 +620,87 @@ fn column_sums_generic(d: &[f32], ld: usize, rows: usize, out: &mut [f32]) {
     while j0 < n {
         let tiles = padded(n - j0).min(GROUP * NR) / NR;
         let mut acc = [[0.0f32; NR]; GROUP];
-        for i in 0..rows {
-            let row = &d[i * ld + j0..];
-            for (t, acc) in acc.iter_mut().enumerate().take(tiles) {
-                let v = lanes(&row[t * NR..]);
-                for (a, &v) in acc.iter_mut().zip(&v) {
-                    *a += v;
+        for row in d.chunks(ld).take(rows) {
+            // Constant bounds (with a test inside) keep `acc` in registers.
+            for (t, acc) in acc.iter_mut().enumerate() {
+                if t < tiles {
+                    let v = lanes(&row[j0 + t * NR..]);
+                    for (a, &v) in acc.iter_mut().zip(&v) {
+                        *a += v;
+                    }
                 }
             }
         }
-        let cols = (n - j0).min(GROUP * NR);
-        for (dst, &s) in out[j0..j0 + cols].iter_mut().zip(acc.iter().flatten()) {
-            *dst = s;
+        for (t, acc) in acc.iter().enumerate() {
+            for (j, &s) in acc.iter().enumerate() {
+                if let Some(dst) = out.get_mut(j0 + t * NR + j) {
+                    *dst = s;
+                }
+            }
         }
         j0 += GROUP * NR;
+    }
+}
+
+/// `rows` rows of `n` values from `src` (row stride `src_ld`) to `dst` (row stride
+/// `dst_ld`), for narrow rows (no `memcpy` call per row): whole blocks of [`NR`] values
+/// are moved, so up to `padded(n) - n` values past each destination row receive junk.
+/// Rows are copied in increasing order, so that the junk lands where a later row is then
+/// written, or in the padding columns of a padded destination (which [`product`] never
+/// lets reach a stored result: every lane is computed independently of the others); the
+/// last rows, whose blocks would overrun a slice, are copied value by value.
+///
+/// # Panics
+/// If a slice is too short for `rows` rows.
+pub fn copy_rows(src: &[f32], src_ld: usize, dst: &mut [f32], dst_ld: usize, n: usize, rows: usize) {
+    if rows == 0 || n == 0 {
+        return;
+    }
+    assert!(src_ld >= n && dst_ld >= n, "copy_rows: stride below n");
+    assert!(src.len() >= (rows - 1) * src_ld + n, "copy_rows: src too short");
+    assert!(dst.len() >= (rows - 1) * dst_ld + n, "copy_rows: dst too short");
+    copy_rows_kernel(Isa::detect(), src, src_ld, dst, dst_ld, n, rows);
+}
+
+multiversion! {
+    fn copy_rows_kernel(src: &[f32], src_ld: usize, dst: &mut [f32], dst_ld: usize, n: usize, rows: usize) {
+        all => match n {
+            1 => copy_fixed::<1>(src, src_ld, dst, dst_ld, rows),
+            2 => copy_fixed::<2>(src, src_ld, dst, dst_ld, rows),
+            4 => copy_fixed::<4>(src, src_ld, dst, dst_ld, rows),
+            8 => copy_fixed::<8>(src, src_ld, dst, dst_ld, rows),
+            _ => copy_blocks(src, src_ld, dst, dst_ld, n, rows),
+        }
+    }
+}
+
+/// [`copy_rows`] of rows of exactly `N` values.
+#[inline(always)]
+fn copy_fixed<const N: usize>(src: &[f32], src_ld: usize, dst: &mut [f32], dst_ld: usize, rows: usize) {
+    for (d, s) in dst.chunks_mut(dst_ld).zip(src.chunks(src_ld)).take(rows) {
+        let s: [f32; N] = s[..N].try_into().unwrap();
+        let d: &mut [f32; N] = (&mut d[..N]).try_into().unwrap();
+        *d = s;
+    }
+}
+
+/// [`copy_rows`] by blocks of [`NR`] values.
+#[inline(always)]
+fn copy_blocks(src: &[f32], src_ld: usize, dst: &mut [f32], dst_ld: usize, n: usize, rows: usize) {
+    let np = padded(n);
+    // Rows whose blocks stay inside both slices.
+    let fits = |len: usize, ld: usize| if len < np { 0 } else { (len - np) / ld + 1 };
+    let blocked = rows.min(fits(src.len(), src_ld)).min(fits(dst.len(), dst_ld));
+    for r in 0..blocked {
+        let s = &src[r * src_ld..r * src_ld + np];
+        let d = &mut dst[r * dst_ld..r * dst_ld + np];
+        for (d, s) in d.chunks_exact_mut(NR).zip(s.chunks_exact(NR)) {
+            let d: &mut [f32; NR] = d.try_into().unwrap();
+            *d = lanes(s);
+        }
+    }
+    for r in blocked..rows {
+        dst[r * dst_ld..r * dst_ld + n].copy_from_slice(&src[r * src_ld..r * src_ld + n]);
     }
 }
 
@@ -697,11 +859,19 @@ mod tests {
                     let prod = a * p.b[q * p.ldb + j];
                     acc += prod;
                 }
-                c[i * p.n + j] = if p.relu { relu(acc) } else { acc };
+                let acc = if p.relu { relu(acc) } else { acc };
+                c[i * p.n + j] = match p.mask {
+                    Some(mask) if mask[i * MASK_LD + j] > 0.0 => acc,
+                    Some(_) => 0.0,
+                    None => acc,
+                };
             }
         }
         c
     }
+
+    /// Row stride of the masks of the tests (and of their outputs).
+    const MASK_LD: usize = 66;
 
     /// Against an f64 reference and, bit for bit, against the sequential `f32` order, on
     /// every SIMD level of this CPU, for ragged shapes, both layouts of `a`, padding full
@@ -718,7 +888,7 @@ mod tests {
             for &k in &ks {
                 for &n in &ns {
                     for op_a in [Op::N, Op::T] {
-                        let variant = cases % 4;
+                        let variant = cases % 5;
                         cases += 1;
                         let pad = if variant % 2 == 0 { 0 } else { 3 };
                         let a = match op_a {
@@ -732,14 +902,18 @@ mod tests {
                         // Trim the storage to exactly what the shape needs.
                         let a_len = match op_a {
                             Op::N => (m - 1) * lda + k,
-                            Op::T => k.saturating_sub(1) * lda + m,
+                            Op::T => k * lda,
                         };
                         let a = &a[..a_len.max(if k == 0 { 0 } else { 1 })];
                         let ldb = padded(n) + if variant < 2 { 0 } else { NR };
                         let b = strided(k, n, ldb, f32::NAN, &mut rng);
-                        let b = &b[..k.saturating_sub(1) * ldb + if k == 0 { 0 } else { padded(n) }];
+                        let b = &b[..k * ldb];
                         let mut bias = strided(1, n, padded(n), f32::NAN, &mut rng);
                         bias.truncate(padded(n));
+                        // Both signs, zeros and NaN; laid out with the output's stride.
+                        let mask: Vec<f32> = (0..m * MASK_LD)
+                            .map(|i| [1.0, -1.0, 0.0, f32::NAN, 0.5][i % 5])
+                            .collect();
                         let p = Product {
                             m,
                             k,
@@ -750,10 +924,13 @@ mod tests {
                             b,
                             ldb,
                             bias: (variant != 1).then_some(&bias[..]),
-                            relu: variant == 2,
+                            relu: variant == 2 || variant == 4,
+                            mask: (variant >= 3).then_some(&mask[..]),
                         };
                         let want = sequential(&p);
-                        let ldc = n + 2;
+                        // Output stride wider than n (the extra columns must stay
+                        // untouched); masked products use the masks' stride.
+                        let ldc = if p.mask.is_some() { MASK_LD } else { n + 2 };
                         for isa in Isa::available() {
                             let mut c = vec![7.0f32; m * ldc];
                             product_on(isa, &p, &mut c, ldc);
@@ -766,7 +943,7 @@ mod tests {
                                         "{isa:?} m={m} k={k} n={n} {op_a:?} variant {variant} at ({i},{j})"
                                     );
                                 }
-                                assert_eq!(c[i * ldc + n..i * ldc + ldc], [7.0, 7.0]);
+                                assert!(c[i * ldc + n..i * ldc + ldc].iter().all(|&v| v == 7.0));
                             }
                         }
                         // And the f64 definition (bias and ReLU included).
@@ -788,6 +965,11 @@ mod tests {
                                 }
                                 if p.relu {
                                     dot = dot.max(0.0);
+                                }
+                                if let Some(mask) = p.mask {
+                                    if !(mask[i * MASK_LD + j] > 0.0) {
+                                        dot = 0.0;
+                                    }
                                 }
                                 let got = f64::from(want[i * n + j]);
                                 let tol = (k as f64 + 2.0) * f64::from(f32::EPSILON) * mag + 1e-30;
@@ -831,6 +1013,7 @@ mod tests {
                 ldb: padded(n),
                 bias: Some(&bias),
                 relu: true,
+                mask: None,
             };
             let want = sequential(&p);
             for isa in Isa::available() {
@@ -845,9 +1028,7 @@ mod tests {
     fn element_wise_kernels_agree_on_every_level() {
         let mut rng = crate::seed::rng(13);
         let x: Vec<f32> = (0..1003).map(|_| rng.random_range(-3.0..3.0)).collect();
-        let d: Vec<f32> = (0..1003).map(|_| rng.random_range(-3.0..3.0)).collect();
         let tanh_ref: Vec<f32> = x.iter().map(|&v| tanh(v)).collect();
-        let mask_ref: Vec<f32> = d.iter().zip(&x).map(|(&d, &x)| if x > 0.0 { d } else { 0.0 }).collect();
         let (rows, n, ld) = (17, 37, 48);
         let mat = strided(rows, n, ld, f32::NAN, &mut rng);
         let sums_ref: Vec<f32> = (0..n)
@@ -857,12 +1038,32 @@ mod tests {
             let mut t = x.clone();
             tanh_kernel(isa, &mut t);
             assert!(t.iter().zip(&tanh_ref).all(|(a, b)| a.to_bits() == b.to_bits()), "{isa:?}");
-            let mut m = d.clone();
-            relu_mask_kernel(isa, &mut m, &x);
-            assert_eq!(m, mask_ref, "{isa:?}");
             let mut s = vec![0.0f32; n];
             column_sums_kernel(isa, &mat, ld, rows, &mut s);
             assert!(s.iter().zip(&sums_ref).all(|(a, b)| a.to_bits() == b.to_bits()), "{isa:?}");
+        }
+    }
+
+    /// Narrow row copies: the `n` values of every row arrive, nothing outside the
+    /// destination slice or (for a compact destination) outside its rows is touched.
+    #[test]
+    fn narrow_row_copies_move_every_row() {
+        let mut rng = crate::seed::rng(14);
+        for &n in &[1, 2, 3, 8, 15, 16, 17, 29, 37, 64] {
+            for &rows in &[1, 2, 7, 33] {
+                for (src_ld, dst_ld) in [(n, padded(n)), (padded(n), n), (n, n), (padded(n) + 5, n + 1)] {
+                    let src: Vec<f32> = (0..(rows - 1) * src_ld + n).map(|_| rng.random_range(-1.0..1.0)).collect();
+                    let len = (rows - 1) * dst_ld + n;
+                    for isa in Isa::available() {
+                        let mut dst = vec![f32::NAN; len + 3];
+                        copy_rows_kernel(isa, &src, src_ld, &mut dst[..len], dst_ld, n, rows);
+                        for r in 0..rows {
+                            assert_eq!(dst[r * dst_ld..r * dst_ld + n], src[r * src_ld..r * src_ld + n]);
+                        }
+                        assert!(dst[len..].iter().all(|v| v.is_nan()), "wrote past the slice");
+                    }
+                }
+            }
         }
     }
 

@@ -9,6 +9,10 @@ const BETA1: f64 = 0.9;
 const BETA2: f64 = 0.999;
 /// Denominator offset.
 const EPS: f32 = 1e-8;
+/// Gradients below this magnitude (`2^-58`) count as zero: their square would underflow.
+const TINY_GRAD: f32 = 3.469_446_9e-18;
+/// Moments below this magnitude (`2^-100`) are flushed to zero.
+const TINY_MOMENT: f32 = 7.888_609e-31;
 
 /// Adam's state for one parameter vector: the moment estimates and the bias-correction
 /// powers `beta1^t`, `beta2^t` (kept as running products, so they are the same on every
@@ -134,8 +138,11 @@ fn adam_update(
     let (grad, m, v) = (&grad[..n], &mut m[..n], &mut v[..n]);
     for i in 0..n {
         let g = grad[i];
+        let g = if g.abs() < TINY_GRAD { 0.0 } else { g };
         let mi = b1 * m[i] + (1.0 - b1) * g;
         let vi = b2 * v[i] + (1.0 - b2) * g * g;
+        let mi = if mi.abs() < TINY_MOMENT { 0.0 } else { mi };
+        let vi = if vi < TINY_MOMENT { 0.0 } else { vi };
         m[i] = mi;
         v[i] = vi;
         let m_hat = mi / c1;

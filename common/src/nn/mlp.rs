@@ -36,12 +36,15 @@ pub struct Cache {
     capacity: usize,
     /// The widths (input, hidden.., output) the buffers are sized for.
     widths: Vec<usize>,
-    /// The last input, rows padded to `padded(input_dim)` (read transposed by the
-    /// weight gradient of the first layer).
+    /// The last input, `batch x input_dim` (read transposed by the weight gradient of
+    /// the first layer).
     input: Vec<f32>,
-    /// `acts[l]`: the activated output of layer `l`; rows padded to `padded(n_out)`,
-    /// except the last layer's, which are `output_dim` wide (the returned outputs).
+    /// `acts[l]`: the activated output of layer `l`, rows padded to `padded(n_out)`
+    /// (the padding columns are zero for hidden layers).
     acts: Vec<Vec<f32>>,
+    /// The outputs, `batch x output_dim` (when that is not a multiple of `NR`; otherwise
+    /// the last `acts` is the output).
+    out: Vec<f32>,
     /// dL/dz of the current layer, rows padded.
     delta: Vec<f32>,
     /// dL/dx of the current layer (the next `delta`), rows padded.
@@ -50,6 +53,8 @@ pub struct Cache {
     pack: Vec<f32>,
     /// Zero-padded biases of one layer.
     bias: Vec<f32>,
+    /// A padded weight gradient before it is copied into the genome layout.
+    grad: Vec<f32>,
 }
 
 impl Mlp {
@@ -105,9 +110,8 @@ impl Mlp {
             return;
         }
         let capacity = capacity.max(cache.capacity);
-        let last = self.layers.len() - 1;
         let widest = self.widths().map(padded).max().unwrap_or(0);
-        let pack = self
+        let per_layer = self
             .layers
             .iter()
             .map(|&(i, o, _)| (i * padded(o)).max(o * padded(i)))
@@ -115,17 +119,18 @@ impl Mlp {
             .unwrap_or(0);
         cache.capacity = capacity;
         cache.widths = self.widths().collect();
-        cache.input = vec![0.0; padded(self.input_dim()) * capacity];
+        cache.input = vec![0.0; self.input_dim() * capacity];
         cache.acts = self
             .layers
             .iter()
-            .enumerate()
-            .map(|(l, &(_, o, _))| vec![0.0; if l == last { o } else { padded(o) } * capacity])
+            .map(|&(_, o, _)| vec![0.0; padded(o) * capacity])
             .collect();
+        cache.out = vec![0.0; self.output_dim() * capacity];
         cache.delta = vec![0.0; widest * capacity];
         cache.back = vec![0.0; widest * capacity];
-        cache.pack = vec![0.0; pack];
+        cache.pack = vec![0.0; per_layer];
         cache.bias = vec![0.0; widest];
+        cache.grad = vec![0.0; per_layer];
     }
 
     /// Forward pass of `batch` rows of `input` (`batch x input_dim`, row-major) through
@@ -145,16 +150,14 @@ impl Mlp {
         assert_eq!(input.len(), batch * self.input_dim(), "mlp: input shape");
         self.reserve(cache, batch);
         cache.batch = batch;
-        let n_in0 = self.input_dim();
-        let ld0 = padded(n_in0);
-        if n_in0 > 0 {
-            for (dst, src) in cache.input.chunks_exact_mut(ld0).zip(input.chunks_exact(n_in0)) {
-                dst[..n_in0].copy_from_slice(src);
-            }
-        }
+        cache.input[..input.len()].copy_from_slice(input);
         let last = self.layers.len() - 1;
         let Cache {
-            acts, pack, bias, ..
+            acts,
+            out,
+            pack,
+            bias,
+            ..
         } = cache;
         for (l, &(n_in, n_out, w)) in self.layers.iter().enumerate() {
             let (done, rest) = acts.split_at_mut(l);
@@ -163,51 +166,49 @@ impl Mlp {
             } else {
                 (&done[l - 1][..batch * padded(n_in)], padded(n_in))
             };
-            // Hidden outputs are computed over their padded width (zero weights and
-            // biases give zero, ReLU keeps it); the last layer only over its own.
-            let (n, ldc) = if l == last {
-                (n_out, n_out)
-            } else {
-                (padded(n_out), padded(n_out))
-            };
+            // Every output is computed over its padded width: zero weights and biases give
+            // zero padding columns (ReLU keeps them), and every tile is stored whole.
+            let ldy = padded(n_out);
             let weights = &params[w..w + n_in * n_out];
             let b_raw = &params[w + n_in * n_out..w + n_in * n_out + n_out];
-            let (b, ldb, bias) = if n_out % NR == 0 {
-                (weights, n_out, b_raw)
+            let (b, bias) = if n_out == ldy {
+                (weights, b_raw)
             } else {
-                let ldb = padded(n_out);
-                let packed = &mut pack[..n_in * ldb];
-                for (dst, src) in packed.chunks_exact_mut(ldb).zip(weights.chunks_exact(n_out)) {
-                    dst[..n_out].copy_from_slice(src);
-                    dst[n_out..].fill(0.0);
-                }
-                let padded_bias = &mut bias[..ldb];
-                padded_bias[..n_out].copy_from_slice(b_raw);
-                padded_bias[n_out..].fill(0.0);
-                (&pack[..n_in * ldb], ldb, &bias[..ldb])
+                pad_rows(weights, n_out, pack, ldy, n_in);
+                pad_rows(b_raw, n_out, bias, ldy, 1);
+                (&pack[..n_in * ldy], &bias[..ldy])
             };
-            let y = &mut rest[0][..batch * ldc];
+            let y = &mut rest[0][..batch * ldy];
             linalg::product(
                 &Product {
                     m: batch,
                     k: n_in,
-                    n,
+                    n: ldy,
                     a: x,
                     lda,
                     op_a: Op::N,
                     b,
-                    ldb,
+                    ldb: ldy,
                     bias: Some(bias),
                     relu: l < last,
+                    mask: None,
                 },
                 y,
-                ldc,
+                ldy,
             );
-            if l == last && self.output == Output::Tanh {
-                linalg::tanh_in_place(y);
-            }
         }
-        &cache.acts[last][..batch * self.output_dim()]
+        let n_out = self.output_dim();
+        let y = if n_out == padded(n_out) {
+            &mut acts[last][..batch * n_out]
+        } else {
+            let y = &mut out[..batch * n_out];
+            linalg::copy_rows(&acts[last], padded(n_out), y, n_out, n_out, batch);
+            y
+        };
+        if self.output == Output::Tanh {
+            linalg::tanh_in_place(y);
+        }
+        y
     }
 
     /// Backward pass of the last [`Mlp::forward`] in `cache`, given `d_output`, the
@@ -236,64 +237,46 @@ impl Mlp {
             assert_eq!(di.len(), batch * self.input_dim(), "mlp: input gradient shape");
         }
         let last = self.layers.len() - 1;
+        let n_out = self.output_dim();
         let Cache {
             input,
             acts,
+            out,
             delta,
             back,
             pack,
+            grad: grad_pad,
             ..
         } = cache;
         // `delta` holds dL/dz of the current layer (before its activation), rows padded.
-        let n_out = self.output_dim();
-        if n_out > 0 {
-            let ldd = padded(n_out);
-            let out = &acts[last][..batch * n_out];
-            let rows = delta.chunks_exact_mut(ldd).zip(d_output.chunks_exact(n_out));
-            match self.output {
-                Output::Tanh => {
-                    for ((d, g), a) in rows.zip(out.chunks_exact(n_out)) {
-                        for ((d, &g), &a) in d.iter_mut().zip(g).zip(a) {
-                            *d = g * (1.0 - a * a);
-                        }
-                    }
-                }
-                Output::Linear => {
-                    for (d, g) in rows {
-                        d[..n_out].copy_from_slice(g);
+        let ldd = padded(n_out);
+        match self.output {
+            Output::Tanh => {
+                let y: &[f32] = if n_out == ldd { &acts[last] } else { out };
+                let rows = delta.chunks_exact_mut(ldd).zip(d_output.chunks_exact(n_out));
+                for ((d, g), y) in rows.zip(y.chunks_exact(n_out)) {
+                    for ((d, &g), &y) in d.iter_mut().zip(g).zip(y) {
+                        *d = g * (1.0 - y * y);
                     }
                 }
             }
+            Output::Linear => linalg::copy_rows(d_output, n_out, delta, ldd, n_out, batch),
         }
         let mut d_input = d_input;
         for l in (0..self.layers.len()).rev() {
             let (n_in, n_out, w) = self.layers[l];
             let (ldx, ldd) = (padded(n_in), padded(n_out));
-            let x = if l == 0 {
-                &input[..batch * ldx]
+            // The input of the layer: the network's input as given (unpadded), or the
+            // padded activations of the previous layer.
+            let (x, x_ld) = if l == 0 {
+                (&input[..batch * n_in], n_in)
             } else {
-                &acts[l - 1][..batch * ldx]
+                (&acts[l - 1][..batch * ldx], ldx)
             };
             let d = &delta[..batch * ldd];
             if let Some(g) = grad.as_deref_mut() {
                 let (gw, rest) = g[w..].split_at_mut(n_in * n_out);
-                // dW = x^T delta: `x` read transposed (its padded rows make full tiles).
-                linalg::product(
-                    &Product {
-                        m: n_in,
-                        k: batch,
-                        n: n_out,
-                        a: x,
-                        lda: ldx,
-                        op_a: Op::T,
-                        b: d,
-                        ldb: ldd,
-                        bias: None,
-                        relu: false,
-                    },
-                    gw,
-                    n_out,
-                );
+                weight_gradient(x, x_ld, n_in, d, n_out, batch, gw, grad_pad);
                 linalg::column_sums(d, ldd, batch, &mut rest[..n_out]);
             }
             let di = if l == 0 { d_input.take() } else { None };
@@ -309,29 +292,94 @@ impl Mlp {
                 }
                 row[n_in..].fill(0.0);
             }
-            let dx_product = Product {
-                m: batch,
-                k: n_out,
-                n: if l == 0 { n_in } else { ldx },
-                a: d,
-                lda: ldd,
-                op_a: Op::N,
-                b: &pack[..n_out * ldx],
-                ldb: ldx,
-                bias: None,
-                relu: false,
-            };
-            match di {
-                Some(di) => linalg::product(&dx_product, di, n_in),
-                None => {
-                    let dx = &mut back[..batch * ldx];
-                    linalg::product(&dx_product, dx, ldx);
+            let dx = &mut back[..batch * ldx];
+            linalg::product(
+                &Product {
+                    m: batch,
+                    k: n_out,
+                    n: ldx,
+                    a: d,
+                    lda: ldd,
+                    op_a: Op::N,
+                    b: &pack[..n_out * ldx],
+                    ldb: ldx,
+                    bias: None,
+                    relu: false,
                     // Through the ReLU of layer l - 1, whose output is this layer's input.
-                    linalg::relu_mask(dx, x);
-                    std::mem::swap(delta, back);
-                }
+                    mask: (l > 0).then_some(x),
+                },
+                dx,
+                ldx,
+            );
+            match di {
+                Some(di) => linalg::copy_rows(dx, ldx, di, n_in, n_in, batch),
+                None => std::mem::swap(delta, back),
             }
         }
+    }
+}
+
+/// `rows` rows of `n` values from `src` (stride `n`) into `dst` (stride `ld >= n`),
+/// zeroing the padding columns.
+fn pad_rows(src: &[f32], n: usize, dst: &mut [f32], ld: usize, rows: usize) {
+    if n == 0 {
+        return;
+    }
+    for (d, s) in dst.chunks_exact_mut(ld).zip(src.chunks_exact(n)).take(rows) {
+        d[..n].copy_from_slice(s);
+        d[n..].fill(0.0);
+    }
+}
+
+/// `gw (n_in x n_out) = x^T d` over `batch` rows of `x` (stride `x_ld`, `n_in` or
+/// `padded(n_in)`) and `d` (stride `padded(n_out)`), as `x^T d` or, when that needs fewer
+/// tiles (narrow outputs, padded `x`), as `(d^T x)^T`; each element is the same sum in the
+/// same order either way.
+#[allow(clippy::too_many_arguments)]
+fn weight_gradient(
+    x: &[f32],
+    x_ld: usize,
+    n_in: usize,
+    d: &[f32],
+    n_out: usize,
+    batch: usize,
+    gw: &mut [f32],
+    scratch: &mut [f32],
+) {
+    let (ldx, ldd) = (padded(n_in), padded(n_out));
+    let product = |a: &[f32], lda: usize, m: usize, b: &[f32], ldb: usize, c: &mut [f32]| {
+        linalg::product(
+            &Product {
+                m,
+                k: batch,
+                n: ldb,
+                a,
+                lda,
+                op_a: Op::T,
+                b,
+                ldb,
+                bias: None,
+                relu: false,
+                mask: None,
+            },
+            c,
+            ldb,
+        );
+    };
+    if x_ld == ldx && n_out * (ldx / NR) < n_in * (ldd / NR) {
+        let gt = &mut scratch[..n_out * ldx];
+        product(d, ldd, n_out, x, ldx, gt);
+        for (q, row) in gw.chunks_exact_mut(n_out).enumerate() {
+            for (j, g) in row.iter_mut().enumerate() {
+                *g = gt[j * ldx + q];
+            }
+        }
+    } else if n_out == ldd {
+        product(x, x_ld, n_in, d, ldd, gw);
+    } else {
+        let g = &mut scratch[..n_in * ldd];
+        product(x, x_ld, n_in, d, ldd, g);
+        linalg::copy_rows(g, ldd, gw, n_out, n_out, n_in);
     }
 }
 
