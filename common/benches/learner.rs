@@ -9,7 +9,8 @@
 //!   forward and backward to its action input, actor backward, one Adam step;
 //! - `train_300/<case>`: a generation's critic training (300 critic steps with sampling
 //!   and the 150 delayed greedy actor steps and soft updates);
-//! - `pg_offspring/<case>`: one offspring's 100 policy-gradient steps with sampling.
+//! - `pg_offspring/<case>`: one offspring's 100 policy-gradient steps on the
+//!   generation's pre-sampled state minibatches.
 //!
 //! Cases (thesis Table A.2 sizes): `point_maze` (obs 2, action 2, hidden 16, 16) and
 //! `ant` (obs 29, action 8, hidden 64, 64); critics `obs + action -> hidden -> 1`.
@@ -104,8 +105,10 @@ fn bench(c: &mut Criterion) {
             b.iter(|| black_box(td3.train(&replay, &mut rng)))
         });
         let parent = td3.greedy().to_vec();
+        let mut batches = Vec::new();
+        td3.sample_pg_batches(&replay, &mut rng, &mut batches);
         group.bench_function(format!("pg_offspring/{}", case.name), |b| {
-            b.iter(|| black_box(td3.improve(&parent, &replay, &mut rng, &mut scratch)))
+            b.iter(|| black_box(td3.improve(&parent, &batches, &mut scratch)))
         });
         group.sample_size(100);
     }

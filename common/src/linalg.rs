@@ -71,7 +71,9 @@ pub fn gemm(
         Op::N => (n as isize, 1),
         Op::T => (1, k as isize),
     };
-    sgemm(m, k, n, alpha, a, rsa, csa, b, rsb, csb, beta, c, n as isize);
+    sgemm(
+        m, k, n, alpha, a, rsa, csa, b, rsb, csb, beta, c, n as isize,
+    );
 }
 
 /// `matrixmultiply` takes raw pointers and strides.
@@ -135,8 +137,17 @@ pub enum Isa {
 }
 
 impl Isa {
-    /// The widest level this CPU supports.
+    /// The widest level this CPU supports (in unit tests, at most the level set by
+    /// [`with_isa_cap`]).
     pub fn detect() -> Self {
+        let top = Self::cpu();
+        #[cfg(test)]
+        let top = top.min(ISA_CAP.with(std::cell::Cell::get));
+        top
+    }
+
+    /// The widest level this CPU supports.
+    fn cpu() -> Self {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f") {
@@ -154,12 +165,28 @@ impl Isa {
 
     /// Every level this CPU supports, narrowest first.
     pub fn available() -> Vec<Self> {
-        let top = Self::detect();
+        let top = Self::cpu();
         [Isa::Base, Isa::Avx, Isa::Avx2, Isa::Avx512]
             .into_iter()
             .filter(|&l| l <= top)
             .collect()
     }
+}
+
+#[cfg(test)]
+thread_local! {
+    /// The widest level [`Isa::detect`] reports on this thread (unit tests only).
+    static ISA_CAP: std::cell::Cell<Isa> = const { std::cell::Cell::new(Isa::Avx512) };
+}
+
+/// Runs `f` with [`Isa::detect`] reporting at most `isa` on this thread (unit tests only:
+/// to run whole computations on every SIMD level and compare the bits).
+#[cfg(test)]
+pub(crate) fn with_isa_cap<R>(isa: Isa, f: impl FnOnce() -> R) -> R {
+    let old = ISA_CAP.with(|c| c.replace(isa));
+    let r = f();
+    ISA_CAP.with(|c| c.set(old));
+    r
 }
 
 /// Defines `fn $name(isa: Isa, args..)` that runs `$body` compiled for the widest SIMD
@@ -283,6 +310,10 @@ pub struct Product<'a> {
     /// the mask is `> 0` and set to zero elsewhere (the backward pass through a ReLU whose
     /// outputs are the mask).
     pub mask: Option<&'a [f32]>,
+    /// Whether to also write the column sums of `b`, `sum over q of b[q][j]` (`q`
+    /// increasing, from zero), as an extra output row `m` (then `c` holds `m + 1` rows):
+    /// the bias gradient next to a weight gradient `x^T d`, at little extra cost.
+    pub sums: bool,
 }
 
 impl Product<'_> {
@@ -294,7 +325,8 @@ impl Product<'_> {
         }
         let np = padded(n);
         assert!(ldc >= n, "product: ldc < n");
-        assert!(c.len() >= (m - 1) * ldc + n, "product: c too short");
+        let rows = if self.sums { m + 1 } else { m };
+        assert!(c.len() >= (rows - 1) * ldc + n, "product: c too short");
         if let Some(bias) = self.bias {
             assert!(bias.len() >= np, "product: bias shorter than padded(n)");
         }
@@ -307,7 +339,10 @@ impl Product<'_> {
         match self.op_a {
             Op::N => {
                 assert!(self.lda >= k, "product: lda < k");
-                assert!(self.a.len() >= (m - 1) * self.lda + k, "product: a too short");
+                assert!(
+                    self.a.len() >= (m - 1) * self.lda + k,
+                    "product: a too short"
+                );
             }
             Op::T => {
                 assert!(self.lda >= m, "product: lda < m");
@@ -358,15 +393,11 @@ multiversion! {
 /// All output rows in tiles of `MR` rows, then the leftover rows in tiles of 4, 2, 1;
 /// `BUDGET` is the number of `NR`-wide accumulator rows a tile may hold.
 #[inline(always)]
-fn rows_of_tiles<const MR: usize, const BUDGET: usize>(
-    p: &Product<'_>,
-    c: &mut [f32],
-    ldc: usize,
-) {
+fn rows_of_tiles<const MR: usize, const BUDGET: usize>(p: &Product<'_>, c: &mut [f32], ldc: usize) {
     let m = p.m;
     let mut i0 = 0;
     while i0 + MR <= m {
-        tile_row::<MR, BUDGET>(p, i0, MR, c, ldc);
+        tile_row_sums::<MR, BUDGET>(p, i0, MR, c, ldc);
         i0 += MR;
     }
     if i0 == m {
@@ -375,31 +406,49 @@ fn rows_of_tiles<const MR: usize, const BUDGET: usize>(
     // A transposed `a` padded to at least `i0 + MR` columns: one full tile whose extra
     // rows read padding and are not stored.
     if p.op_a == Op::T && i0 + MR <= p.lda {
-        tile_row::<MR, BUDGET>(p, i0, m - i0, c, ldc);
+        tile_row_sums::<MR, BUDGET>(p, i0, m - i0, c, ldc);
         return;
     }
     if MR > 4 {
         while i0 + 4 <= m {
-            tile_row::<4, BUDGET>(p, i0, 4, c, ldc);
+            tile_row_sums::<4, BUDGET>(p, i0, 4, c, ldc);
             i0 += 4;
         }
     }
     if MR > 2 {
         while i0 + 2 <= m {
-            tile_row::<2, BUDGET>(p, i0, 2, c, ldc);
+            tile_row_sums::<2, BUDGET>(p, i0, 2, c, ldc);
             i0 += 2;
         }
     }
     while i0 < m {
-        tile_row::<1, BUDGET>(p, i0, 1, c, ldc);
+        tile_row_sums::<1, BUDGET>(p, i0, 1, c, ldc);
         i0 += 1;
     }
 }
 
-/// Output rows `i0 .. i0 + rows` (`rows <= MR`), all columns: groups of `NB = BUDGET /
-/// MR` (at most 4) column blocks, then single blocks.
+/// [`tile_row`], with the column sums (`S = 1`) if asked for and this is the first row
+/// of tiles.
 #[inline(always)]
-fn tile_row<const MR: usize, const BUDGET: usize>(
+fn tile_row_sums<const MR: usize, const BUDGET: usize>(
+    p: &Product<'_>,
+    i0: usize,
+    rows: usize,
+    c: &mut [f32],
+    ldc: usize,
+) {
+    if p.sums && i0 == 0 {
+        tile_row::<MR, BUDGET, 1>(p, i0, rows, c, ldc);
+    } else {
+        tile_row::<MR, BUDGET, 0>(p, i0, rows, c, ldc);
+    }
+}
+
+/// Output rows `i0 .. i0 + rows` (`rows <= MR`), all columns: groups of `NB = BUDGET /
+/// MR` (at most 4) column blocks, then single blocks; with `S = 1`, also the column sums
+/// of `b` into row `m`.
+#[inline(always)]
+fn tile_row<const MR: usize, const BUDGET: usize, const S: usize>(
     p: &Product<'_>,
     i0: usize,
     rows: usize,
@@ -410,18 +459,18 @@ fn tile_row<const MR: usize, const BUDGET: usize>(
     let mut j = 0;
     if BUDGET / MR >= 4 {
         while j + 4 <= blocks {
-            tile::<MR, 4>(p, i0, rows, j * NR, c, ldc);
+            tile::<MR, 4, S>(p, i0, rows, j * NR, c, ldc);
             j += 4;
         }
     }
     if BUDGET / MR >= 2 {
         while j + 2 <= blocks {
-            tile::<MR, 2>(p, i0, rows, j * NR, c, ldc);
+            tile::<MR, 2, S>(p, i0, rows, j * NR, c, ldc);
             j += 2;
         }
     }
     while j < blocks {
-        tile::<MR, 1>(p, i0, rows, j * NR, c, ldc);
+        tile::<MR, 1, S>(p, i0, rows, j * NR, c, ldc);
         j += 1;
     }
 }
@@ -433,9 +482,10 @@ const LANE_INDEX: [usize; 8] = [0, 1, 2, 3, 4, 5, 6, 7];
 type Tile<const MR: usize, const NB: usize> = [[[f32; NR]; NB]; MR];
 
 /// The tile at rows `i0 .. i0 + rows` (`rows <= MR`; the tile computes `MR`) and columns
-/// `j0 .. j0 + NB * NR` (those below `n` are stored).
+/// `j0 .. j0 + NB * NR` (those below `n` are stored); with `S = 1`, also the column sums
+/// of `b` over these columns, into row `m`.
 #[inline(always)]
-fn tile<const MR: usize, const NB: usize>(
+fn tile<const MR: usize, const NB: usize, const S: usize>(
     p: &Product<'_>,
     i0: usize,
     rows: usize,
@@ -447,13 +497,20 @@ fn tile<const MR: usize, const NB: usize>(
         Some(bias) => [std::array::from_fn(|t| lanes(&bias[j0 + t * NR..])); MR],
         None => [[[0.0; NR]; NB]; MR],
     };
+    let mut sums: Tile<S, NB> = [[[0.0; NR]; NB]; S];
     if p.k > 0 {
-        acc = match p.op_a {
-            Op::N => k_loop_rows(p, i0, j0, acc),
-            Op::T => k_loop_cols(p, i0, j0, std::hint::black_box(&LANE_INDEX), acc),
+        (acc, sums) = match p.op_a {
+            Op::N => k_loop_rows(p, i0, j0, acc, sums),
+            Op::T => k_loop_cols(p, i0, j0, std::hint::black_box(&LANE_INDEX), acc, sums),
         };
     }
     let cols = (NB * NR).min(p.n - j0);
+    for sums in &sums {
+        let start = p.m * ldc + j0;
+        for (d, &v) in c[start..start + cols].iter_mut().zip(sums.iter().flatten()) {
+            *d = v;
+        }
+    }
     let at = (i0 * ldc + j0, ldc);
     if rows == MR && cols == NB * NR {
         // Full tile. Block-wise stores (with the activation fused in), so that LLVM
@@ -504,7 +561,11 @@ fn store_part<const MR: usize, const NB: usize>(
 ) {
     for (r, acc) in acc.iter().enumerate().take(rows) {
         let start = at.0 + r * at.1;
-        for (j, (d, &v)) in c[start..start + cols].iter_mut().zip(acc.iter().flatten()).enumerate() {
+        for (j, (d, &v)) in c[start..start + cols]
+            .iter_mut()
+            .zip(acc.iter().flatten())
+            .enumerate()
+        {
             let v = if p.relu { relu(v) } else { v };
             *d = match p.mask {
                 Some(mask) if mask[start + j] > 0.0 => v,
@@ -527,12 +588,13 @@ fn lanes(v: &[f32]) -> [f32; NR] {
 /// The tile goes in and out by value: behind a `&mut`, LLVM keeps it in memory and
 /// stores it on every step.
 #[inline(always)]
-fn k_loop_rows<const MR: usize, const NB: usize>(
+fn k_loop_rows<const MR: usize, const NB: usize, const S: usize>(
     p: &Product<'_>,
     i0: usize,
     j0: usize,
     mut acc: Tile<MR, NB>,
-) -> Tile<MR, NB> {
+    mut sums: Tile<S, NB>,
+) -> (Tile<MR, NB>, Tile<S, NB>) {
     let (k, lda) = (p.k, p.lda);
     let rows: [&[f32]; MR] = std::array::from_fn(|r| &p.a[(i0 + r) * lda..(i0 + r) * lda + k]);
     for (q, b_row) in p.b.chunks_exact(p.ldb).take(k).enumerate() {
@@ -546,8 +608,9 @@ fn k_loop_rows<const MR: usize, const NB: usize>(
                 }
             }
         }
+        add_rows(&mut sums, &bp);
     }
-    acc
+    (acc, sums)
 }
 
 /// `acc[r][.][j] += a(i0 + r, q) * b[q][j0 + j]` for `q = 0..k`, `a` read column-wise:
@@ -557,13 +620,14 @@ fn k_loop_rows<const MR: usize, const NB: usize>(
 /// LLVM's SLP vectoriser would otherwise vectorise across the tile's rows (narrow
 /// vectors, broadcasts of `b`, spilled accumulators) instead of along `b`'s row.
 #[inline(always)]
-fn k_loop_cols<const MR: usize, const NB: usize>(
+fn k_loop_cols<const MR: usize, const NB: usize, const S: usize>(
     p: &Product<'_>,
     i0: usize,
     j0: usize,
     lane_index: &[usize; 8],
     mut acc: Tile<MR, NB>,
-) -> Tile<MR, NB> {
+    mut sums: Tile<S, NB>,
+) -> (Tile<MR, NB>, Tile<S, NB>) {
     let lane: [usize; MR] = std::array::from_fn(|r| lane_index[r % 8] % MR);
     let a_rows = p.a.chunks_exact(p.lda);
     for (a_row, b_row) in a_rows.zip(p.b.chunks_exact(p.ldb)).take(p.k) {
@@ -578,8 +642,21 @@ fn k_loop_cols<const MR: usize, const NB: usize>(
                 }
             }
         }
+        add_rows(&mut sums, &bp);
     }
-    acc
+    (acc, sums)
+}
+
+/// `sums[s][t][j] += bp[t][j]` (for the `S <= 1` rows of column sums).
+#[inline(always)]
+fn add_rows<const S: usize, const NB: usize>(sums: &mut Tile<S, NB>, bp: &[[f32; NR]; NB]) {
+    for sums in sums.iter_mut() {
+        for (acc, bp) in sums.iter_mut().zip(bp) {
+            for (c, &y) in acc.iter_mut().zip(bp) {
+                *c += y;
+            }
+        }
+    }
 }
 
 /// ReLU; maps NaN to 0 like the policy's forward pass.
@@ -600,7 +677,10 @@ pub fn column_sums(d: &[f32], ld: usize, rows: usize, out: &mut [f32]) {
     let n = out.len();
     assert!(ld >= padded(n), "column_sums: ld < padded(n)");
     if rows > 0 {
-        assert!(d.len() >= (rows - 1) * ld + padded(n), "column_sums: d too short");
+        assert!(
+            d.len() >= (rows - 1) * ld + padded(n),
+            "column_sums: d too short"
+        );
     }
     column_sums_kernel(Isa::detect(), d, ld, rows, out);
 }
@@ -652,13 +732,26 @@ fn column_sums_generic(d: &[f32], ld: usize, rows: usize, out: &mut [f32]) {
 ///
 /// # Panics
 /// If a slice is too short for `rows` rows.
-pub fn copy_rows(src: &[f32], src_ld: usize, dst: &mut [f32], dst_ld: usize, n: usize, rows: usize) {
+pub fn copy_rows(
+    src: &[f32],
+    src_ld: usize,
+    dst: &mut [f32],
+    dst_ld: usize,
+    n: usize,
+    rows: usize,
+) {
     if rows == 0 || n == 0 {
         return;
     }
     assert!(src_ld >= n && dst_ld >= n, "copy_rows: stride below n");
-    assert!(src.len() >= (rows - 1) * src_ld + n, "copy_rows: src too short");
-    assert!(dst.len() >= (rows - 1) * dst_ld + n, "copy_rows: dst too short");
+    assert!(
+        src.len() >= (rows - 1) * src_ld + n,
+        "copy_rows: src too short"
+    );
+    assert!(
+        dst.len() >= (rows - 1) * dst_ld + n,
+        "copy_rows: dst too short"
+    );
     copy_rows_kernel(Isa::detect(), src, src_ld, dst, dst_ld, n, rows);
 }
 
@@ -676,7 +769,13 @@ multiversion! {
 
 /// [`copy_rows`] of rows of exactly `N` values.
 #[inline(always)]
-fn copy_fixed<const N: usize>(src: &[f32], src_ld: usize, dst: &mut [f32], dst_ld: usize, rows: usize) {
+fn copy_fixed<const N: usize>(
+    src: &[f32],
+    src_ld: usize,
+    dst: &mut [f32],
+    dst_ld: usize,
+    rows: usize,
+) {
     for (d, s) in dst.chunks_mut(dst_ld).zip(src.chunks(src_ld)).take(rows) {
         let s: [f32; N] = s[..N].try_into().unwrap();
         let d: &mut [f32; N] = (&mut d[..N]).try_into().unwrap();
@@ -690,7 +789,9 @@ fn copy_blocks(src: &[f32], src_ld: usize, dst: &mut [f32], dst_ld: usize, n: us
     let np = padded(n);
     // Rows whose blocks stay inside both slices.
     let fits = |len: usize, ld: usize| if len < np { 0 } else { (len - np) / ld + 1 };
-    let blocked = rows.min(fits(src.len(), src_ld)).min(fits(dst.len(), dst_ld));
+    let blocked = rows
+        .min(fits(src.len(), src_ld))
+        .min(fits(dst.len(), dst_ld));
     for r in 0..blocked {
         let s = &src[r * src_ld..r * src_ld + np];
         let d = &mut dst[r * dst_ld..r * dst_ld + np];
@@ -926,6 +1027,7 @@ mod tests {
                             bias: (variant != 1).then_some(&bias[..]),
                             relu: variant == 2 || variant == 4,
                             mask: (variant >= 3).then_some(&mask[..]),
+                            sums: false,
                         };
                         let want = sequential(&p);
                         // Output stride wider than n (the extra columns must stay
@@ -973,7 +1075,10 @@ mod tests {
                                 }
                                 let got = f64::from(want[i * n + j]);
                                 let tol = (k as f64 + 2.0) * f64::from(f32::EPSILON) * mag + 1e-30;
-                                assert!((got - dot).abs() <= tol, "m={m} k={k} n={n}: {got} vs {dot}");
+                                assert!(
+                                    (got - dot).abs() <= tol,
+                                    "m={m} k={k} n={n}: {got} vs {dot}"
+                                );
                             }
                         }
                     }
@@ -1014,12 +1119,16 @@ mod tests {
                 bias: Some(&bias),
                 relu: true,
                 mask: None,
+                sums: false,
             };
             let want = sequential(&p);
             for isa in Isa::available() {
                 let mut c = vec![0.0f32; m * n];
                 product_on(isa, &p, &mut c, n);
-                assert!(c.iter().zip(&want).all(|(x, y)| x.to_bits() == y.to_bits()), "{isa:?} {m}x{k}x{n}");
+                assert!(
+                    c.iter().zip(&want).all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "{isa:?} {m}x{k}x{n}"
+                );
             }
         }
     }
@@ -1037,10 +1146,20 @@ mod tests {
         for isa in Isa::available() {
             let mut t = x.clone();
             tanh_kernel(isa, &mut t);
-            assert!(t.iter().zip(&tanh_ref).all(|(a, b)| a.to_bits() == b.to_bits()), "{isa:?}");
+            assert!(
+                t.iter()
+                    .zip(&tanh_ref)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{isa:?}"
+            );
             let mut s = vec![0.0f32; n];
             column_sums_kernel(isa, &mat, ld, rows, &mut s);
-            assert!(s.iter().zip(&sums_ref).all(|(a, b)| a.to_bits() == b.to_bits()), "{isa:?}");
+            assert!(
+                s.iter()
+                    .zip(&sums_ref)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{isa:?}"
+            );
         }
     }
 
@@ -1051,16 +1170,29 @@ mod tests {
         let mut rng = crate::seed::rng(14);
         for &n in &[1, 2, 3, 8, 15, 16, 17, 29, 37, 64] {
             for &rows in &[1, 2, 7, 33] {
-                for (src_ld, dst_ld) in [(n, padded(n)), (padded(n), n), (n, n), (padded(n) + 5, n + 1)] {
-                    let src: Vec<f32> = (0..(rows - 1) * src_ld + n).map(|_| rng.random_range(-1.0..1.0)).collect();
+                for (src_ld, dst_ld) in [
+                    (n, padded(n)),
+                    (padded(n), n),
+                    (n, n),
+                    (padded(n) + 5, n + 1),
+                ] {
+                    let src: Vec<f32> = (0..(rows - 1) * src_ld + n)
+                        .map(|_| rng.random_range(-1.0..1.0))
+                        .collect();
                     let len = (rows - 1) * dst_ld + n;
                     for isa in Isa::available() {
                         let mut dst = vec![f32::NAN; len + 3];
                         copy_rows_kernel(isa, &src, src_ld, &mut dst[..len], dst_ld, n, rows);
                         for r in 0..rows {
-                            assert_eq!(dst[r * dst_ld..r * dst_ld + n], src[r * src_ld..r * src_ld + n]);
+                            assert_eq!(
+                                dst[r * dst_ld..r * dst_ld + n],
+                                src[r * src_ld..r * src_ld + n]
+                            );
                         }
-                        assert!(dst[len..].iter().all(|v| v.is_nan()), "wrote past the slice");
+                        assert!(
+                            dst[len..].iter().all(|v| v.is_nan()),
+                            "wrote past the slice"
+                        );
                     }
                 }
             }
@@ -1071,7 +1203,11 @@ mod tests {
     fn ulps(a: f32, b: f32) -> u32 {
         let key = |x: f32| {
             let bits = x.to_bits() as i64;
-            if bits < 0x8000_0000 { bits } else { 0x8000_0000 - bits }
+            if bits < 0x8000_0000 {
+                bits
+            } else {
+                0x8000_0000 - bits
+            }
         };
         (key(a) - key(b)).unsigned_abs() as u32
     }
@@ -1094,7 +1230,10 @@ mod tests {
             }
             bits += 61;
         }
-        assert!(worst_truth <= 1, "{worst_truth} ulp from the rounded f64 tanh");
+        assert!(
+            worst_truth <= 1,
+            "{worst_truth} ulp from the rounded f64 tanh"
+        );
         assert!(worst_libm <= 3, "{worst_libm} ulp from libm::tanhf");
         // Dense around the branch points of both implementations.
         for centre in [TANH_TINY, 0.2554, 0.5493, 1.0, 9.0, 10.0, 20.0] {

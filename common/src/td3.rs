@@ -14,8 +14,9 @@
 //!   targets.
 //!
 //! An offspring is improved from a parent genome by `pg_steps` Adam steps (fresh
-//! optimiser state) on `-mean Q1(s, pi(s))` over fresh minibatches of states; the critic
-//! is read-only then, so offspring are independent and can be improved in parallel.
+//! optimiser state) on `-mean Q1(s, pi(s))`, step `k` on the generation's `k`-th state
+//! minibatch (shared by all offspring of the generation, as in QDax); the critic is
+//! read-only then, so offspring are independent and can be improved in parallel.
 //!
 //! Actions inside the learner are in `[-1, 1]` (the `tanh` output of the actor); the
 //! replay buffer maps stored actions from the environment's box onto it.
@@ -199,7 +200,6 @@ pub struct TrainStats {
 /// Reusable buffers of the policy-gradient step.
 #[derive(Debug, Clone, Default)]
 pub struct PgScratch {
-    obs: Vec<f32>,
     sa: Vec<f32>,
     d_q: Vec<f32>,
     d_sa: Vec<f32>,
@@ -459,17 +459,32 @@ impl Td3 {
         -q
     }
 
-    /// The offspring of `parent` after `config.pg_steps` policy-gradient steps against
-    /// critic 1 on state minibatches drawn from `buffer` with `rng` (a fresh Adam with
-    /// `policy_lr`).
+    /// The state minibatches of one generation's policy-gradient steps: `pg_steps`
+    /// batches of `batch_size` states drawn from `buffer` with `rng`, one after the other
+    /// (`pg_steps x batch_size x obs_dim` values into `out`). As in QDax, every offspring
+    /// of the generation takes its `k`-th step on the `k`-th batch.
     ///
     /// # Panics
     /// If the buffer is empty.
+    pub fn sample_pg_batches(&self, buffer: &ReplayBuffer, rng: &mut impl Rng, out: &mut Vec<f32>) {
+        let b = self.config.batch_size as usize;
+        let od = self.actor.input_dim();
+        out.clear();
+        out.reserve(self.config.pg_steps as usize * b * od);
+        let mut one = Vec::with_capacity(b * od);
+        for _ in 0..self.config.pg_steps {
+            buffer.sample_obs(b, rng, &mut one);
+            out.extend_from_slice(&one);
+        }
+    }
+
+    /// The offspring of `parent` after one policy-gradient step against critic 1 on each
+    /// state minibatch of `batches` in turn (see [`Td3::sample_pg_batches`]), with a fresh
+    /// Adam of learning rate `policy_lr`.
     pub fn improve(
         &self,
         parent: &[f32],
-        buffer: &ReplayBuffer,
-        rng: &mut impl Rng,
+        batches: &[f32],
         scratch: &mut PgScratch,
     ) -> Result<Vec<f32>, Td3Error> {
         let n = self.actor.num_params();
@@ -479,15 +494,19 @@ impl Td3 {
                 got: parent.len(),
             });
         }
+        let batch_len = self.config.batch_size as usize * self.actor.input_dim();
+        if batch_len == 0 || !batches.len().is_multiple_of(batch_len) {
+            return Err(Td3Error::Invalid {
+                name: "policy-gradient batches",
+                why: "must be whole minibatches of batch_size states",
+                value: batches.len() as f64,
+            });
+        }
         let mut theta = parent.to_vec();
         let mut adam = Adam::new(n, self.config.policy_lr);
-        let b = self.config.batch_size as usize;
-        let mut obs = std::mem::take(&mut scratch.obs);
-        for _ in 0..self.config.pg_steps {
-            buffer.sample_obs(b, rng, &mut obs);
-            self.pg_step(&mut theta, &mut adam, &obs, scratch);
+        for obs in batches.chunks_exact(batch_len) {
+            self.pg_step(&mut theta, &mut adam, obs, scratch);
         }
-        scratch.obs = obs;
         Ok(theta)
     }
 

@@ -15,10 +15,11 @@
 //!    and the new rows as one replay chunk.
 //!
 //! Random streams: training of generation `g` draws from
-//! `derive(seed, Learner, [TRAIN, g])`, offspring `i` of generation `g` from
-//! `derive(seed, Learner, [OFFSPRING, g, i])`, and the networks are initialised from
-//! `derive(seed, Learner, [INIT])`. The offspring do not share state, so the result
-//! does not depend on the number of learner threads or on their timing.
+//! `derive(seed, Learner, [TRAIN, g])`, the state minibatches of generation `g`'s
+//! policy-gradient steps (shared by its offspring, as in QDax) from
+//! `derive(seed, Learner, [OFFSPRING, g])`, and the networks are initialised from
+//! `derive(seed, Learner, [INIT])`. The offspring do not share mutable state, so the
+//! result does not depend on the number of learner threads or on their timing.
 
 use crate::config::RunConfig;
 use crate::storage::{LearnerCommit, LearnerRecord, ReplayChunk};
@@ -37,7 +38,7 @@ use tokio::sync::oneshot;
 pub const INIT: u64 = 0;
 /// Learner stream path: critic and greedy actor training of a generation.
 pub const TRAIN: u64 = 1;
-/// Learner stream path: policy-gradient improvement of one offspring.
+/// Learner stream path: the state minibatches of a generation's policy-gradient steps.
 pub const OFFSPRING: u64 = 2;
 /// Learner stream path: the parents of a generation's policy-gradient offspring.
 pub const PARENTS: u64 = 3;
@@ -228,15 +229,20 @@ impl LearnerCore {
         if self.buffer.is_empty() {
             return Ok(parents.to_vec());
         }
-        let (td3, buffer, seed) = (&self.td3, &self.buffer, self.seed);
+        let mut rng = seed::rng(seed::derive(
+            self.seed,
+            Stream::Learner,
+            &[OFFSPRING, generation],
+        ));
+        let mut batches = Vec::new();
+        self.td3
+            .sample_pg_batches(&self.buffer, &mut rng, &mut batches);
+        let td3 = &self.td3;
         let improved: Result<Vec<Vec<f32>>, Td3Error> = self.pool.install(|| {
             parents
                 .par_iter()
-                .enumerate()
-                .map_init(PgScratch::default, |scratch, (i, parent)| {
-                    let path = [OFFSPRING, generation, i as u64];
-                    let mut rng = seed::rng(seed::derive(seed, Stream::Learner, &path));
-                    td3.improve(parent, buffer, &mut rng, scratch)
+                .map_init(PgScratch::default, |scratch, parent| {
+                    td3.improve(parent, &batches, scratch)
                 })
                 .collect()
         });

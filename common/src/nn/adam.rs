@@ -9,10 +9,11 @@ const BETA1: f64 = 0.9;
 const BETA2: f64 = 0.999;
 /// Denominator offset.
 const EPS: f32 = 1e-8;
-/// Gradients below this magnitude (`2^-58`) count as zero: their square would underflow.
-const TINY_GRAD: f32 = 3.469_446_9e-18;
-/// Moments below this magnitude (`2^-100`) are flushed to zero.
-const TINY_MOMENT: f32 = 7.888_609e-31;
+/// Gradient components below this magnitude, `2^-58`, count as zero (their square would
+/// fall below the normal range).
+const TINY_GRAD: f32 = f32::from_bits((127 - 58) << 23);
+/// Moments below this magnitude, `2^-100`, are flushed to zero.
+const TINY_MOMENT: f32 = f32::from_bits((127 - 100) << 23);
 
 /// Adam's state for one parameter vector: the moment estimates and the bias-correction
 /// powers `beta1^t`, `beta2^t` (kept as running products, so they are the same on every
@@ -34,7 +35,17 @@ pub struct AdamState {
 /// Adam with learning rate `lr`, `beta1 = 0.9`, `beta2 = 0.999`, `eps = 1e-8`.
 ///
 /// A step is `m = b1 m + (1 - b1) g`, `v = b2 v + (1 - b2) g^2`,
-/// `p -= lr * (m / (1 - b1^t)) / (sqrt(v / (1 - b2^t)) + eps)`, in `f32` per element.
+/// `p -= lr * (m / (1 - b1^t)) / (sqrt(v / (1 - b2^t)) + eps)`, in `f32` per element,
+/// with the same separately rounded operations in the same order for every element
+/// (bit-identical on every machine and SIMD width).
+///
+/// Values that would leave the normal `f32` range are flushed to zero, deterministically:
+/// a gradient component below `2^-58` in magnitude counts as zero, and a moment that
+/// falls below `2^-100` is reset to zero. Otherwise moments of parameters whose gradient
+/// has vanished decay through the subnormal range over thousands of steps, and every
+/// vector instruction touching a subnormal costs a microcode assist (~100 cycles on
+/// x86). The flush moves a parameter by less than `lr * 2^-58 / eps` (`3.5e-13` for
+/// `lr = 1e-3`) per step; in the normal range the update is exactly the formula above.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Adam {
     lr: f32,
@@ -154,6 +165,84 @@ fn adam_update(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::Rng;
+
+    /// The update rule as documented, one element at a time, without any flushing.
+    fn plain_step(
+        lr: f32,
+        c1: f32,
+        c2: f32,
+        p: &mut [f32],
+        g: &[f32],
+        m: &mut [f32],
+        v: &mut [f32],
+    ) {
+        let (b1, b2) = (BETA1 as f32, BETA2 as f32);
+        for i in 0..p.len() {
+            m[i] = b1 * m[i] + (1.0 - b1) * g[i];
+            v[i] = b2 * v[i] + (1.0 - b2) * g[i] * g[i];
+            let m_hat = m[i] / c1;
+            let v_hat = v[i] / c2;
+            p[i] -= lr * m_hat / (v_hat.sqrt() + EPS);
+        }
+    }
+
+    /// In the normal range: exactly the plain formula, on every SIMD level.
+    #[test]
+    fn normal_range_steps_are_the_plain_formula_on_every_level() {
+        let mut rng = crate::seed::rng(21);
+        let n = 1001;
+        let p0: Vec<f32> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let mut want = (p0.clone(), vec![0.0f32; n], vec![0.0f32; n]);
+        let mut adams: Vec<(Isa, Vec<f32>, AdamState)> = Isa::available()
+            .into_iter()
+            .map(|isa| (isa, p0.clone(), AdamState::new(n)))
+            .collect();
+        for t in 1..=50 {
+            let g: Vec<f32> = (0..n)
+                .map(|_| {
+                    let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
+                    sign * rng.random_range(0.5f32..1.0) * 10f32.powi(rng.random_range(-12..2))
+                })
+                .collect();
+            let (c1, c2) = ((1.0 - BETA1.powi(t)) as f32, (1.0 - BETA2.powi(t)) as f32);
+            plain_step(1e-3, c1, c2, &mut want.0, &g, &mut want.1, &mut want.2);
+            for (isa, p, s) in &mut adams {
+                s.t += 1;
+                s.beta1_pow *= BETA1;
+                s.beta2_pow *= BETA2;
+                let (c1, c2) = ((1.0 - s.beta1_pow) as f32, (1.0 - s.beta2_pow) as f32);
+                adam_kernel(*isa, 1e-3, c1, c2, p, &g, &mut s.m, &mut s.v);
+            }
+        }
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for (isa, p, s) in &adams {
+            assert_eq!(bits(p), bits(&want.0), "{isa:?} parameters");
+            assert_eq!(bits(&s.m), bits(&want.1), "{isa:?} first moments");
+            assert_eq!(bits(&s.v), bits(&want.2), "{isa:?} second moments");
+        }
+    }
+
+    /// Vanishing gradients leave no subnormal moments behind, and tiny ones do not move
+    /// the parameters.
+    #[test]
+    fn tiny_values_are_flushed_to_zero() {
+        let mut adam = Adam::new(3, 1e-3);
+        let mut p = vec![0.5f32, -0.25, 1.0];
+        adam.step(&mut p, &[1e-3, -1e-3, 1e-20]);
+        assert_eq!(adam.state().m[2], 0.0);
+        assert_eq!(adam.state().v[2], 0.0);
+        assert_eq!(p[2], 1.0);
+        for _ in 0..5000 {
+            adam.step(&mut p, &[0.0, 0.0, f32::from_bits(1)]);
+            for x in adam.state().m.iter().chain(&adam.state().v) {
+                assert!(!x.is_subnormal(), "subnormal moment {x:e}");
+            }
+        }
+        // The decayed moments reached zero.
+        assert!(adam.state().m.iter().all(|&x| x == 0.0));
+        assert!(adam.state().v.iter().all(|&x| x == 0.0 || x >= TINY_MOMENT));
+    }
 
     /// Adam's first step moves every parameter by `lr` against the gradient's sign.
     #[test]

@@ -229,12 +229,20 @@ impl Mlp {
     ) {
         let batch = cache.batch;
         assert_eq!(params.len(), self.num_params(), "mlp: parameter count");
-        assert_eq!(d_output.len(), batch * self.output_dim(), "mlp: output shape");
+        assert_eq!(
+            d_output.len(),
+            batch * self.output_dim(),
+            "mlp: output shape"
+        );
         if let Some(g) = grad.as_deref() {
             assert_eq!(g.len(), self.num_params(), "mlp: gradient length");
         }
         if let Some(di) = d_input.as_deref() {
-            assert_eq!(di.len(), batch * self.input_dim(), "mlp: input gradient shape");
+            assert_eq!(
+                di.len(),
+                batch * self.input_dim(),
+                "mlp: input gradient shape"
+            );
         }
         let last = self.layers.len() - 1;
         let n_out = self.output_dim();
@@ -253,7 +261,9 @@ impl Mlp {
         match self.output {
             Output::Tanh => {
                 let y: &[f32] = if n_out == ldd { &acts[last] } else { out };
-                let rows = delta.chunks_exact_mut(ldd).zip(d_output.chunks_exact(n_out));
+                let rows = delta
+                    .chunks_exact_mut(ldd)
+                    .zip(d_output.chunks_exact(n_out));
                 for ((d, g), y) in rows.zip(y.chunks_exact(n_out)) {
                     for ((d, &g), &y) in d.iter_mut().zip(g).zip(y) {
                         *d = g * (1.0 - y * y);
@@ -476,6 +486,41 @@ mod tests {
             policy.act(&x[b * 2..b * 2 + 2], &mut a).unwrap();
             for j in 0..2 {
                 assert!((a[j] - out[b * 2 + j]).abs() < 1e-5);
+            }
+        }
+    }
+
+    /// Forward and backward passes give the same bits on every SIMD level of this CPU
+    /// (ragged widths, a batch that is not a multiple of any tile).
+    #[test]
+    fn passes_are_bit_identical_on_every_level() {
+        let mut rng = seed::rng(10);
+        for (input, hidden, output, head) in [
+            (3, vec![5, 17], 2, Output::Tanh),
+            (37, vec![64, 64], 1, Output::Linear),
+            (29, vec![64, 64], 8, Output::Tanh),
+            (2, vec![16, 16], 2, Output::Tanh),
+        ] {
+            let layout = MlpLayout::new(input, &hidden, output).unwrap();
+            let mlp = Mlp::new(layout.clone(), head);
+            let params = init_genome(&layout, &PolicyConfig::default(), &mut rng);
+            let batch = 37;
+            let x = random(batch * input, &mut rng);
+            let w = random(batch * output, &mut rng);
+            let run = || {
+                let mut cache = mlp.cache(batch);
+                let out = mlp.forward(&params, &x, batch, &mut cache).to_vec();
+                let mut grad = vec![0.0f32; params.len()];
+                let mut dx = vec![0.0f32; x.len()];
+                mlp.backward(&params, &mut cache, &w, Some(&mut grad), Some(&mut dx));
+                [out, grad, dx].map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+            };
+            let want = linalg::with_isa_cap(linalg::Isa::Base, run);
+            for isa in linalg::Isa::available() {
+                assert!(
+                    linalg::with_isa_cap(isa, run) == want,
+                    "{isa:?} {input} {hidden:?} {output}"
+                );
             }
         }
     }

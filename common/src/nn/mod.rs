@@ -26,7 +26,11 @@ pub use mlp::{Cache, Mlp, Output};
 /// # Panics
 /// If the slices differ in length.
 pub fn soft_update(target: &mut [f32], source: &[f32], tau: f32) {
-    assert_eq!(target.len(), source.len(), "soft update of different shapes");
+    assert_eq!(
+        target.len(),
+        source.len(),
+        "soft update of different shapes"
+    );
     soft_update_kernel(Isa::detect(), target, source, tau);
 }
 
@@ -53,5 +57,27 @@ mod tests {
         let mut same = vec![0.5f32; 3];
         soft_update(&mut same, &[9.0; 3], 0.0);
         assert_eq!(same, vec![0.5; 3]);
+    }
+
+    #[test]
+    fn soft_update_agrees_on_every_level() {
+        use rand::Rng;
+        let mut rng = crate::seed::rng(5);
+        let t0: Vec<f32> = (0..777).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let s: Vec<f32> = (0..777).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let want: Vec<u32> = t0
+            .iter()
+            .zip(&s)
+            .map(|(&t, &s)| ((1.0 - 0.005f32) * t + 0.005 * s).to_bits())
+            .collect();
+        for isa in Isa::available() {
+            let mut t = t0.clone();
+            soft_update_kernel(isa, &mut t, &s, 0.005);
+            assert_eq!(
+                t.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                want,
+                "{isa:?}"
+            );
+        }
     }
 }

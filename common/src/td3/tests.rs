@@ -172,8 +172,11 @@ fn greedy_actor_and_offspring_converge_on_a_bandit() {
         &PolicyConfig::default(),
         &mut rng,
     );
+    let mut batches = Vec::new();
+    td3.sample_pg_batches(&buffer, &mut rng, &mut batches);
+    assert_eq!(batches.len(), 400 * 128);
     let child = td3
-        .improve(&parent, &buffer, &mut rng, &mut PgScratch::default())
+        .improve(&parent, &batches, &mut PgScratch::default())
         .unwrap();
     let (p, c) = (
         worst_error(td3.actor_network(), &parent),
@@ -209,23 +212,17 @@ fn checkpoints_resume_bit_identically() {
     assert_eq!(sa, sb);
     assert_eq!(a.to_bytes(), b.to_bytes());
     let parent = a.greedy().to_vec();
-    let ca = a
-        .improve(
-            &parent,
-            &buffer,
-            &mut seed::rng(4),
-            &mut PgScratch::default(),
-        )
-        .unwrap();
-    let cb = b
-        .improve(
-            &parent,
-            &buffer,
-            &mut seed::rng(4),
-            &mut PgScratch::default(),
-        )
-        .unwrap();
+    let (mut xa, mut xb) = (Vec::new(), Vec::new());
+    a.sample_pg_batches(&buffer, &mut seed::rng(4), &mut xa);
+    b.sample_pg_batches(&buffer, &mut seed::rng(4), &mut xb);
+    assert_eq!(xa, xb);
+    let ca = a.improve(&parent, &xa, &mut PgScratch::default()).unwrap();
+    let cb = b.improve(&parent, &xb, &mut PgScratch::default()).unwrap();
     assert_eq!(ca, cb);
+    assert!(
+        a.improve(&parent, &xa[1..], &mut PgScratch::default())
+            .is_err()
+    );
     // Bad checkpoints are refused with a reason.
     assert!(Td3::state_from_bytes(&bytes[..bytes.len() - 1]).is_err());
     assert!(Td3::state_from_bytes(b"garbage!").is_err());
