@@ -78,7 +78,7 @@ def learner(args):
         if key not in torch or r["us_per_step"] < torch[key]["us_per_step"]:
             torch[key] = r
     order = [(s, c) for c in ("point_maze", "ant") for s in ("critic_step", "pg_step")]
-    keys = order + sorted((set(rust) | set(torch)) - set(order))
+    keys = order + sorted((set(rust) | set(torch)) - set(order), key=lambda k: (k[1] != "point_maze", k[1], k[0]))
     rows = []
     for step, case in keys:
         if (step, case) not in rust and (step, case) not in torch:

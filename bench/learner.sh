@@ -5,7 +5,9 @@
 # Usage: bench/learner.sh
 #   ELITES_LEARNER_OUTPUT=FILE  use a saved `--output-format bencher` output instead of
 #                               running cargo bench (for re-tabulating)
-#   TORCH_ARGS="..."            extra arguments for td3_torch.py (e.g. "--adam all")
+#   TORCH_ARGS="..."            arguments for td3_torch.py (default "--no-target-update":
+#                               the elites critic_step soft-updates no target, as in the
+#                               thesis targets move only in the delayed actor step)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv=bench/.venv-torch
@@ -24,7 +26,7 @@ else
     cargo bench -p elites-common --bench learner -- --output-format bencher | tee "$tmp/elites.txt"
 fi
 # shellcheck disable=SC2086
-"$py" bench/td3_torch.py --threads 1 ${TORCH_ARGS:-} | tee "$tmp/torch.jsonl"
+"$py" bench/td3_torch.py --threads 1 ${TORCH_ARGS:---no-target-update} | tee "$tmp/torch.jsonl"
 echo "# $(uptime)"
 echo
 "$py" bench/compare.py learner "$tmp/elites.txt" "$tmp/torch.jsonl"

@@ -21,10 +21,11 @@ trap 'rm -rf "$tmp"' EXIT
 echo "# $(uptime)"
 
 run_elites() { # config db
-    echo "# elites run --config $1 --generations $gens (taskset -c 0)"
+    echo "# elites run --config $1 --generations $((gens + 1)) (taskset -c 0)"
     local t0=$SECONDS
+    # --generations counts generation 0 (the initial population), which is not timed.
     taskset -c 0 "${CARGO_TARGET_DIR:-target}/release/elites" run --config "$1" --workers 1 --set pga.threads=1 \
-        --generations "$gens" --db "$2" --quiet
+        --generations "$((gens + 1))" --db "$2" --quiet
     echo "# wall $((SECONDS - t0)) s including CVT and generation 0"
 }
 
