@@ -2,23 +2,30 @@
 //!
 //! Two entry points:
 //!
-//! - [`gemm`], over `matrixmultiply::sgemm` (which picks AVX/FMA or SSE kernels at run
-//!   time), for large general products (the CVT distance filter). Each output element is
-//!   accumulated in the same order for a given CPU whatever the number of threads, so
-//!   results are reproducible on one machine; machines with different SIMD features (FMA
-//!   or not) may differ in the last bits.
+//! - [`gemm`], over `matrixmultiply::sgemm` (which picks AVX-512/AVX2 FMA or SSE kernels
+//!   at run time), for large general products (the CVT distance filter). Each output
+//!   element is accumulated in the same order for a given CPU whatever the number of
+//!   threads, so results are reproducible on one machine; machines with different SIMD
+//!   features (FMA or not) may differ in the last bits.
 //! - [`product`], hand-written register-blocked kernels for the small products of the
 //!   learner's networks (a batch of a few hundred rows through layers a few dozen wide),
 //!   where packing, allocation and dispatch of a general GEMM cost more than the
 //!   arithmetic. They are **bit-identical on every machine**: each output element is its
-//!   initial value (zero or a bias) followed by `+ a[i][p] * b[p][j]` for `p = 0, 1, ..,
+//!   initial value (zero or a bias) followed by `+ a[i][q] * b[q][j]` for `q = 0, 1, ..,
 //!   k - 1`, each a separately rounded `f32` multiply and add (never fused). The tile
 //!   shape and the SIMD width chosen at run time ([`Isa`]) only change how many elements
 //!   are computed side by side, never the operations of one element.
 //!
-//! The module also holds the learner's other vectorised element-wise kernels ([`tanh`],
-//! the ReLU mask, column sums) and the [`multiversion!`] macro that compiles one generic
-//! body for several SIMD levels and picks the widest the CPU has.
+//! The price of that determinism is the fused multiply-add: without it a core retires at
+//! most one 16-lane multiply-and-add pair per cycle (two ports), half what an FMA kernel
+//! can; on the learner's largest products (`256 x 64 x 64`) `matrixmultiply`'s AVX-512 FMA
+//! kernel is about 1.5x faster than [`product`], which runs close to that bound. On the
+//! small ones, [`product`] is faster (no packing, no allocation, fused epilogues).
+//!
+//! The kernels are written once, generically, on fixed-size arrays that LLVM vectorises,
+//! and compiled for several SIMD levels by the `multiversion!` macro, which picks the
+//! widest the CPU has at run time. The module also holds the learner's other vectorised
+//! element-wise kernels: [`tanh`], [`column_sums`] and the narrow-row [`copy_rows`].
 
 /// How an operand is read: as stored, or transposed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -138,7 +145,7 @@ pub enum Isa {
 
 impl Isa {
     /// The widest level this CPU supports (in unit tests, at most the level set by
-    /// [`with_isa_cap`]).
+    /// `with_isa_cap`).
     pub fn detect() -> Self {
         let top = Self::cpu();
         #[cfg(test)]
@@ -272,8 +279,11 @@ pub fn padded(n: usize) -> usize {
     n.div_ceil(NR) * NR
 }
 
-/// One small product `c (m x n) = init + op(a) * b`, optionally through a ReLU, for
-/// [`product`].
+/// One small product `c (m x n) = init + op(a) * b` for [`product`], optionally through
+/// a ReLU and/or a ReLU-gradient mask, optionally with the column sums of `b`.
+///
+/// Tiles of output are stored whole when they fit (`n` a multiple of [`NR`] and all their
+/// rows present), through a slower path otherwise: padded outputs are fastest.
 ///
 /// - `a` is read as `m x k`: with `Op::N`, element `(i, p)` is `a[i * lda + p]`; with
 ///   `Op::T`, it is `a[p * lda + i]` (the row-major storage of its `k x m` transpose,
@@ -312,7 +322,8 @@ pub struct Product<'a> {
     pub mask: Option<&'a [f32]>,
     /// Whether to also write the column sums of `b`, `sum over q of b[q][j]` (`q`
     /// increasing, from zero), as an extra output row `m` (then `c` holds `m + 1` rows):
-    /// the bias gradient next to a weight gradient `x^T d`, at little extra cost.
+    /// the bias gradient next to a weight gradient `x^T d`, at little extra cost. Only
+    /// with `op_a == Op::T`.
     pub sums: bool,
 }
 
@@ -325,6 +336,10 @@ impl Product<'_> {
         }
         let np = padded(n);
         assert!(ldc >= n, "product: ldc < n");
+        assert!(
+            !self.sums || self.op_a == Op::T,
+            "product: sums need a transposed a"
+        );
         let rows = if self.sums { m + 1 } else { m };
         assert!(c.len() >= (rows - 1) * ldc + n, "product: c too short");
         if let Some(bias) = self.bias {
@@ -494,21 +509,27 @@ fn tile<const MR: usize, const NB: usize, const S: usize>(
     ldc: usize,
 ) {
     let mut acc: Tile<MR, NB> = match p.bias {
-        Some(bias) => [std::array::from_fn(|t| lanes(&bias[j0 + t * NR..])); MR],
+        Some(bias) => [blocks::<NB>(&bias[j0..j0 + NB * NR]); MR],
         None => [[[0.0; NR]; NB]; MR],
     };
     let mut sums: Tile<S, NB> = [[[0.0; NR]; NB]; S];
     if p.k > 0 {
         (acc, sums) = match p.op_a {
-            Op::N => k_loop_rows(p, i0, j0, acc, sums),
+            Op::N => (k_loop_rows(p, i0, j0, acc), sums),
             Op::T => k_loop_cols(p, i0, j0, std::hint::black_box(&LANE_INDEX), acc, sums),
         };
     }
     let cols = (NB * NR).min(p.n - j0);
     for sums in &sums {
         let start = p.m * ldc + j0;
-        for (d, &v) in c[start..start + cols].iter_mut().zip(sums.iter().flatten()) {
-            *d = v;
+        if cols == NB * NR {
+            for (t, sums) in sums.iter().enumerate() {
+                let at = start + t * NR;
+                let dst: &mut [f32; NR] = (&mut c[at..at + NR]).try_into().unwrap();
+                *dst = *sums;
+            }
+        } else {
+            store_sums_part(*sums, &mut c[start..start + cols]);
         }
     }
     let at = (i0 * ldc + j0, ldc);
@@ -576,6 +597,15 @@ fn store_part<const MR: usize, const NB: usize>(
     }
 }
 
+/// The first `dst.len()` column sums of a tile (out of line and by value, as
+/// [`store_part`]).
+#[inline(never)]
+fn store_sums_part<const NB: usize>(sums: [[f32; NR]; NB], dst: &mut [f32]) {
+    for (d, &v) in dst.iter_mut().zip(sums.iter().flatten()) {
+        *d = v;
+    }
+}
+
 /// The first `NR` values of `v`.
 #[inline(always)]
 fn lanes(v: &[f32]) -> [f32; NR] {
@@ -588,29 +618,36 @@ fn lanes(v: &[f32]) -> [f32; NR] {
 /// The tile goes in and out by value: behind a `&mut`, LLVM keeps it in memory and
 /// stores it on every step.
 #[inline(always)]
-fn k_loop_rows<const MR: usize, const NB: usize, const S: usize>(
+fn k_loop_rows<const MR: usize, const NB: usize>(
     p: &Product<'_>,
     i0: usize,
     j0: usize,
     mut acc: Tile<MR, NB>,
-    mut sums: Tile<S, NB>,
-) -> (Tile<MR, NB>, Tile<S, NB>) {
-    let (k, lda) = (p.k, p.lda);
-    let rows: [&[f32]; MR] = std::array::from_fn(|r| &p.a[(i0 + r) * lda..(i0 + r) * lda + k]);
-    for (q, b_row) in p.b.chunks_exact(p.ldb).take(k).enumerate() {
-        let b_row = &b_row[j0..j0 + NB * NR];
-        let bp: [[f32; NR]; NB] = std::array::from_fn(|t| lanes(&b_row[t * NR..]));
-        for (acc, row) in acc.iter_mut().zip(&rows) {
-            let x = row[q];
+) -> Tile<MR, NB> {
+    let (k, lda, ldb) = (p.k, p.lda, p.ldb);
+    // Step `q` reads `a_col[r * lda]`, `a_col` the `span` values from `(i0, q)` on; the
+    // offsets, reduced modulo `span` (which leaves them unchanged), are provably inside
+    // it, so the loop has no bounds checks.
+    let span = (MR - 1) * lda + 1;
+    let mut offsets = [0usize; MR];
+    for (r, o) in offsets.iter_mut().enumerate() {
+        *o = (r * lda) % span;
+    }
+    let a = &p.a[i0 * lda..];
+    for q in 0..k {
+        let a_col = &a[q..q + span];
+        let b_row = &p.b[q * ldb + j0..q * ldb + j0 + NB * NR];
+        let bp = blocks::<NB>(b_row);
+        for (acc, &o) in acc.iter_mut().zip(&offsets) {
+            let x = a_col[o];
             for (acc, bp) in acc.iter_mut().zip(&bp) {
                 for (c, &y) in acc.iter_mut().zip(bp) {
                     *c += x * y;
                 }
             }
         }
-        add_rows(&mut sums, &bp);
     }
-    (acc, sums)
+    acc
 }
 
 /// `acc[r][.][j] += a(i0 + r, q) * b[q][j0 + j]` for `q = 0..k`, `a` read column-wise:
@@ -628,12 +665,17 @@ fn k_loop_cols<const MR: usize, const NB: usize, const S: usize>(
     mut acc: Tile<MR, NB>,
     mut sums: Tile<S, NB>,
 ) -> (Tile<MR, NB>, Tile<S, NB>) {
-    let lane: [usize; MR] = std::array::from_fn(|r| lane_index[r % 8] % MR);
+    // Plain loops rather than `std::array::from_fn` here and below: an out-of-line
+    // `from_fn` would hide the bounds that make the loop free of checks.
+    let mut lane = [0usize; MR];
+    for (r, l) in lane.iter_mut().enumerate() {
+        *l = lane_index[r % 8] % MR;
+    }
     let a_rows = p.a.chunks_exact(p.lda);
     for (a_row, b_row) in a_rows.zip(p.b.chunks_exact(p.ldb)).take(p.k) {
         let ap: &[f32; MR] = a_row[i0..i0 + MR].try_into().unwrap();
         let b_row = &b_row[j0..j0 + NB * NR];
-        let bp: [[f32; NR]; NB] = std::array::from_fn(|t| lanes(&b_row[t * NR..]));
+        let bp = blocks::<NB>(b_row);
         for (acc, &l) in acc.iter_mut().zip(&lane) {
             let x = ap[l];
             for (acc, bp) in acc.iter_mut().zip(&bp) {
@@ -645,6 +687,16 @@ fn k_loop_cols<const MR: usize, const NB: usize, const S: usize>(
         add_rows(&mut sums, &bp);
     }
     (acc, sums)
+}
+
+/// The `NB` blocks of [`NR`] values of `row` (`NB * NR` long).
+#[inline(always)]
+fn blocks<const NB: usize>(row: &[f32]) -> [[f32; NR]; NB] {
+    let mut bp = [[0.0; NR]; NB];
+    for (b, chunk) in bp.iter_mut().zip(row.chunks_exact(NR)) {
+        *b = lanes(chunk);
+    }
+    bp
 }
 
 /// `sums[s][t][j] += bp[t][j]` (for the `S <= 1` rows of column sums).
@@ -1027,15 +1079,31 @@ mod tests {
                             bias: (variant != 1).then_some(&bias[..]),
                             relu: variant == 2 || variant == 4,
                             mask: (variant >= 3).then_some(&mask[..]),
-                            sums: false,
+                            sums: op_a == Op::T && (variant == 1 || variant == 3),
                         };
                         let want = sequential(&p);
                         // Output stride wider than n (the extra columns must stay
                         // untouched); masked products use the masks' stride.
                         let ldc = if p.mask.is_some() { MASK_LD } else { n + 2 };
+                        // The column sums of `b`, in order.
+                        let sums: Vec<f32> = (0..n)
+                            .map(|j| (0..k).fold(0.0f32, |s, q| s + b[q * ldb + j]))
+                            .collect();
                         for isa in Isa::available() {
-                            let mut c = vec![7.0f32; m * ldc];
+                            let mut c = vec![7.0f32; (m + 1) * ldc];
                             product_on(isa, &p, &mut c, ldc);
+                            let row_m = &c[m * ldc..m * ldc + n];
+                            if p.sums {
+                                assert!(
+                                    row_m
+                                        .iter()
+                                        .zip(&sums)
+                                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                                    "{isa:?} sums m={m} k={k} n={n} {op_a:?}"
+                                );
+                            } else {
+                                assert!(row_m.iter().all(|&v| v == 7.0), "row m written");
+                            }
                             for i in 0..m {
                                 for j in 0..n {
                                     let (got, w) = (c[i * ldc + j], want[i * n + j]);
@@ -1068,10 +1136,12 @@ mod tests {
                                 if p.relu {
                                     dot = dot.max(0.0);
                                 }
-                                if let Some(mask) = p.mask {
-                                    if !(mask[i * MASK_LD + j] > 0.0) {
-                                        dot = 0.0;
-                                    }
+                                // Masked out where the mask is not positive (or NaN).
+                                if p.mask.is_some_and(|mask| {
+                                    mask[i * MASK_LD + j].partial_cmp(&0.0)
+                                        != Some(std::cmp::Ordering::Greater)
+                                }) {
+                                    dot = 0.0;
                                 }
                                 let got = f64::from(want[i * n + j]);
                                 let tol = (k as f64 + 2.0) * f64::from(f32::EPSILON) * mag + 1e-30;

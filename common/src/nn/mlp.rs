@@ -1,10 +1,21 @@
 //! A batched multi-layer perceptron: ReLU hidden layers, `tanh` or linear output.
 //!
-//! Every product runs on [`crate::linalg::product`] (machine-independent results). The
-//! hidden activations and the back-propagated gradients are kept with their rows padded
-//! to a multiple of [`NR`] columns, which the kernels read without any repacking; only
-//! the weights of layers whose width is not a multiple of `NR` (and the transposed
-//! weights of the backward pass) are copied into zero-padded scratch, once per call.
+//! Every product runs on [`crate::linalg::product`] (machine-independent results):
+//!
+//! - forward, per layer: `Y = X W + b` (bias as the initial value, ReLU fused into the
+//!   stores);
+//! - backward, per layer: `dW = X^T D` with `db` as the same product's column sums (or,
+//!   for narrow outputs, `dW^T = D^T X` and separate column sums), and `dX = D W^T` with
+//!   `W^T` packed once per call and the ReLU gradient of the layer below fused in as a
+//!   mask.
+//!
+//! Activations and back-propagated gradients are kept with their rows padded to a
+//! multiple of [`NR`] columns, so that every product is computed over whole tiles and
+//! read without repacking; the padding columns of hidden activations are zero, those of
+//! gradients may hold anything (the kernels never let one lane reach another). Only the
+//! weights of layers whose width is not a multiple of `NR` (and the transposed weights)
+//! are copied into zero-padded scratch, and the outputs, input gradients and narrow
+//! weight gradients are compacted at the end.
 
 use crate::linalg::{self, NR, Op, Product, padded};
 use crate::policy::MlpLayout;
@@ -114,7 +125,7 @@ impl Mlp {
         let per_layer = self
             .layers
             .iter()
-            .map(|&(i, o, _)| (i * padded(o)).max(o * padded(i)))
+            .map(|&(i, o, _)| ((i + 1) * padded(o)).max(o * padded(i)))
             .max()
             .unwrap_or(0);
         cache.capacity = capacity;
@@ -192,6 +203,7 @@ impl Mlp {
                     bias: Some(bias),
                     relu: l < last,
                     mask: None,
+                    sums: false,
                 },
                 y,
                 ldy,
@@ -285,9 +297,8 @@ impl Mlp {
             };
             let d = &delta[..batch * ldd];
             if let Some(g) = grad.as_deref_mut() {
-                let (gw, rest) = g[w..].split_at_mut(n_in * n_out);
-                weight_gradient(x, x_ld, n_in, d, n_out, batch, gw, grad_pad);
-                linalg::column_sums(d, ldd, batch, &mut rest[..n_out]);
+                let g = &mut g[w..w + n_in * n_out + n_out];
+                layer_gradient(x, x_ld, n_in, d, n_out, batch, g, grad_pad);
             }
             let di = if l == 0 { d_input.take() } else { None };
             if l == 0 && di.is_none() {
@@ -317,6 +328,7 @@ impl Mlp {
                     relu: false,
                     // Through the ReLU of layer l - 1, whose output is this layer's input.
                     mask: (l > 0).then_some(x),
+                    sums: false,
                 },
                 dx,
                 ldx,
@@ -341,23 +353,33 @@ fn pad_rows(src: &[f32], n: usize, dst: &mut [f32], ld: usize, rows: usize) {
     }
 }
 
-/// `gw (n_in x n_out) = x^T d` over `batch` rows of `x` (stride `x_ld`, `n_in` or
-/// `padded(n_in)`) and `d` (stride `padded(n_out)`), as `x^T d` or, when that needs fewer
-/// tiles (narrow outputs, padded `x`), as `(d^T x)^T`; each element is the same sum in the
-/// same order either way.
+/// The gradient of one layer, `g = [x^T d; 1^T d]` (`(n_in + 1) x n_out`: the weights
+/// then the biases, as in the genome), over `batch` rows of `x` (stride `x_ld`, `n_in` or
+/// `padded(n_in)`) and `d` (stride `padded(n_out)`).
+///
+/// The weights are `x^T d` with the bias row as the product's column sums, or, when that
+/// needs fewer tiles (narrow outputs, padded `x`), `(d^T x)^T` and separate column sums;
+/// each element is the same sum in the same order either way.
 #[allow(clippy::too_many_arguments)]
-fn weight_gradient(
+fn layer_gradient(
     x: &[f32],
     x_ld: usize,
     n_in: usize,
     d: &[f32],
     n_out: usize,
     batch: usize,
-    gw: &mut [f32],
+    g: &mut [f32],
     scratch: &mut [f32],
 ) {
     let (ldx, ldd) = (padded(n_in), padded(n_out));
-    let product = |a: &[f32], lda: usize, m: usize, b: &[f32], ldb: usize, c: &mut [f32]| {
+    let product = |a: &[f32],
+                   lda: usize,
+                   m: usize,
+                   b: &[f32],
+                   ldb: usize,
+                   sums: bool,
+                   c: &mut [f32],
+                   ldc: usize| {
         linalg::product(
             &Product {
                 m,
@@ -371,25 +393,28 @@ fn weight_gradient(
                 bias: None,
                 relu: false,
                 mask: None,
+                sums,
             },
             c,
-            ldb,
+            ldc,
         );
     };
     if x_ld == ldx && n_out * (ldx / NR) < n_in * (ldd / NR) {
         let gt = &mut scratch[..n_out * ldx];
-        product(d, ldd, n_out, x, ldx, gt);
+        product(d, ldd, n_out, x, ldx, false, gt, ldx);
+        let (gw, gb) = g.split_at_mut(n_in * n_out);
         for (q, row) in gw.chunks_exact_mut(n_out).enumerate() {
             for (j, g) in row.iter_mut().enumerate() {
                 *g = gt[j * ldx + q];
             }
         }
+        linalg::column_sums(d, ldd, batch, gb);
     } else if n_out == ldd {
-        product(x, x_ld, n_in, d, ldd, gw);
+        product(x, x_ld, n_in, d, ldd, true, g, ldd);
     } else {
-        let g = &mut scratch[..n_in * ldd];
-        product(x, x_ld, n_in, d, ldd, g);
-        linalg::copy_rows(g, ldd, gw, n_out, n_out, n_in);
+        let gp = &mut scratch[..(n_in + 1) * ldd];
+        product(x, x_ld, n_in, d, ldd, true, gp, ldd);
+        linalg::copy_rows(gp, ldd, g, n_out, n_out, n_in + 1);
     }
 }
 
