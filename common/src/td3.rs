@@ -261,13 +261,7 @@ impl Td3 {
             greedy,
             critic_steps: 0,
         };
-        Ok(Self {
-            config,
-            actor,
-            critic,
-            state,
-            scratch: TrainScratch::default(),
-        })
+        Ok(Self::assemble(config, actor, critic, state))
     }
 
     /// A learner continuing from `state` (see [`Td3::to_bytes`]).
@@ -309,13 +303,17 @@ impl Td3 {
                 )));
             }
         }
-        Ok(Self {
+        Ok(Self::assemble(config, actor, critic, state))
+    }
+
+    fn assemble(config: Td3Config, actor: Mlp, critic: Mlp, state: Td3State) -> Self {
+        Self {
             config,
             actor,
             critic,
             state,
             scratch: TrainScratch::default(),
-        })
+        }
     }
 
     /// The hyperparameters.

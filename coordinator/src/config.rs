@@ -580,6 +580,28 @@ cvt_samples = 100
     }
 
     #[test]
+    fn bad_pga_values_are_named() {
+        for (text, key) in [
+            ("[pga]\ntau = 1.5\n", "pga.tau"),
+            ("[pga]\nbatch_size = 0\n", "pga.batch_size"),
+            ("[pga]\npg_ratio = 2.0\n", "pga.pg_ratio"),
+            ("[pga]\nreplay_capacity = 0\n", "pga.replay_capacity"),
+            ("[pga]\ncritic_hidden = [16, 0]\n", "pga.critic_hidden"),
+            ("[pga]\ncritic_lr = -1e-3\n", "pga.critic_lr"),
+            ("[pga]\nenable = true\n", "pga.enable"),
+        ] {
+            let err = RunConfig::parse(text, "t", &[]).unwrap_err();
+            assert!(err.to_string().contains(key), "{text}: {err}");
+        }
+        let c = RunConfig::parse("[pga]\nenabled = true\n", "t", &[]).unwrap();
+        assert!(c.evaluation_spec().transitions);
+        assert_eq!(c.pga.pg_offspring(128), 64);
+        let off = RunConfig::parse("", "t", &[]).unwrap();
+        assert!(!off.evaluation_spec().transitions);
+        assert_eq!(off.pga.pg_offspring(128), 0);
+    }
+
+    #[test]
     fn syntax_error_is_reported() {
         let err = RunConfig::parse("[emitter\n", "bad.toml", &[]).unwrap_err();
         assert!(matches!(err, ConfigError::Syntax { .. }), "{err}");

@@ -166,14 +166,9 @@ impl Driver {
 
     fn learner_report(&self) -> Option<LearnerReport> {
         let capacity = self.learner.as_ref()?.capacity();
-        self.learner_record.as_ref().map(|r| LearnerReport {
-            critic_loss: r.critic_loss,
-            mean_q: r.mean_q,
-            greedy_fitness: r.greedy_fitness,
-            replay_size: r.replay_size,
-            replay_capacity: capacity,
-            critic_steps: r.critic_steps,
-        })
+        self.learner_record
+            .as_ref()
+            .map(|r| LearnerReport::from_record(r, capacity))
     }
 
     fn publish(&self, engine: &Engine, state: RunState) {

@@ -2,7 +2,7 @@
 //! gRPC) and `status --db` (from the database, no server needed).
 
 use crate::config::RunConfig;
-use crate::storage::{RunState, RunSummary};
+use crate::storage::{LearnerRecord, RunState, RunSummary};
 use elites_proto::v1 as pb;
 use serde::{Deserialize, Serialize};
 
@@ -72,6 +72,18 @@ pub struct LearnerReport {
 }
 
 impl LearnerReport {
+    /// The report of a stored generation's learner figures, for a buffer of `capacity`.
+    pub fn from_record(r: &LearnerRecord, capacity: u64) -> Self {
+        Self {
+            critic_loss: r.critic_loss,
+            mean_q: r.mean_q,
+            greedy_fitness: r.greedy_fitness,
+            replay_size: r.replay_size,
+            replay_capacity: capacity,
+            critic_steps: r.critic_steps,
+        }
+    }
+
     /// The one-line human rendering (without label).
     pub fn render(&self) -> String {
         let greedy = self
@@ -156,13 +168,9 @@ impl StatusReport {
                 .unwrap_or_default(),
             descriptor: config.as_ref().map(descriptor_name).unwrap_or_default(),
             seed: summary.seed,
-            learner: summary.learner.as_ref().map(|l| LearnerReport {
-                critic_loss: l.critic_loss,
-                mean_q: l.mean_q,
-                greedy_fitness: l.greedy_fitness,
-                replay_size: l.replay_size,
-                replay_capacity: config.as_ref().map_or(0, |c| c.pga.replay_capacity as u64),
-                critic_steps: l.critic_steps,
+            learner: summary.learner.as_ref().map(|l| {
+                let capacity = config.as_ref().map_or(0, |c| c.pga.replay_capacity as u64);
+                LearnerReport::from_record(l, capacity)
             }),
         }
     }
