@@ -11,20 +11,17 @@
 //!   learner's networks (a batch of a few hundred rows through layers a few dozen wide),
 //!   where packing, allocation and dispatch of a general GEMM cost more than the
 //!   arithmetic. They are **bit-identical on every machine**: each output element is its
-//!   initial value (zero or a bias) followed by `+ a[i][q] * b[q][j]` for `q = 0, 1, ..,
-//!   k - 1`, each a separately rounded `f32` multiply and add (never fused). The tile
-//!   shape and the SIMD width chosen at run time ([`Isa`]) only change how many elements
-//!   are computed side by side, never the operations of one element.
-//!
-//! The price of that determinism is the fused multiply-add: without it a core retires at
-//! most one 16-lane multiply-and-add pair per cycle (two ports), half what an FMA kernel
-//! can; on the learner's largest products (`256 x 64 x 64`) `matrixmultiply`'s AVX-512 FMA
-//! kernel is about 1.5x faster than [`product`], which runs close to that bound. On the
-//! small ones, [`product`] is faster (no packing, no allocation, fused epilogues).
+//!   initial value (zero or a bias) followed by `acc = fma(a[i][q], b[q][j], acc)` for
+//!   `q = 0, 1, .., k - 1`, each a correctly rounded fused multiply-add. The tile shape
+//!   and the SIMD level chosen at run time ([`Isa`]) only change how many elements are
+//!   computed side by side, never the operations of one element; CPUs without FMA
+//!   instructions compute the same fused operation in software (correct, much slower).
 //!
 //! The kernels are written once, generically, on fixed-size arrays that LLVM vectorises,
 //! and compiled for several SIMD levels by the `multiversion!` macro, which picks the
-//! widest the CPU has at run time. The module also holds the learner's other vectorised
+//! widest the CPU has at run time; whole tiles on AVX-512 go through a hand-written
+//! intrinsics version of the same loop (the generic one is issue-bound there: bounds
+//! checks and index registers). The module also holds the learner's other vectorised
 //! element-wise kernels: [`tanh`], [`column_sums`] and the narrow-row [`copy_rows`].
 
 /// How an operand is read: as stored, or transposed.
@@ -129,17 +126,19 @@ fn sgemm(
 
 /// A SIMD level the kernels are compiled for; ordered from narrowest to widest.
 ///
-/// Only the number of lanes differs between levels (no FMA is ever used), so every level
-/// gives bit-identical results; the widest one the CPU has is merely the fastest.
+/// Only the number of lanes differs between levels (every level computes the same fused
+/// multiply-adds: in hardware on AVX2 and AVX-512, which require FMA here, in software on
+/// AVX and the baseline), so every level gives bit-identical results; the widest one the
+/// CPU has is merely the fastest.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Isa {
     /// The target's baseline (SSE2 on x86-64).
     Base,
     /// x86-64 AVX (256-bit float lanes).
     Avx,
-    /// x86-64 AVX2 (256-bit integer lanes too).
+    /// x86-64 AVX2 with FMA (256-bit integer lanes too).
     Avx2,
-    /// x86-64 AVX-512F (512-bit lanes).
+    /// x86-64 AVX-512F with FMA (512-bit lanes).
     Avx512,
 }
 
@@ -157,10 +156,11 @@ impl Isa {
     fn cpu() -> Self {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx512f") {
+            let fma = std::arch::is_x86_feature_detected!("fma");
+            if fma && std::arch::is_x86_feature_detected!("avx512f") {
                 return Isa::Avx512;
             }
-            if std::arch::is_x86_feature_detected!("avx2") {
+            if fma && std::arch::is_x86_feature_detected!("avx2") {
                 return Isa::Avx2;
             }
             if std::arch::is_x86_feature_detected!("avx") {
@@ -235,10 +235,10 @@ macro_rules! multiversion {
         $vis fn $name(isa: $crate::linalg::Isa, $($arg: $ty),*) $(-> $ret)? {
             #[cfg(target_arch = "x86_64")]
             {
-                #[target_feature(enable = "avx512f")]
+                #[target_feature(enable = "avx512f,fma")]
                 #[allow(clippy::too_many_arguments)]
                 fn avx512($($arg: $ty),*) $(-> $ret)? { $avx512 }
-                #[target_feature(enable = "avx2")]
+                #[target_feature(enable = "avx2,fma")]
                 #[allow(clippy::too_many_arguments)]
                 fn avx2($($arg: $ty),*) $(-> $ret)? { $avx2 }
                 #[target_feature(enable = "avx")]
@@ -246,14 +246,18 @@ macro_rules! multiversion {
                 fn avx($($arg: $ty),*) $(-> $ret)? { $avx }
                 if isa >= $crate::linalg::Isa::Avx512
                     && std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("fma")
                 {
-                    // SAFETY: the CPU supports AVX-512F (checked just above), which is
-                    // all that calling a `target_feature(enable = "avx512f")` function
-                    // requires; the function itself is safe code.
+                    // SAFETY: the CPU supports AVX-512F and FMA (checked just above),
+                    // which is all that calling a `target_feature(enable = "avx512f,fma")`
+                    // function requires; the function itself is safe code.
                     return unsafe { avx512($($arg),*) };
                 }
-                if isa >= $crate::linalg::Isa::Avx2 && std::arch::is_x86_feature_detected!("avx2") {
-                    // SAFETY: the CPU supports AVX2 (checked just above); see above.
+                if isa >= $crate::linalg::Isa::Avx2
+                    && std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: the CPU supports AVX2 and FMA (checked just above); see above.
                     return unsafe { avx2($($arg),*) };
                 }
                 if isa >= $crate::linalg::Isa::Avx && std::arch::is_x86_feature_detected!("avx") {
@@ -398,21 +402,26 @@ multiversion! {
     // AVX (4 x 1; of 16) and 8 xmm on SSE2 (2 x 1; of 16), leaving room for the `b` row
     // and the broadcasts; short products (few rows) trade rows for column blocks.
     fn product_kernel(p: &Product<'_>, c: &mut [f32], ldc: usize) {
-        avx512 => rows_of_tiles::<8, 16>(p, c, ldc),
-        avx2 => rows_of_tiles::<4, 4>(p, c, ldc),
-        avx => rows_of_tiles::<4, 4>(p, c, ldc),
-        base => rows_of_tiles::<2, 2>(p, c, ldc),
+        avx512 => rows_of_tiles::<8, 16, true>(p, c, ldc),
+        avx2 => rows_of_tiles::<4, 4, false>(p, c, ldc),
+        avx => rows_of_tiles::<4, 4, false>(p, c, ldc),
+        base => rows_of_tiles::<2, 2, false>(p, c, ldc),
     }
 }
 
 /// All output rows in tiles of `MR` rows, then the leftover rows in tiles of 4, 2, 1;
-/// `BUDGET` is the number of `NR`-wide accumulator rows a tile may hold.
+/// `BUDGET` is the number of `NR`-wide accumulator rows a tile may hold; `ZMM` selects the
+/// AVX-512 inner loops (only in code that runs after the CPU was found to have them).
 #[inline(always)]
-fn rows_of_tiles<const MR: usize, const BUDGET: usize>(p: &Product<'_>, c: &mut [f32], ldc: usize) {
+fn rows_of_tiles<const MR: usize, const BUDGET: usize, const ZMM: bool>(
+    p: &Product<'_>,
+    c: &mut [f32],
+    ldc: usize,
+) {
     let m = p.m;
     let mut i0 = 0;
     while i0 + MR <= m {
-        tile_row_sums::<MR, BUDGET>(p, i0, MR, c, ldc);
+        tile_row_sums::<MR, BUDGET, ZMM>(p, i0, MR, c, ldc);
         i0 += MR;
     }
     if i0 == m {
@@ -421,23 +430,23 @@ fn rows_of_tiles<const MR: usize, const BUDGET: usize>(p: &Product<'_>, c: &mut 
     // A transposed `a` padded to at least `i0 + MR` columns: one full tile whose extra
     // rows read padding and are not stored.
     if p.op_a == Op::T && i0 + MR <= p.lda {
-        tile_row_sums::<MR, BUDGET>(p, i0, m - i0, c, ldc);
+        tile_row_sums::<MR, BUDGET, ZMM>(p, i0, m - i0, c, ldc);
         return;
     }
     if MR > 4 {
         while i0 + 4 <= m {
-            tile_row_sums::<4, BUDGET>(p, i0, 4, c, ldc);
+            tile_row_sums::<4, BUDGET, ZMM>(p, i0, 4, c, ldc);
             i0 += 4;
         }
     }
     if MR > 2 {
         while i0 + 2 <= m {
-            tile_row_sums::<2, BUDGET>(p, i0, 2, c, ldc);
+            tile_row_sums::<2, BUDGET, ZMM>(p, i0, 2, c, ldc);
             i0 += 2;
         }
     }
     while i0 < m {
-        tile_row_sums::<1, BUDGET>(p, i0, 1, c, ldc);
+        tile_row_sums::<1, BUDGET, ZMM>(p, i0, 1, c, ldc);
         i0 += 1;
     }
 }
@@ -445,7 +454,7 @@ fn rows_of_tiles<const MR: usize, const BUDGET: usize>(p: &Product<'_>, c: &mut 
 /// [`tile_row`], with the column sums (`S = 1`) if asked for and this is the first row
 /// of tiles.
 #[inline(always)]
-fn tile_row_sums<const MR: usize, const BUDGET: usize>(
+fn tile_row_sums<const MR: usize, const BUDGET: usize, const ZMM: bool>(
     p: &Product<'_>,
     i0: usize,
     rows: usize,
@@ -453,9 +462,9 @@ fn tile_row_sums<const MR: usize, const BUDGET: usize>(
     ldc: usize,
 ) {
     if p.sums && i0 == 0 {
-        tile_row::<MR, BUDGET, 1>(p, i0, rows, c, ldc);
+        tile_row::<MR, BUDGET, 1, ZMM>(p, i0, rows, c, ldc);
     } else {
-        tile_row::<MR, BUDGET, 0>(p, i0, rows, c, ldc);
+        tile_row::<MR, BUDGET, 0, ZMM>(p, i0, rows, c, ldc);
     }
 }
 
@@ -463,7 +472,7 @@ fn tile_row_sums<const MR: usize, const BUDGET: usize>(
 /// MR` (at most 4) column blocks, then single blocks; with `S = 1`, also the column sums
 /// of `b` into row `m`.
 #[inline(always)]
-fn tile_row<const MR: usize, const BUDGET: usize, const S: usize>(
+fn tile_row<const MR: usize, const BUDGET: usize, const S: usize, const ZMM: bool>(
     p: &Product<'_>,
     i0: usize,
     rows: usize,
@@ -474,18 +483,18 @@ fn tile_row<const MR: usize, const BUDGET: usize, const S: usize>(
     let mut j = 0;
     if BUDGET / MR >= 4 {
         while j + 4 <= blocks {
-            tile::<MR, 4, S>(p, i0, rows, j * NR, c, ldc);
+            tile::<MR, 4, S, ZMM>(p, i0, rows, j * NR, c, ldc);
             j += 4;
         }
     }
     if BUDGET / MR >= 2 {
         while j + 2 <= blocks {
-            tile::<MR, 2, S>(p, i0, rows, j * NR, c, ldc);
+            tile::<MR, 2, S, ZMM>(p, i0, rows, j * NR, c, ldc);
             j += 2;
         }
     }
     while j < blocks {
-        tile::<MR, 1, S>(p, i0, rows, j * NR, c, ldc);
+        tile::<MR, 1, S, ZMM>(p, i0, rows, j * NR, c, ldc);
         j += 1;
     }
 }
@@ -500,7 +509,7 @@ type Tile<const MR: usize, const NB: usize> = [[[f32; NR]; NB]; MR];
 /// `j0 .. j0 + NB * NR` (those below `n` are stored); with `S = 1`, also the column sums
 /// of `b` over these columns, into row `m`.
 #[inline(always)]
-fn tile<const MR: usize, const NB: usize, const S: usize>(
+fn tile<const MR: usize, const NB: usize, const S: usize, const ZMM: bool>(
     p: &Product<'_>,
     i0: usize,
     rows: usize,
@@ -508,6 +517,16 @@ fn tile<const MR: usize, const NB: usize, const S: usize>(
     c: &mut [f32],
     ldc: usize,
 ) {
+    #[cfg(target_arch = "x86_64")]
+    if ZMM && rows == MR && j0 + NB * NR <= p.n {
+        #[allow(unsafe_code)]
+        // SAFETY: `ZMM` is only set in the AVX-512 variant of `product_kernel`, which runs
+        // only on CPUs with AVX-512F and FMA.
+        unsafe {
+            zmm::tile::<MR, NB, S>(p, i0, j0, c, ldc);
+        }
+        return;
+    }
     let mut acc: Tile<MR, NB> = match p.bias {
         Some(bias) => [blocks::<NB>(&bias[j0..j0 + NB * NR]); MR],
         None => [[[0.0; NR]; NB]; MR],
@@ -642,7 +661,7 @@ fn k_loop_rows<const MR: usize, const NB: usize>(
             let x = a_col[o];
             for (acc, bp) in acc.iter_mut().zip(&bp) {
                 for (c, &y) in acc.iter_mut().zip(bp) {
-                    *c += x * y;
+                    *c = x.mul_add(y, *c);
                 }
             }
         }
@@ -680,7 +699,7 @@ fn k_loop_cols<const MR: usize, const NB: usize, const S: usize>(
             let x = ap[l];
             for (acc, bp) in acc.iter_mut().zip(&bp) {
                 for (c, &y) in acc.iter_mut().zip(bp) {
-                    *c += x * y;
+                    *c = x.mul_add(y, *c);
                 }
             }
         }
@@ -706,6 +725,132 @@ fn add_rows<const S: usize, const NB: usize>(sums: &mut Tile<S, NB>, bp: &[[f32;
         for (acc, bp) in sums.iter_mut().zip(bp) {
             for (c, &y) in acc.iter_mut().zip(bp) {
                 *c += y;
+            }
+        }
+    }
+}
+
+/// [`tile`] for whole tiles, written with AVX-512 intrinsics: the same operations in the
+/// same order as the generic code (initial value, then one fused multiply-add per element
+/// and step, then the fused ReLU and mask), with the tile kept in registers throughout
+/// and without the bounds checks and index registers that make the generic loops
+/// issue-bound at 16 lanes.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod zmm {
+    use super::{NR, Op, Product};
+    use std::arch::x86_64::{
+        __m512, _CMP_GT_OQ, _mm512_add_ps, _mm512_cmp_ps_mask, _mm512_fmadd_ps, _mm512_loadu_ps,
+        _mm512_maskz_mov_ps, _mm512_max_ps, _mm512_set1_ps, _mm512_setzero_ps, _mm512_storeu_ps,
+    };
+
+    /// The whole tile at rows `i0 .. i0 + MR`, columns `j0 .. j0 + NB * NR` (all below
+    /// `p.n`), and with `S = 1` the column sums of `b` into row `p.m`.
+    ///
+    /// # Safety
+    /// The CPU must support AVX-512F and FMA; call only from code compiled for them
+    /// (inlined into the AVX-512 variant of `product_kernel`).
+    #[inline(always)]
+    pub(super) unsafe fn tile<const MR: usize, const NB: usize, const S: usize>(
+        p: &Product<'_>,
+        i0: usize,
+        j0: usize,
+        c: &mut [f32],
+        ldc: usize,
+    ) {
+        let (k, lda, ldb) = (p.k, p.lda, p.ldb);
+        let width = NB * NR;
+        // Every access below is inside these bounds.
+        let c_end = (i0 + MR - 1) * ldc + j0 + width;
+        assert!(c_end <= c.len(), "zmm: c out of bounds");
+        assert!(
+            S == 0 || p.m * ldc + j0 + width <= c.len(),
+            "zmm: sums out of bounds"
+        );
+        if let Some(mask) = p.mask {
+            assert!(c_end <= mask.len(), "zmm: mask out of bounds");
+        }
+        if let Some(bias) = p.bias {
+            assert!(j0 + width <= bias.len(), "zmm: bias out of bounds");
+        }
+        if k > 0 {
+            assert!(
+                (k - 1) * ldb + j0 + width <= p.b.len(),
+                "zmm: b out of bounds"
+            );
+            match p.op_a {
+                Op::N => assert!((i0 + MR - 1) * lda + k <= p.a.len(), "zmm: a out of bounds"),
+                Op::T => assert!((k - 1) * lda + i0 + MR <= p.a.len(), "zmm: a out of bounds"),
+            }
+        }
+        // SAFETY (all loads and stores): inside the bounds asserted above; the
+        // intrinsics need AVX-512F and FMA, which the caller guarantees.
+        unsafe {
+            let zero = _mm512_setzero_ps();
+            let mut init = [zero; NB];
+            if let Some(bias) = p.bias {
+                for (t, v) in init.iter_mut().enumerate() {
+                    *v = _mm512_loadu_ps(bias.as_ptr().add(j0 + t * NR));
+                }
+            }
+            let mut acc: [[__m512; NB]; MR] = [init; MR];
+            let mut sums: [[__m512; NB]; S] = [[zero; NB]; S];
+            let b = p.b.as_ptr().add(j0);
+            let mut bq = [zero; NB];
+            match p.op_a {
+                Op::N => {
+                    let a = p.a.as_ptr().add(i0 * lda);
+                    for q in 0..k {
+                        for (t, v) in bq.iter_mut().enumerate() {
+                            *v = _mm512_loadu_ps(b.add(q * ldb + t * NR));
+                        }
+                        for (r, acc) in acc.iter_mut().enumerate() {
+                            let x = _mm512_set1_ps(*a.add(r * lda + q));
+                            for (acc, &y) in acc.iter_mut().zip(&bq) {
+                                *acc = _mm512_fmadd_ps(x, y, *acc);
+                            }
+                        }
+                    }
+                }
+                Op::T => {
+                    let a = p.a.as_ptr().add(i0);
+                    for q in 0..k {
+                        for (t, v) in bq.iter_mut().enumerate() {
+                            *v = _mm512_loadu_ps(b.add(q * ldb + t * NR));
+                        }
+                        for (r, acc) in acc.iter_mut().enumerate() {
+                            let x = _mm512_set1_ps(*a.add(q * lda + r));
+                            for (acc, &y) in acc.iter_mut().zip(&bq) {
+                                *acc = _mm512_fmadd_ps(x, y, *acc);
+                            }
+                        }
+                        for sums in sums.iter_mut() {
+                            for (s, &y) in sums.iter_mut().zip(&bq) {
+                                *s = _mm512_add_ps(*s, y);
+                            }
+                        }
+                    }
+                }
+            }
+            for sums in &sums {
+                let dst = c.as_mut_ptr().add(p.m * ldc + j0);
+                for (t, &v) in sums.iter().enumerate() {
+                    _mm512_storeu_ps(dst.add(t * NR), v);
+                }
+            }
+            for (r, acc) in acc.iter().enumerate() {
+                let at = (i0 + r) * ldc + j0;
+                let dst = c.as_mut_ptr().add(at);
+                for (t, &v) in acc.iter().enumerate() {
+                    // `max(v, 0)` returns its second operand (0) for NaN and for -0, as
+                    // `relu` does.
+                    let mut v = if p.relu { _mm512_max_ps(v, zero) } else { v };
+                    if let Some(mask) = p.mask {
+                        let m = _mm512_loadu_ps(mask.as_ptr().add(at + t * NR));
+                        v = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask::<_CMP_GT_OQ>(m, zero), v);
+                    }
+                    _mm512_storeu_ps(dst.add(t * NR), v);
+                }
             }
         }
     }
@@ -1009,8 +1154,7 @@ mod tests {
                         Op::N => p.a[i * p.lda + q],
                         Op::T => p.a[q * p.lda + i],
                     };
-                    let prod = a * p.b[q * p.ldb + j];
-                    acc += prod;
+                    acc = a.mul_add(p.b[q * p.ldb + j], acc);
                 }
                 let acc = if p.relu { relu(acc) } else { acc };
                 c[i * p.n + j] = match p.mask {
