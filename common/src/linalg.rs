@@ -402,7 +402,12 @@ multiversion! {
     // AVX (4 x 1; of 16) and 8 xmm on SSE2 (2 x 1; of 16), leaving room for the `b` row
     // and the broadcasts; short products (few rows) trade rows for column blocks.
     fn product_kernel(p: &Product<'_>, c: &mut [f32], ldc: usize) {
-        avx512 => rows_of_tiles::<8, 16, true>(p, c, ldc),
+        // One column block: 16 rows per tile (16 accumulators), half the tiles.
+        avx512 => if p.n <= NR {
+            rows_of_tiles::<16, 16, true>(p, c, ldc)
+        } else {
+            rows_of_tiles::<8, 16, true>(p, c, ldc)
+        },
         avx2 => rows_of_tiles::<4, 4, false>(p, c, ldc),
         avx => rows_of_tiles::<4, 4, false>(p, c, ldc),
         base => rows_of_tiles::<2, 2, false>(p, c, ldc),
@@ -428,10 +433,23 @@ fn rows_of_tiles<const MR: usize, const BUDGET: usize, const ZMM: bool>(
         return;
     }
     // A transposed `a` padded to at least `i0 + MR` columns: one full tile whose extra
-    // rows read padding and are not stored.
-    if p.op_a == Op::T && i0 + MR <= p.lda {
+    // rows read padding and are not stored (unless most of it would be padding).
+    if p.op_a == Op::T && i0 + MR <= p.lda && (MR <= 8 || 2 * (m - i0) > MR) {
         tile_row_sums::<MR, BUDGET, ZMM>(p, i0, m - i0, c, ldc);
         return;
+    }
+    if MR > 8 {
+        while i0 + 8 <= m {
+            tile_row_sums::<8, BUDGET, ZMM>(p, i0, 8, c, ldc);
+            i0 += 8;
+        }
+        if i0 == m {
+            return;
+        }
+        if p.op_a == Op::T && i0 + 8 <= p.lda {
+            tile_row_sums::<8, BUDGET, ZMM>(p, i0, m - i0, c, ldc);
+            return;
+        }
     }
     if MR > 4 {
         while i0 + 4 <= m {
@@ -499,8 +517,8 @@ fn tile_row<const MR: usize, const BUDGET: usize, const S: usize, const ZMM: boo
     }
 }
 
-/// `0, 1, .., 7`, read through [`std::hint::black_box`] by [`k_loop_cols`].
-const LANE_INDEX: [usize; 8] = [0, 1, 2, 3, 4, 5, 6, 7];
+/// `0, 1, .., 15`, read through [`std::hint::black_box`] by [`k_loop_cols`].
+const LANE_INDEX: [usize; 16] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15];
 
 /// An accumulator tile: `MR` rows of `NB` blocks of `NR` columns.
 type Tile<const MR: usize, const NB: usize> = [[[f32; NR]; NB]; MR];
@@ -680,7 +698,7 @@ fn k_loop_cols<const MR: usize, const NB: usize, const S: usize>(
     p: &Product<'_>,
     i0: usize,
     j0: usize,
-    lane_index: &[usize; 8],
+    lane_index: &[usize; 16],
     mut acc: Tile<MR, NB>,
     mut sums: Tile<S, NB>,
 ) -> (Tile<MR, NB>, Tile<S, NB>) {
@@ -688,7 +706,7 @@ fn k_loop_cols<const MR: usize, const NB: usize, const S: usize>(
     // `from_fn` would hide the bounds that make the loop free of checks.
     let mut lane = [0usize; MR];
     for (r, l) in lane.iter_mut().enumerate() {
-        *l = lane_index[r % 8] % MR;
+        *l = lane_index[r % 16] % MR;
     }
     let a_rows = p.a.chunks_exact(p.lda);
     for (a_row, b_row) in a_rows.zip(p.b.chunks_exact(p.ldb)).take(p.k) {
@@ -749,7 +767,8 @@ mod zmm {
     ///
     /// # Safety
     /// The CPU must support AVX-512F and FMA; call only from code compiled for them
-    /// (inlined into the AVX-512 variant of `product_kernel`).
+    /// (inlined into the AVX-512 variant of `product_kernel`). `p` must have passed
+    /// `Product::check` for `c` and `ldc`, and the tile must be whole.
     #[inline(always)]
     pub(super) unsafe fn tile<const MR: usize, const NB: usize, const S: usize>(
         p: &Product<'_>,
@@ -760,30 +779,37 @@ mod zmm {
     ) {
         let (k, lda, ldb) = (p.k, p.lda, p.ldb);
         let width = NB * NR;
-        // Every access below is inside these bounds.
+        // Every access below is inside these bounds, which follow from `Product::check`
+        // (run by `product_on` before any kernel) for a whole tile: `i0 + MR <= m` and
+        // `j0 + NB * NR <= n`, so also `i0 + MR <= lda` when `a` is transposed.
+        debug_assert!(i0 + MR <= p.m && j0 + width <= p.n, "zmm: not a whole tile");
         let c_end = (i0 + MR - 1) * ldc + j0 + width;
-        assert!(c_end <= c.len(), "zmm: c out of bounds");
-        assert!(
+        debug_assert!(c_end <= c.len(), "zmm: c out of bounds");
+        debug_assert!(
             S == 0 || p.m * ldc + j0 + width <= c.len(),
             "zmm: sums out of bounds"
         );
-        if let Some(mask) = p.mask {
-            assert!(c_end <= mask.len(), "zmm: mask out of bounds");
-        }
-        if let Some(bias) = p.bias {
-            assert!(j0 + width <= bias.len(), "zmm: bias out of bounds");
-        }
-        if k > 0 {
-            assert!(
-                (k - 1) * ldb + j0 + width <= p.b.len(),
-                "zmm: b out of bounds"
-            );
-            match p.op_a {
-                Op::N => assert!((i0 + MR - 1) * lda + k <= p.a.len(), "zmm: a out of bounds"),
-                Op::T => assert!((k - 1) * lda + i0 + MR <= p.a.len(), "zmm: a out of bounds"),
-            }
-        }
-        // SAFETY (all loads and stores): inside the bounds asserted above; the
+        debug_assert!(
+            p.mask.is_none_or(|mask| c_end <= mask.len()),
+            "zmm: mask out of bounds"
+        );
+        debug_assert!(
+            p.bias.is_none_or(|bias| j0 + width <= bias.len()),
+            "zmm: bias out of bounds"
+        );
+        debug_assert!(
+            k == 0 || (k - 1) * ldb + j0 + width <= p.b.len(),
+            "zmm: b out of bounds"
+        );
+        debug_assert!(
+            k == 0
+                || match p.op_a {
+                    Op::N => (i0 + MR - 1) * lda + k <= p.a.len(),
+                    Op::T => (k - 1) * lda + i0 + MR <= p.a.len(),
+                },
+            "zmm: a out of bounds"
+        );
+        // SAFETY (all loads and stores): inside the bounds above (`p` was checked); the
         // intrinsics need AVX-512F and FMA, which the caller guarantees.
         unsafe {
             let zero = _mm512_setzero_ps();
@@ -799,13 +825,20 @@ mod zmm {
             let mut bq = [zero; NB];
             match p.op_a {
                 Op::N => {
+                    // Row offsets as independent index registers (not a chain of
+                    // additions, which would bound the loop at one row per cycle).
+                    let mut offsets = [0usize; MR];
+                    for (r, o) in offsets.iter_mut().enumerate() {
+                        *o = std::hint::black_box(r * lda);
+                    }
                     let a = p.a.as_ptr().add(i0 * lda);
                     for q in 0..k {
                         for (t, v) in bq.iter_mut().enumerate() {
                             *v = _mm512_loadu_ps(b.add(q * ldb + t * NR));
                         }
-                        for (r, acc) in acc.iter_mut().enumerate() {
-                            let x = _mm512_set1_ps(*a.add(r * lda + q));
+                        let a_q = a.add(q);
+                        for (acc, &o) in acc.iter_mut().zip(&offsets) {
+                            let x = _mm512_set1_ps(*a_q.add(o));
                             for (acc, &y) in acc.iter_mut().zip(&bq) {
                                 *acc = _mm512_fmadd_ps(x, y, *acc);
                             }
@@ -960,6 +993,48 @@ multiversion! {
             4 => copy_fixed::<4>(src, src_ld, dst, dst_ld, rows),
             8 => copy_fixed::<8>(src, src_ld, dst, dst_ld, rows),
             _ => copy_blocks(src, src_ld, dst, dst_ld, n, rows),
+        }
+    }
+}
+
+/// `rows` rows of `n` values from `src` (row stride `src_ld`) to `dst` (row stride
+/// `dst_ld`), writing nothing else: for interleaving narrow fields into wider rows. Rows
+/// of 1, 2, 4 or 8 values are moved as fixed-size arrays (no `memcpy` call per row).
+///
+/// # Panics
+/// If a slice is too short for `rows` rows.
+pub fn copy_rows_exact(
+    src: &[f32],
+    src_ld: usize,
+    dst: &mut [f32],
+    dst_ld: usize,
+    n: usize,
+    rows: usize,
+) {
+    if rows == 0 || n == 0 {
+        return;
+    }
+    assert!(
+        src_ld >= n && dst_ld >= n,
+        "copy_rows_exact: stride below n"
+    );
+    assert!(
+        src.len() >= (rows - 1) * src_ld + n,
+        "copy_rows_exact: src too short"
+    );
+    assert!(
+        dst.len() >= (rows - 1) * dst_ld + n,
+        "copy_rows_exact: dst too short"
+    );
+    match n {
+        1 => copy_fixed::<1>(src, src_ld, dst, dst_ld, rows),
+        2 => copy_fixed::<2>(src, src_ld, dst, dst_ld, rows),
+        4 => copy_fixed::<4>(src, src_ld, dst, dst_ld, rows),
+        8 => copy_fixed::<8>(src, src_ld, dst, dst_ld, rows),
+        _ => {
+            for (d, s) in dst.chunks_mut(dst_ld).zip(src.chunks(src_ld)).take(rows) {
+                d[..n].copy_from_slice(&s[..n]);
+            }
         }
     }
 }

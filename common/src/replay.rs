@@ -6,6 +6,7 @@
 //! from the last `capacity` rows (with their insertion numbers) samples exactly like the
 //! original. Sampling draws slots uniformly from the filled ones.
 
+use crate::linalg;
 use crate::transition::TransitionLayout;
 use rand::Rng;
 
@@ -221,16 +222,15 @@ impl ReplayBuffer {
         batch.next_obs.resize(size * od, 0.0);
         batch.not_terminal.resize(size, 0.0);
         let len = self.len();
-        for b in 0..size {
-            let slot = rng.random_range(0..len);
+        for_slots(size, len, rng, |b, slot| {
             let row = &self.rows[slot * width..(slot + 1) * width];
             let (obs, rest) = row.split_at(od);
             let (action, rest) = rest.split_at(ad);
             let (reward, rest) = rest.split_at(1);
             let (next, terminal) = rest.split_at(od);
-            batch.obs[b * od..(b + 1) * od].copy_from_slice(obs);
+            linalg::copy_rows_exact(obs, od, &mut batch.obs[b * od..], od, od, 1);
             let sa = &mut batch.obs_action[b * (od + ad)..(b + 1) * (od + ad)];
-            sa[..od].copy_from_slice(obs);
+            linalg::copy_rows_exact(obs, od, sa, od, od, 1);
             for (((dst, &a), &m), &ih) in sa[od..]
                 .iter_mut()
                 .zip(action)
@@ -240,9 +240,9 @@ impl ReplayBuffer {
                 *dst = (a - m) * ih;
             }
             batch.rewards[b] = reward[0];
-            batch.next_obs[b * od..(b + 1) * od].copy_from_slice(next);
+            linalg::copy_rows_exact(next, od, &mut batch.next_obs[b * od..], od, od, 1);
             batch.not_terminal[b] = 1.0 - terminal[0];
-        }
+        });
     }
 
     /// Fills `obs` with the observations of `size` rows drawn like [`ReplayBuffer::sample`]
@@ -255,10 +255,29 @@ impl ReplayBuffer {
         let (od, width) = (self.layout.obs_dim, self.layout.width());
         obs.resize(size * od, 0.0);
         let len = self.len();
-        for b in 0..size {
-            let slot = rng.random_range(0..len);
-            obs[b * od..(b + 1) * od].copy_from_slice(&self.rows[slot * width..][..od]);
+        for_slots(size, len, rng, |b, slot| {
+            let row = &self.rows[slot * width..][..od];
+            linalg::copy_rows_exact(row, od, &mut obs[b * od..], od, od, 1);
+        });
+    }
+}
+
+/// Calls `f(b, slot)` for `b = 0..size` with `slot = rng.random_range(0..len)` drawn in
+/// that order, drawing a chunk of slots before visiting them: the rows' (mostly
+/// uncached) loads are then independent and overlap.
+fn for_slots(size: usize, len: usize, rng: &mut impl Rng, mut f: impl FnMut(usize, usize)) {
+    const CHUNK: usize = 64;
+    let mut slots = [0usize; CHUNK];
+    let mut b0 = 0;
+    while b0 < size {
+        let n = CHUNK.min(size - b0);
+        for slot in &mut slots[..n] {
+            *slot = rng.random_range(0..len);
         }
+        for (i, &slot) in slots[..n].iter().enumerate() {
+            f(b0 + i, slot);
+        }
+        b0 += n;
     }
 }
 

@@ -21,6 +21,7 @@
 //! Actions inside the learner are in `[-1, 1]` (the `tanh` output of the actor); the
 //! replay buffer maps stored actions from the environment's box onto it.
 
+use crate::linalg;
 use crate::nn::{Adam, AdamState, Cache, Mlp, Output, soft_update};
 use crate::normal::Gaussian;
 use crate::policy::{MlpLayout, PolicyConfig, PolicyError, init_genome};
@@ -394,9 +395,9 @@ impl Td3 {
             .actor
             .forward(&st.greedy_target, &batch.next_obs, b, &mut s.pg.actor);
         s.next_sa.resize(b * (od + ad), 0.0);
+        linalg::copy_rows_exact(&batch.next_obs, od, &mut s.next_sa, od + ad, od, b);
         for r in 0..b {
             let row = &mut s.next_sa[r * (od + ad)..(r + 1) * (od + ad)];
-            row[..od].copy_from_slice(&batch.next_obs[r * od..(r + 1) * od]);
             for (dst, &a) in row[od..].iter_mut().zip(&next_a[r * ad..(r + 1) * ad]) {
                 let eps =
                     (c.policy_noise * normal.sample(rng) as f32).clamp(-c.noise_clip, c.noise_clip);
@@ -698,12 +699,10 @@ fn actor_loss_grad(
     let (od, ad) = (actor.input_dim(), actor.output_dim());
     let b = obs.len() / od;
     let a = actor.forward(theta, obs, b, &mut scratch.actor);
-    scratch.sa.resize(b * (od + ad), 0.0);
-    for r in 0..b {
-        let row = &mut scratch.sa[r * (od + ad)..(r + 1) * (od + ad)];
-        row[..od].copy_from_slice(&obs[r * od..(r + 1) * od]);
-        row[od..].copy_from_slice(&a[r * ad..(r + 1) * ad]);
-    }
+    let w = od + ad;
+    scratch.sa.resize(b * w, 0.0);
+    linalg::copy_rows_exact(obs, od, &mut scratch.sa, w, od, b);
+    linalg::copy_rows_exact(a, ad, &mut scratch.sa[od..], w, ad, b);
     let q = critic.forward(critic_params, &scratch.sa, b, &mut scratch.critic);
     let loss = -q.iter().map(|&v| f64::from(v)).sum::<f64>() / b as f64;
     scratch.d_q.clear();
@@ -717,10 +716,7 @@ fn actor_loss_grad(
         Some(&mut scratch.d_sa),
     );
     scratch.d_a.resize(b * ad, 0.0);
-    for r in 0..b {
-        scratch.d_a[r * ad..(r + 1) * ad]
-            .copy_from_slice(&scratch.d_sa[r * (od + ad) + od..(r + 1) * (od + ad)]);
-    }
+    linalg::copy_rows_exact(&scratch.d_sa[od..], w, &mut scratch.d_a, ad, ad, b);
     scratch.grad.resize(theta.len(), 0.0);
     actor.backward(
         theta,
