@@ -403,7 +403,14 @@ multiversion! {
     // and the broadcasts; short products (few rows) trade rows for column blocks.
     fn product_kernel(p: &Product<'_>, c: &mut [f32], ldc: usize) {
         // One column block: 16 rows per tile (16 accumulators), half the tiles.
-        avx512 => if p.n <= NR {
+        avx512 => if p.op_a == Op::N && p.n <= zmm::NARROW {
+            #[allow(unsafe_code)]
+            // SAFETY: this is the AVX-512 variant (the CPU has AVX-512F and FMA), and
+            // `product_on` checked `p` against `c` and `ldc`.
+            unsafe {
+                zmm::narrow(p, c, ldc)
+            }
+        } else if p.n <= NR {
             rows_of_tiles::<16, 16, true>(p, c, ldc)
         } else {
             rows_of_tiles::<8, 16, true>(p, c, ldc)
@@ -757,10 +764,115 @@ fn add_rows<const S: usize, const NB: usize>(sums: &mut Tile<S, NB>, bp: &[[f32;
 #[allow(unsafe_code)]
 mod zmm {
     use super::{NR, Op, Product};
+    use super::relu;
     use std::arch::x86_64::{
-        __m512, _CMP_GT_OQ, _mm512_add_ps, _mm512_cmp_ps_mask, _mm512_fmadd_ps, _mm512_loadu_ps,
-        _mm512_maskz_mov_ps, _mm512_max_ps, _mm512_set1_ps, _mm512_setzero_ps, _mm512_storeu_ps,
+        __m512, __mmask16, _CMP_GT_OQ, _mm512_add_ps, _mm512_cmp_ps_mask, _mm512_fmadd_ps,
+        _mm512_loadu_ps, _mm512_maskz_loadu_ps, _mm512_maskz_mov_ps, _mm512_max_ps,
+        _mm512_set1_ps, _mm512_setzero_ps, _mm512_shuffle_f32x4, _mm512_shuffle_ps,
+        _mm512_storeu_ps, _mm512_unpackhi_ps, _mm512_unpacklo_ps,
     };
+
+    /// Widest output (columns) that [`narrow`] computes.
+    pub(super) const NARROW: usize = 8;
+
+    /// The transpose of the 16 x 16 block whose rows are `r` (lane `j` of `r[i]` is
+    /// element `(i, j)`): lane `i` of result `j` is element `(i, j)`.
+    ///
+    /// # Safety
+    /// As [`tile`].
+    #[inline(always)]
+    unsafe fn transpose(r: &[__m512; 16]) -> [__m512; 16] {
+        // SAFETY: register-only intrinsics of AVX-512F (the caller's guarantee).
+        unsafe {
+            let zero = _mm512_setzero_ps();
+            // Per 128-bit lane `l`: `u[4g + c]` holds column `4l + c` of rows `4g .. 4g + 4`.
+            let mut u = [zero; 16];
+            for g in 0..4 {
+                let lo0 = _mm512_unpacklo_ps(r[4 * g], r[4 * g + 1]);
+                let hi0 = _mm512_unpackhi_ps(r[4 * g], r[4 * g + 1]);
+                let lo1 = _mm512_unpacklo_ps(r[4 * g + 2], r[4 * g + 3]);
+                let hi1 = _mm512_unpackhi_ps(r[4 * g + 2], r[4 * g + 3]);
+                u[4 * g] = _mm512_shuffle_ps::<0x44>(lo0, lo1);
+                u[4 * g + 1] = _mm512_shuffle_ps::<0xEE>(lo0, lo1);
+                u[4 * g + 2] = _mm512_shuffle_ps::<0x44>(hi0, hi1);
+                u[4 * g + 3] = _mm512_shuffle_ps::<0xEE>(hi0, hi1);
+            }
+            let mut out = [zero; 16];
+            for c in 0..4 {
+                let a = _mm512_shuffle_f32x4::<0x88>(u[c], u[4 + c]);
+                let b = _mm512_shuffle_f32x4::<0xDD>(u[c], u[4 + c]);
+                let a2 = _mm512_shuffle_f32x4::<0x88>(u[8 + c], u[12 + c]);
+                let b2 = _mm512_shuffle_f32x4::<0xDD>(u[8 + c], u[12 + c]);
+                out[c] = _mm512_shuffle_f32x4::<0x88>(a, a2);
+                out[8 + c] = _mm512_shuffle_f32x4::<0xDD>(a, a2);
+                out[4 + c] = _mm512_shuffle_f32x4::<0x88>(b, b2);
+                out[12 + c] = _mm512_shuffle_f32x4::<0xDD>(b, b2);
+            }
+            out
+        }
+    }
+
+    /// The whole product for outputs of at most [`NARROW`] columns and `a` read row-wise:
+    /// lanes run over 16 rows at a time (not over the few columns, most of which a tile
+    /// would compute for nothing), `a` is read 16 x 16 values at a time and transposed
+    /// in registers. Each element sees the operations of [`tile`] in the same order.
+    ///
+    /// # Safety
+    /// As [`tile`]: AVX-512F and FMA, and `p` checked for `c` and `ldc`; `p.op_a` is
+    /// `Op::N` and `p.n <= NARROW`.
+    #[inline(always)]
+    pub(super) unsafe fn narrow(p: &Product<'_>, c: &mut [f32], ldc: usize) {
+        let (m, k, n, lda, ldb) = (p.m, p.k, p.n, p.lda, p.ldb);
+        debug_assert!(p.op_a == Op::N && n <= NARROW);
+        // SAFETY: loads of `a` are masked to rows `< m` and columns `< k` (inside the
+        // checked `(m - 1) * lda + k`); `b` and `bias` are read in columns `< n`; `c` and
+        // the mask are accessed at `(i, j)` with `i < m`, `j < n` only.
+        unsafe {
+            let zero = _mm512_setzero_ps();
+            let mut init = [zero; NARROW];
+            for (j, v) in init.iter_mut().enumerate().take(n) {
+                *v = _mm512_set1_ps(p.bias.map_or(0.0, |bias| bias[j]));
+            }
+            let mut i0 = 0;
+            while i0 < m {
+                let rows = (m - i0).min(16);
+                let mut acc = init;
+                let mut q0 = 0;
+                while q0 < k {
+                    let cols = (k - q0).min(16);
+                    let lanes: __mmask16 = if cols == 16 { !0 } else { (1 << cols) - 1 };
+                    let mut r = [zero; 16];
+                    for (i, r) in r.iter_mut().enumerate().take(rows) {
+                        *r = _mm512_maskz_loadu_ps(lanes, p.a.as_ptr().add((i0 + i) * lda + q0));
+                    }
+                    let at = transpose(&r);
+                    for (q, &x) in at.iter().enumerate().take(cols) {
+                        let b = p.b.as_ptr().add((q0 + q) * ldb);
+                        for (j, acc) in acc.iter_mut().enumerate().take(n) {
+                            *acc = _mm512_fmadd_ps(x, _mm512_set1_ps(*b.add(j)), *acc);
+                        }
+                    }
+                    q0 += cols;
+                }
+                let mut out = [[0.0f32; 16]; NARROW];
+                for (o, &v) in out.iter_mut().zip(&acc).take(n) {
+                    _mm512_storeu_ps(o.as_mut_ptr(), v);
+                }
+                for i in 0..rows {
+                    let at = (i0 + i) * ldc;
+                    for (j, o) in out.iter().enumerate().take(n) {
+                        let v = if p.relu { relu(o[i]) } else { o[i] };
+                        c[at + j] = match p.mask {
+                            Some(mask) if mask[at + j] > 0.0 => v,
+                            Some(_) => 0.0,
+                            None => v,
+                        };
+                    }
+                }
+                i0 += rows;
+            }
+        }
+    }
 
     /// The whole tile at rows `i0 .. i0 + MR`, columns `j0 .. j0 + NB * NR` (all below
     /// `p.n`), and with `S = 1` the column sums of `b` into row `p.m`.

@@ -194,7 +194,9 @@ impl Mlp {
                 &Product {
                     m: batch,
                     k: n_in,
-                    n: ldy,
+                    // The output layer only needs its own columns (they are compacted
+                    // below); hidden layers compute their zero padding too.
+                    n: if l == last { n_out } else { ldy },
                     a: x,
                     lda,
                     op_a: Op::N,
@@ -318,7 +320,8 @@ impl Mlp {
                 &Product {
                     m: batch,
                     k: n_out,
-                    n: ldx,
+                    // The input gradient only needs its own columns (compacted below).
+                    n: if di.is_some() { n_in } else { ldx },
                     a: d,
                     lda: ldd,
                     op_a: Op::N,
