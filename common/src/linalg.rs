@@ -763,13 +763,13 @@ fn add_rows<const S: usize, const NB: usize>(sums: &mut Tile<S, NB>, bp: &[[f32;
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 mod zmm {
-    use super::{NR, Op, Product};
     use super::relu;
+    use super::{NR, Op, Product};
     use std::arch::x86_64::{
         __m512, __mmask16, _CMP_GT_OQ, _mm512_add_ps, _mm512_cmp_ps_mask, _mm512_fmadd_ps,
-        _mm512_loadu_ps, _mm512_maskz_loadu_ps, _mm512_maskz_mov_ps, _mm512_max_ps,
-        _mm512_set1_ps, _mm512_setzero_ps, _mm512_shuffle_f32x4, _mm512_shuffle_ps,
-        _mm512_storeu_ps, _mm512_unpackhi_ps, _mm512_unpacklo_ps,
+        _mm512_loadu_ps, _mm512_maskz_loadu_ps, _mm512_maskz_mov_ps, _mm512_max_ps, _mm512_set1_ps,
+        _mm512_setzero_ps, _mm512_shuffle_f32x4, _mm512_shuffle_ps, _mm512_storeu_ps,
+        _mm512_unpackhi_ps, _mm512_unpacklo_ps,
     };
 
     /// Widest output (columns) that [`narrow`] computes.

@@ -222,7 +222,7 @@ impl ReplayBuffer {
         batch.next_obs.resize(size * od, 0.0);
         batch.not_terminal.resize(size, 0.0);
         let len = self.len();
-        for_slots(size, len, rng, |b, slot| {
+        for_slots(size, len, &self.rows, width, rng, |b, slot| {
             let row = &self.rows[slot * width..(slot + 1) * width];
             let (obs, rest) = row.split_at(od);
             let (action, rest) = rest.split_at(ad);
@@ -255,7 +255,7 @@ impl ReplayBuffer {
         let (od, width) = (self.layout.obs_dim, self.layout.width());
         obs.resize(size * od, 0.0);
         let len = self.len();
-        for_slots(size, len, rng, |b, slot| {
+        for_slots(size, len, &self.rows, width, rng, |b, slot| {
             let row = &self.rows[slot * width..][..od];
             linalg::copy_rows_exact(row, od, &mut obs[b * od..], od, od, 1);
         });
@@ -263,9 +263,17 @@ impl ReplayBuffer {
 }
 
 /// Calls `f(b, slot)` for `b = 0..size` with `slot = rng.random_range(0..len)` drawn in
-/// that order, drawing a chunk of slots before visiting them: the rows' (mostly
-/// uncached) loads are then independent and overlap.
-fn for_slots(size: usize, len: usize, rng: &mut impl Rng, mut f: impl FnMut(usize, usize)) {
+/// that order. Slots are drawn a chunk at a time and their rows (of `width` values in
+/// `rows`, mostly not in cache) touched first at both ends: those loads are independent
+/// and overlap, where the copies would wait for one row after the other.
+fn for_slots(
+    size: usize,
+    len: usize,
+    rows: &[f32],
+    width: usize,
+    rng: &mut impl Rng,
+    mut f: impl FnMut(usize, usize),
+) {
     const CHUNK: usize = 64;
     let mut slots = [0usize; CHUNK];
     let mut b0 = 0;
@@ -274,6 +282,11 @@ fn for_slots(size: usize, len: usize, rng: &mut impl Rng, mut f: impl FnMut(usiz
         for slot in &mut slots[..n] {
             *slot = rng.random_range(0..len);
         }
+        let mut touched = 0.0f32;
+        for &slot in &slots[..n] {
+            touched += rows[slot * width] + rows[slot * width + width - 1];
+        }
+        std::hint::black_box(touched);
         for (i, &slot) in slots[..n].iter().enumerate() {
             f(b0 + i, slot);
         }
