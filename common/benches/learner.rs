@@ -5,7 +5,8 @@
 //!   minibatch: target actor on `s'`, clipped target noise, both target critics, both
 //!   critics forward and backward, one Adam step each (targets are soft-updated in the
 //!   delayed actor step, timed separately);
-//! - `pg_step/<case>`: one policy-gradient step of an offspring: actor forward, critic 1
+//! - `pg_step/<case>`: one policy-gradient step of an offspring: actor forward, critic 1 (first
+//!   layer over the actions from the minibatch's shared state pre-activation)
 //!   forward and backward to its action input, actor backward, one Adam step;
 //! - `train_300/<case>`: a generation's critic training (300 critic steps with sampling
 //!   and the 150 delayed greedy actor steps and soft updates);
@@ -20,7 +21,7 @@ use elites_common::nn::Adam;
 use elites_common::policy::{MlpLayout, PolicyConfig, init_genome};
 use elites_common::replay::{Batch, ReplayBuffer};
 use elites_common::seed;
-use elites_common::td3::{PgScratch, Td3, Td3Config};
+use elites_common::td3::{PgBatches, PgScratch, Td3, Td3Config};
 use elites_common::transition::TransitionLayout;
 use rand::Rng;
 use std::hint::black_box;
@@ -97,15 +98,16 @@ fn bench(c: &mut Criterion) {
         let mut theta = init_genome(&layout, &PolicyConfig::default(), &mut rng);
         let mut adam = Adam::new(theta.len(), 1e-3);
         let mut scratch = PgScratch::default();
+        let one = td3.pg_batches(batch.obs.clone()).expect("one minibatch");
         group.bench_function(format!("pg_step/{}", case.name), |b| {
-            b.iter(|| black_box(td3.pg_step(&mut theta, &mut adam, &batch.obs, &mut scratch)))
+            b.iter(|| black_box(td3.pg_step(&mut theta, &mut adam, &one, 0, &mut scratch)))
         });
         group.sample_size(10);
         group.bench_function(format!("train_300/{}", case.name), |b| {
             b.iter(|| black_box(td3.train(&replay, &mut rng)))
         });
         let parent = td3.greedy().to_vec();
-        let mut batches = Vec::new();
+        let mut batches = PgBatches::default();
         td3.sample_pg_batches(&replay, &mut rng, &mut batches);
         group.bench_function(format!("pg_offspring/{}", case.name), |b| {
             b.iter(|| black_box(td3.improve(&parent, &batches, &mut scratch)))

@@ -318,6 +318,11 @@ pub struct Product<'a> {
     pub ldb: usize,
     /// Initial value of each output row, or zero.
     pub bias: Option<&'a [f32]>,
+    /// Initial value of each output element, laid out like the output (row stride
+    /// `ldc`, `m x n` read), instead of `bias`: `init + op(a) * b` continues a product
+    /// over more rows of `b` exactly as if they had been one (the same operations in the
+    /// same order).
+    pub init: Option<&'a [f32]>,
     /// Whether outputs go through `max(0, z)` (NaN maps to 0).
     pub relu: bool,
     /// When given (laid out like the output: row stride `ldc`), an output is kept where
@@ -348,6 +353,10 @@ impl Product<'_> {
         assert!(c.len() >= (rows - 1) * ldc + n, "product: c too short");
         if let Some(bias) = self.bias {
             assert!(bias.len() >= np, "product: bias shorter than padded(n)");
+        }
+        if let Some(init) = self.init {
+            assert!(self.bias.is_none(), "product: both bias and init");
+            assert!(init.len() >= (m - 1) * ldc + n, "product: init too short");
         }
         if let Some(mask) = self.mask {
             assert!(mask.len() >= (m - 1) * ldc + n, "product: mask too short");
@@ -552,9 +561,10 @@ fn tile<const MR: usize, const NB: usize, const S: usize, const ZMM: bool>(
         }
         return;
     }
-    let mut acc: Tile<MR, NB> = match p.bias {
-        Some(bias) => [blocks::<NB>(&bias[j0..j0 + NB * NR]); MR],
-        None => [[[0.0; NR]; NB]; MR],
+    let mut acc: Tile<MR, NB> = match (p.bias, p.init) {
+        (Some(bias), _) => [blocks::<NB>(&bias[j0..j0 + NB * NR]); MR],
+        (None, Some(init)) => init_part(init, i0, rows, j0, p.n, ldc),
+        (None, None) => [[[0.0; NR]; NB]; MR],
     };
     let mut sums: Tile<S, NB> = [[[0.0; NR]; NB]; S];
     if p.k > 0 {
@@ -610,6 +620,28 @@ fn tile<const MR: usize, const NB: usize, const S: usize, const ZMM: bool>(
     } else {
         store_part(acc, rows, cols, p, c, at);
     }
+}
+
+/// The initial tile from an `init` matrix: rows `i0 .. i0 + rows`, columns `j0 ..` below
+/// `n` (zero elsewhere). Out of line and by value, as [`store_part`].
+#[inline(never)]
+fn init_part<const MR: usize, const NB: usize>(
+    init: &[f32],
+    i0: usize,
+    rows: usize,
+    j0: usize,
+    n: usize,
+    ldc: usize,
+) -> Tile<MR, NB> {
+    let mut acc = [[[0.0; NR]; NB]; MR];
+    let cols = (NB * NR).min(n - j0);
+    for (r, acc) in acc.iter_mut().enumerate().take(rows) {
+        let start = (i0 + r) * ldc + j0;
+        for (a, &v) in acc.iter_mut().flatten().zip(&init[start..start + cols]) {
+            *a = v;
+        }
+    }
+    acc
 }
 
 /// The first `rows x cols` values of a tile at `c[at.0..]` (row stride `at.1`). Out of
@@ -837,6 +869,17 @@ mod zmm {
             while i0 < m {
                 let rows = (m - i0).min(16);
                 let mut acc = init;
+                if let Some(init) = p.init {
+                    let mut rows_of = [[0.0f32; 16]; NARROW];
+                    for i in 0..rows {
+                        for (j, v) in rows_of.iter_mut().enumerate().take(n) {
+                            v[i] = init[(i0 + i) * ldc + j];
+                        }
+                    }
+                    for (a, v) in acc.iter_mut().zip(&rows_of).take(n) {
+                        *a = _mm512_loadu_ps(v.as_ptr());
+                    }
+                }
                 let mut q0 = 0;
                 while q0 < k {
                     let cols = (k - q0).min(16);
@@ -906,8 +949,9 @@ mod zmm {
             "zmm: mask out of bounds"
         );
         debug_assert!(
-            p.bias.is_none_or(|bias| j0 + width <= bias.len()),
-            "zmm: bias out of bounds"
+            p.bias.is_none_or(|bias| j0 + width <= bias.len())
+                && p.init.is_none_or(|init| c_end <= init.len()),
+            "zmm: bias or init out of bounds"
         );
         debug_assert!(
             k == 0 || (k - 1) * ldb + j0 + width <= p.b.len(),
@@ -932,6 +976,14 @@ mod zmm {
                 }
             }
             let mut acc: [[__m512; NB]; MR] = [init; MR];
+            if let Some(init) = p.init {
+                for (r, acc) in acc.iter_mut().enumerate() {
+                    let row = init.as_ptr().add((i0 + r) * ldc + j0);
+                    for (t, v) in acc.iter_mut().enumerate() {
+                        *v = _mm512_loadu_ps(row.add(t * NR));
+                    }
+                }
+            }
             let mut sums: [[__m512; NB]; S] = [[zero; NB]; S];
             let b = p.b.as_ptr().add(j0);
             let mut bq = [zero; NB];
@@ -1335,6 +1387,7 @@ mod tests {
         let mut c = vec![0.0f32; p.m * p.n];
         for i in 0..p.m {
             for j in 0..p.n {
+                assert!(p.init.is_none(), "sequential: no init");
                 let mut acc = p.bias.map_or(0.0, |b| b[j]);
                 for q in 0..p.k {
                     let a = match p.op_a {
@@ -1352,6 +1405,84 @@ mod tests {
             }
         }
         c
+    }
+
+    /// A product over `k1 + k2` rows of `b` equals, bit for bit, the product over the
+    /// first `k1` continued by one over the last `k2` with the first's output as `init`
+    /// (the split the learner uses for the critic's input), on every level.
+    #[test]
+    fn init_continues_a_product_bit_for_bit() {
+        let mut rng = crate::seed::rng(12);
+        for (m, k1, k2, n) in [
+            (256, 2, 2, 16),
+            (37, 29, 8, 64),
+            (17, 3, 5, 1),
+            (33, 16, 1, 8),
+        ] {
+            for op_a in [Op::N, Op::T] {
+                let k = k1 + k2;
+                let ldb = padded(n);
+                let b = strided(k, n, ldb, f32::NAN, &mut rng);
+                let bias = strided(1, n, ldb, f32::NAN, &mut rng);
+                // `a` as the whole `m x k` operand and as its two column ranges.
+                let full: Vec<f32> = strided(m, k, k, 0.0, &mut rng);
+                let col = |i: usize, q: usize| full[i * k + q];
+                let layout = |q0: usize, kk: usize| -> (Vec<f32>, usize) {
+                    match op_a {
+                        Op::N => ((0..m * kk).map(|x| col(x / kk, q0 + x % kk)).collect(), kk),
+                        Op::T => ((0..kk * m).map(|x| col(x % m, q0 + x / m)).collect(), m),
+                    }
+                };
+                let (a_all, lda_all) = layout(0, k);
+                let (a1, lda1) = layout(0, k1);
+                let (a2, lda2) = layout(k1, k2);
+                #[allow(clippy::too_many_arguments)]
+                fn run(
+                    (m, n, op_a, ldb): (usize, usize, Op, usize),
+                    a: &[f32],
+                    lda: usize,
+                    k: usize,
+                    b: &[f32],
+                    init: Option<&[f32]>,
+                    bias: Option<&[f32]>,
+                    relu: bool,
+                ) -> Vec<f32> {
+                    let mut c = vec![0.0f32; m * n];
+                    let p = Product {
+                        m,
+                        k,
+                        n,
+                        a,
+                        lda,
+                        op_a,
+                        b,
+                        ldb,
+                        bias,
+                        init,
+                        relu,
+                        mask: None,
+                        sums: false,
+                    };
+                    product(&p, &mut c, n);
+                    c
+                }
+                let shape = (m, n, op_a, ldb);
+                for isa in Isa::available() {
+                    with_isa_cap(isa, || {
+                        let want = run(shape, &a_all, lda_all, k, &b, None, Some(&bias), true);
+                        let first = run(shape, &a1, lda1, k1, &b, None, Some(&bias), false);
+                        let rest = &b[k1 * ldb..];
+                        let got = run(shape, &a2, lda2, k2, rest, Some(&first), None, true);
+                        assert!(
+                            got.iter()
+                                .zip(&want)
+                                .all(|(x, y)| x.to_bits() == y.to_bits()),
+                            "{isa:?} m={m} k1={k1} k2={k2} n={n} {op_a:?}"
+                        );
+                    });
+                }
+            }
+        }
     }
 
     /// Row stride of the masks of the tests (and of their outputs).
@@ -1408,6 +1539,7 @@ mod tests {
                             b,
                             ldb,
                             bias: (variant != 1).then_some(&bias[..]),
+                            init: None,
                             relu: variant == 2 || variant == 4,
                             mask: (variant >= 3).then_some(&mask[..]),
                             sums: op_a == Op::T && (variant == 1 || variant == 3),
@@ -1518,6 +1650,7 @@ mod tests {
                 b: &b,
                 ldb: padded(n),
                 bias: Some(&bias),
+                init: None,
                 relu: true,
                 mask: None,
                 sums: false,

@@ -201,13 +201,35 @@ pub struct TrainStats {
 /// Reusable buffers of the policy-gradient step.
 #[derive(Debug, Clone, Default)]
 pub struct PgScratch {
-    sa: Vec<f32>,
+    pre: Vec<f32>,
     d_q: Vec<f32>,
-    d_sa: Vec<f32>,
     d_a: Vec<f32>,
     grad: Vec<f32>,
     actor: Cache,
     critic: Cache,
+}
+
+/// The state minibatches of a generation's policy-gradient steps, with critic 1's
+/// first-layer pre-activation from each state (shared by every offspring: each step then
+/// runs the critic's first layer over the action inputs only, with the same bits as over
+/// the whole input).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PgBatches {
+    obs: Vec<f32>,
+    pre: Vec<f32>,
+    steps: usize,
+}
+
+impl PgBatches {
+    /// Minibatches held.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// The states, `steps x batch_size x obs_dim`.
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
 }
 
 /// Reusable buffers of the critic step.
@@ -449,6 +471,7 @@ impl Td3 {
             &st.greedy,
             &st.critic1,
             obs,
+            None,
             &mut s.pg,
         );
         st.greedy_opt.step(c.greedy_lr, &mut st.greedy, &s.pg.grad);
@@ -459,22 +482,65 @@ impl Td3 {
     }
 
     /// The state minibatches of one generation's policy-gradient steps: `pg_steps`
-    /// batches of `batch_size` states drawn from `buffer` with `rng`, one after the other
-    /// (`pg_steps x batch_size x obs_dim` values into `out`). As in QDax, every offspring
-    /// of the generation takes its `k`-th step on the `k`-th batch.
+    /// batches of `batch_size` states drawn from `buffer` with `rng`, one after the other,
+    /// into `out` (with critic 1's pre-activations, see [`PgBatches`]). As in QDax, every
+    /// offspring of the generation takes its `k`-th step on the `k`-th batch.
     ///
     /// # Panics
     /// If the buffer is empty.
-    pub fn sample_pg_batches(&self, buffer: &ReplayBuffer, rng: &mut impl Rng, out: &mut Vec<f32>) {
+    pub fn sample_pg_batches(
+        &self,
+        buffer: &ReplayBuffer,
+        rng: &mut impl Rng,
+        out: &mut PgBatches,
+    ) {
         let b = self.config.batch_size as usize;
         let od = self.actor.input_dim();
-        out.clear();
-        out.reserve(self.config.pg_steps as usize * b * od);
+        let mut obs = std::mem::take(&mut out.obs);
+        obs.clear();
+        obs.reserve(self.config.pg_steps as usize * b * od);
         let mut one = Vec::with_capacity(b * od);
         for _ in 0..self.config.pg_steps {
             buffer.sample_obs(b, rng, &mut one);
-            out.extend_from_slice(&one);
+            obs.extend_from_slice(&one);
         }
+        out.obs = obs;
+        self.fill_pre(out);
+    }
+
+    /// [`PgBatches`] of given states (`k x batch_size x obs_dim`, `k >= 0` whole
+    /// minibatches) against the current critic 1.
+    pub fn pg_batches(&self, obs: Vec<f32>) -> Result<PgBatches, Td3Error> {
+        let batch_len = self.config.batch_size as usize * self.actor.input_dim();
+        if batch_len == 0 || !obs.len().is_multiple_of(batch_len) {
+            return Err(Td3Error::Invalid {
+                name: "policy-gradient batches",
+                why: "must be whole minibatches of batch_size states",
+                value: obs.len() as f64,
+            });
+        }
+        let mut out = PgBatches {
+            obs,
+            ..PgBatches::default()
+        };
+        self.fill_pre(&mut out);
+        Ok(out)
+    }
+
+    /// Critic 1's first-layer pre-activations of the states of `batches`.
+    fn fill_pre(&self, batches: &mut PgBatches) {
+        let b = self.config.batch_size as usize;
+        let od = self.actor.input_dim();
+        let steps = batches.obs.len() / (b * od).max(1);
+        let mut cache = Cache::default();
+        let mut one = Vec::new();
+        batches.pre.clear();
+        for obs in batches.obs.chunks_exact(b * od) {
+            self.critic
+                .head(&self.state.critic1, obs, od, b, &mut cache, &mut one);
+            batches.pre.extend_from_slice(&one);
+        }
+        batches.steps = steps;
     }
 
     /// The offspring of `parent` after one policy-gradient step against critic 1 on each
@@ -483,7 +549,7 @@ impl Td3 {
     pub fn improve(
         &self,
         parent: &[f32],
-        batches: &[f32],
+        batches: &PgBatches,
         scratch: &mut PgScratch,
     ) -> Result<Vec<f32>, Td3Error> {
         let n = self.actor.num_params();
@@ -493,41 +559,39 @@ impl Td3 {
                 got: parent.len(),
             });
         }
-        let batch_len = self.config.batch_size as usize * self.actor.input_dim();
-        if batch_len == 0 || !batches.len().is_multiple_of(batch_len) {
-            return Err(Td3Error::Invalid {
-                name: "policy-gradient batches",
-                why: "must be whole minibatches of batch_size states",
-                value: batches.len() as f64,
-            });
-        }
         let mut theta = parent.to_vec();
         let mut adam = Adam::new(n, self.config.policy_lr);
-        for obs in batches.chunks_exact(batch_len) {
-            self.pg_step(&mut theta, &mut adam, obs, scratch);
+        for step in 0..batches.steps {
+            self.pg_step(&mut theta, &mut adam, batches, step, scratch);
         }
         Ok(theta)
     }
 
-    /// One policy-gradient step of the actor `theta` on the states `obs`
-    /// (`batch x obs_dim`) against critic 1 with `adam`; returns the actor loss
-    /// `-mean Q1(s, pi(s))` before the step.
+    /// One policy-gradient step of the actor `theta` on minibatch `step` of `batches`
+    /// against critic 1 with `adam`; returns the actor loss `-mean Q1(s, pi(s))` before
+    /// the step.
     ///
     /// # Panics
-    /// If `theta` or `obs` do not fit the actor.
+    /// If `theta` does not fit the actor, or `step` is not a minibatch of `batches`.
     pub fn pg_step(
         &self,
         theta: &mut [f32],
         adam: &mut Adam,
-        obs: &[f32],
+        batches: &PgBatches,
+        step: usize,
         scratch: &mut PgScratch,
     ) -> f64 {
+        assert!(step < batches.steps, "pg_step: no minibatch {step}");
+        let b = self.config.batch_size as usize;
+        let obs_len = b * self.actor.input_dim();
+        let pre_len = batches.pre.len() / batches.steps;
         let loss = actor_loss_grad(
             &self.actor,
             &self.critic,
             theta,
             &self.state.critic1,
-            obs,
+            &batches.obs[step * obs_len..(step + 1) * obs_len],
+            Some(&batches.pre[step * pre_len..(step + 1) * pre_len]),
             scratch,
         );
         adam.step(theta, &scratch.grad);
@@ -687,44 +751,44 @@ fn critic_loss_grad(
 }
 
 /// The actor loss `-mean Q1(s, pi_theta(s))` and its gradient with respect to `theta`
-/// (into `scratch.grad`); the critic is not differentiated in its parameters.
+/// (into `scratch.grad`); the critic is not differentiated in its parameters. `pre` is
+/// the critic's first-layer pre-activation from `obs` ([`Mlp::head`]), computed here when
+/// not given.
 fn actor_loss_grad(
     actor: &Mlp,
     critic: &Mlp,
     theta: &[f32],
     critic_params: &[f32],
     obs: &[f32],
+    pre: Option<&[f32]>,
     scratch: &mut PgScratch,
 ) -> f64 {
     let (od, ad) = (actor.input_dim(), actor.output_dim());
     let b = obs.len() / od;
-    let a = actor.forward(theta, obs, b, &mut scratch.actor);
-    let w = od + ad;
-    scratch.sa.resize(b * w, 0.0);
-    linalg::copy_rows_exact(obs, od, &mut scratch.sa, w, od, b);
-    linalg::copy_rows_exact(a, ad, &mut scratch.sa[od..], w, ad, b);
-    let q = critic.forward(critic_params, &scratch.sa, b, &mut scratch.critic);
+    let PgScratch {
+        pre: own_pre,
+        d_q,
+        d_a,
+        grad,
+        actor: actor_cache,
+        critic: critic_cache,
+    } = scratch;
+    let pre = match pre {
+        Some(pre) => pre,
+        None => {
+            critic.head(critic_params, obs, od, b, critic_cache, own_pre);
+            own_pre
+        }
+    };
+    let a = actor.forward(theta, obs, b, actor_cache);
+    let q = critic.forward_split(critic_params, pre, a, od, b, critic_cache);
     let loss = -q.iter().map(|&v| f64::from(v)).sum::<f64>() / b as f64;
-    scratch.d_q.clear();
-    scratch.d_q.resize(b, -1.0 / b as f32);
-    scratch.d_sa.resize(b * (od + ad), 0.0);
-    critic.backward(
-        critic_params,
-        &mut scratch.critic,
-        &scratch.d_q,
-        None,
-        Some(&mut scratch.d_sa),
-    );
-    scratch.d_a.resize(b * ad, 0.0);
-    linalg::copy_rows_exact(&scratch.d_sa[od..], w, &mut scratch.d_a, ad, ad, b);
-    scratch.grad.resize(theta.len(), 0.0);
-    actor.backward(
-        theta,
-        &mut scratch.actor,
-        &scratch.d_a,
-        Some(&mut scratch.grad),
-        None,
-    );
+    d_q.clear();
+    d_q.resize(b, -1.0 / b as f32);
+    d_a.resize(b * ad, 0.0);
+    critic.backward(critic_params, critic_cache, d_q, None, Some(d_a));
+    grad.resize(theta.len(), 0.0);
+    actor.backward(theta, actor_cache, d_a, Some(grad), None);
     loss
 }
 

@@ -27,7 +27,7 @@ use elites_common::env;
 use elites_common::policy::MlpLayout;
 use elites_common::replay::{ReplayBuffer, ReplayError};
 use elites_common::seed::{self, Stream};
-use elites_common::td3::{PgScratch, Td3, Td3Error, TrainStats};
+use elites_common::td3::{PgBatches, PgScratch, Td3, Td3Error, TrainStats};
 use elites_common::transition::TransitionLayout;
 use rayon::prelude::*;
 use std::sync::{Arc, mpsc};
@@ -234,7 +234,7 @@ impl LearnerCore {
             Stream::Learner,
             &[OFFSPRING, generation],
         ));
-        let mut batches = Vec::new();
+        let mut batches = PgBatches::default();
         self.td3
             .sample_pg_batches(&self.buffer, &mut rng, &mut batches);
         let td3 = &self.td3;

@@ -66,6 +66,20 @@ pub struct Cache {
     bias: Vec<f32>,
     /// A padded weight gradient before it is copied into the genome layout.
     grad: Vec<f32>,
+    /// `Some(h)` after [`Mlp::forward_split`] with a head of `h` inputs.
+    split: Option<usize>,
+}
+
+/// The input of the first layer: the whole input, or its pre-activation from a head of
+/// the inputs (computed once by [`Mlp::head`]) and the remaining inputs.
+#[derive(Clone, Copy)]
+enum First<'a> {
+    Whole(&'a [f32]),
+    Split {
+        pre: &'a [f32],
+        tail: &'a [f32],
+        head: usize,
+    },
 }
 
 impl Mlp {
@@ -157,11 +171,105 @@ impl Mlp {
         batch: usize,
         cache: &'c mut Cache,
     ) -> &'c [f32] {
-        assert_eq!(params.len(), self.num_params(), "mlp: parameter count");
         assert_eq!(input.len(), batch * self.input_dim(), "mlp: input shape");
+        self.forward_impl(params, First::Whole(input), batch, cache)
+    }
+
+    /// The first layer's pre-activation `b + head W[..h]` of `batch` rows of the first
+    /// `h` inputs (`head`: `batch x h`), into `pre` (`batch x padded(width)` of the first
+    /// layer, resized; `cache` lends its scratch): the shared part of
+    /// [`Mlp::forward_split`] for inputs whose head repeats (the states of a minibatch,
+    /// paired with many actors' actions).
+    ///
+    /// # Panics
+    /// If the shapes do not fit the network, or `h` exceeds its input.
+    pub fn head(
+        &self,
+        params: &[f32],
+        head: &[f32],
+        h: usize,
+        batch: usize,
+        cache: &mut Cache,
+        pre: &mut Vec<f32>,
+    ) {
+        assert_eq!(params.len(), self.num_params(), "mlp: parameter count");
+        let (n_in, n_out, w) = self.layers[0];
+        assert!(h <= n_in, "mlp: head wider than the input");
+        assert_eq!(head.len(), batch * h, "mlp: head shape");
+        self.reserve(cache, batch);
+        let ldy = padded(n_out);
+        let (weights, bias) = (&mut cache.pack[..h * ldy], &mut cache.bias[..ldy]);
+        pad_rows(&params[w..w + h * n_out], n_out, weights, ldy, h);
+        let b_raw = &params[w + n_in * n_out..w + n_in * n_out + n_out];
+        pad_rows(b_raw, n_out, bias, ldy, 1);
+        pre.clear();
+        pre.resize(batch * ldy, 0.0);
+        linalg::product(
+            &Product {
+                m: batch,
+                k: h,
+                n: ldy,
+                a: head,
+                lda: h,
+                op_a: Op::N,
+                b: weights,
+                ldb: ldy,
+                bias: Some(bias),
+                init: None,
+                relu: false,
+                mask: None,
+                sums: false,
+            },
+            pre,
+            ldy,
+        );
+    }
+
+    /// [`Mlp::forward`] of inputs `[head, tail]` given the first layer's pre-activation
+    /// from the head ([`Mlp::head`]) and the `batch x (input_dim - h)` tail: the same
+    /// bits as the whole forward pass. [`Mlp::backward`] after it gives the gradient of
+    /// the tail only and no parameter gradient.
+    ///
+    /// # Panics
+    /// If the shapes do not fit the network.
+    pub fn forward_split<'c>(
+        &self,
+        params: &[f32],
+        pre: &[f32],
+        tail: &[f32],
+        h: usize,
+        batch: usize,
+        cache: &'c mut Cache,
+    ) -> &'c [f32] {
+        let n_in = self.input_dim();
+        assert!(h <= n_in, "mlp: head wider than the input");
+        assert_eq!(tail.len(), batch * (n_in - h), "mlp: tail shape");
+        assert_eq!(
+            pre.len(),
+            batch * padded(self.layers[0].1),
+            "mlp: head shape"
+        );
+        let first = First::Split { pre, tail, head: h };
+        self.forward_impl(params, first, batch, cache)
+    }
+
+    fn forward_impl<'c>(
+        &self,
+        params: &[f32],
+        first: First<'_>,
+        batch: usize,
+        cache: &'c mut Cache,
+    ) -> &'c [f32] {
+        assert_eq!(params.len(), self.num_params(), "mlp: parameter count");
         self.reserve(cache, batch);
         cache.batch = batch;
-        cache.input[..input.len()].copy_from_slice(input);
+        cache.split = match first {
+            First::Whole(input) => {
+                cache.input[..input.len()].copy_from_slice(input);
+                None
+            }
+            First::Split { head, .. } => Some(head),
+        };
         let last = self.layers.len() - 1;
         let Cache {
             acts,
@@ -172,28 +280,32 @@ impl Mlp {
         } = cache;
         for (l, &(n_in, n_out, w)) in self.layers.iter().enumerate() {
             let (done, rest) = acts.split_at_mut(l);
-            let (x, lda) = if l == 0 {
-                (input, n_in)
-            } else {
-                (&done[l - 1][..batch * padded(n_in)], padded(n_in))
+            // The layer's input, its stride, and the first weight row it meets: after a
+            // split, the first layer runs over the tail's rows only, from the head's
+            // pre-activation.
+            let (x, lda, q0, init) = match (l, first) {
+                (0, First::Whole(input)) => (input, n_in, 0, None),
+                (0, First::Split { pre, tail, head }) => (tail, n_in - head, head, Some(pre)),
+                _ => (&done[l - 1][..batch * padded(n_in)], padded(n_in), 0, None),
             };
+            let k = n_in - q0;
             // Every output is computed over its padded width: zero weights and biases give
             // zero padding columns (ReLU keeps them), and every tile is stored whole.
             let ldy = padded(n_out);
-            let weights = &params[w..w + n_in * n_out];
+            let weights = &params[w + q0 * n_out..w + n_in * n_out];
             let b_raw = &params[w + n_in * n_out..w + n_in * n_out + n_out];
             let (b, bias) = if n_out == ldy {
                 (weights, b_raw)
             } else {
-                pad_rows(weights, n_out, pack, ldy, n_in);
+                pad_rows(weights, n_out, pack, ldy, k);
                 pad_rows(b_raw, n_out, bias, ldy, 1);
-                (&pack[..n_in * ldy], &bias[..ldy])
+                (&pack[..k * ldy], &bias[..ldy])
             };
             let y = &mut rest[0][..batch * ldy];
             linalg::product(
                 &Product {
                     m: batch,
-                    k: n_in,
+                    k,
                     // The output layer only needs its own columns (they are compacted
                     // below); hidden layers compute their zero padding too.
                     n: if l == last { n_out } else { ldy },
@@ -202,7 +314,8 @@ impl Mlp {
                     op_a: Op::N,
                     b,
                     ldb: ldy,
-                    bias: Some(bias),
+                    bias: if init.is_some() { None } else { Some(bias) },
+                    init,
                     relu: l < last,
                     mask: None,
                     sums: false,
@@ -229,10 +342,13 @@ impl Mlp {
     /// gradient of the loss with respect to the outputs (`batch x output_dim`).
     ///
     /// Writes the parameter gradient into `grad` (overwritten, genome layout) and the
-    /// input gradient into `d_input` (`batch x input_dim`), each only when given.
+    /// input gradient into `d_input` (`batch x input_dim`), each only when given. After
+    /// [`Mlp::forward_split`] with a head of `h` inputs, `d_input` is the gradient of the
+    /// tail (`batch x (input_dim - h)`) and `grad` must be `None`.
     ///
     /// # Panics
-    /// If a slice does not have the network's shape.
+    /// If a slice does not have the network's shape, or on a parameter gradient after a
+    /// split forward pass.
     pub fn backward(
         &self,
         params: &[f32],
@@ -250,11 +366,17 @@ impl Mlp {
         );
         if let Some(g) = grad.as_deref() {
             assert_eq!(g.len(), self.num_params(), "mlp: gradient length");
+            assert!(
+                cache.split.is_none(),
+                "mlp: no parameter gradient after a split forward pass"
+            );
         }
+        // The first input row whose gradient is asked for.
+        let q0 = cache.split.unwrap_or(0);
         if let Some(di) = d_input.as_deref() {
             assert_eq!(
                 di.len(),
-                batch * self.input_dim(),
+                batch * (self.input_dim() - q0),
                 "mlp: input gradient shape"
             );
         }
@@ -306,8 +428,12 @@ impl Mlp {
             if l == 0 && di.is_none() {
                 continue;
             }
+            // The input rows of the weights whose gradient is asked for: all, or the
+            // tail after a split forward pass.
+            let q0 = if l == 0 { q0 } else { 0 };
+            let (n_in, ldx) = (n_in - q0, padded(n_in - q0));
             // dX = delta W^T, with W^T packed as `n_out x padded(n_in)`, zero-padded.
-            let weights = &params[w..w + n_in * n_out];
+            let weights = &params[w + q0 * n_out..w + (q0 + n_in) * n_out];
             let wt = &mut pack[..n_out * ldx];
             for (j, row) in wt.chunks_exact_mut(ldx).enumerate() {
                 for (dst, src) in row.iter_mut().zip(weights.chunks_exact(n_out)) {
@@ -328,6 +454,7 @@ impl Mlp {
                     b: &pack[..n_out * ldx],
                     ldb: ldx,
                     bias: None,
+                    init: None,
                     relu: false,
                     // Through the ReLU of layer l - 1, whose output is this layer's input.
                     mask: (l > 0).then_some(x),
@@ -394,6 +521,7 @@ fn layer_gradient(
                 b,
                 ldb,
                 bias: None,
+                init: None,
                 relu: false,
                 mask: None,
                 sums,

@@ -70,16 +70,65 @@ fn critic_loss_gradient_matches_finite_differences() {
 fn actor_loss_gradient_matches_finite_differences() {
     let (actor, critic, theta, psi, obs) = setup(3);
     let mut scratch = PgScratch::default();
-    let loss = actor_loss_grad(&actor, &critic, &theta, &psi, &obs, &mut scratch);
+    let loss = actor_loss_grad(&actor, &critic, &theta, &psi, &obs, None, &mut scratch);
     let f = |t: &[f32]| {
         let mut s = PgScratch::default();
-        actor_loss_grad(&actor, &critic, t, &psi, &obs, &mut s)
+        actor_loss_grad(&actor, &critic, t, &psi, &obs, None, &mut s)
     };
     assert!((loss - f(&theta)).abs() < 1e-9);
     for (i, &g) in scratch.grad.iter().enumerate() {
         let n = central(&theta, i, 1e-3, &f);
         assert!(close(g, n), "actor param {i}: {g} vs {n}");
     }
+}
+
+/// The critic's first layer split into the states' shared pre-activation and the
+/// actions gives the loss and gradient of the whole forward pass, bit for bit.
+#[test]
+fn precomputed_state_pre_activation_changes_no_bit() {
+    let (actor, critic, theta, psi, obs) = setup(3);
+    let b = obs.len() / actor.input_dim();
+    let (mut whole, mut split) = (PgScratch::default(), PgScratch::default());
+    let mut pre = Vec::new();
+    critic.head(
+        &psi,
+        &obs,
+        actor.input_dim(),
+        b,
+        &mut Cache::default(),
+        &mut pre,
+    );
+    let l1 = actor_loss_grad(&actor, &critic, &theta, &psi, &obs, None, &mut whole);
+    let l2 = actor_loss_grad(&actor, &critic, &theta, &psi, &obs, Some(&pre), &mut split);
+    assert_eq!(l1.to_bits(), l2.to_bits());
+    assert_eq!(whole.grad, split.grad);
+    // And against the critic on the concatenated input (the definition).
+    let (od, ad) = (actor.input_dim(), actor.output_dim());
+    let a = actor.forward(&theta, &obs, b, &mut actor.cache(b)).to_vec();
+    let sa: Vec<f32> = (0..b)
+        .flat_map(|r| {
+            obs[r * od..(r + 1) * od]
+                .iter()
+                .chain(&a[r * ad..(r + 1) * ad])
+        })
+        .copied()
+        .collect();
+    let mut cache = critic.cache(b);
+    let q = critic.forward(&psi, &sa, b, &mut cache).to_vec();
+    let loss = -q.iter().map(|&v| f64::from(v)).sum::<f64>() / b as f64;
+    assert_eq!(loss.to_bits(), l1.to_bits());
+    let mut d_sa = vec![0.0f32; sa.len()];
+    critic.backward(
+        &psi,
+        &mut cache,
+        &vec![-1.0 / b as f32; b],
+        None,
+        Some(&mut d_sa),
+    );
+    let d_a: Vec<f32> = (0..b)
+        .flat_map(|r| d_sa[r * (od + ad) + od..(r + 1) * (od + ad)].to_vec())
+        .collect();
+    assert_eq!(d_a, split.d_a);
 }
 
 #[test]
@@ -177,9 +226,9 @@ fn greedy_actor_and_offspring_converge_on_a_bandit() {
         &PolicyConfig::default(),
         &mut rng,
     );
-    let mut batches = Vec::new();
+    let mut batches = PgBatches::default();
     td3.sample_pg_batches(&buffer, &mut rng, &mut batches);
-    assert_eq!(batches.len(), 400 * 128);
+    assert_eq!((batches.steps(), batches.obs().len()), (400, 400 * 128));
     let child = td3
         .improve(&parent, &batches, &mut PgScratch::default())
         .unwrap();
@@ -217,17 +266,15 @@ fn checkpoints_resume_bit_identically() {
     assert_eq!(sa, sb);
     assert_eq!(a.to_bytes(), b.to_bytes());
     let parent = a.greedy().to_vec();
-    let (mut xa, mut xb) = (Vec::new(), Vec::new());
+    let (mut xa, mut xb) = (PgBatches::default(), PgBatches::default());
     a.sample_pg_batches(&buffer, &mut seed::rng(4), &mut xa);
     b.sample_pg_batches(&buffer, &mut seed::rng(4), &mut xb);
     assert_eq!(xa, xb);
     let ca = a.improve(&parent, &xa, &mut PgScratch::default()).unwrap();
     let cb = b.improve(&parent, &xb, &mut PgScratch::default()).unwrap();
     assert_eq!(ca, cb);
-    assert!(
-        a.improve(&parent, &xa[1..], &mut PgScratch::default())
-            .is_err()
-    );
+    assert!(a.pg_batches(xa.obs()[1..].to_vec()).is_err());
+    assert_eq!(a.pg_batches(xa.obs().to_vec()).unwrap(), xa);
     // Bad checkpoints are refused with a reason.
     assert!(Td3::state_from_bytes(&bytes[..bytes.len() - 1]).is_err());
     assert!(Td3::state_from_bytes(b"garbage!").is_err());
