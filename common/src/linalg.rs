@@ -1134,29 +1134,40 @@ pub fn copy_rows(
     n: usize,
     rows: usize,
 ) {
-    if rows == 0 || n == 0 {
+    if !copy_fits("copy_rows", (src, src_ld), (dst, dst_ld), n, rows) {
         return;
     }
-    assert!(src_ld >= n && dst_ld >= n, "copy_rows: stride below n");
+    copy_rows_kernel(Isa::detect(), src, src_ld, dst, dst_ld, n, rows);
+}
+
+/// Whether a row copy has anything to do; panics, naming `what`, unless `rows` rows of
+/// `n` values fit both strided slices.
+fn copy_fits(
+    what: &str,
+    (src, src_ld): (&[f32], usize),
+    (dst, dst_ld): (&[f32], usize),
+    n: usize,
+    rows: usize,
+) -> bool {
+    if rows == 0 || n == 0 {
+        return false;
+    }
+    assert!(src_ld >= n && dst_ld >= n, "{what}: stride below n");
     assert!(
         src.len() >= (rows - 1) * src_ld + n,
-        "copy_rows: src too short"
+        "{what}: src too short"
     );
     assert!(
         dst.len() >= (rows - 1) * dst_ld + n,
-        "copy_rows: dst too short"
+        "{what}: dst too short"
     );
-    copy_rows_kernel(Isa::detect(), src, src_ld, dst, dst_ld, n, rows);
+    true
 }
 
 multiversion! {
     fn copy_rows_kernel(src: &[f32], src_ld: usize, dst: &mut [f32], dst_ld: usize, n: usize, rows: usize) {
-        all => match n {
-            1 => copy_fixed::<1>(src, src_ld, dst, dst_ld, rows),
-            2 => copy_fixed::<2>(src, src_ld, dst, dst_ld, rows),
-            4 => copy_fixed::<4>(src, src_ld, dst, dst_ld, rows),
-            8 => copy_fixed::<8>(src, src_ld, dst, dst_ld, rows),
-            _ => copy_blocks(src, src_ld, dst, dst_ld, n, rows),
+        all => if !copy_narrow(src, src_ld, dst, dst_ld, n, rows) {
+            copy_blocks(src, src_ld, dst, dst_ld, n, rows)
         }
     }
 }
@@ -1175,32 +1186,35 @@ pub fn copy_rows_exact(
     n: usize,
     rows: usize,
 ) {
-    if rows == 0 || n == 0 {
+    if !copy_fits("copy_rows_exact", (src, src_ld), (dst, dst_ld), n, rows) {
         return;
     }
-    assert!(
-        src_ld >= n && dst_ld >= n,
-        "copy_rows_exact: stride below n"
-    );
-    assert!(
-        src.len() >= (rows - 1) * src_ld + n,
-        "copy_rows_exact: src too short"
-    );
-    assert!(
-        dst.len() >= (rows - 1) * dst_ld + n,
-        "copy_rows_exact: dst too short"
-    );
+    if !copy_narrow(src, src_ld, dst, dst_ld, n, rows) {
+        for (d, s) in dst.chunks_mut(dst_ld).zip(src.chunks(src_ld)).take(rows) {
+            d[..n].copy_from_slice(&s[..n]);
+        }
+    }
+}
+
+/// Rows of exactly 1, 2, 4 or 8 values copied as fixed-size arrays; `false` (nothing
+/// copied) for other widths.
+#[inline(always)]
+fn copy_narrow(
+    src: &[f32],
+    src_ld: usize,
+    dst: &mut [f32],
+    dst_ld: usize,
+    n: usize,
+    rows: usize,
+) -> bool {
     match n {
         1 => copy_fixed::<1>(src, src_ld, dst, dst_ld, rows),
         2 => copy_fixed::<2>(src, src_ld, dst, dst_ld, rows),
         4 => copy_fixed::<4>(src, src_ld, dst, dst_ld, rows),
         8 => copy_fixed::<8>(src, src_ld, dst, dst_ld, rows),
-        _ => {
-            for (d, s) in dst.chunks_mut(dst_ld).zip(src.chunks(src_ld)).take(rows) {
-                d[..n].copy_from_slice(&s[..n]);
-            }
-        }
+        _ => return false,
     }
+    true
 }
 
 /// [`copy_rows`] of rows of exactly `N` values.
