@@ -19,10 +19,15 @@
 //!
 //! The kernels are written once, generically, on fixed-size arrays that LLVM vectorises,
 //! and compiled for several SIMD levels by the `multiversion!` macro, which picks the
-//! widest the CPU has at run time; whole tiles on AVX-512 go through a hand-written
+//! widest the CPU has at run time; on AVX-512, whole tiles go through a hand-written
 //! intrinsics version of the same loop (the generic one is issue-bound there: bounds
-//! checks and index registers). The module also holds the learner's other vectorised
-//! element-wise kernels: [`tanh`], [`column_sums`] and the narrow-row [`copy_rows`].
+//! checks and index registers), and products with at most 8 output columns run with
+//! lanes over rows instead (16 x 16 blocks of `a` transposed in registers), where a tile
+//! would compute mostly padding. A product can continue another over more inner rows
+//! ([`Product::init`]), which lets the learner compute the states' share of the
+//! critic's first layer once per minibatch. The module also holds the learner's other
+//! vectorised element-wise kernels: [`tanh`], [`column_sums`] and the narrow-row
+//! [`copy_rows`].
 
 /// How an operand is read: as stored, or transposed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
