@@ -249,10 +249,10 @@ const PAD: i32 = i32::MAX;
 /// Occupancy centroids laid out for a fast exact nearest-centroid search.
 ///
 /// The centroids are split recursively at the median of their widest coordinate into
-/// leaves of at most [`LANES`] centroids (a k-d tree). Each leaf is a block that stores,
+/// leaves of at most `LANES` (8) centroids (a k-d tree). Each leaf is a block that stores,
 /// for each coordinate `k`, the `k`-th coordinates of its centroids side by side, so its
 /// squared distances are computed lane-wise; the bounding boxes of the blocks are stored
-/// the same way, [`LANES`] blocks at a time. A query scans the block whose leaf contains
+/// the same way, `LANES` blocks at a time. A query scans the block whose leaf contains
 /// it, then every other block whose box is not farther than the best distance so far.
 ///
 /// The result is exactly that of the definition, `Centroids::nearest(x, Metric::L2)`:

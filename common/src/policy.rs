@@ -240,7 +240,7 @@ const TILE: usize = 8;
 /// A layout bound to action bounds and to one genome at a time, with reusable buffers:
 /// after [`Policy::set_genome`], [`Policy::act`] does not allocate.
 ///
-/// `set_genome` repacks the weights so that every group of [`TILE`] outputs of a layer
+/// `set_genome` repacks the weights so that every group of `TILE` outputs of a layer
 /// reads its bias and weights as contiguous `[TILE]` rows (outputs past `n_out` padded
 /// with zeros); the forward pass then accumulates `TILE` outputs at once in a fixed-size
 /// array. Each output is still `b[o] + sum_i x[i] * w[i][o]` summed in increasing `i`.
