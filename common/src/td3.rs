@@ -24,7 +24,7 @@
 use crate::linalg;
 use crate::nn::{Adam, AdamState, Cache, Mlp, Output, soft_update};
 use crate::normal::Gaussian;
-use crate::policy::{MlpLayout, PolicyConfig, PolicyError, init_genome};
+use crate::policy::{Init, MlpLayout, PolicyConfig, PolicyError, init_genome};
 use crate::replay::{Batch, ReplayBuffer};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -258,9 +258,9 @@ impl Td3 {
     /// A fresh learner for policies of `actor_layout` (observation -> action).
     ///
     /// Both critics `(s, a) -> R` get `config.critic_hidden` (or the policy's hidden
-    /// widths), and are initialised like policies with `init`; the greedy actor is a
-    /// fresh policy genome. Targets start as copies. Draw order: critic 1, critic 2,
-    /// greedy actor.
+    /// widths) and LeCun-uniform weights with zero biases (QDax's critics), whatever the
+    /// policies' `init`; the greedy actor is a fresh policy genome drawn with `init`.
+    /// Targets start as copies. Draw order: critic 1, critic 2, greedy actor.
     pub fn new(
         actor_layout: &MlpLayout,
         config: Td3Config,
@@ -269,8 +269,12 @@ impl Td3 {
     ) -> Result<Self, Td3Error> {
         config.validate()?;
         let (actor, critic) = networks(actor_layout, &config)?;
-        let critic1 = init_genome(critic.layout(), init, rng);
-        let critic2 = init_genome(critic.layout(), init, rng);
+        let critic_init = PolicyConfig {
+            init: Init::LecunUniform,
+            ..init.clone()
+        };
+        let critic1 = init_genome(critic.layout(), &critic_init, rng);
+        let critic2 = init_genome(critic.layout(), &critic_init, rng);
         let greedy = init_genome(actor.layout(), init, rng);
         let state = Td3State {
             critic1_target: critic1.clone(),
