@@ -571,6 +571,35 @@ impl Td3 {
         Ok(theta)
     }
 
+    /// [`Td3::improve`] of several parents: the same offspring, bit for bit, computed
+    /// minibatch by minibatch (every parent's step `k`, then step `k + 1`), so that each
+    /// minibatch is read from cache by all of them.
+    pub fn improve_many(
+        &self,
+        parents: &[&[f32]],
+        batches: &PgBatches,
+        scratch: &mut PgScratch,
+    ) -> Result<Vec<Vec<f32>>, Td3Error> {
+        let n = self.actor.num_params();
+        if let Some(bad) = parents.iter().find(|p| p.len() != n) {
+            return Err(Td3Error::GenomeLength {
+                expected: n,
+                got: bad.len(),
+            });
+        }
+        let mut thetas: Vec<Vec<f32>> = parents.iter().map(|p| p.to_vec()).collect();
+        let mut adams: Vec<Adam> = parents
+            .iter()
+            .map(|_| Adam::new(n, self.config.policy_lr))
+            .collect();
+        for step in 0..batches.steps {
+            for (theta, adam) in thetas.iter_mut().zip(&mut adams) {
+                self.pg_step(theta, adam, batches, step, scratch);
+            }
+        }
+        Ok(thetas)
+    }
+
     /// One policy-gradient step of the actor `theta` on minibatch `step` of `batches`
     /// against critic 1 with `adam`; returns the actor loss `-mean Q1(s, pi(s))` before
     /// the step.

@@ -238,15 +238,22 @@ impl LearnerCore {
         self.td3
             .sample_pg_batches(&self.buffer, &mut rng, &mut batches);
         let td3 = &self.td3;
-        let improved: Result<Vec<Vec<f32>>, Td3Error> = self.pool.install(|| {
+        // One group of parents per thread, each improved minibatch by minibatch (the
+        // offspring do not depend on the grouping).
+        let group = parents
+            .len()
+            .div_ceil(self.pool.current_num_threads())
+            .max(1);
+        let improved: Result<Vec<Vec<Vec<f32>>>, Td3Error> = self.pool.install(|| {
             parents
-                .par_iter()
-                .map_init(PgScratch::default, |scratch, parent| {
-                    td3.improve(parent, &batches, scratch)
+                .par_chunks(group)
+                .map(|chunk| {
+                    let chunk: Vec<&[f32]> = chunk.iter().map(|p| &p[..]).collect();
+                    td3.improve_many(&chunk, &batches, &mut PgScratch::default())
                 })
                 .collect()
         });
-        Ok(improved?.into_iter().map(Into::into).collect())
+        Ok(improved?.into_iter().flatten().map(Into::into).collect())
     }
 
     /// Appends `transitions` (the generation's rows in task order) and returns what to

@@ -270,6 +270,14 @@ fn checkpoints_resume_bit_identically() {
     a.sample_pg_batches(&buffer, &mut seed::rng(4), &mut xa);
     b.sample_pg_batches(&buffer, &mut seed::rng(4), &mut xb);
     assert_eq!(xa, xb);
+    // Several parents minibatch by minibatch: the same offspring as one by one.
+    let other = init_genome(&layout, &PolicyConfig::default(), &mut seed::rng(5));
+    let many = a
+        .improve_many(&[&parent, &other], &xa, &mut PgScratch::default())
+        .unwrap();
+    let one_by_one =
+        [&parent, &other].map(|p| a.improve(p, &xa, &mut PgScratch::default()).unwrap());
+    assert_eq!(many, one_by_one);
     let ca = a.improve(&parent, &xa, &mut PgScratch::default()).unwrap();
     let cb = b.improve(&parent, &xb, &mut PgScratch::default()).unwrap();
     assert_eq!(ca, cb);
