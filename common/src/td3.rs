@@ -556,19 +556,8 @@ impl Td3 {
         batches: &PgBatches,
         scratch: &mut PgScratch,
     ) -> Result<Vec<f32>, Td3Error> {
-        let n = self.actor.num_params();
-        if parent.len() != n {
-            return Err(Td3Error::GenomeLength {
-                expected: n,
-                got: parent.len(),
-            });
-        }
-        let mut theta = parent.to_vec();
-        let mut adam = Adam::new(n, self.config.policy_lr);
-        for step in 0..batches.steps {
-            self.pg_step(&mut theta, &mut adam, batches, step, scratch);
-        }
-        Ok(theta)
+        let mut one = self.improve_many(&[parent], batches, scratch)?;
+        Ok(one.remove(0))
     }
 
     /// [`Td3::improve`] of several parents: the same offspring, bit for bit, computed
