@@ -19,13 +19,16 @@
 //!
 //! The kernels are written once, generically, on fixed-size arrays that LLVM vectorises,
 //! and compiled for several SIMD levels by the `multiversion!` macro, which picks the
-//! widest the CPU has at run time; on AVX-512, whole tiles go through a hand-written
-//! intrinsics version of the same loop (the generic one is issue-bound there: bounds
-//! checks and index registers), and products with at most 8 output columns run with
-//! lanes over rows instead (16 x 16 blocks of `a` transposed in registers), where a tile
-//! would compute mostly padding. A product can continue another over more inner rows
-//! ([`Product::init`]), which lets the learner compute the states' share of the
-//! critic's first layer once per minibatch. The module also holds the learner's other
+//! widest the CPU has at run time. On AVX-512, hand-written intrinsics take over: products
+//! with `a` read row-wise and whole 16-column blocks stream the output rows past a block
+//! of `b` held in registers (16 inner rows at a time, so each row's broadcasts sit at
+//! constant offsets from one pointer; register tiles of many rows run out of index
+//! registers there), products with at most 8 output columns run with lanes over rows
+//! (16 x 16 blocks of `a` transposed in registers), where a tile would compute mostly
+//! padding, and the remaining whole tiles (mostly transposed `a`: weight gradients) go
+//! through an intrinsics version of the tile loop. A product can continue another over
+//! more inner rows ([`Product::init`]), which lets the learner compute the states' share
+//! of the critic's first layer once per minibatch. The module also holds the learner's other
 //! vectorised element-wise kernels: [`tanh`], [`column_sums`] and the narrow-row
 //! [`copy_rows`].
 
@@ -424,6 +427,12 @@ multiversion! {
             unsafe {
                 zmm::narrow(p, c, ldc)
             }
+        } else if p.op_a == Op::N && p.k >= 1 && p.n.is_multiple_of(NR) {
+            #[allow(unsafe_code)]
+            // SAFETY: as above, and the shape is one `zmm::stream` takes.
+            unsafe {
+                zmm::stream(p, c, ldc)
+            }
         } else if p.n <= NR {
             rows_of_tiles::<16, 16, true>(p, c, ldc)
         } else {
@@ -800,7 +809,6 @@ fn add_rows<const S: usize, const NB: usize>(sums: &mut Tile<S, NB>, bp: &[[f32;
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 mod zmm {
-    use super::relu;
     use super::{NR, Op, Product};
     use std::arch::x86_64::{
         __m512, __mmask16, _CMP_GT_OQ, _mm512_add_ps, _mm512_cmp_ps_mask, _mm512_fmadd_ps,
@@ -856,68 +864,223 @@ mod zmm {
     ///
     /// # Safety
     /// As [`tile`]: AVX-512F and FMA, and `p` checked for `c` and `ldc`; `p.op_a` is
-    /// `Op::N` and `p.n <= NARROW`.
+    /// `Op::N` and `1 <= p.n <= NARROW`.
     #[inline(always)]
     pub(super) unsafe fn narrow(p: &Product<'_>, c: &mut [f32], ldc: usize) {
-        let (m, k, n, lda, ldb) = (p.m, p.k, p.n, p.lda, p.ldb);
-        debug_assert!(p.op_a == Op::N && n <= NARROW);
+        debug_assert!(p.op_a == Op::N && (1..=NARROW).contains(&p.n));
+        // SAFETY: the caller's guarantee; `N == p.n`.
+        unsafe {
+            match p.n {
+                1 => narrow_n::<1>(p, c, ldc),
+                2 => narrow_n::<2>(p, c, ldc),
+                3 => narrow_n::<3>(p, c, ldc),
+                4 => narrow_n::<4>(p, c, ldc),
+                5 => narrow_n::<5>(p, c, ldc),
+                6 => narrow_n::<6>(p, c, ldc),
+                7 => narrow_n::<7>(p, c, ldc),
+                _ => narrow_n::<NARROW>(p, c, ldc),
+            }
+        }
+    }
+
+    /// [`narrow`] for `N == p.n` output columns (accumulators in registers).
+    ///
+    /// # Safety
+    /// As [`narrow`], with `N == p.n`.
+    #[inline(always)]
+    unsafe fn narrow_n<const N: usize>(p: &Product<'_>, c: &mut [f32], ldc: usize) {
+        let (m, k, lda, ldb) = (p.m, p.k, p.lda, p.ldb);
+        debug_assert!(p.n == N);
         // SAFETY: loads of `a` are masked to rows `< m` and columns `< k` (inside the
-        // checked `(m - 1) * lda + k`); `b` and `bias` are read in columns `< n`; `c` and
-        // the mask are accessed at `(i, j)` with `i < m`, `j < n` only.
+        // checked `(m - 1) * lda + k`); `b` and `bias` are read in columns `< n`; `c`,
+        // `init` and the mask are accessed at `(i, j)` with `i < m`, `j < n` only.
         unsafe {
             let zero = _mm512_setzero_ps();
-            let mut init = [zero; NARROW];
-            for (j, v) in init.iter_mut().enumerate().take(n) {
-                *v = _mm512_set1_ps(p.bias.map_or(0.0, |bias| bias[j]));
+            let mut start = [zero; N];
+            if let Some(bias) = p.bias {
+                for (j, v) in start.iter_mut().enumerate() {
+                    *v = _mm512_set1_ps(*bias.get_unchecked(j));
+                }
             }
+            let a = p.a.as_ptr();
+            let out = c.as_mut_ptr();
             let mut i0 = 0;
             while i0 < m {
                 let rows = (m - i0).min(16);
-                let mut acc = init;
+                let mut acc = start;
                 if let Some(init) = p.init {
-                    let mut rows_of = [[0.0f32; 16]; NARROW];
+                    let mut lanes = [[0.0f32; 16]; N];
                     for i in 0..rows {
-                        for (j, v) in rows_of.iter_mut().enumerate().take(n) {
-                            v[i] = init[(i0 + i) * ldc + j];
+                        for (j, v) in lanes.iter_mut().enumerate() {
+                            v[i] = *init.get_unchecked((i0 + i) * ldc + j);
                         }
                     }
-                    for (a, v) in acc.iter_mut().zip(&rows_of).take(n) {
-                        *a = _mm512_loadu_ps(v.as_ptr());
+                    for (acc, v) in acc.iter_mut().zip(&lanes) {
+                        *acc = _mm512_loadu_ps(v.as_ptr());
                     }
                 }
                 let mut q0 = 0;
                 while q0 < k {
                     let cols = (k - q0).min(16);
-                    let lanes: __mmask16 = if cols == 16 { !0 } else { (1 << cols) - 1 };
                     let mut r = [zero; 16];
-                    for (i, r) in r.iter_mut().enumerate().take(rows) {
-                        *r = _mm512_maskz_loadu_ps(lanes, p.a.as_ptr().add((i0 + i) * lda + q0));
+                    if cols == 16 && rows == 16 {
+                        for (i, r) in r.iter_mut().enumerate() {
+                            *r = _mm512_loadu_ps(a.add((i0 + i) * lda + q0));
+                        }
+                    } else {
+                        let lanes: __mmask16 = if cols == 16 { !0 } else { (1 << cols) - 1 };
+                        for (i, r) in r.iter_mut().enumerate().take(rows) {
+                            *r = _mm512_maskz_loadu_ps(lanes, a.add((i0 + i) * lda + q0));
+                        }
                     }
                     let at = transpose(&r);
+                    let b = p.b.as_ptr().add(q0 * ldb);
                     for (q, &x) in at.iter().enumerate().take(cols) {
-                        let b = p.b.as_ptr().add((q0 + q) * ldb);
-                        for (j, acc) in acc.iter_mut().enumerate().take(n) {
+                        let b = b.add(q * ldb);
+                        for (j, acc) in acc.iter_mut().enumerate() {
                             *acc = _mm512_fmadd_ps(x, _mm512_set1_ps(*b.add(j)), *acc);
                         }
                     }
                     q0 += cols;
                 }
-                let mut out = [[0.0f32; 16]; NARROW];
-                for (o, &v) in out.iter_mut().zip(&acc).take(n) {
+                if p.relu {
+                    // `max(v, 0)` maps NaN and -0 to 0, as `relu` does.
+                    for acc in acc.iter_mut() {
+                        *acc = _mm512_max_ps(*acc, zero);
+                    }
+                }
+                let mut lanes = [[0.0f32; 16]; N];
+                for (o, &v) in lanes.iter_mut().zip(&acc) {
                     _mm512_storeu_ps(o.as_mut_ptr(), v);
                 }
-                for i in 0..rows {
-                    let at = (i0 + i) * ldc;
-                    for (j, o) in out.iter().enumerate().take(n) {
-                        let v = if p.relu { relu(o[i]) } else { o[i] };
-                        c[at + j] = match p.mask {
-                            Some(mask) if mask[at + j] > 0.0 => v,
-                            Some(_) => 0.0,
-                            None => v,
-                        };
+                match p.mask {
+                    None => {
+                        for i in 0..rows {
+                            let row = out.add((i0 + i) * ldc);
+                            for (j, o) in lanes.iter().enumerate() {
+                                *row.add(j) = o[i];
+                            }
+                        }
+                    }
+                    Some(mask) => {
+                        for i in 0..rows {
+                            let at = (i0 + i) * ldc;
+                            for (j, o) in lanes.iter().enumerate() {
+                                let keep = *mask.get_unchecked(at + j) > 0.0;
+                                *out.add(at + j) = if keep { o[i] } else { 0.0 };
+                            }
+                        }
                     }
                 }
                 i0 += rows;
+            }
+        }
+    }
+
+    /// Deepest chunk of the inner dimension whose `b` block [`stream`] holds in registers.
+    pub(super) const STREAM_K: usize = 16;
+
+    /// The whole product for `a` read row-wise and whole column blocks (`n` a multiple
+    /// of [`NR`]), for short inner dimensions: for each block of 16 columns and each
+    /// chunk of at most [`STREAM_K`] inner rows, that `b` block stays in registers while
+    /// the output rows stream past it, one row at a time (its broadcasts at constant
+    /// offsets from one pointer, so no index register per row); a chunk after the first
+    /// continues from the partial sums stored in `c`, the last one applies the ReLU and
+    /// the mask. Each element sees the operations of [`tile`] in the same order.
+    ///
+    /// # Safety
+    /// As [`tile`]: AVX-512F and FMA, and `p` checked for `c` and `ldc`; `p.op_a` is
+    /// `Op::N`, `p.k >= 1` and `p.n` is a multiple of [`NR`].
+    #[inline(always)]
+    pub(super) unsafe fn stream(p: &Product<'_>, c: &mut [f32], ldc: usize) {
+        debug_assert!(p.op_a == Op::N && p.k >= 1 && p.n.is_multiple_of(NR));
+        for j0 in (0..p.n).step_by(NR) {
+            let mut q0 = 0;
+            while q0 < p.k {
+                let kc = (p.k - q0).min(STREAM_K);
+                // SAFETY: the caller's guarantee, and `q0 + kc <= k`, `j0 + NR <= n`.
+                unsafe {
+                    match kc {
+                        1 => stream_chunk::<1>(p, c, ldc, j0, q0),
+                        2 => stream_chunk::<2>(p, c, ldc, j0, q0),
+                        3 => stream_chunk::<3>(p, c, ldc, j0, q0),
+                        4 => stream_chunk::<4>(p, c, ldc, j0, q0),
+                        5 => stream_chunk::<5>(p, c, ldc, j0, q0),
+                        6 => stream_chunk::<6>(p, c, ldc, j0, q0),
+                        7 => stream_chunk::<7>(p, c, ldc, j0, q0),
+                        8 => stream_chunk::<8>(p, c, ldc, j0, q0),
+                        9 => stream_chunk::<9>(p, c, ldc, j0, q0),
+                        10 => stream_chunk::<10>(p, c, ldc, j0, q0),
+                        11 => stream_chunk::<11>(p, c, ldc, j0, q0),
+                        12 => stream_chunk::<12>(p, c, ldc, j0, q0),
+                        13 => stream_chunk::<13>(p, c, ldc, j0, q0),
+                        14 => stream_chunk::<14>(p, c, ldc, j0, q0),
+                        15 => stream_chunk::<15>(p, c, ldc, j0, q0),
+                        _ => stream_chunk::<STREAM_K>(p, c, ldc, j0, q0),
+                    }
+                }
+                q0 += kc;
+            }
+        }
+    }
+
+    /// Inner rows `q0 .. q0 + K` of the column block at `j0`, for every output row (see
+    /// [`stream`]).
+    ///
+    /// # Safety
+    /// As [`stream`], with `q0 + K <= p.k` and `j0 + NR <= p.n`.
+    #[inline(always)]
+    unsafe fn stream_chunk<const K: usize>(
+        p: &Product<'_>,
+        c: &mut [f32],
+        ldc: usize,
+        j0: usize,
+        q0: usize,
+    ) {
+        let (m, lda, ldb) = (p.m, p.lda, p.ldb);
+        debug_assert!(q0 + K <= p.k && j0 + NR <= p.n);
+        let first = q0 == 0;
+        let last = q0 + K == p.k;
+        // SAFETY: with `Product::check`: `a` is read at `(i, q)` with `i < m`, `q < k`;
+        // `b` at rows `< k`, columns `j0 .. j0 + 16 <= n <= ldb`; `bias` at columns below
+        // `padded(n)`; `c`, `init` and `mask` at `(i, j)`, `i < m`, `j < n`. `c` is read
+        // (partial sums) and written through one raw pointer.
+        unsafe {
+            let zero = _mm512_setzero_ps();
+            let mut w = [zero; K];
+            for (q, w) in w.iter_mut().enumerate() {
+                *w = _mm512_loadu_ps(p.b.as_ptr().add((q0 + q) * ldb + j0));
+            }
+            let out = c.as_mut_ptr().add(j0);
+            let bias = match p.bias {
+                Some(bias) if first => _mm512_loadu_ps(bias.as_ptr().add(j0)),
+                _ => zero,
+            };
+            let init: Option<*const f32> = if first {
+                p.init.map(|init| init.as_ptr().add(j0))
+            } else {
+                Some(out.cast_const())
+            };
+            let relu = last && p.relu;
+            let mask = p.mask.filter(|_| last).map(|mask| mask.as_ptr().add(j0));
+            let a = p.a.as_ptr().add(q0);
+            for i in 0..m {
+                let row = a.add(i * lda);
+                let mut acc = match init {
+                    Some(init) => _mm512_loadu_ps(init.add(i * ldc)),
+                    None => bias,
+                };
+                for (q, &w) in w.iter().enumerate() {
+                    acc = _mm512_fmadd_ps(_mm512_set1_ps(*row.add(q)), w, acc);
+                }
+                if relu {
+                    acc = _mm512_max_ps(acc, zero);
+                }
+                if let Some(mask) = mask {
+                    let keep = _mm512_loadu_ps(mask.add(i * ldc));
+                    acc = _mm512_maskz_mov_ps(_mm512_cmp_ps_mask::<_CMP_GT_OQ>(keep, zero), acc);
+                }
+                _mm512_storeu_ps(out.add(i * ldc), acc);
             }
         }
     }

@@ -57,6 +57,11 @@ pub struct Td3Config {
     pub tau: f32,
     /// Critic steps per greedy actor step.
     pub policy_delay: u32,
+    /// Initialisation of both critics (the thesis, eq. 6.19: every entry `N(0, 1)`;
+    /// QDax: LeCun-uniform weights, zero biases).
+    pub critic_init: Init,
+    /// Standard deviation of [`Init::Normal`] for the critics.
+    pub critic_init_std: f32,
 }
 
 impl Default for Td3Config {
@@ -74,6 +79,8 @@ impl Default for Td3Config {
             noise_clip: 0.5,
             tau: 0.005,
             policy_delay: 2,
+            critic_init: Init::LecunUniform,
+            critic_init_std: 1.0,
         }
     }
 }
@@ -148,6 +155,13 @@ impl Td3Config {
                     value: f64::from(v),
                 });
             }
+        }
+        if !(self.critic_init_std.is_finite() && self.critic_init_std > 0.0) {
+            return Err(Td3Error::Invalid {
+                name: "critic_init_std",
+                why: "must be finite and positive",
+                value: f64::from(self.critic_init_std),
+            });
         }
         if self.critic_hidden.contains(&0) {
             return Err(Td3Error::Invalid {
@@ -258,8 +272,8 @@ impl Td3 {
     /// A fresh learner for policies of `actor_layout` (observation -> action).
     ///
     /// Both critics `(s, a) -> R` get `config.critic_hidden` (or the policy's hidden
-    /// widths) and LeCun-uniform weights with zero biases (QDax's critics), whatever the
-    /// policies' `init`; the greedy actor is a fresh policy genome drawn with `init`.
+    /// widths) and weights drawn with `config.critic_init`; the greedy actor is a fresh
+    /// policy genome drawn with the policies' `init`.
     /// Targets start as copies. Draw order: critic 1, critic 2, greedy actor.
     pub fn new(
         actor_layout: &MlpLayout,
@@ -270,8 +284,9 @@ impl Td3 {
         config.validate()?;
         let (actor, critic) = networks(actor_layout, &config)?;
         let critic_init = PolicyConfig {
-            init: Init::LecunUniform,
-            ..init.clone()
+            hidden: init.hidden.clone(),
+            init: config.critic_init,
+            init_std: config.critic_init_std,
         };
         let critic1 = init_genome(critic.layout(), &critic_init, rng);
         let critic2 = init_genome(critic.layout(), &critic_init, rng);

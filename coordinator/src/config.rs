@@ -8,7 +8,7 @@ use elites_common::emitter::IsoLineConfig;
 use elites_common::env::{self, EnvConfig};
 use elites_common::evaluation::EvaluationSpec;
 use elites_common::lease::LeaseConfig;
-use elites_common::policy::PolicyConfig;
+use elites_common::policy::{Init, PolicyConfig};
 use elites_common::td3::{Td3Config, Td3Error};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -247,6 +247,10 @@ pub struct PgaConfig {
     pub tau: f32,
     /// Critic steps per greedy actor step.
     pub policy_delay: u32,
+    /// Initialisation of both critics.
+    pub critic_init: Init,
+    /// Standard deviation of a normal critic initialisation.
+    pub critic_init_std: f32,
     /// Learner threads for the policy-gradient offspring (0: one per core). Results do
     /// not depend on it.
     pub threads: usize,
@@ -271,6 +275,8 @@ impl Default for PgaConfig {
             noise_clip: t.noise_clip,
             tau: t.tau,
             policy_delay: t.policy_delay,
+            critic_init: t.critic_init,
+            critic_init_std: t.critic_init_std,
             threads: 0,
         }
     }
@@ -292,6 +298,8 @@ impl PgaConfig {
             noise_clip: self.noise_clip,
             tau: self.tau,
             policy_delay: self.policy_delay,
+            critic_init: self.critic_init,
+            critic_init_std: self.critic_init_std,
         }
     }
 

@@ -313,3 +313,49 @@ fn invalid_hyperparameters_are_named() {
             .contains("batch_size")
     );
 }
+
+#[test]
+fn critics_start_from_the_configured_initialisation() {
+    let layout = MlpLayout::new(2, &[16, 16], 2).unwrap();
+    let policy = PolicyConfig::default();
+    // LeCun-uniform: weights within sqrt(3 / fan_in), biases zero.
+    let lecun = Td3::new(&layout, Td3Config::default(), &policy, &mut seed::rng(1)).unwrap();
+    let critic = lecun.state().critic1.clone();
+    assert_eq!(critic.len(), (4 * 16 + 16) + (16 * 16 + 16) + (16 + 1));
+    assert!(
+        critic[..64]
+            .iter()
+            .all(|w| w.abs() <= (3.0f32 / 4.0).sqrt())
+    );
+    assert!(critic[64..80].iter().all(|&b| b == 0.0));
+    // Normal: every parameter N(0, std), biases included.
+    let config = Td3Config {
+        critic_init: Init::Normal,
+        critic_init_std: 2.0,
+        ..Td3Config::default()
+    };
+    let normal = Td3::new(&layout, config, &policy, &mut seed::rng(1)).unwrap();
+    for critic in [&normal.state().critic1, &normal.state().critic2] {
+        let n = critic.len() as f64;
+        let mean = critic.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+        let var = critic
+            .iter()
+            .map(|&v| (f64::from(v) - mean).powi(2))
+            .sum::<f64>()
+            / n;
+        assert!(
+            mean.abs() < 0.3 && (var.sqrt() - 2.0).abs() < 0.3,
+            "{mean} {var}"
+        );
+        assert!(critic[64..80].iter().all(|&b| b != 0.0));
+    }
+    assert_ne!(normal.state().critic1, normal.state().critic2);
+    // Targets start as copies.
+    assert_eq!(lecun.state().critic1_target, lecun.state().critic1);
+    let bad = Td3Config {
+        critic_init_std: 0.0,
+        ..Td3Config::default()
+    };
+    let err = bad.validate().unwrap_err().to_string();
+    assert!(err.contains("critic_init_std"), "{err}");
+}
