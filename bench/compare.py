@@ -110,37 +110,56 @@ def generation_times(db):
     ms = [float(d) for g, d in rows if g != 0]
     if not ms:
         raise SystemExit(f"{db}: no generation after 0")
+    return summary(ms, last[0] if last else None, last[1] if last else None)
+
+
+def summary(ms, coverage, max_fitness):
     return {
+        "ms": ms,
         "median_ms": statistics.median(ms),
         "mean_ms": statistics.fmean(ms),
         "generations": len(ms),
-        "coverage": last[0] if last else None,
-        "max_fitness": last[1] if last else None,
+        "coverage": coverage,
+        "max_fitness": max_fitness,
     }
 
 
+def qdax_times(path):
+    rows = [r for r in parse_jsonl(open(path).read()) if "seconds_per_generation_median" in r]
+    if not rows:
+        raise SystemExit(f"{path}: no QDax timing line")
+    q = rows[-1]
+    if "seconds" in q:
+        ms = [t * 1000 for t in q["seconds"]]
+        return summary(ms, q.get("coverage"), q.get("max_fitness"))
+    # Older output: only the summary statistics.
+    return {
+        "ms": None,
+        "median_ms": q["seconds_per_generation_median"] * 1000,
+        "mean_ms": q["mean"] * 1000,
+        "generations": q["generations"],
+        "coverage": q.get("coverage"),
+        "max_fitness": q.get("max_fitness"),
+    }
+
+
+def pooled(runs):
+    """Median and mean over every generation of several runs (None if one lacks them)."""
+    if any(r["ms"] is None for r in runs):
+        return None
+    ms = [t for r in runs for t in r["ms"]]
+    return {"median_ms": statistics.median(ms), "mean_ms": statistics.fmean(ms)}
+
+
 def pga(args):
-    final_xy = generation_times(args.final_xy)
-    occupancy = generation_times(args.occupancy) if args.occupancy else None
-    qdax_rows = [r for r in parse_jsonl(open(args.qdax).read()) if "seconds_per_generation_median" in r]
-    qdax = None
-    if qdax_rows:
-        q = qdax_rows[-1]
-        qdax = {
-            "median_ms": q["seconds_per_generation_median"] * 1000,
-            "mean_ms": q["mean"] * 1000,
-            "generations": q["generations"],
-            "coverage": q.get("coverage"),
-            "max_fitness": q.get("max_fitness"),
-        }
+    final_xy = [generation_times(db) for db in args.final_xy]
+    occupancy = [generation_times(db) for db in args.occupancy or []]
+    qdax = [qdax_times(path) for path in args.qdax]
     rows = []
-    for name, r in (
-        ("elites final_xy", final_xy),
-        ("elites occupancy_l1", occupancy),
-        ("qdax final_xy", qdax),
-    ):
-        if r is None:
-            continue
+    named = [(f"elites final_xy #{i + 1}", r) for i, r in enumerate(final_xy)]
+    named += [(f"elites occupancy_l1 #{i + 1}", r) for i, r in enumerate(occupancy)]
+    named += [(f"qdax final_xy #{i + 1}", r) for i, r in enumerate(qdax)]
+    for name, r in named:
         rows.append(
             (
                 name,
@@ -152,12 +171,20 @@ def pga(args):
             )
         )
     print("# PGA-MAP-Elites on PointMaze, one core; ms per generation (generation 0 / compile excluded)")
+    print("# rounds alternate elites and QDax, so that drift of the machine reaches both alike")
     print_table(("run", "median ms", "mean ms", "gens", "coverage %", "max fitness"), rows)
-    if qdax:
-        print(f"qdax/elites (final_xy, median): {qdax['median_ms'] / final_xy['median_ms']:.2f}")
-        print(f"qdax/elites (final_xy, mean):   {qdax['mean_ms'] / final_xy['mean_ms']:.2f}")
+    for i, (e, q) in enumerate(zip(final_xy, qdax)):
+        print(f"round {i + 1}: qdax/elites (final_xy, median) {q['median_ms'] / e['median_ms']:.2f}")
+    pe, pq = pooled(final_xy), pooled(qdax)
+    if pe and pq:
+        print(f"qdax/elites (final_xy, median over all rounds' generations): "
+              f"{pq['median_ms'] / pe['median_ms']:.2f}")
+        print(f"qdax/elites (final_xy, mean over all rounds' generations):   "
+              f"{pq['mean_ms'] / pe['mean_ms']:.2f}")
     if occupancy:
-        print(f"elites occupancy_l1/final_xy (median): {occupancy['median_ms'] / final_xy['median_ms']:.2f}")
+        po = pooled(occupancy)
+        if po and pe:
+            print(f"elites occupancy_l1/final_xy (median): {po['median_ms'] / pe['median_ms']:.2f}")
     return 0
 
 
@@ -169,9 +196,9 @@ def main():
     p.add_argument("torch")
     p.set_defaults(fn=learner)
     p = sub.add_parser("pga")
-    p.add_argument("--final-xy", required=True)
-    p.add_argument("--occupancy")
-    p.add_argument("--qdax", required=True)
+    p.add_argument("--final-xy", required=True, action="append", help="elites run database (repeatable)")
+    p.add_argument("--occupancy", action="append", help="elites run database (repeatable)")
+    p.add_argument("--qdax", required=True, action="append", help="qdax_pga.py output (repeatable)")
     p.set_defaults(fn=pga)
     args = parser.parse_args()
     sys.exit(args.fn(args))

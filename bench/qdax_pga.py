@@ -235,6 +235,7 @@ def main():
                 "mean": round(statistics.fmean(times), 4),
                 "min": round(min(times), 4),
                 "max": round(max(times), 4),
+                "seconds": [round(t, 5) for t in times],
                 "generations": args.generations,
                 "coverage": round(float(metrics["coverage"]), 2),
                 "max_fitness": round(float(metrics["max_fitness"]), 3),

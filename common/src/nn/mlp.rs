@@ -301,13 +301,18 @@ impl Mlp {
                 pad_rows(b_raw, n_out, bias, ldy, 1);
                 (&pack[..k * ldy], &bias[..ldy])
             };
-            let y = &mut rest[0][..batch * ldy];
+            // The output layer writes its own columns compactly (into `out` when padded
+            // rows would be wider); hidden layers compute their zero padding too.
+            let compact = l == last && n_out != ldy;
+            let (y, ldc) = if compact {
+                (&mut out[..batch * n_out], n_out)
+            } else {
+                (&mut rest[0][..batch * ldy], ldy)
+            };
             linalg::product(
                 &Product {
                     m: batch,
                     k,
-                    // The output layer only needs its own columns (they are compacted
-                    // below); hidden layers compute their zero padding too.
                     n: if l == last { n_out } else { ldy },
                     a: x,
                     lda,
@@ -321,16 +326,14 @@ impl Mlp {
                     sums: false,
                 },
                 y,
-                ldy,
+                ldc,
             );
         }
         let n_out = self.output_dim();
         let y = if n_out == padded(n_out) {
             &mut acts[last][..batch * n_out]
         } else {
-            let y = &mut out[..batch * n_out];
-            linalg::copy_rows(&acts[last], padded(n_out), y, n_out, n_out, batch);
-            y
+            &mut out[..batch * n_out]
         };
         if self.output == Output::Tanh {
             linalg::tanh_in_place(y);
@@ -441,13 +444,18 @@ impl Mlp {
                 }
                 row[n_in..].fill(0.0);
             }
-            let dx = &mut back[..batch * ldx];
+            // The network's input gradient goes straight to `d_input`, compactly.
+            let input_gradient = di.is_some();
+            let (dx, ldc) = match di {
+                Some(di) => (di, n_in),
+                None => (&mut back[..batch * ldx], ldx),
+            };
             linalg::product(
                 &Product {
                     m: batch,
                     k: n_out,
-                    // The input gradient only needs its own columns (compacted below).
-                    n: if di.is_some() { n_in } else { ldx },
+                    // The input gradient only needs its own columns.
+                    n: if input_gradient { n_in } else { ldx },
                     a: d,
                     lda: ldd,
                     op_a: Op::N,
@@ -461,11 +469,10 @@ impl Mlp {
                     sums: false,
                 },
                 dx,
-                ldx,
+                ldc,
             );
-            match di {
-                Some(di) => linalg::copy_rows(dx, ldx, di, n_in, n_in, batch),
-                None => std::mem::swap(delta, back),
+            if !input_gradient {
+                std::mem::swap(delta, back);
             }
         }
     }
