@@ -385,7 +385,7 @@ mod tests {
         let unknown = EvaluationSpec {
             env: EnvConfig {
                 name: "nope".into(),
-                episode_length: None,
+                ..Default::default()
             },
             ..Default::default()
         };

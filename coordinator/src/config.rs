@@ -399,6 +399,14 @@ impl RunConfig {
         if let Some(len) = self.env.episode_length {
             positive("env.episode_length", u64::from(len))?;
         }
+        if let Err(e) = env::make(&self.env) {
+            return Err(match e {
+                env::EnvError::Parameter { key, problem } => {
+                    ConfigError::key(key, problem.to_string())
+                }
+                other => ConfigError::key("env", other.to_string()),
+            });
+        }
         if self.policy.hidden.contains(&0) {
             return Err(ConfigError::key(
                 "policy.hidden",
@@ -585,6 +593,49 @@ cvt_samples = 100
         );
         let err = RunConfig::parse("[emitter]\niso_sigma = -1.0\n", "t", &[]).unwrap_err();
         assert!(err.to_string().contains("emitter.iso_sigma"), "{err}");
+    }
+
+    #[test]
+    fn env_parameters_are_checked_against_the_environment() {
+        let c = RunConfig::parse(
+            "[env]\nname = \"cart_pole\"\ngravity = 17.5\npole_half_length = 1.25\n",
+            "t",
+            &[],
+        )
+        .unwrap();
+        assert_eq!(c.env.gravity, Some(17.5));
+        assert_eq!(c.env.pole_half_length, Some(1.25));
+        let c = RunConfig::parse("[env]\nname = \"cart_pole\"\ngravity = 10\n", "t", &[]).unwrap();
+        assert_eq!(c.env.gravity, Some(10.0));
+        for (text, key, what) in [
+            (
+                "[env]\ngravity = 9.8\n",
+                "env.gravity",
+                "not a parameter of point_maze",
+            ),
+            (
+                "[env]\nname = \"cart_pole\"\ngravity = -9.8\n",
+                "env.gravity",
+                "greater than 0",
+            ),
+            (
+                "[env]\nname = \"cart_pole\"\npole_half_length = 0.0\n",
+                "env.pole_half_length",
+                "greater than 0",
+            ),
+            (
+                "[env]\nname = \"cart_pole\"\npole_half_length = nan\n",
+                "env.pole_half_length",
+                "greater than 0",
+            ),
+        ] {
+            let err = RunConfig::parse(text, "t", &[]).unwrap_err();
+            let msg = err.to_string();
+            assert!(
+                msg.contains(&format!("`{key}`")) && msg.contains(what),
+                "{msg}"
+            );
+        }
     }
 
     #[test]

@@ -6,8 +6,10 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod cart_pole;
 pub mod point_maze;
 
+pub use cart_pole::CartPole;
 pub use point_maze::PointMaze;
 
 /// The outcome of one environment step.
@@ -60,8 +62,12 @@ impl std::fmt::Debug for dyn Environment {
     }
 }
 
-/// Which environment to build and how long its episodes are.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+/// Which environment to build, how long its episodes are, and its physical parameters.
+///
+/// A parameter left out (`None`) keeps the environment's default and is left out of the
+/// JSON, so specs that do not set it serialise (and hash) as before it existed. Setting a
+/// parameter the environment does not have is an error of [`make`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EnvConfig {
     /// Registry name (see [`names`]).
@@ -70,6 +76,13 @@ pub struct EnvConfig {
     /// Episode length; `None` uses the environment's default.
     #[serde(default)]
     pub episode_length: Option<u32>,
+    /// Gravitational acceleration in m/s² (`cart_pole` only; default 9.8).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gravity: Option<f64>,
+    /// Half the pole's length in m, Gymnasium's `length` (`cart_pole` only; default 0.5,
+    /// a pole 1 m long).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pole_half_length: Option<f64>,
 }
 
 fn default_env_name() -> String {
@@ -81,12 +94,43 @@ impl Default for EnvConfig {
         Self {
             name: default_env_name(),
             episode_length: None,
+            gravity: None,
+            pole_half_length: None,
         }
     }
 }
 
+impl EnvConfig {
+    /// The physical parameters that are set, with their config keys.
+    fn parameters(&self) -> impl Iterator<Item = &'static str> + '_ {
+        [
+            ("env.gravity", self.gravity.is_some()),
+            ("env.pole_half_length", self.pole_half_length.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(key, set)| set.then_some(key))
+    }
+}
+
+/// What is wrong with a physical parameter of an environment.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParameterProblem {
+    /// The environment has no such parameter.
+    #[error("is not a parameter of {env}")]
+    Unsupported {
+        /// The environment name.
+        env: String,
+    },
+    /// The value must be finite and greater than 0.
+    #[error("must be a finite number greater than 0, got {value}")]
+    NotPositive {
+        /// The given value.
+        value: f64,
+    },
+}
+
 /// Errors of environment construction.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EnvError {
     /// No environment is registered under this name.
     #[error("unknown environment {name:?}; known environments: {}", known.join(", "))]
@@ -102,11 +146,29 @@ pub enum EnvError {
         /// The environment name.
         name: String,
     },
+    /// A physical parameter is not supported or out of range.
+    #[error("{key} {problem}")]
+    Parameter {
+        /// The config key, such as `env.gravity`.
+        key: &'static str,
+        /// What is wrong with it.
+        problem: ParameterProblem,
+    },
+}
+
+impl EnvError {
+    /// The config key of a parameter error.
+    pub fn parameter_key(&self) -> Option<&'static str> {
+        match self {
+            Self::Parameter { key, .. } => Some(key),
+            _ => None,
+        }
+    }
 }
 
 /// Names of all registered environments.
 pub fn names() -> &'static [&'static str] {
-    &[point_maze::NAME]
+    &[point_maze::NAME, cart_pole::NAME]
 }
 
 /// Builds the environment described by `config`.
@@ -118,10 +180,30 @@ pub fn make(config: &EnvConfig) -> Result<Box<dyn Environment>, EnvError> {
     }
     match config.name.as_str() {
         point_maze::NAME => {
+            if let Some(key) = config.parameters().next() {
+                return Err(EnvError::Parameter {
+                    key,
+                    problem: ParameterProblem::Unsupported {
+                        env: point_maze::NAME.to_owned(),
+                    },
+                });
+            }
             let length = config
                 .episode_length
                 .unwrap_or(point_maze::DEFAULT_EPISODE_LENGTH);
             Ok(Box::new(PointMaze::new(length)))
+        }
+        cart_pole::NAME => {
+            let length = config
+                .episode_length
+                .unwrap_or(cart_pole::DEFAULT_EPISODE_LENGTH);
+            let physics = cart_pole::Physics {
+                gravity: config.gravity.unwrap_or(cart_pole::DEFAULT_GRAVITY),
+                pole_half_length: config
+                    .pole_half_length
+                    .unwrap_or(cart_pole::DEFAULT_POLE_HALF_LENGTH),
+            };
+            Ok(Box::new(CartPole::new(length, physics)?))
         }
         other => Err(EnvError::Unknown {
             name: other.to_owned(),
@@ -147,7 +229,7 @@ mod tests {
         assert_eq!(env.episode_length(), 50);
         let err = make(&EnvConfig {
             name: "ant".into(),
-            episode_length: None,
+            ..Default::default()
         })
         .err()
         .unwrap();
@@ -166,10 +248,65 @@ mod tests {
         for name in names() {
             let env = make(&EnvConfig {
                 name: (*name).to_owned(),
-                episode_length: None,
+                ..Default::default()
             })
             .unwrap();
             assert_eq!(env.name(), *name);
+        }
+    }
+
+    #[test]
+    fn registry_builds_cart_pole_with_physics() {
+        let cart = |gravity, pole_half_length| EnvConfig {
+            name: "cart_pole".into(),
+            gravity,
+            pole_half_length,
+            ..Default::default()
+        };
+        let env = make(&cart(None, None)).unwrap();
+        assert_eq!((env.obs_dim(), env.action_dim()), (4, 1));
+        assert_eq!(env.episode_length(), 500);
+        assert_eq!(env.position_bounds(), None);
+        make(&cart(Some(17.5), Some(1.25))).unwrap();
+        for (config, key) in [
+            (cart(Some(-1.0), None), "env.gravity"),
+            (cart(Some(f64::NAN), None), "env.gravity"),
+            (cart(None, Some(0.0)), "env.pole_half_length"),
+            (cart(None, Some(f64::INFINITY)), "env.pole_half_length"),
+        ] {
+            let err = make(&config).err().unwrap();
+            assert_eq!(err.parameter_key(), Some(key));
+            let msg = err.to_string();
+            assert!(
+                msg.starts_with(key) && msg.contains("greater than 0"),
+                "{msg}"
+            );
+        }
+    }
+
+    #[test]
+    fn unsupported_parameters_are_named() {
+        for (config, key) in [
+            (
+                EnvConfig {
+                    gravity: Some(9.8),
+                    ..Default::default()
+                },
+                "env.gravity",
+            ),
+            (
+                EnvConfig {
+                    pole_half_length: Some(0.5),
+                    ..Default::default()
+                },
+                "env.pole_half_length",
+            ),
+        ] {
+            let err = make(&config).err().unwrap();
+            assert_eq!(
+                err.to_string(),
+                format!("{key} is not a parameter of point_maze")
+            );
         }
     }
 
@@ -178,5 +315,32 @@ mod tests {
         let c: EnvConfig = serde_json::from_str("{}").unwrap();
         assert_eq!(c, EnvConfig::default());
         assert!(serde_json::from_str::<EnvConfig>(r#"{"nme":"x"}"#).is_err());
+        // Unset parameters are left out of the JSON (spec hashes stay as they were).
+        assert_eq!(
+            serde_json::to_string(&EnvConfig::default()).unwrap(),
+            r#"{"name":"point_maze","episode_length":null}"#
+        );
+        // Set ones round-trip bit for bit (remote workers parse the spec from JSON), also
+        // values that serde_json's default float parser would get wrong in the last bit.
+        for (g, l) in [
+            (9.80665, 0.5),
+            (11.685753963565737, 1.7357283559324599),
+            (12.737746216784691, 14.662406338693497),
+        ] {
+            let c = EnvConfig {
+                name: "cart_pole".into(),
+                gravity: Some(g),
+                pole_half_length: Some(l),
+                ..Default::default()
+            };
+            let json = serde_json::to_string(&c).unwrap();
+            let back: EnvConfig = serde_json::from_str(&json).unwrap();
+            assert_eq!(back.gravity.map(f64::to_bits), Some(g.to_bits()), "{json}");
+            assert_eq!(
+                back.pole_half_length.map(f64::to_bits),
+                Some(l.to_bits()),
+                "{json}"
+            );
+        }
     }
 }

@@ -1,0 +1,441 @@
+//! CartPole: Gymnasium's `CartPole-v1` (Barto, Sutton and Anderson's cart and pole),
+//! computed in `f64` with Gymnasium's operations in Gymnasium's order.
+//!
+//! * State `[x, x_dot, theta, theta_dot]` in `f64`: cart position (m) and velocity, pole
+//!   angle from the vertical (rad) and angular velocity. The observation is the state
+//!   rounded to `f32`, as Gymnasium returns it ([`CartPole::state`] gives the `f64` state).
+//! * Action: the policy outputs one value in `[-1, 1]`; it maps onto Gymnasium's discrete
+//!   action by [`Push::from_output`]: an output `> 0` pushes right (Gymnasium's action 1,
+//!   force `+10` N), anything else (`<= 0`, NaN) pushes left (action 0, force `-10` N).
+//!   [`CartPole::push`] takes the discrete action directly.
+//! * Dynamics: one explicit Euler step of `tau = 0.02` s with `masscart = 1.0`,
+//!   `masspole = 0.1`, `total_mass = masspole + masscart`, `polemass_length = masspole *
+//!   length`, exactly in Gymnasium's order:
+//!   `temp = (force + polemass_length * (theta_dot * theta_dot) * sin) / total_mass`,
+//!   `thetaacc = (gravity * sin - cos * temp) / (length * (4.0 / 3.0 - masspole * (cos * cos)
+//!   / total_mass))`, `xacc = temp - polemass_length * thetaacc * cos / total_mass`, then
+//!   `x += tau * x_dot`, `x_dot += tau * xacc`, `theta += tau * theta_dot`,
+//!   `theta_dot += tau * thetaacc` (each update reading the old values). Open-loop
+//!   CartPole is unstable, so the order matters: re-associating a single product
+//!   (`(polemass_length * theta_dot) * theta_dot`) drifts by more than `1e-9` from
+//!   Gymnasium within 145 to 391 steps of a 500-step episode.
+//! * Termination: `|x| > 2.4` or `|theta| > 12 * 2 * pi / 360` (12 degrees) after a step.
+//!   Truncation: after [`DEFAULT_EPISODE_LENGTH`] (500) steps, unless configured otherwise;
+//!   it is not a termination ([`Step::done`] is false).
+//! * Reward: `1.0` for every step up to and including the terminating one, as Gymnasium's
+//!   default; `0.0` for steps taken after termination (Gymnasium warns there).
+//! * Reset: each coordinator `U(-0.05, 0.05)`, drawn from [`crate::seed::rng`] (Gymnasium
+//!   draws from its own seeded generator; [`CartPole::set_state`] starts from a given state).
+//!
+//! # Physics parameters
+//!
+//! `gravity` (m/s², default 9.8) and `pole_half_length` (m, default 0.5) can be set
+//! ([`Physics`], `env.gravity` and `env.pole_half_length` of a run config).
+//! `pole_half_length` is Gymnasium's `length` attribute, which is **half** the pole's
+//! length (the default pole is 1 m long); setting it also sets
+//! `polemass_length = masspole * pole_half_length`. The modified CartPole of the thesis
+//! (Definition 24, a grid `g_i = 5i - 2.5`, `l_j = 0.5j - 0.25`) is reproduced, as in the
+//! reference data and as assigning `env.unwrapped.length = l_j` in Gymnasium does, with
+//! `gravity = g_i` and `pole_half_length = l_j` (a pole `2 l_j` long). Masses, force,
+//! `tau` and the termination thresholds are fixed.
+//!
+//! # sin and cos
+//!
+//! `sin` and `cos` come from the `libm` crate (a port of musl's libm), so that every
+//! machine computes the same bits. Gymnasium computes them with the platform's C library
+//! (glibc on Linux), which Rust's `f64::sin`/`f64::cos` also call: with them every
+//! reference state is reproduced bit for bit on Linux, but results would differ between
+//! platforms. `libm` and glibc differ in the last bit for about 1.2% of `sin` and 0.4% of
+//! `cos` arguments with `|theta| < 0.25`; on the 41 reference episodes (random actions,
+//! 500-step controller episodes, modified gravity and pole length;
+//! `common/tests/cart_pole_gymnasium.rs`) this leaves 39 episodes bit-exact and two
+//! random-action episodes with modified physics at most 1.2e-16 from Gymnasium's states,
+//! with the same termination and truncation steps everywhere: well inside the required
+//! absolute `1e-12`.
+
+use rand::Rng;
+
+use super::{EnvError, Environment, ParameterProblem, Step};
+use crate::seed;
+
+/// Registry name.
+pub const NAME: &str = "cart_pole";
+/// Default number of steps of an episode (`CartPole-v1`'s time limit).
+pub const DEFAULT_EPISODE_LENGTH: u32 = 500;
+/// Default gravitational acceleration, m/s².
+pub const DEFAULT_GRAVITY: f64 = 9.8;
+/// Default half length of the pole (Gymnasium's `length`), m.
+pub const DEFAULT_POLE_HALF_LENGTH: f64 = 0.5;
+
+const MASSCART: f64 = 1.0;
+const MASSPOLE: f64 = 0.1;
+const TOTAL_MASS: f64 = MASSPOLE + MASSCART;
+const FORCE_MAG: f64 = 10.0;
+const TAU: f64 = 0.02;
+/// `12 * 2 * math.pi / 360`, evaluated left to right as in Gymnasium.
+pub const THETA_THRESHOLD_RADIANS: f64 = 12.0 * 2.0 * std::f64::consts::PI / 360.0;
+/// Cart position beyond which an episode terminates, m.
+pub const X_THRESHOLD: f64 = 2.4;
+/// Half width of the uniform reset distribution of each state coordinate.
+const RESET_BOUND: f64 = 0.05;
+
+const ACTION_LOW: [f32; 1] = [-1.0];
+const ACTION_HIGH: [f32; 1] = [1.0];
+
+/// Gymnasium's discrete CartPole action.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Push {
+    /// Action 0: force `-10` N.
+    Left,
+    /// Action 1: force `+10` N.
+    Right,
+}
+
+impl Push {
+    /// The action rule for a continuous policy output: `Right` if `output > 0`, else
+    /// `Left` (including `0` and NaN).
+    #[inline]
+    pub fn from_output(output: f32) -> Self {
+        if output > 0.0 {
+            Self::Right
+        } else {
+            Self::Left
+        }
+    }
+
+    /// Gymnasium's action index: 0 for `Left`, 1 for `Right`.
+    pub fn index(self) -> u8 {
+        match self {
+            Self::Left => 0,
+            Self::Right => 1,
+        }
+    }
+
+    #[inline]
+    fn force(self) -> f64 {
+        match self {
+            Self::Left => -FORCE_MAG,
+            Self::Right => FORCE_MAG,
+        }
+    }
+}
+
+/// The adjustable physical parameters (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Physics {
+    /// Gravitational acceleration, m/s² (Gymnasium's `gravity`).
+    pub gravity: f64,
+    /// Half the pole's length, m (Gymnasium's `length`).
+    pub pole_half_length: f64,
+}
+
+impl Default for Physics {
+    fn default() -> Self {
+        Self {
+            gravity: DEFAULT_GRAVITY,
+            pole_half_length: DEFAULT_POLE_HALF_LENGTH,
+        }
+    }
+}
+
+impl Physics {
+    /// Checks that both parameters are finite and positive; errors name the config key.
+    pub fn validate(&self) -> Result<(), EnvError> {
+        for (key, value) in [
+            ("env.gravity", self.gravity),
+            ("env.pole_half_length", self.pole_half_length),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(EnvError::Parameter {
+                    key,
+                    problem: ParameterProblem::NotPositive { value },
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The outcome of one [`CartPole::push`], with Gymnasium's flags.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CartStep {
+    /// Reward of the step.
+    pub reward: f64,
+    /// The cart or the pole left its bounds.
+    pub terminated: bool,
+    /// The episode reached its step limit.
+    pub truncated: bool,
+}
+
+/// Gymnasium's `CartPole-v1` (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct CartPole {
+    episode_length: u32,
+    gravity: f64,
+    length: f64,
+    polemass_length: f64,
+    state: [f64; 4],
+    /// Steps since the last reset or [`CartPole::set_state`].
+    elapsed: u32,
+    terminated: bool,
+}
+
+impl CartPole {
+    /// A cart-pole whose episodes last at most `episode_length` steps, at rest in the
+    /// upright state until the first [`Environment::reset`].
+    pub fn new(episode_length: u32, physics: Physics) -> Result<Self, EnvError> {
+        physics.validate()?;
+        Ok(Self {
+            episode_length,
+            gravity: physics.gravity,
+            length: physics.pole_half_length,
+            polemass_length: MASSPOLE * physics.pole_half_length,
+            state: [0.0; 4],
+            elapsed: 0,
+            terminated: false,
+        })
+    }
+
+    /// The physical parameters.
+    pub fn physics(&self) -> Physics {
+        Physics {
+            gravity: self.gravity,
+            pole_half_length: self.length,
+        }
+    }
+
+    /// The exact state `[x, x_dot, theta, theta_dot]`.
+    pub fn state(&self) -> [f64; 4] {
+        self.state
+    }
+
+    /// Starts a new episode from `state` (as Gymnasium's `env.unwrapped.state` after a
+    /// reset).
+    pub fn set_state(&mut self, state: [f64; 4]) {
+        self.state = state;
+        self.elapsed = 0;
+        self.terminated = false;
+    }
+
+    /// The observation: the state rounded to `f32`.
+    pub fn observe(&self, obs: &mut [f32]) {
+        for (o, &s) in obs.iter_mut().zip(&self.state) {
+            *o = s as f32;
+        }
+    }
+
+    /// Applies Gymnasium's discrete action; [`Environment::step`] maps a policy output
+    /// through [`Push::from_output`] and calls this.
+    pub fn push(&mut self, push: Push) -> CartStep {
+        let [x, x_dot, theta, theta_dot] = self.state;
+        let force = push.force();
+        let costheta = libm::cos(theta);
+        let sintheta = libm::sin(theta);
+        let temp = (force + self.polemass_length * (theta_dot * theta_dot) * sintheta) / TOTAL_MASS;
+        let thetaacc = (self.gravity * sintheta - costheta * temp)
+            / (self.length * (4.0 / 3.0 - MASSPOLE * (costheta * costheta) / TOTAL_MASS));
+        let xacc = temp - self.polemass_length * thetaacc * costheta / TOTAL_MASS;
+        let x = x + TAU * x_dot;
+        let x_dot = x_dot + TAU * xacc;
+        let theta = theta + TAU * theta_dot;
+        let theta_dot = theta_dot + TAU * thetaacc;
+        self.state = [x, x_dot, theta, theta_dot];
+        // Gymnasium's comparisons, so that NaN does not terminate.
+        #[allow(clippy::manual_range_contains)]
+        let out = x < -X_THRESHOLD
+            || x > X_THRESHOLD
+            || theta < -THETA_THRESHOLD_RADIANS
+            || theta > THETA_THRESHOLD_RADIANS;
+        let reward = if self.terminated { 0.0 } else { 1.0 };
+        self.terminated |= out;
+        self.elapsed = self.elapsed.saturating_add(1);
+        CartStep {
+            reward,
+            terminated: out,
+            truncated: self.elapsed >= self.episode_length,
+        }
+    }
+}
+
+impl Environment for CartPole {
+    fn name(&self) -> &'static str {
+        NAME
+    }
+
+    fn obs_dim(&self) -> usize {
+        4
+    }
+
+    fn action_dim(&self) -> usize {
+        1
+    }
+
+    fn action_low(&self) -> &[f32] {
+        &ACTION_LOW
+    }
+
+    fn action_high(&self) -> &[f32] {
+        &ACTION_HIGH
+    }
+
+    fn episode_length(&self) -> u32 {
+        self.episode_length
+    }
+
+    fn reset(&mut self, seed: u64, obs: &mut [f32]) {
+        let mut rng = seed::rng(seed);
+        let state = std::array::from_fn(|_| rng.random_range(-RESET_BOUND..RESET_BOUND));
+        self.set_state(state);
+        self.observe(obs);
+    }
+
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
+        let step = self.push(Push::from_output(action[0]));
+        self.observe(obs);
+        Step {
+            reward: step.reward as f32,
+            done: step.terminated,
+        }
+    }
+
+    /// Rewards are 0 or 1; 0 bounds them and makes the QD score the sum of the returns.
+    fn min_reward_per_step(&self) -> f32 {
+        0.0
+    }
+
+    fn position(&self) -> Option<[f32; 2]> {
+        None
+    }
+
+    fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
+        None
+    }
+
+    fn reached_goal(&self) -> Option<bool> {
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cart() -> CartPole {
+        CartPole::new(DEFAULT_EPISODE_LENGTH, Physics::default()).unwrap()
+    }
+
+    #[test]
+    fn constants_match_gymnasium() {
+        assert_eq!(THETA_THRESHOLD_RADIANS, 0.20943951023931953);
+        assert_eq!(TOTAL_MASS, 1.1);
+        assert_eq!(cart().polemass_length, 0.05);
+        let long = CartPole::new(
+            500,
+            Physics {
+                gravity: 7.5,
+                pole_half_length: 0.75,
+            },
+        )
+        .unwrap();
+        assert_eq!(long.polemass_length, 0.07500000000000001);
+    }
+
+    #[test]
+    fn action_rule_pushes_right_only_for_positive_output() {
+        assert_eq!(Push::from_output(1.0), Push::Right);
+        assert_eq!(Push::from_output(f32::MIN_POSITIVE), Push::Right);
+        assert_eq!(Push::from_output(0.0), Push::Left);
+        assert_eq!(Push::from_output(-0.0), Push::Left);
+        assert_eq!(Push::from_output(-1e-30), Push::Left);
+        assert_eq!(Push::from_output(-1.0), Push::Left);
+        assert_eq!(Push::from_output(f32::NAN), Push::Left);
+        assert_eq!((Push::Left.index(), Push::Right.index()), (0, 1));
+        // The trait step applies the same rule.
+        let mut obs = [0.0f32; 4];
+        for (output, push) in [(0.3f32, Push::Right), (0.0, Push::Left), (-0.7, Push::Left)] {
+            let mut a = cart();
+            let mut b = cart();
+            a.reset(3, &mut obs);
+            b.set_state(a.state());
+            a.step(&[output], &mut obs);
+            b.push(push);
+            assert_eq!(a.state(), b.state());
+        }
+        let mut a = cart();
+        a.push(Push::Right);
+        assert!(a.state()[1] > 0.0);
+        a.set_state([0.0; 4]);
+        a.push(Push::Left);
+        assert!(a.state()[1] < 0.0);
+    }
+
+    #[test]
+    fn physics_must_be_finite_and_positive() {
+        for (gravity, pole_half_length, key) in [
+            (0.0, 0.5, "env.gravity"),
+            (-9.8, 0.5, "env.gravity"),
+            (f64::NAN, 0.5, "env.gravity"),
+            (f64::INFINITY, 0.5, "env.gravity"),
+            (9.8, 0.0, "env.pole_half_length"),
+            (9.8, -0.5, "env.pole_half_length"),
+            (9.8, f64::NAN, "env.pole_half_length"),
+            (9.8, f64::NEG_INFINITY, "env.pole_half_length"),
+        ] {
+            let physics = Physics {
+                gravity,
+                pole_half_length,
+            };
+            let err = CartPole::new(500, physics).unwrap_err();
+            assert_eq!(err.parameter_key(), Some(key));
+            let msg = err.to_string();
+            assert!(msg.contains(key), "{msg}");
+        }
+    }
+
+    #[test]
+    fn reset_is_within_bounds_and_deterministic() {
+        let mut env = cart();
+        let mut a = [0.0f32; 4];
+        let mut b = [0.0f32; 4];
+        let mut distinct = std::collections::HashSet::new();
+        for s in 0..2000u64 {
+            env.reset(s, &mut a);
+            let state = env.state();
+            assert!(state.iter().all(|v| (-0.05..0.05).contains(v)), "{state:?}");
+            assert_eq!(a, state.map(|v| v as f32));
+            env.reset(s, &mut b);
+            assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits));
+            distinct.insert(state.map(f64::to_bits));
+        }
+        assert_eq!(distinct.len(), 2000);
+    }
+
+    #[test]
+    fn rewards_flags_and_truncation() {
+        let mut env = CartPole::new(3, Physics::default()).unwrap();
+        env.set_state([0.0; 4]);
+        let s = env.push(Push::Right);
+        assert_eq!((s.reward, s.terminated, s.truncated), (1.0, false, false));
+        env.push(Push::Left);
+        let s = env.push(Push::Right);
+        assert_eq!((s.reward, s.terminated, s.truncated), (1.0, false, true));
+        // Pushing one way until the pole falls: the terminating step still earns 1.
+        let mut env = cart();
+        let mut obs = [0.0f32; 4];
+        env.set_state([0.0; 4]);
+        let mut steps = 0;
+        loop {
+            steps += 1;
+            let s = env.step(&[1.0], &mut obs);
+            assert_eq!(s.reward, 1.0);
+            if s.done {
+                break;
+            }
+            assert!(steps < 100);
+        }
+        assert!(env.state()[2].abs() > THETA_THRESHOLD_RADIANS);
+        assert_eq!(env.step(&[1.0], &mut obs).reward, 0.0);
+        assert_eq!(env.position(), None);
+        assert_eq!(env.reached_goal(), None);
+    }
+}
