@@ -211,6 +211,30 @@ impl Evaluator {
         result
     }
 
+    /// Position of the first of `task_seeds` on which `genome` evaluates to exactly
+    /// `fitness` and `descriptor` (bit for bit); `None` if none does.
+    ///
+    /// Recovers the task an archived elite was evaluated on from the candidate seeds of its
+    /// generation, since an evaluation is a pure function of the genome and the task seed.
+    pub fn find_task(
+        &mut self,
+        genome: &[f32],
+        fitness: f32,
+        descriptor: &[f32],
+        task_seeds: impl IntoIterator<Item = u64>,
+    ) -> Result<Option<usize>, EvalError> {
+        let same_bits = |a: &[f32], b: &[f32]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+        };
+        for (i, task_seed) in task_seeds.into_iter().enumerate() {
+            let e = self.evaluate(genome, task_seed)?;
+            if e.fitness.to_bits() == fitness.to_bits() && same_bits(&e.descriptor, descriptor) {
+                return Ok(Some(i));
+            }
+        }
+        Ok(None)
+    }
+
     /// Like [`Evaluator::evaluate`], and leaves the recorded episodes in `episodes` (resized
     /// to the number of episodes, its buffers reused).
     pub fn evaluate_with_episodes(
@@ -424,6 +448,27 @@ mod tests {
             .evaluate_with_episodes(&genome(&spec, 3), 1, &mut eps)
             .unwrap();
         assert_eq!(r.descriptor, eps[0].final_observation);
+    }
+
+    #[test]
+    fn find_task_recovers_the_seed_of_an_evaluation() {
+        let spec = EvaluationSpec::default();
+        let g = genome(&spec, 8);
+        let mut ev = Evaluator::new(&spec, Some(occupancy(500))).unwrap();
+        let seeds: Vec<u64> = (0..6).map(|i| seed::task_seed(3, 2, i)).collect();
+        let e = ev.evaluate(&g, seeds[4]).unwrap();
+        assert_eq!(
+            ev.find_task(&g, e.fitness, &e.descriptor, seeds.iter().copied()),
+            Ok(Some(4))
+        );
+        assert_eq!(
+            ev.find_task(&g, e.fitness, &e.descriptor, seeds[..4].iter().copied()),
+            Ok(None)
+        );
+        assert_eq!(
+            ev.find_task(&g, e.fitness + 1.0, &e.descriptor, seeds.iter().copied()),
+            Ok(None)
+        );
     }
 
     #[test]

@@ -20,4 +20,5 @@ pub mod replay;
 pub mod rollout;
 pub mod seed;
 pub mod td3;
+pub mod trace;
 pub mod transition;

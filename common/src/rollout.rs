@@ -121,13 +121,52 @@ pub fn rollout(
     }
     policy.set_genome(genome)?;
     let length = env.episode_length() as usize;
-    episode.clear(od, ad, length);
+    play(env, seed, length, episode, |_, obs, action| {
+        policy.act(obs, action)
+    })
+}
+
+/// Replays the fixed action sequence `actions` open loop in `env` from reset seed `seed`,
+/// into `episode`.
+///
+/// `actions` holds rows of `action_dim` values, row `t` being applied at step `t` as it is;
+/// a trailing partial row is never applied. The episode stops after a done step, after the
+/// last row, or at the episode length, whichever comes first.
+pub fn rollout_actions(
+    env: &mut dyn Environment,
+    actions: &[f32],
+    seed: u64,
+    episode: &mut Episode,
+) {
+    let ad = env.action_dim();
+    let rows = actions.len().checked_div(ad).unwrap_or(0);
+    let length = rows.min(env.episode_length() as usize);
+    let played: Result<(), std::convert::Infallible> =
+        play(env, seed, length, episode, |t, _, action| {
+            action.copy_from_slice(&actions[t * ad..(t + 1) * ad]);
+            Ok(())
+        });
+    let Ok(()) = played;
+}
+
+/// The episode loop shared by [`rollout`] and [`rollout_actions`]: at most `max_steps`
+/// steps, `act(t, obs_t, a_t)` writing each action before it is applied.
+fn play<E>(
+    env: &mut dyn Environment,
+    seed: u64,
+    max_steps: usize,
+    episode: &mut Episode,
+    mut act: impl FnMut(usize, &[f32], &mut [f32]) -> Result<(), E>,
+) -> Result<(), E> {
+    let od = env.obs_dim();
+    let ad = env.action_dim();
+    episode.clear(od, ad, max_steps);
     episode.observations.resize(od, 0.0);
     env.reset(seed, &mut episode.observations[..od]);
-    for t in 0..length {
+    for t in 0..max_steps {
         episode.actions.resize((t + 1) * ad, 0.0);
         let action = &mut episode.actions[t * ad..];
-        policy.act(&episode.observations[t * od..], action)?;
+        act(t, &episode.observations[t * od..], action)?;
         episode.observations.resize((t + 2) * od, 0.0);
         let next = &mut episode.observations[(t + 1) * od..];
         let step = env.step(&episode.actions[t * ad..], next);
@@ -259,6 +298,40 @@ mod tests {
         rollout(&mut env, &mut policy, &[0.0, 0.0], 0, &mut ep).unwrap();
         assert_eq!(ep.len(), 10);
         assert_eq!(ep.reached_goal, Some(false));
+    }
+
+    #[test]
+    fn replays_actions_until_done_or_the_sequence_ends() {
+        let mut env = Line { x: 0.0 };
+        let mut ep = Episode::default();
+        rollout_actions(&mut env, &[1.0, 0.5, 1.5, 1.0, 1.0], 0, &mut ep);
+        assert_eq!(ep.actions, [1.0, 0.5, 1.5]);
+        assert_eq!(ep.dones, [false, false, true]);
+        assert_eq!(ep.observations, [0.0, 1.0, 1.5]);
+        assert_eq!(ep.final_observation, [3.0]);
+        rollout_actions(&mut env, &[0.25, 0.25], 0, &mut ep);
+        assert_eq!(ep.len(), 2);
+        assert_eq!(ep.final_observation, [0.5]);
+        assert_eq!(ep.reached_goal, Some(false));
+        // Longer than the episode: cut at the episode length.
+        rollout_actions(&mut env, &[0.0; 25], 0, &mut ep);
+        assert_eq!(ep.len(), 10);
+        rollout_actions(&mut env, &[], 0, &mut ep);
+        assert!(ep.is_empty());
+        assert_eq!(ep.final_observation, [0.0]);
+    }
+
+    #[test]
+    fn replaying_a_policys_actions_reproduces_its_episode() {
+        let (mut env, mut policy, genome) = setup();
+        let mut closed = Episode::default();
+        rollout(env.as_mut(), &mut policy, &genome, 3, &mut closed).unwrap();
+        let mut open = Episode::default();
+        // A trailing partial row is not applied.
+        let mut actions = closed.actions.clone();
+        actions.push(0.5);
+        rollout_actions(env.as_mut(), &actions, 3, &mut open);
+        assert_eq!(open, closed);
     }
 
     #[test]

@@ -1,10 +1,11 @@
-//! The `elites` command line: run, serve, resume, status, runs.
+//! The `elites` command line: run, serve, resume, status, runs, rollout.
 
 use crate::config::RunConfig;
 use crate::driver::{Driver, GenerationReport, RunOutcome, unix_ms};
 use crate::engine::{Engine, EngineOptions};
 use crate::learner::{Learner, LearnerCore};
 use crate::local::LocalSource;
+use crate::rollout::{self, Request, Source};
 use crate::service;
 use crate::setup::{self, PreparedRun, Tessellation};
 use crate::status::{STALE_AFTER_MS, StatusReport};
@@ -45,6 +46,8 @@ enum Command {
     Status(StatusArgs),
     /// Lists the runs in a database.
     Runs(RunsArgs),
+    /// Plays one episode of a stored elite, a genome or an action sequence and writes it as JSON.
+    Rollout(RolloutArgs),
 }
 
 #[derive(Debug, Args)]
@@ -167,6 +170,44 @@ struct RunsArgs {
     json: bool,
 }
 
+#[derive(Debug, Args)]
+#[group(required = true, multiple = false, id = "policy_source")]
+struct RolloutSource {
+    /// SQLite database holding the elite (with --cell, and optionally --run).
+    #[arg(long, group = "policy_source")]
+    db: Option<PathBuf>,
+    /// Genome file: a JSON array of numbers, or raw little-endian f32.
+    #[arg(long, group = "policy_source")]
+    genome: Option<PathBuf>,
+    /// Action sequence file: a JSON array with one array of action values per step.
+    #[arg(long, group = "policy_source")]
+    actions: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct RolloutArgs {
+    #[command(flatten)]
+    source: RolloutSource,
+    /// Run of the elite (default: the newest run of --db).
+    #[arg(long, requires = "db")]
+    run: Option<String>,
+    /// Archive cell of the elite.
+    #[arg(long, requires = "db", required_unless_present_any = ["genome", "actions"])]
+    cell: Option<u32>,
+    /// Run configuration (TOML); with --db it replaces the run's stored config.
+    #[arg(long, required_unless_present = "db")]
+    config: Option<PathBuf>,
+    /// Overrides a config key by its dotted path, e.g. `--set env.gravity=12`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Reset seed of the episode (default: the elite's evaluation seed with --db, else 0).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Output JSON file.
+    #[arg(long)]
+    out: PathBuf,
+}
+
 /// Runs the CLI with `args` (including the program name) and returns the exit code.
 pub fn main_with_args(args: impl IntoIterator<Item = OsString>) -> ExitCode {
     let cli = match Cli::try_parse_from(args) {
@@ -202,7 +243,7 @@ pub fn main_with_args(args: impl IntoIterator<Item = OsString>) -> ExitCode {
 
 fn init_logging(command: &Command) {
     let default = match command {
-        Command::Run(_) | Command::Status(_) | Command::Runs(_) => "warn",
+        Command::Run(_) | Command::Status(_) | Command::Runs(_) | Command::Rollout(_) => "warn",
         _ => "info",
     };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
@@ -260,6 +301,7 @@ async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         }
         Command::Status(a) => status(a).await,
         Command::Runs(a) => runs(a).await,
+        Command::Rollout(a) => rollout(a).await,
     }
 }
 
@@ -649,5 +691,41 @@ async fn runs(a: RunsArgs) -> anyhow::Result<ExitCode> {
             r.descriptor
         );
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+async fn rollout(a: RolloutArgs) -> anyhow::Result<ExitCode> {
+    let source = match (a.source.db, a.source.genome, a.source.actions, a.cell) {
+        (Some(db), _, _, Some(cell)) => Source::Elite {
+            db,
+            run: a.run,
+            cell,
+        },
+        (Some(_), _, _, None) => bail!("--db needs --cell C"),
+        (None, Some(genome), _, _) => Source::Genome(genome),
+        (None, None, Some(actions), _) => Source::Actions(actions),
+        (None, None, None, _) => bail!("give --db FILE --cell C, --genome FILE or --actions FILE"),
+    };
+    let out = a.out.clone();
+    let file = rollout::execute(Request {
+        source,
+        config: a.config,
+        overrides: a.set,
+        seed: a.seed,
+        out: a.out,
+    })
+    .await?;
+    let goal = match file.reached_goal {
+        Some(true) => ", goal reached",
+        Some(false) => ", goal not reached",
+        None => "",
+    };
+    println!(
+        "{} steps, return {:.4} (seed {}{goal}), written to {}",
+        file.steps,
+        file.total_return,
+        file.seed,
+        out.display()
+    );
     Ok(ExitCode::SUCCESS)
 }

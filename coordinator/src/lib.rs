@@ -6,6 +6,7 @@ pub mod driver;
 pub mod engine;
 pub mod learner;
 pub mod local;
+pub mod rollout;
 pub mod service;
 pub mod setup;
 pub mod status;

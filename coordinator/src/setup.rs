@@ -83,7 +83,6 @@ struct Dims {
     genome_len: usize,
     descriptor_dim: usize,
     fitness_offset: f64,
-    occupancy_dim: usize,
     space: DescriptorSpace,
 }
 
@@ -100,7 +99,6 @@ fn dims(config: &RunConfig) -> Result<Dims, SetupError> {
         genome_len: spec.genome_len().map_err(|e| bad(&e))?,
         descriptor_dim: spec.descriptor_dim().map_err(|e| bad(&e))?,
         fitness_offset: -f64::from(min_fitness),
-        occupancy_dim: DescriptorConfig::occupancy_dim(environment.as_ref()),
         space,
     })
 }
@@ -120,27 +118,7 @@ pub fn prepare_new(
         max_iter: config.cvt.max_iter,
         tol: config.cvt.tol,
     };
-    let occupancy = if config.descriptor.needs_occupancy_centroids() {
-        let low = vec![-1.0f32; d.occupancy_dim];
-        let high = vec![1.0f32; d.occupancy_dim];
-        let mut rng = seed::rng(seed::derive(config.seed, Stream::OccupancyCvt, &[0]));
-        let samples = cvt::sample_uniform_box(
-            config.descriptor.occupancy_cvt_samples,
-            &low,
-            &high,
-            &mut rng,
-        );
-        let (c, _) = cvt::kmeans(
-            &samples,
-            d.occupancy_dim,
-            &params(config.descriptor.occupancy_centroids),
-            seed::derive(config.seed, Stream::OccupancyCvt, &[1]),
-            &mut |p| progress(Tessellation::Occupancy, p),
-        )?;
-        Some(c)
-    } else {
-        None
-    };
+    let occupancy = occupancy_centroids(&config, &mut |p| progress(Tessellation::Occupancy, p))?;
     let mut rng = seed::rng(seed::derive(config.seed, Stream::ArchiveCvt, &[0]));
     let samples = match &d.space {
         DescriptorSpace::Box { low, high } => {
@@ -158,6 +136,41 @@ pub fn prepare_new(
         &mut |p| progress(Tessellation::Archive, p),
     )?;
     finish(config, d, centroids, occupancy)
+}
+
+/// The occupancy centroids of `config` (`None` when its descriptor needs none), computed
+/// as a new run with this config computes them (CPU-heavy: run it off the async runtime).
+pub fn occupancy_centroids(
+    config: &RunConfig,
+    progress: &mut dyn FnMut(KMeansProgress),
+) -> Result<Option<Centroids>, SetupError> {
+    if !config.descriptor.needs_occupancy_centroids() {
+        return Ok(None);
+    }
+    let environment = env::make(&config.env).map_err(|e| SetupError::Config(e.to_string()))?;
+    let dim = DescriptorConfig::occupancy_dim(environment.as_ref());
+    let low = vec![-1.0f32; dim];
+    let high = vec![1.0f32; dim];
+    let mut rng = seed::rng(seed::derive(config.seed, Stream::OccupancyCvt, &[0]));
+    let samples = cvt::sample_uniform_box(
+        config.descriptor.occupancy_cvt_samples,
+        &low,
+        &high,
+        &mut rng,
+    );
+    let params = KMeansParams {
+        k: config.descriptor.occupancy_centroids,
+        max_iter: config.cvt.max_iter,
+        tol: config.cvt.tol,
+    };
+    let (centroids, _) = cvt::kmeans(
+        &samples,
+        dim,
+        &params,
+        seed::derive(config.seed, Stream::OccupancyCvt, &[1]),
+        progress,
+    )?;
+    Ok(Some(centroids))
 }
 
 fn finish(

@@ -14,7 +14,7 @@ pub enum StoreError {
     NotFound { path: PathBuf },
 
     /// The file could not be opened as a database (permissions, missing directory, locking).
-    #[error("cannot open `{}`: {source}", path.display())]
+    #[error("cannot open `{}`", path.display())]
     Open {
         path: PathBuf,
         #[source]
@@ -72,7 +72,7 @@ pub enum StoreError {
     Migrate(#[from] sqlx::migrate::MigrateError),
 
     /// Reading the file header failed.
-    #[error("cannot read `{}`: {source}", path.display())]
+    #[error("cannot read `{}`", path.display())]
     Io {
         path: PathBuf,
         #[source]
