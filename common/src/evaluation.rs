@@ -296,13 +296,14 @@ impl Evaluator {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::descriptor::DescriptorKind;
     use crate::policy::init_genome;
     use rand::Rng;
 
-    fn occupancy(k: usize) -> Centroids {
+    /// `k` random occupancy centroids in `[-1, 1]^4` (PointMaze's state-action space).
+    pub(crate) fn occupancy(k: usize) -> Centroids {
         let mut rng = seed::rng(11);
         Centroids::new(
             4,
@@ -311,7 +312,8 @@ mod tests {
         .unwrap()
     }
 
-    fn genome(spec: &EvaluationSpec, s: u64) -> Vec<f32> {
+    /// A fresh genome of `spec`'s policy from seed `s`.
+    pub(crate) fn genome(spec: &EvaluationSpec, s: u64) -> Vec<f32> {
         init_genome(&spec.layout().unwrap(), &spec.policy, &mut seed::rng(s))
     }
 

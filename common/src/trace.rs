@@ -204,22 +204,8 @@ mod tests {
     use crate::descriptor::{DescriptorConfig, DescriptorKind};
     use crate::env::EnvConfig;
     use crate::evaluation::Evaluator;
-    use crate::policy::init_genome;
+    use crate::evaluation::tests::{genome, occupancy};
     use crate::seed::{self, Stream};
-    use rand::Rng;
-
-    fn occupancy(k: usize) -> Centroids {
-        let mut rng = seed::rng(11);
-        Centroids::new(
-            4,
-            (0..k * 4).map(|_| rng.random_range(-1.0f32..1.0)).collect(),
-        )
-        .unwrap()
-    }
-
-    fn genome(spec: &EvaluationSpec, s: u64) -> Vec<f32> {
-        init_genome(&spec.layout().unwrap(), &spec.policy, &mut seed::rng(s))
-    }
 
     fn with_kind(kind: DescriptorKind) -> EvaluationSpec {
         EvaluationSpec {

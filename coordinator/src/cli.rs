@@ -715,6 +715,7 @@ async fn rollout(a: RolloutArgs) -> anyhow::Result<ExitCode> {
         out: a.out,
     })
     .await?;
+    let file = file.episode;
     let goal = match file.reached_goal {
         Some(true) => ", goal reached",
         Some(false) => ", goal not reached",

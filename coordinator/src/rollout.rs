@@ -102,56 +102,29 @@ pub enum SourceRecord {
     },
 }
 
-/// The JSON document `elites rollout` writes (schema in the README).
+/// The JSON document `elites rollout` writes (schema in the README): the configuration
+/// and source of the episode, then the recorded episode's fields.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EpisodeFile {
-    /// Registry name of the environment.
-    pub environment: String,
     /// The environment configuration the episode ran with.
     pub env: EnvConfig,
-    /// The descriptor kind of [`Self::descriptor`].
+    /// The descriptor kind of the episode's descriptor.
     pub descriptor_kind: DescriptorKind,
-    /// The reset seed.
-    pub seed: u64,
     /// Where the episode came from.
     pub source: SourceRecord,
-    /// Steps taken.
-    pub steps: usize,
-    /// Undiscounted return.
-    pub total_return: f64,
-    /// Whether the episode ended in the goal; `None` without a goal.
-    pub reached_goal: Option<bool>,
-    /// Position after the last step; `None` without a position.
-    pub final_position: Option<[f32; 2]>,
-    /// The episode's descriptor.
-    pub descriptor: Vec<f32>,
-    /// `steps + 1` observations, the initial one first.
-    pub observations: Vec<Vec<f32>>,
-    /// `steps` actions as applied.
-    pub actions: Vec<Vec<f32>>,
-    /// `steps` rewards.
-    pub rewards: Vec<f32>,
-    /// `steps` done flags.
-    pub dones: Vec<bool>,
+    /// The episode: environment name, seed, steps, return, goal, final position,
+    /// descriptor, observations, actions, rewards and done flags.
+    #[serde(flatten)]
+    pub episode: Trace,
 }
 
 impl EpisodeFile {
-    fn new(config: &RunConfig, source: SourceRecord, trace: Trace) -> Self {
+    fn new(config: &RunConfig, source: SourceRecord, episode: Trace) -> Self {
         Self {
-            environment: trace.environment,
             env: config.env.clone(),
             descriptor_kind: config.descriptor.kind,
-            seed: trace.seed,
             source,
-            steps: trace.steps,
-            total_return: trace.total_return,
-            reached_goal: trace.reached_goal,
-            final_position: trace.final_position,
-            descriptor: trace.descriptor,
-            observations: trace.observations,
-            actions: trace.actions,
-            rewards: trace.rewards,
-            dones: trace.dones,
+            episode,
         }
     }
 }
