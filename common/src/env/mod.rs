@@ -8,9 +8,11 @@ use serde::{Deserialize, Serialize};
 
 pub mod cart_pole;
 pub mod point_maze;
+pub mod square_maze;
 
 pub use cart_pole::CartPole;
 pub use point_maze::PointMaze;
+pub use square_maze::SquareMaze;
 
 /// The outcome of one environment step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -83,6 +85,12 @@ pub struct EnvConfig {
     /// a pole 1 m long).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pole_half_length: Option<f64>,
+    /// Maze size `n`, an `n × n` maze (`square_maze` only; default 6, from 2 to 100).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub maze_size: Option<u32>,
+    /// Seed of the maze layout (`square_maze` only; default 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub maze_seed: Option<u64>,
 }
 
 fn default_env_name() -> String {
@@ -96,6 +104,8 @@ impl Default for EnvConfig {
             episode_length: None,
             gravity: None,
             pole_half_length: None,
+            maze_size: None,
+            maze_seed: None,
         }
     }
 }
@@ -106,9 +116,25 @@ impl EnvConfig {
         [
             ("env.gravity", self.gravity.is_some()),
             ("env.pole_half_length", self.pole_half_length.is_some()),
+            ("env.maze_size", self.maze_size.is_some()),
+            ("env.maze_seed", self.maze_seed.is_some()),
         ]
         .into_iter()
         .filter_map(|(key, set)| set.then_some(key))
+    }
+
+    /// Fails with [`ParameterProblem::Unsupported`] for the first parameter that is set
+    /// and not in `supported`.
+    fn reject_unsupported(&self, env: &str, supported: &[&str]) -> Result<(), EnvError> {
+        match self.parameters().find(|key| !supported.contains(key)) {
+            Some(key) => Err(EnvError::Parameter {
+                key,
+                problem: ParameterProblem::Unsupported {
+                    env: env.to_owned(),
+                },
+            }),
+            None => Ok(()),
+        }
     }
 }
 
@@ -126,6 +152,16 @@ pub enum ParameterProblem {
     NotPositive {
         /// The given value.
         value: f64,
+    },
+    /// The value must be an integer in `min..=max`.
+    #[error("must be an integer from {min} to {max}, got {value}")]
+    IntegerOutOfRange {
+        /// The given value.
+        value: u64,
+        /// Smallest allowed value.
+        min: u64,
+        /// Largest allowed value.
+        max: u64,
     },
 }
 
@@ -168,7 +204,7 @@ impl EnvError {
 
 /// Names of all registered environments.
 pub fn names() -> &'static [&'static str] {
-    &[point_maze::NAME, cart_pole::NAME]
+    &[point_maze::NAME, cart_pole::NAME, square_maze::NAME]
 }
 
 /// Builds the environment described by `config`.
@@ -180,20 +216,14 @@ pub fn make(config: &EnvConfig) -> Result<Box<dyn Environment>, EnvError> {
     }
     match config.name.as_str() {
         point_maze::NAME => {
-            if let Some(key) = config.parameters().next() {
-                return Err(EnvError::Parameter {
-                    key,
-                    problem: ParameterProblem::Unsupported {
-                        env: point_maze::NAME.to_owned(),
-                    },
-                });
-            }
+            config.reject_unsupported(point_maze::NAME, &[])?;
             let length = config
                 .episode_length
                 .unwrap_or(point_maze::DEFAULT_EPISODE_LENGTH);
             Ok(Box::new(PointMaze::new(length)))
         }
         cart_pole::NAME => {
+            config.reject_unsupported(cart_pole::NAME, &["env.gravity", "env.pole_half_length"])?;
             let length = config
                 .episode_length
                 .unwrap_or(cart_pole::DEFAULT_EPISODE_LENGTH);
@@ -204,6 +234,15 @@ pub fn make(config: &EnvConfig) -> Result<Box<dyn Environment>, EnvError> {
                     .unwrap_or(cart_pole::DEFAULT_POLE_HALF_LENGTH),
             };
             Ok(Box::new(CartPole::new(length, physics)?))
+        }
+        square_maze::NAME => {
+            config.reject_unsupported(square_maze::NAME, &["env.maze_size", "env.maze_seed"])?;
+            let n = config.maze_size.unwrap_or(square_maze::DEFAULT_SIZE);
+            let seed = config.maze_seed.unwrap_or(square_maze::DEFAULT_SEED);
+            let length = config
+                .episode_length
+                .unwrap_or_else(|| square_maze::default_episode_length(n));
+            Ok(Box::new(SquareMaze::new(length, n, seed)?))
         }
         other => Err(EnvError::Unknown {
             name: other.to_owned(),
@@ -308,6 +347,87 @@ mod tests {
                 format!("{key} is not a parameter of point_maze")
             );
         }
+    }
+
+    #[test]
+    fn maze_parameters_are_square_maze_only() {
+        let maze = |maze_size, maze_seed| EnvConfig {
+            name: "square_maze".into(),
+            maze_size,
+            maze_seed,
+            ..Default::default()
+        };
+        let env = make(&maze(None, None)).unwrap();
+        assert_eq!((env.obs_dim(), env.action_dim()), (2, 2));
+        assert_eq!(env.episode_length(), 144);
+        assert_eq!(env.position_bounds(), Some(([0.0, 0.0], [6.0, 6.0])));
+        let env = make(&maze(Some(10), Some(u64::MAX))).unwrap();
+        assert_eq!(env.episode_length(), 400);
+        for n in [0, 1, 101] {
+            let err = make(&maze(Some(n), None)).err().unwrap();
+            assert_eq!(err.parameter_key(), Some("env.maze_size"));
+            assert_eq!(
+                err.to_string(),
+                format!("env.maze_size must be an integer from 2 to 100, got {n}")
+            );
+        }
+        for (config, key) in [
+            (
+                EnvConfig {
+                    gravity: Some(9.8),
+                    ..maze(None, None)
+                },
+                "env.gravity",
+            ),
+            (
+                EnvConfig {
+                    pole_half_length: Some(0.5),
+                    ..maze(Some(8), None)
+                },
+                "env.pole_half_length",
+            ),
+        ] {
+            let err = make(&config).err().unwrap();
+            assert_eq!(
+                err.to_string(),
+                format!("{key} is not a parameter of square_maze")
+            );
+        }
+        for name in ["point_maze", "cart_pole"] {
+            for (config, key) in [
+                (
+                    EnvConfig {
+                        name: name.into(),
+                        maze_size: Some(6),
+                        ..Default::default()
+                    },
+                    "env.maze_size",
+                ),
+                (
+                    EnvConfig {
+                        name: name.into(),
+                        maze_seed: Some(3),
+                        ..Default::default()
+                    },
+                    "env.maze_seed",
+                ),
+            ] {
+                let err = make(&config).err().unwrap();
+                assert_eq!(err.parameter_key(), Some(key));
+                assert_eq!(
+                    err.to_string(),
+                    format!("{key} is not a parameter of {name}")
+                );
+            }
+        }
+        // Set maze keys round-trip through JSON; unset ones are left out.
+        let c = maze(Some(8), Some(u64::MAX));
+        let json = serde_json::to_string(&c).unwrap();
+        assert_eq!(
+            json,
+            r#"{"name":"square_maze","episode_length":null,"maze_size":8,"maze_seed":18446744073709551615}"#
+        );
+        assert_eq!(serde_json::from_str::<EnvConfig>(&json).unwrap(), c);
     }
 
     #[test]
