@@ -232,6 +232,32 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
     Ok(())
 }
 
+/// What a genome or action file holds, owned for the blocking task.
+enum FileControls {
+    Genome(Vec<f32>),
+    Actions(Vec<Vec<f32>>),
+}
+
+/// One episode of a genome or action file under the request's config, from the
+/// request's seed (default 0).
+async fn play_file(
+    request: &Request,
+    source: SourceRecord,
+    controls: FileControls,
+) -> anyhow::Result<EpisodeFile> {
+    let config = load_config(request)?;
+    let seed = request.seed.unwrap_or(0);
+    let played = tokio::task::spawn_blocking(move || {
+        let controls = match &controls {
+            FileControls::Genome(genome) => Controls::Policy(genome),
+            FileControls::Actions(actions) => Controls::Actions(actions),
+        };
+        play(&config, None, controls, seed, seed)
+            .map(|trace| EpisodeFile::new(&config, source, trace))
+    });
+    played.await.context("rollout task panicked")?
+}
+
 /// Runs `request`: plays and records the episode, writes the JSON file, and returns it.
 pub async fn execute(request: Request) -> anyhow::Result<EpisodeFile> {
     let file = match &request.source {
@@ -244,29 +270,17 @@ pub async fn execute(request: Request) -> anyhow::Result<EpisodeFile> {
         }
         Source::Genome(path) => {
             let genome = read_genome(path)?;
-            let config = load_config(&request)?;
             let source = SourceRecord::Genome {
                 file: path.display().to_string(),
             };
-            let seed = request.seed.unwrap_or(0);
-            let played = tokio::task::spawn_blocking(move || {
-                play(&config, None, Controls::Policy(&genome), seed, seed)
-                    .map(|trace| EpisodeFile::new(&config, source, trace))
-            });
-            played.await.context("rollout task panicked")??
+            play_file(&request, source, FileControls::Genome(genome)).await?
         }
         Source::Actions(path) => {
             let actions = read_actions(path)?;
-            let config = load_config(&request)?;
             let source = SourceRecord::Actions {
                 file: path.display().to_string(),
             };
-            let seed = request.seed.unwrap_or(0);
-            let played = tokio::task::spawn_blocking(move || {
-                play(&config, None, Controls::Actions(&actions), seed, seed)
-                    .map(|trace| EpisodeFile::new(&config, source, trace))
-            });
-            played.await.context("rollout task panicked")??
+            play_file(&request, source, FileControls::Actions(actions)).await?
         }
     };
     let json = serde_json::to_vec(&file).context("cannot encode the episode as JSON")?;
