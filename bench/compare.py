@@ -12,6 +12,15 @@
       `SELECT generation, duration_ms FROM generations ORDER BY generation`, generation 0
       (the initial population, no training) skipped. QDAX_JSONL: bench/qdax_pga.py output.
       Prints median/mean ms per generation and qdax/elites for final-xy.
+
+  compare.py env_steps --pairs ant=Ant-v5,walker2d_uni=Walker2d-v5 \
+          --round ELITES_OUTPUT GYM_OUTPUT [--round ELITES_OUTPUT GYM_OUTPUT ...]
+      ELITES_OUTPUT: `cargo bench -p elites-common --bench env_steps` output, GYM_OUTPUT:
+      bench/gymnasium_steps.py output, both with lines like
+        RESULT env_steps env=Ant-v5 variant=sample steps=... steps_per_second=... resets=...
+      (the elites lines have no variant). Prints steps/s per side and elites/gymnasium
+      per pair, variant and round, then the same over all rounds (total steps / total
+      seconds).
 """
 
 import argparse
@@ -188,6 +197,65 @@ def pga(args):
     return 0
 
 
+def parse_results(text, name):
+    """[{key: value}] of the `RESULT <name> key=value ...` lines."""
+    rows = []
+    for line in text.splitlines():
+        parts = line.split()
+        if len(parts) < 2 or parts[0] != "RESULT" or parts[1] != name:
+            continue
+        rows.append(dict(p.split("=", 1) for p in parts[2:] if "=" in p))
+    return rows
+
+
+def env_steps(args):
+    pairs = []
+    for item in args.pairs.split(","):
+        if item.strip():
+            ours, _, theirs = item.strip().partition("=")
+            if not theirs:
+                raise SystemExit(f"--pairs: {item!r} is not ELITES_ENV=GYM_ENV")
+            pairs.append((ours, theirs))
+    rounds = []
+    for elites_path, gym_path in args.round:
+        ours = {r["env"]: r for r in parse_results(open(elites_path).read(), "env_steps")}
+        theirs = {(r["env"], r.get("variant", "-")): r for r in parse_results(open(gym_path).read(), "env_steps")}
+        skipped = [line.split()[2].removeprefix("env=") for line in open(elites_path).read().splitlines() if line.startswith("SKIP env_steps")]
+        rounds.append((ours, theirs, skipped))
+    variants = sorted({v for _, theirs, _ in rounds for (_, v) in theirs}, key=lambda v: (v != "sample", v))
+    rate = lambda r: float(r["steps_per_second"]) if r else None
+    rows = []
+    totals = {}
+    for i, (ours, theirs, _) in enumerate(rounds):
+        for e, g in pairs:
+            for v in variants:
+                o, t = ours.get(e), theirs.get((g, v))
+                if o is None and t is None:
+                    continue
+                ratio = f"{rate(o) / rate(t):.2f}" if o and t else "-"
+                rows.append((str(i + 1), f"{e} / {g}", v, fmt(rate(o), 0), fmt(rate(t), 0), ratio))
+                acc = totals.setdefault((e, g, v), [0, 0.0, 0, 0.0])
+                if o:
+                    acc[0] += int(o["steps"])
+                    acc[1] += float(o["seconds"])
+                if t:
+                    acc[2] += int(t["steps"])
+                    acc[3] += float(t["seconds"])
+    if len(rounds) > 1:
+        for (e, g, v), (os_, osec, ts, tsec) in totals.items():
+            o = os_ / osec if osec else None
+            t = ts / tsec if tsec else None
+            ratio = f"{o / t:.2f}" if o and t else "-"
+            rows.append(("all", f"{e} / {g}", v, fmt(o, 0), fmt(t, 0), ratio))
+    print("# environment steps per second, one thread on one core (taskset -c 0), random actions, resets included")
+    print("# variant: the Gymnasium loop (sample: env.action_space.sample() per step; pregenerated: numpy block);")
+    print("# the elites side always cycles through a pre-generated block")
+    print_table(("round", "elites / gymnasium", "variant", "elites steps/s", "gymnasium steps/s", "elites/gym"), rows)
+    for name in sorted({s for _, _, skipped in rounds for s in skipped}):
+        print(f"# elites {name}: not in the registry (skipped)")
+    return 0
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -200,6 +268,10 @@ def main():
     p.add_argument("--occupancy", action="append", help="elites run database (repeatable)")
     p.add_argument("--qdax", required=True, action="append", help="qdax_pga.py output (repeatable)")
     p.set_defaults(fn=pga)
+    p = sub.add_parser("env_steps")
+    p.add_argument("--pairs", default="ant=Ant-v5,walker2d_uni=Walker2d-v5", help="ELITES_ENV=GYM_ENV,...")
+    p.add_argument("--round", required=True, action="append", nargs=2, metavar=("ELITES_OUTPUT", "GYM_OUTPUT"))
+    p.set_defaults(fn=env_steps)
     args = parser.parse_args()
     sys.exit(args.fn(args))
 

@@ -12,6 +12,12 @@
 //!   `m`. Following the last-state descriptor `phi_ls(tau) = s_|tau|` of the thesis
 //!   (Definition 19, `tau = (s_i, a_i)`), `s_m` is the state in which the last action was
 //!   taken, not the observation that followed it. Averaged over episodes.
+//! * [`DescriptorKind::FeetContact`]: for each foot of the environment
+//!   ([`Environment::feet`]), the fraction of the recorded steps after which it touched
+//!   the ground ([`Episode::feet_contact()`]), in `[0, 1]^feet`: QDax's feet-contact
+//!   descriptor. The fraction of an episode is its contact sum over its steps divided by
+//!   its number of steps, in `f64`; averaged over episodes. Environments without feet
+//!   cannot have it.
 //! * [`DescriptorKind::Random`]: `random_dim` values uniform in `[0, 1)`, drawn from
 //!   `seed::rng(seed::derive(task_seed, Stream::Task, &[u64::MAX]))`; a baseline that
 //!   ignores behaviour.
@@ -37,6 +43,8 @@ pub enum DescriptorKind {
     FinalXy,
     /// `tanh`-squashed state and action of the last step.
     LastStateAction,
+    /// Fraction of the steps each foot touched the ground.
+    FeetContact,
     /// Uniform noise derived from the task seed.
     Random,
 }
@@ -118,6 +126,14 @@ pub enum DescriptorError {
         /// The environment name.
         env: &'static str,
     },
+    /// `feet_contact` on an environment without feet.
+    #[error(
+        "descriptor feet_contact needs an environment that reports foot contacts, which environment {env:?} does not"
+    )]
+    NoFeet {
+        /// The environment name.
+        env: &'static str,
+    },
     /// The occupancy descriptor was requested without its centroids.
     #[error("the occupancy descriptor needs occupancy centroids, none were given")]
     MissingOccupancy,
@@ -152,6 +168,14 @@ pub enum DescriptorError {
         /// Episode action length.
         got_action: usize,
     },
+    /// An episode's foot contacts differ from the environment the descriptor was built for.
+    #[error("episode records the contacts of {got} feet, expected {feet}")]
+    EpisodeFeet {
+        /// Expected number of feet.
+        feet: usize,
+        /// Feet of the episode.
+        got: usize,
+    },
     /// No episode was added before finishing.
     #[error("no episode was added")]
     NoEpisodes,
@@ -164,6 +188,7 @@ impl DescriptorConfig {
             DescriptorKind::OccupancyL1 => self.occupancy_centroids,
             DescriptorKind::FinalXy => 2,
             DescriptorKind::LastStateAction => env.obs_dim() + env.action_dim(),
+            DescriptorKind::FeetContact => env.feet(),
             DescriptorKind::Random => self.random_dim,
         }
     }
@@ -189,6 +214,16 @@ impl DescriptorConfig {
                 DescriptorSpace::Box {
                     low: vec![-1.0; d],
                     high: vec![1.0; d],
+                }
+            }
+            DescriptorKind::FeetContact => {
+                let feet = env.feet();
+                if feet == 0 {
+                    return Err(DescriptorError::NoFeet { env: env.name() });
+                }
+                DescriptorSpace::Box {
+                    low: vec![0.0; feet],
+                    high: vec![1.0; feet],
                 }
             }
             DescriptorKind::Random => DescriptorSpace::Box {
@@ -528,6 +563,8 @@ pub struct DescriptorAccumulator {
     env: &'static str,
     obs_dim: usize,
     action_dim: usize,
+    /// Feet whose contacts episodes must record; 0 unless the kind is `FeetContact`.
+    feet: usize,
     episodes: u32,
     state: State,
 }
@@ -563,7 +600,9 @@ impl DescriptorAccumulator {
                     point: vec![0.0; expected_dim],
                 }
             }
-            DescriptorKind::FinalXy | DescriptorKind::LastStateAction => State::Mean {
+            DescriptorKind::FinalXy
+            | DescriptorKind::LastStateAction
+            | DescriptorKind::FeetContact => State::Mean {
                 sums: vec![0.0; config.dim(env)],
             },
             DescriptorKind::Random => State::Random {
@@ -575,6 +614,11 @@ impl DescriptorAccumulator {
             env: env.name(),
             obs_dim,
             action_dim,
+            feet: if config.kind == DescriptorKind::FeetContact {
+                env.feet()
+            } else {
+                0
+            },
             episodes: 0,
             state,
         })
@@ -612,6 +656,12 @@ impl DescriptorAccumulator {
                 got_action: episode.action_dim,
             });
         }
+        if self.kind == DescriptorKind::FeetContact && episode.feet != self.feet {
+            return Err(DescriptorError::EpisodeFeet {
+                feet: self.feet,
+                got: episode.feet,
+            });
+        }
         if episode.is_empty() {
             return Err(DescriptorError::EmptyEpisode);
         }
@@ -636,6 +686,19 @@ impl DescriptorAccumulator {
                         .ok_or(DescriptorError::NoPosition { env: self.env })?;
                     for (s, &v) in sums.iter_mut().zip(&xy) {
                         *s += f64::from(v);
+                    }
+                }
+                DescriptorKind::FeetContact => {
+                    let steps = episode.len() as f64;
+                    for (foot, s) in sums.iter_mut().enumerate() {
+                        let touched: f64 = episode
+                            .feet_contact
+                            .iter()
+                            .skip(foot)
+                            .step_by(self.feet)
+                            .map(|&c| f64::from(c))
+                            .sum();
+                        *s += touched / steps;
                     }
                 }
                 _ => {
@@ -700,6 +763,8 @@ pub fn squash_pair(s: &[f32], a: &[f32], out: &mut [f32]) {
 mod tests {
     use super::*;
     use crate::env::{EnvConfig, make};
+    use crate::rollout::rollout_actions;
+    use crate::rollout::tests::Feet;
     use proptest::prelude::{any, prop_assert, prop_assert_eq, proptest};
 
     fn random_centroids(k: usize, dim: usize, seed: u64) -> Centroids {
@@ -1004,6 +1069,140 @@ mod tests {
         acc.add_episode(&b).unwrap();
         acc.finish(0, &mut out).unwrap();
         assert_eq!(out[0], libm::tanhf(-0.5));
+    }
+
+    fn feet_config() -> DescriptorConfig {
+        DescriptorConfig {
+            kind: DescriptorKind::FeetContact,
+            ..Default::default()
+        }
+    }
+
+    /// The episode of [`Feet`] whose foot `i` has the contacts `contacts[i]`.
+    fn feet_episode(contacts: [&[bool]; 2]) -> Episode {
+        let mut ep = Episode::default();
+        rollout_actions(
+            &mut Feet::new(u32::MAX),
+            &Feet::actions(contacts),
+            0,
+            &mut ep,
+        );
+        assert_eq!(ep.len(), contacts[0].len());
+        ep
+    }
+
+    #[test]
+    fn feet_contact_space_and_metric() {
+        let feet = feet_config();
+        let env = Feet::new(u32::MAX);
+        assert_eq!(feet.dim(&env), 2);
+        assert_eq!(
+            feet.space(&env).unwrap(),
+            DescriptorSpace::Box {
+                low: vec![0.0, 0.0],
+                high: vec![1.0, 1.0]
+            }
+        );
+        assert_eq!(feet.archive_metric(), Metric::L2);
+        assert!(!feet.needs_occupancy_centroids());
+        assert!(feet.validate().is_ok());
+        assert_eq!(
+            serde_json::to_value(DescriptorKind::FeetContact).unwrap(),
+            "feet_contact"
+        );
+    }
+
+    #[test]
+    fn feet_contact_needs_feet() {
+        let feet = feet_config();
+        let env = make(&EnvConfig::default()).unwrap();
+        assert_eq!(feet.dim(env.as_ref()), 0);
+        let err = DescriptorError::NoFeet { env: "point_maze" };
+        assert_eq!(feet.space(env.as_ref()), Err(err.clone()));
+        assert_eq!(
+            DescriptorAccumulator::new(&feet, env.as_ref(), None).err(),
+            Some(err.clone())
+        );
+        assert_eq!(
+            err.to_string(),
+            "descriptor feet_contact needs an environment that reports foot contacts, \
+             which environment \"point_maze\" does not"
+        );
+        // An episode without the environment's feet is refused.
+        let mut acc = DescriptorAccumulator::new(&feet, &Feet::new(u32::MAX), None).unwrap();
+        let mut footless = episode_from(1, 2, &[0.5, 0.1, 0.2], 1);
+        assert_eq!(
+            acc.add_episode(&footless),
+            Err(DescriptorError::EpisodeFeet { feet: 2, got: 0 })
+        );
+        footless.feet = 2;
+        footless.feet_contact = vec![1.0, 0.0];
+        acc.add_episode(&footless).unwrap();
+        let mut out = Vec::new();
+        acc.finish(0, &mut out).unwrap();
+        assert_eq!(out, [1.0, 0.0]);
+    }
+
+    #[test]
+    fn feet_contact_is_the_fraction_of_steps_each_foot_touched() {
+        let (f, t) = (false, true);
+        let env = Feet::new(u32::MAX);
+        let mut acc = DescriptorAccumulator::new(&feet_config(), &env, None).unwrap();
+        assert_eq!(acc.dim(), 2);
+        let mut out = Vec::new();
+        acc.add_episode(&feet_episode([&[t, f, t, t], &[f, f, t, f]]))
+            .unwrap();
+        acc.finish(0, &mut out).unwrap();
+        assert_eq!(out, [0.75, 0.25]);
+        acc.reset();
+        acc.add_episode(&feet_episode([&[t, t, t], &[f, f, f]]))
+            .unwrap();
+        acc.finish(0, &mut out).unwrap();
+        assert_eq!(out, [1.0, 0.0]);
+        acc.reset();
+        let a = feet_episode([&[t, f, t], &[f, t, f]]);
+        acc.add_episode(&a).unwrap();
+        acc.finish(0, &mut out).unwrap();
+        assert_eq!(out, [(2.0f64 / 3.0) as f32, (1.0f64 / 3.0) as f32]);
+
+        // Several episodes: the mean of the per-episode fractions (not of the pooled
+        // steps), in f64.
+        let b = feet_episode([&[t, f, f, f, f, f, f], &[t, t, t, t, t, t, f]]);
+        acc.add_episode(&b).unwrap();
+        acc.finish(0, &mut out).unwrap();
+        let mean = |p: f64, q: f64| ((p + q) / 2.0) as f32;
+        assert_eq!(
+            out,
+            [mean(2.0 / 3.0, 1.0 / 7.0), mean(1.0 / 3.0, 6.0 / 7.0)]
+        );
+        assert_ne!(out[0], (3.0f64 / 10.0) as f32);
+    }
+
+    proptest! {
+        #[test]
+        fn feet_contact_lies_in_the_unit_box(
+            contacts in proptest::collection::vec(
+                proptest::collection::vec(any::<(bool, bool)>(), 1..10),
+                1..5,
+            ),
+        ) {
+            let env = Feet::new(u32::MAX);
+            let mut acc = DescriptorAccumulator::new(&feet_config(), &env, None).unwrap();
+            let mut sums = [0.0f64; 2];
+            for episode in &contacts {
+                let (a, b): (Vec<bool>, Vec<bool>) = episode.iter().copied().unzip();
+                acc.add_episode(&feet_episode([&a, &b])).unwrap();
+                for (s, foot) in sums.iter_mut().zip([&a, &b]) {
+                    let n = foot.iter().filter(|&&c| c).count();
+                    *s += n as f64 / foot.len() as f64;
+                }
+            }
+            let mut out = Vec::new();
+            acc.finish(0, &mut out).unwrap();
+            let n = contacts.len() as f64;
+            prop_assert_eq!(&out, &sums.map(|s| (s / n) as f32).to_vec());
+            prop_assert!(out.iter().all(|v| (0.0..=1.0).contains(v)));
+        }
     }
 
     #[test]

@@ -11,6 +11,9 @@ use crate::policy::{Policy, PolicyError};
 /// * `observations`: `len() * obs_dim` values, row `t` is `obs_t`;
 /// * `actions`: `len() * action_dim` values, row `t` is `a_t`;
 /// * `rewards`, `dones`: `len()` values each;
+/// * `feet_contact`: `len() * feet` values, row `t` the ground contact of each foot after
+///   step `t` (1.0 touching, 0.0 not; see [`Environment::feet_contact`]), empty for
+///   environments without feet (`feet == 0`);
 /// * `final_observation`: `obs_dim` values, the observation after the last step, so that
 ///   the next observation of step `t` is row `t + 1` of `observations`, or
 ///   `final_observation` for the last step.
@@ -22,6 +25,8 @@ pub struct Episode {
     pub obs_dim: usize,
     /// Action length.
     pub action_dim: usize,
+    /// Number of feet whose contacts are recorded, [`Environment::feet`].
+    pub feet: usize,
     /// Observations the actions were taken in, `[len][obs_dim]`.
     pub observations: Vec<f32>,
     /// Actions, `[len][action_dim]`.
@@ -30,6 +35,8 @@ pub struct Episode {
     pub rewards: Vec<f32>,
     /// Done flags, `[len]`.
     pub dones: Vec<bool>,
+    /// Foot contacts after each step, `[len][feet]`.
+    pub feet_contact: Vec<f32>,
     /// Observation after the last step, `[obs_dim]`.
     pub final_observation: Vec<f32>,
     /// The environment's position after the last step, if it has one.
@@ -68,19 +75,26 @@ impl Episode {
         }
     }
 
+    /// Foot contacts after step `t`, `feet` values.
+    pub fn feet_contact(&self, t: usize) -> &[f32] {
+        &self.feet_contact[t * self.feet..(t + 1) * self.feet]
+    }
+
     /// Undiscounted return, summed in `f64` in step order.
     pub fn total_reward(&self) -> f64 {
         self.rewards.iter().map(|&r| f64::from(r)).sum()
     }
 
     /// Empties the buffers (keeping their capacity) for an episode of the given shapes.
-    fn clear(&mut self, obs_dim: usize, action_dim: usize, capacity: usize) {
+    fn clear(&mut self, obs_dim: usize, action_dim: usize, feet: usize, capacity: usize) {
         self.obs_dim = obs_dim;
         self.action_dim = action_dim;
+        self.feet = feet;
         self.observations.clear();
         self.actions.clear();
         self.rewards.clear();
         self.dones.clear();
+        self.feet_contact.clear();
         self.final_observation.clear();
         self.final_position = None;
         self.reached_goal = None;
@@ -88,6 +102,7 @@ impl Episode {
         self.actions.reserve(capacity * action_dim);
         self.rewards.reserve(capacity);
         self.dones.reserve(capacity);
+        self.feet_contact.reserve(capacity * feet);
     }
 }
 
@@ -160,7 +175,8 @@ fn play<E>(
 ) -> Result<(), E> {
     let od = env.obs_dim();
     let ad = env.action_dim();
-    episode.clear(od, ad, max_steps);
+    let feet = env.feet();
+    episode.clear(od, ad, feet, max_steps);
     episode.observations.resize(od, 0.0);
     env.reset(seed, &mut episode.observations[..od]);
     for t in 0..max_steps {
@@ -172,6 +188,10 @@ fn play<E>(
         let step = env.step(&episode.actions[t * ad..], next);
         episode.rewards.push(step.reward);
         episode.dones.push(step.done);
+        if feet > 0 {
+            episode.feet_contact.resize((t + 1) * feet, 0.0);
+            env.feet_contact(&mut episode.feet_contact[t * feet..]);
+        }
         if step.done {
             break;
         }
@@ -187,7 +207,7 @@ fn play<E>(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::env::{EnvConfig, make};
     use crate::policy::{MlpLayout, PolicyConfig, init_genome};
@@ -277,6 +297,139 @@ mod tests {
         fn reached_goal(&self) -> Option<bool> {
             Some(self.x >= 3.0)
         }
+    }
+
+    /// Two feet, each touching the ground after a step exactly when its action coordinate
+    /// is positive; the observation counts the steps, and the episode ends when the
+    /// count reaches `done_at`. No goal, no position.
+    pub(crate) struct Feet {
+        pub(crate) done_at: u32,
+        steps: u32,
+        contact: [f32; 2],
+    }
+
+    impl Feet {
+        /// A fresh environment whose episodes end after `done_at` steps (or at 10).
+        pub(crate) fn new(done_at: u32) -> Self {
+            Self {
+                done_at,
+                steps: 0,
+                contact: [0.0; 2],
+            }
+        }
+
+        /// Actions that give foot `i` the contacts `contacts[i]`, one flag per step.
+        pub(crate) fn actions(contacts: [&[bool]; 2]) -> Vec<f32> {
+            assert_eq!(contacts[0].len(), contacts[1].len());
+            let sign = |c: bool| if c { 1.0 } else { -1.0 };
+            contacts[0]
+                .iter()
+                .zip(contacts[1])
+                .flat_map(|(&a, &b)| [sign(a), sign(b)])
+                .collect()
+        }
+    }
+
+    impl Environment for Feet {
+        fn name(&self) -> &'static str {
+            "feet"
+        }
+        fn obs_dim(&self) -> usize {
+            1
+        }
+        fn action_dim(&self) -> usize {
+            2
+        }
+        fn action_low(&self) -> &[f32] {
+            &[-1.0, -1.0]
+        }
+        fn action_high(&self) -> &[f32] {
+            &[1.0, 1.0]
+        }
+        fn episode_length(&self) -> u32 {
+            10
+        }
+        fn reset(&mut self, _seed: u64, obs: &mut [f32]) {
+            self.steps = 0;
+            self.contact = [0.0; 2];
+            obs[0] = 0.0;
+        }
+        fn step(&mut self, action: &[f32], obs: &mut [f32]) -> crate::env::Step {
+            self.steps += 1;
+            for (c, &a) in self.contact.iter_mut().zip(action) {
+                *c = if a > 0.0 { 1.0 } else { 0.0 };
+            }
+            obs[0] = self.steps as f32;
+            crate::env::Step {
+                reward: 0.0,
+                done: self.steps >= self.done_at,
+            }
+        }
+        fn min_reward_per_step(&self) -> f32 {
+            0.0
+        }
+        fn position(&self) -> Option<[f32; 2]> {
+            None
+        }
+        fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
+            None
+        }
+        fn reached_goal(&self) -> Option<bool> {
+            None
+        }
+        fn feet(&self) -> usize {
+            2
+        }
+        fn feet_contact(&self, out: &mut [f32]) {
+            out.copy_from_slice(&self.contact);
+        }
+    }
+
+    #[test]
+    fn records_feet_contacts_after_each_step_without_reallocating() {
+        let mut env = Feet::new(u32::MAX);
+        let mut ep = Episode::default();
+        let (f, t) = (false, true);
+        let actions = Feet::actions([&[t, f, t, t], &[f, f, t, f]]);
+        rollout_actions(&mut env, &actions, 0, &mut ep);
+        assert_eq!(ep.feet, 2);
+        assert_eq!(ep.len(), 4);
+        assert_eq!(ep.feet_contact, [1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0]);
+        assert_eq!(ep.feet_contact(2), [1.0, 1.0]);
+        assert_eq!(ep.feet_contact(3), [1.0, 0.0]);
+        // Stops with the done step, whose contacts are recorded.
+        let mut short = Feet::new(2);
+        rollout_actions(&mut short, &actions, 0, &mut ep);
+        assert_eq!(ep.feet_contact, [1.0, 0.0, 0.0, 0.0]);
+        // A full-length episode reserves every row up front: replaying it reuses the
+        // buffer.
+        let full = Feet::actions([&[t; 10], &[f; 10]]);
+        rollout_actions(&mut env, &full, 0, &mut ep);
+        let (ptr, cap) = (ep.feet_contact.as_ptr(), ep.feet_contact.capacity());
+        rollout_actions(&mut env, &full, 0, &mut ep);
+        assert_eq!(ep.feet_contact.len(), 20);
+        assert_eq!(
+            (ep.feet_contact.as_ptr(), ep.feet_contact.capacity()),
+            (ptr, cap)
+        );
+        // The closed-loop rollout records them the same way.
+        let layout = MlpLayout::new(1, &[], 2).unwrap();
+        let mut policy = Policy::new(layout, &[-1.0; 2], &[1.0; 2]).unwrap();
+        // Biases +100 and -100: foot 0 always down, foot 1 always up.
+        rollout(
+            &mut env,
+            &mut policy,
+            &[0.0, 0.0, 100.0, -100.0],
+            0,
+            &mut ep,
+        )
+        .unwrap();
+        assert_eq!(ep.feet_contact, [1.0, 0.0].repeat(10));
+        // An environment without feet records none.
+        let mut line = Line { x: 0.0 };
+        rollout_actions(&mut line, &[1.0, 1.0], 0, &mut ep);
+        assert_eq!(ep.feet, 0);
+        assert!(ep.feet_contact.is_empty());
     }
 
     #[test]

@@ -2,8 +2,9 @@
 //!
 //! A trace holds every observation (the initial one included), every action as the
 //! environment applied it (after the policy's scaling to the action bounds), rewards and
-//! done flags, and the descriptor of the spec's kind computed from this one episode by the
-//! same code an evaluation uses. With one episode per evaluation, tracing a genome from the
+//! done flags, for environments with feet their ground contacts after every step, and the
+//! descriptor of the spec's kind computed from this one episode by the same code an
+//! evaluation uses. With one episode per evaluation, tracing a genome from the
 //! reset seed of its evaluation's episode gives exactly its fitness
 //! ([`Trace::total_return`] rounded to `f32`) and descriptor.
 
@@ -51,6 +52,11 @@ pub struct Trace {
     pub rewards: Vec<f32>,
     /// The `steps` done flags; only the last can be set.
     pub dones: Vec<bool>,
+    /// For environments with feet, `steps` rows of one value per foot: 1.0 if it touched
+    /// the ground after the step, 0.0 if not. `None` (and left out of the JSON) for
+    /// environments without feet.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub feet_contact: Option<Vec<Vec<f32>>>,
 }
 
 /// Errors of tracing an episode.
@@ -194,6 +200,11 @@ impl Trace {
             actions: (0..steps).map(|t| episode.action(t).to_vec()).collect(),
             rewards: episode.rewards.clone(),
             dones: episode.dones.clone(),
+            feet_contact: (episode.feet > 0).then(|| {
+                (0..steps)
+                    .map(|t| episode.feet_contact(t).to_vec())
+                    .collect()
+            }),
         }
     }
 }
@@ -281,6 +292,25 @@ mod tests {
             assert_eq!(t.reached_goal, evaluation.reached_goal);
             assert_eq!(t.steps, evaluation.steps as usize);
         }
+    }
+
+    #[test]
+    fn feet_contacts_are_written_only_for_environments_with_feet() {
+        use crate::rollout::tests::Feet;
+        let mut episode = Episode::default();
+        let actions = Feet::actions([&[true, false, true], &[false, false, true]]);
+        rollout_actions(&mut Feet::new(u32::MAX), &actions, 0, &mut episode);
+        let t = Trace::new("feet", 0, &episode, vec![2.0 / 3.0, 1.0 / 3.0]);
+        let rows = vec![vec![1.0, 0.0], vec![0.0, 0.0], vec![1.0, 1.0]];
+        assert_eq!(t.feet_contact.as_ref(), Some(&rows));
+        let json = serde_json::to_value(&t).unwrap();
+        assert_eq!(json["feet_contact"], serde_json::json!(rows));
+        // Without feet the schema is unchanged: no `feet_contact` key.
+        let spec = with_kind(DescriptorKind::FinalXy);
+        let t = trace(&spec, None, Controls::Actions(&[vec![0.0; 2]]), 3, 0).unwrap();
+        assert_eq!(t.feet_contact, None);
+        let json = serde_json::to_value(&t).unwrap();
+        assert!(json.get("feet_contact").is_none(), "{json}");
     }
 
     #[test]

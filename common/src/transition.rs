@@ -260,10 +260,12 @@ mod tests {
         Episode {
             obs_dim,
             action_dim,
+            feet: 0,
             observations: (0..len * obs_dim).map(v).collect(),
             actions: (0..len * action_dim).map(|i| -v(i)).collect(),
             rewards: (0..len).map(|t| t as f32 + 0.25).collect(),
             dones: (0..len).map(|t| done && t + 1 == len).collect(),
+            feet_contact: Vec::new(),
             final_observation: (0..obs_dim).map(|i| 100.0 + i as f32).collect(),
             final_position: None,
             reached_goal: None,

@@ -682,6 +682,15 @@ cvt_samples = 100
         assert_eq!(c.emitter.iso_sigma, 0.01);
         assert_eq!(c.descriptor.kind, DescriptorKind::FinalXy);
         assert_eq!(c.seed, 9);
+        // `feet_contact` is a known kind, refused for an environment without feet.
+        let err =
+            RunConfig::parse(SMALL, "t", &["descriptor.kind=feet_contact".into()]).unwrap_err();
+        assert!(
+            err.to_string().contains(
+                "descriptor feet_contact needs an environment that reports foot contacts"
+            ),
+            "{err}"
+        );
         let c = RunConfig::parse(SMALL, "t", &["policy.hidden=[8, 4]".into()]).unwrap();
         assert_eq!(c.policy.hidden, vec![8, 4]);
         let err = RunConfig::parse(SMALL, "t", &["emitter.nope=1".into()]).unwrap_err();

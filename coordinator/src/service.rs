@@ -374,10 +374,12 @@ mod tests {
         Episode {
             obs_dim,
             action_dim,
+            feet: 0,
             observations: v(len * obs_dim, 1e3),
             actions: v(len * action_dim, 1.0),
             rewards: v(len, 10.0),
             dones: (0..len).map(|t| done && t + 1 == len).collect(),
+            feet_contact: Vec::new(),
             final_observation: v(obs_dim, 1e3),
             final_position: None,
             reached_goal: None,

@@ -6,13 +6,18 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod ant;
+pub mod articulation;
 pub mod cart_pole;
 pub mod point_maze;
 pub mod square_maze;
+pub mod walker2d;
 
+pub use ant::Ant;
 pub use cart_pole::CartPole;
 pub use point_maze::PointMaze;
 pub use square_maze::SquareMaze;
+pub use walker2d::Walker2d;
 
 /// The outcome of one environment step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,6 +59,16 @@ pub trait Environment: Send {
     fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])>;
     /// Whether the last step ended in the goal; `None` for environments without a goal.
     fn reached_goal(&self) -> Option<bool>;
+    /// Number of feet whose ground contact [`Environment::feet_contact`] reports; 0 for
+    /// environments without feet.
+    fn feet(&self) -> usize {
+        0
+    }
+    /// Writes, for each foot, 1.0 if it touched the ground at the end of the last step and
+    /// 0.0 if not. `out.len()` must equal [`Environment::feet`].
+    fn feet_contact(&self, out: &mut [f32]) {
+        let _ = out;
+    }
 }
 
 impl std::fmt::Debug for dyn Environment {
@@ -91,7 +106,21 @@ pub struct EnvConfig {
     /// Seed of the maze layout (`square_maze` only; default 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub maze_seed: Option<u64>,
+    /// Rapier steps per action (the Rapier environments only: ant tasks default 2,
+    /// `walker2d_uni` 1; from 1 to 100).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub substeps: Option<u32>,
+    /// Rapier solver iterations per Rapier step (the Rapier environments only: ant tasks
+    /// default 6, `walker2d_uni` 4; from 1 to 100).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver_iterations: Option<u32>,
 }
+
+/// The solver keys of the Rapier environments.
+const SOLVER_KEYS: &[&str] = &["env.substeps", "env.solver_iterations"];
+
+/// Largest value of `env.substeps` and `env.solver_iterations`.
+pub const MAX_SOLVER_STEPS: u32 = 100;
 
 fn default_env_name() -> String {
     point_maze::NAME.to_owned()
@@ -106,6 +135,8 @@ impl Default for EnvConfig {
             pole_half_length: None,
             maze_size: None,
             maze_seed: None,
+            substeps: None,
+            solver_iterations: None,
         }
     }
 }
@@ -118,9 +149,38 @@ impl EnvConfig {
             ("env.pole_half_length", self.pole_half_length.is_some()),
             ("env.maze_size", self.maze_size.is_some()),
             ("env.maze_seed", self.maze_seed.is_some()),
+            ("env.substeps", self.substeps.is_some()),
+            ("env.solver_iterations", self.solver_iterations.is_some()),
         ]
         .into_iter()
         .filter_map(|(key, set)| set.then_some(key))
+    }
+
+    /// `(substeps, solver_iterations)` of a Rapier environment, with its defaults.
+    fn solver(&self, substeps: u32, iterations: usize) -> Result<(u32, usize), EnvError> {
+        let check = |key: &'static str, value: u32| {
+            if (1..=MAX_SOLVER_STEPS).contains(&value) {
+                Ok(value)
+            } else {
+                Err(EnvError::Parameter {
+                    key,
+                    problem: ParameterProblem::IntegerOutOfRange {
+                        value: u64::from(value),
+                        min: 1,
+                        max: u64::from(MAX_SOLVER_STEPS),
+                    },
+                })
+            }
+        };
+        let substeps = match self.substeps {
+            Some(v) => check("env.substeps", v)?,
+            None => substeps,
+        };
+        let iterations = match self.solver_iterations {
+            Some(v) => check("env.solver_iterations", v)? as usize,
+            None => iterations,
+        };
+        Ok((substeps, iterations))
     }
 
     /// Fails with [`ParameterProblem::Unsupported`] for the first parameter that is set
@@ -204,7 +264,17 @@ impl EnvError {
 
 /// Names of all registered environments.
 pub fn names() -> &'static [&'static str] {
-    &[point_maze::NAME, cart_pole::NAME, square_maze::NAME]
+    &[
+        point_maze::NAME,
+        cart_pole::NAME,
+        square_maze::NAME,
+        ant::NAME,
+        ant::UNI,
+        ant::OMNI,
+        ant::TRAP,
+        ant::MAZE,
+        walker2d::NAME,
+    ]
 }
 
 /// Builds the environment described by `config`.
@@ -244,10 +314,39 @@ pub fn make(config: &EnvConfig) -> Result<Box<dyn Environment>, EnvError> {
                 .unwrap_or_else(|| square_maze::default_episode_length(n));
             Ok(Box::new(SquareMaze::new(length, n, seed)?))
         }
+        name @ (ant::NAME | ant::UNI | ant::OMNI | ant::TRAP | ant::MAZE) => {
+            let (task, name) = ant_task(name);
+            config.reject_unsupported(name, SOLVER_KEYS)?;
+            let length = config
+                .episode_length
+                .unwrap_or_else(|| task.default_episode_length());
+            let (substeps, iterations) = config.solver(ant::SUBSTEPS, ant::SOLVER_ITERATIONS)?;
+            Ok(Box::new(Ant::new(task, name, length, substeps, iterations)))
+        }
+        walker2d::NAME => {
+            config.reject_unsupported(walker2d::NAME, SOLVER_KEYS)?;
+            let length = config
+                .episode_length
+                .unwrap_or(walker2d::DEFAULT_EPISODE_LENGTH);
+            let (substeps, iterations) =
+                config.solver(walker2d::SUBSTEPS, walker2d::SOLVER_ITERATIONS)?;
+            Ok(Box::new(Walker2d::new(length, substeps, iterations)))
+        }
         other => Err(EnvError::Unknown {
             name: other.to_owned(),
             known: names().to_vec(),
         }),
+    }
+}
+
+/// The ant task and the static registry name of `name`, one of the ant names.
+fn ant_task(name: &str) -> (ant::Task, &'static str) {
+    match name {
+        ant::OMNI => (ant::Task::Omni, ant::OMNI),
+        ant::TRAP => (ant::Task::Trap, ant::TRAP),
+        ant::MAZE => (ant::Task::Maze, ant::MAZE),
+        ant::UNI => (ant::Task::Uni, ant::UNI),
+        _ => (ant::Task::Uni, ant::NAME),
     }
 }
 
@@ -267,14 +366,14 @@ mod tests {
         .unwrap();
         assert_eq!(env.episode_length(), 50);
         let err = make(&EnvConfig {
-            name: "ant".into(),
+            name: "humanoid".into(),
             ..Default::default()
         })
         .err()
         .unwrap();
         let msg = err.to_string();
         assert!(
-            msg.contains("\"ant\"") && msg.contains("point_maze"),
+            msg.contains("\"humanoid\"") && msg.contains("point_maze") && msg.contains("ant_maze"),
             "{msg}"
         );
         assert!(
@@ -347,6 +446,54 @@ mod tests {
                 format!("{key} is not a parameter of point_maze")
             );
         }
+    }
+
+    #[test]
+    fn rapier_environments_take_solver_parameters() {
+        let rapier = |name: &str, substeps, solver_iterations| EnvConfig {
+            name: name.into(),
+            substeps,
+            solver_iterations,
+            ..Default::default()
+        };
+        for (name, obs, actions, length) in [
+            ("ant", 27, 8, 1000),
+            ("ant_uni", 27, 8, 1000),
+            ("ant_omni", 27, 8, 1000),
+            ("ant_trap", 29, 8, 1000),
+            ("ant_maze", 29, 8, 3000),
+            ("walker2d_uni", 17, 6, 1000),
+        ] {
+            let env = make(&rapier(name, Some(3), Some(5))).unwrap();
+            assert_eq!(env.name(), name);
+            assert_eq!((env.obs_dim(), env.action_dim()), (obs, actions));
+            assert_eq!(env.episode_length(), length);
+            for (config, key, value) in [
+                (rapier(name, Some(0), None), "env.substeps", 0),
+                (rapier(name, None, Some(101)), "env.solver_iterations", 101),
+            ] {
+                let err = make(&config).err().unwrap();
+                assert_eq!(
+                    err.to_string(),
+                    format!("{key} must be an integer from 1 to 100, got {value}")
+                );
+            }
+            let err = make(&EnvConfig {
+                maze_size: Some(6),
+                ..rapier(name, None, None)
+            })
+            .err()
+            .unwrap();
+            assert_eq!(
+                err.to_string(),
+                format!("env.maze_size is not a parameter of {name}")
+            );
+        }
+        let err = make(&rapier("cart_pole", Some(2), None)).err().unwrap();
+        assert_eq!(
+            err.to_string(),
+            "env.substeps is not a parameter of cart_pole"
+        );
     }
 
     #[test]

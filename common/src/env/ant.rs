@@ -1,0 +1,749 @@
+//! The quadruped ant of brax v1 on Rapier, and its QD tasks `ant_uni`, `ant_omni`,
+//! `ant_trap` and `ant_maze` (thesis Sections 2.4, 6.3; QDax's brax-v1 tasks).
+//!
+//! # The robot
+//! Nine bodies and eight hinges, the numbers of brax v1's `ant.py`:
+//!
+//! * the torso, a ball of radius 0.25 (brax's capsule of length 0.5 = its diameter), mass
+//!   10;
+//! * four legs `i = 1..4` along the diagonals `d₁ = (1, 1)/√2`, `d₂ = (−1, 1)/√2`,
+//!   `d₃ = (−1, −1)/√2`, `d₄ = (1, −1)/√2`, each an upper link (capsule of radius 0.08
+//!   from `0.2√2·d` to `0.4√2·d` from the torso centre, mass 1) and a lower link (capsule
+//!   of radius 0.08 from `0.4√2·d` to `0.8√2·d`, mass 1) whose far end, a ball of radius
+//!   0.08, is the foot; every body has principal inertia `(1, 1, 1)`;
+//! * hips: vertical axes, limits ±30°; ankles: horizontal axes perpendicular to the leg
+//!   (`(−1, 1)/√2` for legs 1 and 3, `(1, 1)/√2` for legs 2 and 4), limits 30°…70° for
+//!   legs 1 and 4 and −70°…−30° for legs 2 and 3 (positive bends legs 1 and 4 down);
+//!   every hinge has damping 20 and a torque actuator of strength 350;
+//! * only the torso and the four feet touch the ground (friction 1.0) and the walls;
+//!   gravity −9.8 along `z`; body angular damping 0.05 (brax's `angular_damping: −0.05`).
+//!
+//! Actions are in `[−1, 1]⁸`, in the order hip 1, ankle 1, …, hip 4, ankle 4. One action
+//! lasts `dt = 0.05` s, simulated as [`SUBSTEPS`] Rapier steps with
+//! [`SOLVER_ITERATIONS`] solver iterations each.
+//!
+//! # Reset
+//! Joint angles are the middles of their limits (hips 0, ankles ±50°) plus noise
+//! `U(−0.1, 0.1)`, joint velocities `U(−0.1, 0.1)`, the torso at the origin with the
+//! identity rotation and zero velocity; the whole ant is then lifted so that its lowest
+//! point touches the ground (brax's `default_qp`). The noise is drawn from the reset seed.
+//!
+//! # Observation (27, or 29 for `ant_trap` and `ant_maze`)
+//! Torso height `z`; torso quaternion `(w, x, y, z)`; the eight joint angles; torso linear
+//! velocity (3) and angular velocity (3) in world coordinates; the eight joint angular
+//! velocities. `ant_trap` prepends `((x − 15)/15, y/8)` and `ant_maze`
+//! `((x − 17.5)/22.5, (y − 17.5)/22.5)`, the torso's normalised position.
+//!
+//! # Reward and termination
+//! * `ant_uni` (also registered as `ant`) and `ant_trap`: forward velocity
+//!   `(x' − x)/dt` + 1 (healthy) − 0.5 Σ a² − contact cost, where the contact cost is
+//!   `5·10⁻⁴ Σ_bodies Σ_xyz clip(J/m, −1, 1)²` for the contact impulse `J` of a body of
+//!   mass `m` over the step (brax's velocity change due to contacts). Ends when the torso
+//!   height leaves `[0.2, 1.0]`.
+//! * `ant_omni`: the same without the forward term.
+//! * `ant_maze`: `−‖(x, y) − (35, 0)‖` after the step; ends when the torso height is below
+//!   0.2 or above 5.
+//!
+//! # Worlds and descriptors
+//! * `ant_trap`: three capsule walls of radius 0.5 with centres at height 0.5, the front
+//!   wall centred at `(12, 0)` along `y` with length 5, the side walls centred at
+//!   `(9.5, ±3)` along `x` with length 6 (brax capsule lengths include the caps).
+//! * `ant_maze`: the seven capsule walls of QDax's `MAZE_CONFIG`.
+//! * Positions: the torso's `(x, y)`, with bounds `[−30, 30]²` (`ant_uni`, `ant_omni`),
+//!   `[0, 30] × [−8, 8]` (`ant_trap`) and `[−5, 40]²` (`ant_maze`).
+//! * Feet: a foot touches the ground when Rapier produced a solver contact between the
+//!   foot and the ground in the last Rapier step of the action.
+//!
+//! Default episode lengths: 1000 steps, 3000 for `ant_maze` (thesis Table 6.2).
+
+use rand::Rng;
+use rapier3d::prelude::{ColliderHandle, Pose, SharedShape, Vector};
+
+use super::articulation::{Articulation, Builder, HingeSpec, Part, Physics};
+use super::{Environment, Step};
+use crate::seed;
+
+/// Registry name of the plain ant, the same task as [`UNI`].
+pub const NAME: &str = "ant";
+/// Registry name of the forward-running ant with the feet-contact descriptor.
+pub const UNI: &str = "ant_uni";
+/// Registry name of the ant rewarded for staying alive and still, with the final-position
+/// descriptor.
+pub const OMNI: &str = "ant_omni";
+/// Registry name of the ant in front of a U-shaped trap.
+pub const TRAP: &str = "ant_trap";
+/// Registry name of the ant in a maze.
+pub const MAZE: &str = "ant_maze";
+/// Default episode length of every task but the maze.
+pub const DEFAULT_EPISODE_LENGTH: u32 = 1000;
+/// Default episode length of the maze.
+pub const MAZE_EPISODE_LENGTH: u32 = 3000;
+/// Time between two actions (s).
+pub const DT: f32 = 0.05;
+/// Default Rapier steps per action.
+pub const SUBSTEPS: u32 = 2;
+/// Default Rapier solver iterations per step.
+pub const SOLVER_ITERATIONS: usize = 6;
+/// Torque of action 1 (N·m).
+pub const STRENGTH: f32 = 350.0;
+/// Scale of the uniform reset noise on joint angles and velocities.
+pub const RESET_NOISE: f32 = 0.1;
+/// Target of the maze.
+pub const MAZE_TARGET: [f32; 2] = [35.0, 0.0];
+
+const OBS: usize = 27;
+const ACTIONS: usize = 8;
+const LOW: [f32; ACTIONS] = [-1.0; ACTIONS];
+const HIGH: [f32; ACTIONS] = [1.0; ACTIONS];
+const TORSO: usize = 0;
+/// Bodies of the lower links, whose far ends are the feet, in leg order.
+const FEET: [usize; 4] = [2, 4, 6, 8];
+const CTRL_COST: f32 = 0.5;
+const CONTACT_COST: f32 = 5e-4;
+const HEALTHY_REWARD: f32 = 1.0;
+
+/// Which QD task the ant solves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Task {
+    /// Run forward (`+x`); also registered as `ant`.
+    Uni,
+    /// Survive with small actions, wherever the ant goes.
+    Omni,
+    /// Run forward into a U-shaped trap.
+    Trap,
+    /// Reach `(35, 0)` through a maze.
+    Maze,
+}
+
+impl Task {
+    /// Default episode length of the task.
+    pub fn default_episode_length(self) -> u32 {
+        match self {
+            Self::Maze => MAZE_EPISODE_LENGTH,
+            _ => DEFAULT_EPISODE_LENGTH,
+        }
+    }
+
+    /// Bounds of the final-position descriptor.
+    fn position_bounds(self) -> ([f32; 2], [f32; 2]) {
+        match self {
+            Self::Uni | Self::Omni => ([-30.0, -30.0], [30.0, 30.0]),
+            Self::Trap => ([0.0, -8.0], [30.0, 8.0]),
+            Self::Maze => ([-5.0, -5.0], [40.0, 40.0]),
+        }
+    }
+
+    /// `(offset, scale)` of the normalised position prepended to the observation.
+    fn position_observation(self) -> Option<([f32; 2], [f32; 2])> {
+        match self {
+            Self::Trap => Some(([15.0, 0.0], [15.0, 8.0])),
+            Self::Maze => Some(([17.5, 17.5], [22.5, 22.5])),
+            _ => None,
+        }
+    }
+
+    /// A lower bound of the reward of a step; QDax's reward offsets, the experimentally
+    /// determined minima of its brax-v1 tasks.
+    fn min_reward(self) -> f32 {
+        match self {
+            Self::Uni => -3.24,
+            Self::Omni => -3.0,
+            Self::Trap => -3.38,
+            Self::Maze => -40.32,
+        }
+    }
+}
+
+/// A capsule wall of brax's config: centre, unit axis and total length (caps included).
+struct Wall {
+    centre: [f32; 2],
+    along_x: bool,
+    length: f32,
+}
+
+const WALL_RADIUS: f32 = 0.5;
+const WALL_HEIGHT: f32 = 0.5;
+
+const TRAP_WALLS: [Wall; 3] = [
+    Wall {
+        centre: [12.0, 0.0],
+        along_x: false,
+        length: 5.0,
+    },
+    Wall {
+        centre: [9.5, 3.0],
+        along_x: true,
+        length: 6.0,
+    },
+    Wall {
+        centre: [9.5, -3.0],
+        along_x: true,
+        length: 6.0,
+    },
+];
+
+const MAZE_WALLS: [Wall; 7] = [
+    Wall {
+        centre: [17.5, -5.0],
+        along_x: true,
+        length: 46.0,
+    },
+    Wall {
+        centre: [17.5, 40.0],
+        along_x: true,
+        length: 46.0,
+    },
+    Wall {
+        centre: [-5.0, 17.5],
+        along_x: false,
+        length: 44.0,
+    },
+    Wall {
+        centre: [40.0, 17.5],
+        along_x: false,
+        length: 44.0,
+    },
+    Wall {
+        centre: [20.0, 7.5],
+        along_x: false,
+        length: 24.0,
+    },
+    Wall {
+        centre: [15.0, 7.5],
+        along_x: true,
+        length: 9.0,
+    },
+    Wall {
+        centre: [10.0, 30.0],
+        along_x: false,
+        length: 19.5,
+    },
+];
+
+/// The ant in one of its tasks.
+pub struct Ant {
+    task: Task,
+    name: &'static str,
+    episode_length: u32,
+    body: Articulation,
+    ground: ColliderHandle,
+    obs_dim: usize,
+    /// Scratch: reset angles and velocities.
+    angles: [f32; ACTIONS],
+    velocities: [f32; ACTIONS],
+    /// Feet touching the ground after the last step.
+    contacts: [bool; 4],
+    masses: [f32; 9],
+}
+
+impl std::fmt::Debug for Ant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Ant")
+            .field("task", &self.task)
+            .field("episode_length", &self.episode_length)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The middle of each hinge's limits: the reset pose before noise.
+fn default_angles() -> [f32; ACTIONS] {
+    let mut angles = [0.0; ACTIONS];
+    for (j, a) in angles.iter_mut().enumerate() {
+        let [low, high] = hinge_limits(j);
+        *a = 0.5 * (low + high);
+    }
+    angles
+}
+
+/// Limits of hinge `j` in radians.
+fn hinge_limits(j: usize) -> [f32; 2] {
+    let leg = j / 2;
+    if j.is_multiple_of(2) {
+        [-30f32.to_radians(), 30f32.to_radians()]
+    } else if leg == 0 || leg == 3 {
+        [30f32.to_radians(), 70f32.to_radians()]
+    } else {
+        [-70f32.to_radians(), -30f32.to_radians()]
+    }
+}
+
+impl Ant {
+    /// The ant of `task`, registered as `name`, with episodes of `episode_length` steps,
+    /// simulated with `substeps` Rapier steps of `solver_iterations` iterations per action.
+    pub fn new(
+        task: Task,
+        name: &'static str,
+        episode_length: u32,
+        substeps: u32,
+        solver_iterations: usize,
+    ) -> Self {
+        let physics = Physics {
+            control_dt: DT,
+            substeps,
+            solver_iterations,
+            gravity: -9.8,
+            friction: 1.0,
+            angular_damping: 0.05,
+            planar: false,
+        };
+        let mut b = Builder::new(physics);
+        let ground = b.fixed(SharedShape::halfspace(Vector::Z), Pose::IDENTITY);
+        let walls: &[Wall] = match task {
+            Task::Trap => &TRAP_WALLS,
+            Task::Maze => &MAZE_WALLS,
+            _ => &[],
+        };
+        for wall in walls {
+            let half = 0.5 * wall.length - WALL_RADIUS;
+            let shape = if wall.along_x {
+                SharedShape::capsule_x(half, WALL_RADIUS)
+            } else {
+                SharedShape::capsule_y(half, WALL_RADIUS)
+            };
+            b.fixed(
+                shape,
+                Pose::translation(wall.centre[0], wall.centre[1], WALL_HEIGHT),
+            );
+        }
+        let torso = b.body(
+            10.0,
+            1.0,
+            &[Part {
+                shape: SharedShape::ball(0.25),
+                pose: Pose::IDENTITY,
+            }],
+        );
+        let s = std::f32::consts::FRAC_1_SQRT_2;
+        let diagonals = [[s, s], [-s, s], [-s, -s], [s, -s]];
+        let mut masses = [1.0; 9];
+        masses[TORSO] = 10.0;
+        for (leg, d) in diagonals.iter().enumerate() {
+            let d = Vector::new(d[0], d[1], 0.0);
+            let step = d * (0.2 * std::f32::consts::SQRT_2);
+            // Upper link: its centre 0.3·√2·d from the torso centre.
+            let upper = b.body(1.0, 1.0, &[]);
+            // Lower link: centre 0.6·√2·d, from the knee (−step) to the foot (+step); only
+            // its far end, the foot, touches anything (brax's capsule with `end: -1`).
+            let lower = b.body(
+                1.0,
+                1.0,
+                &[Part {
+                    shape: SharedShape::ball(0.08),
+                    pose: Pose::from_translation(step),
+                }],
+            );
+            let ankle_axis = if leg % 2 == 0 {
+                Vector::new(-s, s, 0.0)
+            } else {
+                Vector::new(s, s, 0.0)
+            };
+            b.hinge(HingeSpec {
+                parent: torso,
+                child: upper,
+                parent_offset: step,
+                child_offset: -step * 0.5,
+                axis: Vector::Z,
+                limits: hinge_limits(2 * leg),
+                strength: STRENGTH,
+                damping: 20.0,
+            });
+            b.hinge(HingeSpec {
+                parent: upper,
+                child: lower,
+                parent_offset: step * 0.5,
+                child_offset: -step,
+                axis: ankle_axis,
+                limits: hinge_limits(2 * leg + 1),
+                strength: STRENGTH,
+                damping: 20.0,
+            });
+        }
+        let obs_dim = OBS
+            + if task.position_observation().is_some() {
+                2
+            } else {
+                0
+            };
+        Self {
+            task,
+            name,
+            episode_length,
+            body: b.build(),
+            ground,
+            obs_dim,
+            angles: [0.0; ACTIONS],
+            velocities: [0.0; ACTIONS],
+            contacts: [false; 4],
+            masses,
+        }
+    }
+
+    /// The task.
+    pub fn task(&self) -> Task {
+        self.task
+    }
+
+    /// The simulated bodies (torso 0, then upper and lower link of each leg).
+    pub fn articulation(&self) -> &Articulation {
+        &self.body
+    }
+
+    /// The torso's position.
+    pub fn torso_position(&self) -> Vector {
+        self.body.body(TORSO).translation()
+    }
+
+    fn observe(&self, obs: &mut [f32]) {
+        let torso = self.body.body(TORSO);
+        let p = torso.translation();
+        let q = torso.rotation();
+        let mut k = 0;
+        if let Some((offset, scale)) = self.task.position_observation() {
+            obs[0] = (p.x - offset[0]) / scale[0];
+            obs[1] = (p.y - offset[1]) / scale[1];
+            k = 2;
+        }
+        let obs = &mut obs[k..];
+        obs[0] = p.z;
+        obs[1..5].copy_from_slice(&[q.w, q.x, q.y, q.z]);
+        for j in 0..ACTIONS {
+            obs[5 + j] = self.body.angle(j);
+            obs[19 + j] = self.body.angular_velocity(j);
+        }
+        let v = torso.linvel();
+        let w = torso.angvel();
+        obs[13..19].copy_from_slice(&[v.x, v.y, v.z, w.x, w.y, w.z]);
+    }
+
+    fn contact_cost(&self) -> f32 {
+        let mut sum = 0.0;
+        for (i, &m) in self.masses.iter().enumerate() {
+            let dv = self.body.contact_impulse(i) / m;
+            for c in [dv.x, dv.y, dv.z] {
+                let c = c.clamp(-1.0, 1.0);
+                sum += c * c;
+            }
+        }
+        CONTACT_COST * sum
+    }
+}
+
+impl Environment for Ant {
+    fn name(&self) -> &'static str {
+        self.name
+    }
+
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    fn action_dim(&self) -> usize {
+        ACTIONS
+    }
+
+    fn action_low(&self) -> &[f32] {
+        &LOW
+    }
+
+    fn action_high(&self) -> &[f32] {
+        &HIGH
+    }
+
+    fn episode_length(&self) -> u32 {
+        self.episode_length
+    }
+
+    fn reset(&mut self, seed: u64, obs: &mut [f32]) {
+        let mut rng = seed::rng(seed);
+        for (a, d) in self.angles.iter_mut().zip(default_angles()) {
+            *a = d + rng.random_range(-RESET_NOISE..RESET_NOISE);
+        }
+        for v in &mut self.velocities {
+            *v = rng.random_range(-RESET_NOISE..RESET_NOISE);
+        }
+        self.body
+            .reset(Pose::IDENTITY, &self.angles, &self.velocities, Some(0.0));
+        self.contacts = [false; 4];
+        self.observe(obs);
+    }
+
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
+        let x_before = self.torso_position().x;
+        self.body.step(action);
+        let p = self.torso_position();
+        for (c, &foot) in self.contacts.iter_mut().zip(&FEET) {
+            *c = self.body.touches(foot, self.ground);
+        }
+        self.observe(obs);
+        let ctrl = CTRL_COST * action.iter().map(|a| a * a).sum::<f32>();
+        let (reward, done) = match self.task {
+            Task::Maze => {
+                let dx = p.x - MAZE_TARGET[0];
+                let dy = p.y - MAZE_TARGET[1];
+                (-libm::sqrtf(dx * dx + dy * dy), !(0.2..=5.0).contains(&p.z))
+            }
+            task => {
+                let forward = if task == Task::Omni {
+                    0.0
+                } else {
+                    (p.x - x_before) / DT
+                };
+                let reward = forward + HEALTHY_REWARD - ctrl - self.contact_cost();
+                (reward, !(0.2..=1.0).contains(&p.z))
+            }
+        };
+        Step { reward, done }
+    }
+
+    fn min_reward_per_step(&self) -> f32 {
+        self.task.min_reward()
+    }
+
+    fn position(&self) -> Option<[f32; 2]> {
+        let p = self.torso_position();
+        Some([p.x, p.y])
+    }
+
+    fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
+        Some(self.task.position_bounds())
+    }
+
+    fn reached_goal(&self) -> Option<bool> {
+        None
+    }
+
+    fn feet(&self) -> usize {
+        4
+    }
+
+    fn feet_contact(&self, out: &mut [f32]) {
+        for (o, &c) in out.iter_mut().zip(&self.contacts) {
+            *o = if c { 1.0 } else { 0.0 };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ant(task: Task) -> Ant {
+        Ant::new(
+            task,
+            "ant",
+            task.default_episode_length(),
+            SUBSTEPS,
+            SOLVER_ITERATIONS,
+        )
+    }
+
+    /// Plays up to `steps` steps from reset `seed`, `act` choosing each action; returns the
+    /// observations after each step, the per-step feet contacts and the number of steps.
+    fn play(
+        env: &mut Ant,
+        seed: u64,
+        steps: usize,
+        mut act: impl FnMut(&mut [f32]),
+    ) -> (Vec<Vec<f32>>, Vec<[f32; 4]>, Vec<Step>) {
+        let mut obs = vec![0.0; env.obs_dim()];
+        env.reset(seed, &mut obs);
+        let (mut trace, mut feet, mut out) = (vec![obs.clone()], Vec::new(), Vec::new());
+        let mut a = [0.0; ACTIONS];
+        for _ in 0..steps {
+            act(&mut a);
+            let step = env.step(&a, &mut obs);
+            let mut f = [0.0; 4];
+            env.feet_contact(&mut f);
+            trace.push(obs.clone());
+            feet.push(f);
+            out.push(step);
+            if step.done {
+                break;
+            }
+        }
+        (trace, feet, out)
+    }
+
+    #[test]
+    fn zero_action_ant_settles_and_stays_healthy_for_a_full_episode() {
+        let mut env = ant(Task::Uni);
+        for seed in [0, 1, 2] {
+            let (trace, feet, steps) = play(&mut env, seed, 1000, |a| a.fill(0.0));
+            assert_eq!(steps.len(), 1000, "seed {seed}: the ant fell");
+            assert!(steps.iter().all(|s| !s.done));
+            for obs in &trace {
+                assert!((0.2..=1.0).contains(&obs[0]), "torso height {}", obs[0]);
+            }
+            // Settled: the torso is (nearly) at rest, all four feet on the ground.
+            let last = trace.last().unwrap();
+            let speed = last[13..16].iter().map(|v| v * v).sum::<f32>().sqrt();
+            assert!(
+                speed < 0.05,
+                "seed {seed}: torso still moves at {speed} m/s"
+            );
+            for f in &feet[900..] {
+                assert_eq!(
+                    *f, [1.0; 4],
+                    "seed {seed}: a resting foot is not in contact"
+                );
+            }
+            // Standing still earns the healthy reward, minus almost nothing.
+            let r = steps.last().unwrap().reward;
+            assert!((r - 1.0).abs() < 0.05, "reward {r}");
+        }
+    }
+
+    #[test]
+    fn random_actions_keep_height_rotation_and_joints_in_range() {
+        let mut env = ant(Task::Uni);
+        for seed in 0..4u64 {
+            let mut rng = seed::rng(100 + seed);
+            let (trace, feet, steps) = play(&mut env, seed, 400, |a| {
+                a.iter_mut().for_each(|x| *x = rng.random_range(-1.0..=1.0));
+            });
+            for (t, obs) in trace.iter().enumerate() {
+                assert!(obs.iter().all(|v| v.is_finite()), "step {t}: {obs:?}");
+                let norm = obs[1..5].iter().map(|q| q * q).sum::<f32>().sqrt();
+                assert!((norm - 1.0).abs() < 1e-4, "quaternion norm {norm}");
+                let done = t > 0 && steps[t - 1].done;
+                if !done {
+                    assert!((0.2..=1.0).contains(&obs[0]), "torso height {}", obs[0]);
+                }
+                for j in 0..ACTIONS {
+                    let [low, high] = hinge_limits(j);
+                    // Rapier's limits are hard constraints solved with a finite number of
+                    // iterations; under full random torques they give way by a few degrees.
+                    let slack = 0.15;
+                    let angle = obs[5 + j];
+                    assert!(
+                        (low - slack..=high + slack).contains(&angle),
+                        "seed {seed} step {t}: joint {j} at {angle} outside [{low}, {high}]"
+                    );
+                }
+            }
+            assert!(feet.iter().flatten().all(|&f| f == 0.0 || f == 1.0));
+            // A random gait lifts feet now and then.
+            assert!(feet.iter().flatten().any(|&f| f == 0.0));
+        }
+    }
+
+    #[test]
+    fn episodes_are_reproducible_and_reset_restores_the_world() {
+        let mut env = ant(Task::Trap);
+        let mut rng = seed::rng(7);
+        let actions: Vec<f32> = (0..200 * ACTIONS)
+            .map(|_| rng.random_range(-1.0..=1.0))
+            .collect();
+        let run = |env: &mut Ant, seed| {
+            let mut i = 0;
+            play(env, seed, 200, |a| {
+                a.copy_from_slice(&actions[i..i + ACTIONS]);
+                i += ACTIONS;
+            })
+        };
+        let first = run(&mut env, 5);
+        let other = run(&mut env, 6);
+        assert_ne!(first.0, other.0);
+        let again = run(&mut env, 5);
+        assert_eq!(first.0, again.0);
+        assert_eq!(first.1, again.1);
+        let mut fresh = ant(Task::Trap);
+        let fresh = run(&mut fresh, 5);
+        let bits =
+            |t: &Vec<Vec<f32>>| -> Vec<u32> { t.iter().flatten().map(|v| v.to_bits()).collect() };
+        assert_eq!(bits(&first.0), bits(&fresh.0));
+    }
+
+    #[test]
+    fn reset_pose_is_the_middle_of_the_limits_with_noise() {
+        let mut env = ant(Task::Uni);
+        let mut obs = vec![0.0; OBS];
+        env.reset(3, &mut obs);
+        assert_eq!(&obs[1..5], &[1.0, 0.0, 0.0, 0.0]);
+        let defaults = default_angles();
+        for j in 0..ACTIONS {
+            let noise = obs[5 + j] - defaults[j];
+            assert!(noise.abs() <= RESET_NOISE + 1e-5, "joint {j}: {noise}");
+            assert!(obs[19 + j].abs() <= RESET_NOISE + 1e-5);
+        }
+        assert_eq!(defaults[1], 50f32.to_radians());
+        assert_eq!(defaults[3], -50f32.to_radians());
+        // Standing on its feet: the lowest point (a foot) touches the ground.
+        let foot_lowest = FEET
+            .iter()
+            .map(|&f| env.body.body(f).position().transform_point(Vector::ZERO).z)
+            .fold(f32::INFINITY, f32::min);
+        // The feet are the far ends of the lower links, 0.2√2 from their centres.
+        assert!(obs[0] > 0.4 && obs[0] < 0.7, "torso height {}", obs[0]);
+        assert!(foot_lowest > 0.0);
+    }
+
+    /// Pushes the ant with a constant force on the torso, from `start`, and returns the
+    /// largest torso `x` reached.
+    fn push(task: Task, start: [f32; 2], force: Vector, steps: usize) -> f32 {
+        let mut env = ant(task);
+        let mut obs = vec![0.0; env.obs_dim()];
+        env.reset(0, &mut obs);
+        env.body.reset(
+            Pose::translation(start[0], start[1], 0.0),
+            &default_angles(),
+            &[0.0; ACTIONS],
+            Some(0.0),
+        );
+        env.body.add_force(TORSO, force);
+        let mut max_x = f32::NEG_INFINITY;
+        for _ in 0..steps {
+            env.step(&[0.0; ACTIONS], &mut obs);
+            max_x = max_x.max(env.torso_position().x);
+        }
+        max_x
+    }
+
+    #[test]
+    fn trap_front_wall_stops_the_torso() {
+        // Free ground: the same push carries the ant far beyond the wall's place.
+        assert!(push(Task::Uni, [9.0, 0.0], Vector::new(300.0, 0.0, 0.0), 200) > 14.0);
+        let max_x = push(Task::Trap, [9.0, 0.0], Vector::new(300.0, 0.0, 0.0), 200);
+        assert!(max_x < 11.5, "the torso reached x = {max_x}");
+        assert!(max_x > 10.5, "the push did not reach the wall: {max_x}");
+    }
+
+    #[test]
+    fn maze_walls_stop_the_torso() {
+        // The inner wall along y at x = 20 (from y = -4.5 to 19.5) blocks the way east.
+        let max_x = push(Task::Maze, [17.0, 0.0], Vector::new(300.0, 0.0, 0.0), 200);
+        assert!(max_x < 19.5, "the torso reached x = {max_x}");
+        assert!(max_x > 18.5, "the push did not reach the wall: {max_x}");
+    }
+
+    #[test]
+    fn task_observations_rewards_and_bounds() {
+        let mut obs = vec![0.0; 29];
+        let mut trap = ant(Task::Trap);
+        assert_eq!(trap.obs_dim(), 29);
+        trap.reset(0, &mut obs);
+        assert_eq!(obs[0], -1.0);
+        assert_eq!(obs[1], 0.0);
+        assert_eq!(trap.position_bounds(), Some(([0.0, -8.0], [30.0, 8.0])));
+        let mut maze = ant(Task::Maze);
+        assert_eq!(maze.episode_length(), 3000);
+        maze.reset(0, &mut obs);
+        assert!((obs[0] + 17.5 / 22.5).abs() < 1e-6 && (obs[1] + 17.5 / 22.5).abs() < 1e-6);
+        let step = maze.step(&[0.0; ACTIONS], &mut obs);
+        let [x, y] = maze.position().unwrap();
+        let distance = ((x - 35.0).powi(2) + y * y).sqrt();
+        assert!((step.reward + distance).abs() < 1e-5);
+        let mut obs = vec![0.0; OBS];
+        let mut omni = ant(Task::Omni);
+        omni.reset(0, &mut obs);
+        let step = omni.step(&[0.5; ACTIONS], &mut obs);
+        // No forward term: healthy reward minus the control cost (and a tiny contact cost).
+        assert!(
+            (step.reward - (1.0 - 0.5 * 8.0 * 0.25)).abs() < 0.02,
+            "{}",
+            step.reward
+        );
+        assert_eq!(omni.position_bounds(), Some(([-30.0, -30.0], [30.0, 30.0])));
+        assert_eq!(omni.feet(), 4);
+    }
+}

@@ -1,0 +1,482 @@
+//! Articulated rigid bodies on Rapier: the physics shared by the locomotion environments.
+//!
+//! An [`Articulation`] is a tree of rigid bodies joined by torque-driven hinges, standing in
+//! a world of fixed colliders (the ground plane and walls). It follows the conventions of
+//! brax v1's system configs, which define the thesis's robots:
+//!
+//! * every body has its centre of mass at its origin, a given mass and the principal
+//!   inertia `(I, I, I)` (brax's configs all use `I = 1`), whatever its colliders;
+//! * a hinge joins a parent and a child; `parent_offset` and `child_offset` are the
+//!   positions of the hinge in the two body frames, and `axis` its axis, the same in both
+//!   frames when the joint angle is zero (then every body has the identity rotation);
+//! * the actuator of a hinge applies the torque `strength · a` about the axis, `+` to the
+//!   child and `−` to the parent, for an action `a ∈ [−1, 1]`; a hinge can damp the
+//!   relative angular velocity about its axis with a coefficient `damping` (N·m·s), solved
+//!   implicitly by Rapier as a velocity motor with target 0;
+//! * joint limits are Rapier's hard limits;
+//! * a body's colliders are the parts that touch the world (ground and walls); bodies of
+//!   the articulation never touch each other, as in brax's `collide_include` lists, and
+//!   parts that touch nothing are left out.
+//!
+//! A reset restores the state sets of a template world built once (bodies, colliders,
+//! joints, broad and narrow phase, islands), then poses the tree by forward kinematics from
+//! the root pose and the joint angles, as brax's `default_qp` does, so it is bit-identical
+//! to a freshly built world and much cheaper. Bodies never sleep. Rapier is built with
+//! `enhanced-determinism`, and every other transcendental function here is `libm`'s, so
+//! results agree across machines.
+
+use rapier3d::prelude::{
+    BroadPhaseBvh, CCDSolver, ColliderBuilder, ColliderHandle, ColliderSet, Group,
+    ImpulseJointHandle, ImpulseJointSet, IntegrationParameters, InteractionGroups,
+    InteractionTestMode, IslandManager, MassProperties, MotorModel, MultibodyJointSet, NarrowPhase,
+    PhysicsPipeline, Pose, RevoluteJointBuilder, RigidBody, RigidBodyBuilder, RigidBodyHandle,
+    RigidBodySet, Rotation, SharedShape, SoftBodySet, Vector,
+};
+
+/// Collision group of the articulation's colliders that touch the world.
+const CONTACT_GROUP: Group = Group::GROUP_1;
+/// Collision group of the world's fixed colliders.
+const WORLD_GROUP: Group = Group::GROUP_2;
+
+/// A collider attached to a body at a pose in the body's frame.
+#[derive(Clone)]
+pub struct Part {
+    /// The shape.
+    pub shape: SharedShape,
+    /// Its pose in the body frame.
+    pub pose: Pose,
+}
+
+/// A hinge between two bodies, in brax v1's terms.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HingeSpec {
+    /// Parent body index.
+    pub parent: usize,
+    /// Child body index.
+    pub child: usize,
+    /// Hinge position in the parent frame.
+    pub parent_offset: Vector,
+    /// Hinge position in the child frame.
+    pub child_offset: Vector,
+    /// Unit axis, in both frames at angle zero.
+    pub axis: Vector,
+    /// Angle limits in radians, `low ≤ high`.
+    pub limits: [f32; 2],
+    /// Actuator strength: the torque of action 1.
+    pub strength: f32,
+    /// Damping coefficient of the relative angular velocity about the axis; 0 for none.
+    pub damping: f32,
+}
+
+/// Solver settings and world parameters of an articulation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Physics {
+    /// Time between two actions (s).
+    pub control_dt: f32,
+    /// Rapier steps per action; each step advances `control_dt / substeps`.
+    pub substeps: u32,
+    /// Rapier solver iterations per step.
+    pub solver_iterations: usize,
+    /// Gravity along `z` (m/s², negative pulls down).
+    pub gravity: f32,
+    /// Friction coefficient of every contact.
+    pub friction: f32,
+    /// Angular damping of every body (Rapier's coefficient, 1/s).
+    pub angular_damping: f32,
+    /// Keep every body in the plane `y = 0` with rotations about `y` only, for planar
+    /// robots: after every Rapier step, the `y` components of position and linear velocity
+    /// and the `x`, `z` components of angular velocity are set to zero, and the rotation
+    /// is projected onto rotations about `y` (brax's `frozen` axes). Rapier's locked axes
+    /// are not used: combined with the hinges they made the solver diverge.
+    pub planar: bool,
+}
+
+/// The state sets a reset restores.
+#[derive(Clone)]
+struct Sets {
+    bodies: RigidBodySet,
+    colliders: ColliderSet,
+    impulse_joints: ImpulseJointSet,
+    multibody_joints: MultibodyJointSet,
+    islands: IslandManager,
+    broad_phase: BroadPhaseBvh,
+    narrow_phase: NarrowPhase,
+    ccd: CCDSolver,
+    soft_bodies: SoftBodySet,
+}
+
+/// A hinge as built.
+#[derive(Debug, Clone, Copy)]
+struct Hinge {
+    spec: HingeSpec,
+    joint: ImpulseJointHandle,
+}
+
+/// Builds an [`Articulation`]: bodies first (body 0 is the root), then hinges in an order
+/// where each hinge's parent is the root or the child of an earlier hinge.
+pub struct Builder {
+    physics: Physics,
+    sets: Sets,
+    bodies: Vec<RigidBodyHandle>,
+    contacts: Vec<Vec<ColliderHandle>>,
+    hinges: Vec<Hinge>,
+    world: Vec<ColliderHandle>,
+}
+
+impl Builder {
+    /// An empty world with `physics`.
+    pub fn new(physics: Physics) -> Self {
+        Self {
+            physics,
+            sets: Sets {
+                bodies: RigidBodySet::new(),
+                colliders: ColliderSet::new(),
+                impulse_joints: ImpulseJointSet::new(),
+                multibody_joints: MultibodyJointSet::new(),
+                islands: IslandManager::new(),
+                broad_phase: BroadPhaseBvh::new(),
+                narrow_phase: NarrowPhase::new(),
+                ccd: CCDSolver::new(),
+                soft_bodies: SoftBodySet::new(),
+            },
+            bodies: Vec::new(),
+            contacts: Vec::new(),
+            hinges: Vec::new(),
+            world: Vec::new(),
+        }
+    }
+
+    /// Adds a fixed collider of the world (ground, wall) and returns its handle.
+    pub fn fixed(&mut self, shape: SharedShape, pose: Pose) -> ColliderHandle {
+        let collider = ColliderBuilder::new(shape)
+            .position(pose)
+            .friction(self.physics.friction)
+            .collision_groups(InteractionGroups::new(
+                WORLD_GROUP,
+                CONTACT_GROUP,
+                InteractionTestMode::And,
+            ))
+            .build();
+        let handle = self.sets.colliders.insert(collider);
+        self.world.push(handle);
+        handle
+    }
+
+    /// Adds a body of `mass` and principal inertia `(inertia, inertia, inertia)` with the
+    /// `parts` that touch the world, and returns its index.
+    pub fn body(&mut self, mass: f32, inertia: f32, parts: &[Part]) -> usize {
+        let builder = RigidBodyBuilder::dynamic()
+            .can_sleep(false)
+            .angular_damping(self.physics.angular_damping)
+            .additional_mass_properties(MassProperties::new(
+                Vector::ZERO,
+                mass,
+                Vector::splat(inertia),
+            ));
+        let handle = self.sets.bodies.insert(builder.build());
+        let mut contacts = Vec::new();
+        for part in parts {
+            let groups =
+                InteractionGroups::new(CONTACT_GROUP, WORLD_GROUP, InteractionTestMode::And);
+            let collider = ColliderBuilder::new(part.shape.clone())
+                .position(part.pose)
+                .density(0.0)
+                .friction(self.physics.friction)
+                .collision_groups(groups)
+                .build();
+            let c = self
+                .sets
+                .colliders
+                .insert_with_parent(collider, handle, &mut self.sets.bodies);
+            contacts.push(c);
+        }
+        self.bodies.push(handle);
+        self.contacts.push(contacts);
+        self.bodies.len() - 1
+    }
+
+    /// Adds a hinge and returns its index (the index of its action and joint angle).
+    ///
+    /// # Panics
+    /// If a body index is out of range or the parent is neither the root nor the child of
+    /// an earlier hinge; the robots are constants of the program.
+    pub fn hinge(&mut self, spec: HingeSpec) -> usize {
+        assert!(spec.parent < self.bodies.len() && spec.child < self.bodies.len());
+        assert!(
+            spec.parent == 0 || self.hinges.iter().any(|h| h.spec.child == spec.parent),
+            "hinges must be added parents first"
+        );
+        let mut joint = RevoluteJointBuilder::new(spec.axis)
+            .local_anchor1(spec.parent_offset)
+            .local_anchor2(spec.child_offset)
+            .limits(spec.limits)
+            .contacts_enabled(false);
+        if spec.damping > 0.0 {
+            joint = joint
+                .motor_model(MotorModel::ForceBased)
+                .motor_velocity(0.0, spec.damping);
+        }
+        let handle = self.sets.impulse_joints.insert(
+            self.bodies[spec.parent],
+            self.bodies[spec.child],
+            joint,
+            true,
+        );
+        self.hinges.push(Hinge {
+            spec,
+            joint: handle,
+        });
+        self.hinges.len() - 1
+    }
+
+    /// The articulation, its template the world as built.
+    pub fn build(self) -> Articulation {
+        let physics = self.physics;
+        let params = IntegrationParameters {
+            dt: physics.control_dt / physics.substeps as f32,
+            num_solver_iterations: physics.solver_iterations,
+            ..IntegrationParameters::default()
+        };
+        Articulation {
+            physics,
+            params,
+            pipeline: PhysicsPipeline::new(),
+            template: self.sets.clone(),
+            sets: self.sets,
+            bodies: self.bodies,
+            contacts: self.contacts,
+            hinges: self.hinges,
+            world: self.world,
+            poses: Vec::new(),
+            angvels: Vec::new(),
+            impulses: Vec::new(),
+        }
+    }
+}
+
+/// A tree of bodies and hinges in a world of fixed colliders; see the module documentation.
+pub struct Articulation {
+    physics: Physics,
+    params: IntegrationParameters,
+    pipeline: PhysicsPipeline,
+    template: Sets,
+    sets: Sets,
+    bodies: Vec<RigidBodyHandle>,
+    contacts: Vec<Vec<ColliderHandle>>,
+    hinges: Vec<Hinge>,
+    world: Vec<ColliderHandle>,
+    /// Scratch of [`Articulation::reset`]: body poses and angular velocities.
+    poses: Vec<Pose>,
+    angvels: Vec<Vector>,
+    /// Contact impulses on each body summed over the Rapier steps of the last control step.
+    impulses: Vec<Vector>,
+}
+
+/// The rotation of `angle` radians about the unit `axis`, with `libm`'s sine and cosine.
+pub fn axis_angle(axis: Vector, angle: f32) -> Rotation {
+    let (s, c) = (libm::sinf(angle * 0.5), libm::cosf(angle * 0.5));
+    Rotation::from_xyzw(axis.x * s, axis.y * s, axis.z * s, c).normalize()
+}
+
+impl Articulation {
+    /// Number of hinges (the action dimension).
+    pub fn hinges(&self) -> usize {
+        self.hinges.len()
+    }
+
+    /// Body `i` as simulated.
+    pub fn body(&self, i: usize) -> &RigidBody {
+        &self.sets.bodies[self.bodies[i]]
+    }
+
+    /// The physics settings.
+    pub fn physics(&self) -> &Physics {
+        &self.physics
+    }
+
+    /// Restores the template world and poses the tree: the root at `root` with zero
+    /// velocity, hinge `j` at angle `angles[j]` with angular velocity `velocities[j]`
+    /// (as in brax v1's `default_qp`, a hinge velocity sets the child's angular velocity to
+    /// the hinge axis times the velocity, in world coordinates, and linear velocities are
+    /// zero). With `ground_clearance`, the whole tree is then moved along `z` so that its
+    /// lowest collider point is at that height (brax moves trees onto the ground this way).
+    pub fn reset(
+        &mut self,
+        root: Pose,
+        angles: &[f32],
+        velocities: &[f32],
+        ground_clearance: Option<f32>,
+    ) {
+        debug_assert_eq!(angles.len(), self.hinges.len());
+        debug_assert_eq!(velocities.len(), self.hinges.len());
+        self.sets.clone_from(&self.template);
+        self.poses.clear();
+        self.poses.resize(self.bodies.len(), root);
+        self.angvels.clear();
+        self.angvels.resize(self.bodies.len(), Vector::ZERO);
+        for (j, hinge) in self.hinges.iter().enumerate() {
+            let s = &hinge.spec;
+            let parent = self.poses[s.parent];
+            let local = axis_angle(s.axis, angles[j]);
+            let rotation = parent.rotation * local;
+            let translation =
+                parent.translation + parent.rotation * (s.parent_offset - local * s.child_offset);
+            self.poses[s.child] = Pose::from_parts(translation, rotation);
+            self.angvels[s.child] = parent.rotation * (s.axis * velocities[j]);
+        }
+        if let Some(clearance) = ground_clearance {
+            let mut lowest = f32::INFINITY;
+            for (i, &handle) in self.bodies.iter().enumerate() {
+                for &c in self.sets.bodies[handle].colliders() {
+                    let collider = &self.sets.colliders[c];
+                    let local = collider.position_wrt_parent().copied().unwrap_or_default();
+                    let aabb = collider.shape().compute_aabb(&(self.poses[i] * local));
+                    lowest = lowest.min(aabb.mins.z);
+                }
+            }
+            if lowest.is_finite() {
+                for pose in &mut self.poses {
+                    pose.translation.z += clearance - lowest;
+                }
+            }
+        }
+        for (i, &handle) in self.bodies.iter().enumerate() {
+            let body = &mut self.sets.bodies[handle];
+            body.set_position(self.poses[i], true);
+            body.set_linvel(Vector::ZERO, true);
+            body.set_angvel(self.angvels[i], true);
+        }
+    }
+
+    /// Applies `actions` (one per hinge, clamped to `[−1, 1]`) for one control step of
+    /// `substeps` Rapier steps; the torque axes follow the parent bodies at every step.
+    pub fn step(&mut self, actions: &[f32]) {
+        debug_assert_eq!(actions.len(), self.hinges.len());
+        self.impulses.clear();
+        self.impulses.resize(self.bodies.len(), Vector::ZERO);
+        for _ in 0..self.physics.substeps {
+            for &handle in &self.bodies {
+                self.sets.bodies[handle].reset_torques(false);
+            }
+            for (hinge, &a) in self.hinges.iter().zip(actions) {
+                let s = &hinge.spec;
+                let parent = self.bodies[s.parent];
+                let axis = self.sets.bodies[parent].rotation() * s.axis;
+                let torque = axis * (s.strength * a.clamp(-1.0, 1.0));
+                self.sets.bodies[self.bodies[s.child]].add_torque(torque, false);
+                self.sets.bodies[parent].add_torque(-torque, false);
+            }
+            let sets = &mut self.sets;
+            self.pipeline.step(
+                Vector::new(0.0, 0.0, self.physics.gravity),
+                &self.params,
+                &mut sets.islands,
+                &mut sets.broad_phase,
+                &mut sets.narrow_phase,
+                &mut sets.bodies,
+                &mut sets.colliders,
+                &mut sets.impulse_joints,
+                &mut sets.multibody_joints,
+                &mut sets.soft_bodies,
+                &mut sets.ccd,
+                &(),
+                &(),
+            );
+            if self.physics.planar {
+                self.project_to_plane();
+            }
+            for i in 0..self.bodies.len() {
+                if !self.contacts[i].is_empty() {
+                    let impulse = self.last_contact_impulse(i);
+                    self.impulses[i] += impulse;
+                }
+            }
+        }
+    }
+
+    /// Projects every body onto the `xz` plane (see [`Physics::planar`]).
+    fn project_to_plane(&mut self) {
+        for &handle in &self.bodies {
+            let body = &mut self.sets.bodies[handle];
+            let mut pose = *body.position();
+            pose.translation.y = 0.0;
+            let q = pose.rotation;
+            pose.rotation = Rotation::from_xyzw(0.0, q.y, 0.0, q.w).normalize();
+            let mut v = body.linvel();
+            v.y = 0.0;
+            let mut w = body.angvel();
+            w.x = 0.0;
+            w.z = 0.0;
+            body.set_position(pose, false);
+            body.set_linvel(v, false);
+            body.set_angvel(w, false);
+        }
+    }
+
+    /// Angle of hinge `j` in radians, `0` in the pose where all bodies share a rotation.
+    pub fn angle(&self, j: usize) -> f32 {
+        let hinge = &self.hinges[j];
+        let parent = self.body(hinge.spec.parent).rotation();
+        let child = self.body(hinge.spec.child).rotation();
+        // The child's rotation relative to the parent, measured about the axis.
+        let relative = parent.inverse() * *child;
+        let along = Vector::new(relative.x, relative.y, relative.z).dot(hinge.spec.axis);
+        2.0 * libm::atan2f(along, relative.w)
+    }
+
+    /// Angular velocity of hinge `j` (rad/s): the child's angular velocity relative to the
+    /// parent's, along the axis in world coordinates.
+    pub fn angular_velocity(&self, j: usize) -> f32 {
+        let hinge = &self.hinges[j];
+        let parent = self.body(hinge.spec.parent);
+        let child = self.body(hinge.spec.child);
+        let axis = parent.rotation() * hinge.spec.axis;
+        (child.angvel() - parent.angvel()).dot(axis)
+    }
+
+    /// The Rapier joint of hinge `j`.
+    pub fn joint(&self, j: usize) -> ImpulseJointHandle {
+        self.hinges[j].joint
+    }
+
+    /// True when a world-touching collider of body `i` had a solver contact with the
+    /// world's collider `world` in the last Rapier step.
+    pub fn touches(&self, i: usize, world: ColliderHandle) -> bool {
+        self.contacts[i].iter().any(|&c| {
+            self.sets
+                .narrow_phase
+                .contact_pair(c, world)
+                .is_some_and(|pair| pair.has_any_active_contact())
+        })
+    }
+
+    /// The contact impulse on body `i` over the last control step, summed over its
+    /// contacts with the world and the Rapier steps (N·s); its sign is Rapier's pair order.
+    pub fn contact_impulse(&self, i: usize) -> Vector {
+        self.impulses.get(i).copied().unwrap_or(Vector::ZERO)
+    }
+
+    /// The contact impulse on body `i` in the last Rapier step.
+    fn last_contact_impulse(&self, i: usize) -> Vector {
+        let mut total = Vector::ZERO;
+        for &c in &self.contacts[i] {
+            for pair in self.sets.narrow_phase.contact_pairs_with(c) {
+                if pair.has_any_active_contact() {
+                    total += pair.total_impulse();
+                }
+            }
+        }
+        total
+    }
+
+    /// Adds a constant force (N, world frame) on body `i`'s centre of mass, kept until the
+    /// next reset.
+    pub fn add_force(&mut self, i: usize, force: Vector) {
+        self.sets.bodies[self.bodies[i]].add_force(force, true);
+    }
+
+    /// Handles of the world's fixed colliders, in the order they were added.
+    pub fn world(&self) -> &[ColliderHandle] {
+        &self.world
+    }
+}

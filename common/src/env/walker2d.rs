@@ -1,0 +1,376 @@
+//! The planar biped `walker2d_uni` of brax v1 on Rapier (QDax's `walker2d_uni` task).
+//!
+//! # The robot
+//! Seven bodies and six hinges in the `xz` plane, the numbers of brax v1's `walker2d.py`:
+//!
+//! * torso: capsule of radius 0.05 and length 0.5 (caps included) along `z`, mass
+//!   3.6651914;
+//! * per leg, right then left: thigh (capsule radius 0.05, length 0.55, its centre 0.225
+//!   below the hip, mass 4.0578904), leg (capsule radius 0.04, length 0.58, mass
+//!   2.7813568; the knee 0.45 below the hip and 0.25 above the leg's centre) and foot
+//!   (capsule radius 0.06, length 0.32 along `x`, mass 3.1667254; the ankle 0.25 below the
+//!   leg's centre, the foot's centre 0.1 in front of it);
+//! * every body has principal inertia `(1, 1, 1)`; every body is constrained to the `xz`
+//!   plane (brax's `frozen` position `y` and rotations `x`, `z`), so brax's `y` offsets of
+//!   the foot frame, which change nothing in the plane, are left out;
+//! * hinges about `−y`: hip and knee limits −150°…0°, ankle ±45°, no joint damping, torque
+//!   actuators of strength 100; every body touches the ground (friction 0.9487); gravity
+//!   −9.81 along `z`; body angular damping 0.05.
+//!
+//! Actions are in `[−1, 1]⁶`: right hip, knee, ankle, then left hip, knee, ankle. One
+//! action lasts `dt = 0.008` s, simulated as [`SUBSTEPS`] Rapier steps with
+//! [`SOLVER_ITERATIONS`] solver iterations each.
+//!
+//! # Reset
+//! The torso at height 1.19 upright, all joint angles 0 plus noise `U(−0.005, 0.005)`,
+//! joint velocities `U(−0.005, 0.005)`, drawn from the reset seed.
+//!
+//! # Observation (17)
+//! Torso height `z`; torso pitch `asin(2(xz + wy))` of its quaternion (brax's Tait-Bryan
+//! `y` angle); the six joint angles; torso velocity along `x` and `z`; torso angular
+//! velocity about `y`; the six joint angular velocities.
+//!
+//! # Reward and termination
+//! Forward velocity `(x' − x)/dt` + 1 (healthy) − 10⁻³ Σ a². The episode ends when the
+//! torso height leaves `[0.7, 2.0]` or the pitch leaves `[−1, 1]`. Default episode length
+//! 1000.
+//!
+//! # Descriptor
+//! Two feet (right, left); a foot touches the ground when Rapier produced a solver contact
+//! between the foot and the ground in the last Rapier step of the action.
+
+use rand::Rng;
+use rapier3d::prelude::{ColliderHandle, Pose, SharedShape, Vector};
+
+use super::articulation::{Articulation, Builder, HingeSpec, Part, Physics};
+use super::{Environment, Step};
+use crate::seed;
+
+/// Registry name.
+pub const NAME: &str = "walker2d_uni";
+/// Default episode length.
+pub const DEFAULT_EPISODE_LENGTH: u32 = 1000;
+/// Time between two actions (s).
+pub const DT: f32 = 0.008;
+/// Default Rapier steps per action.
+pub const SUBSTEPS: u32 = 1;
+/// Default Rapier solver iterations per step.
+pub const SOLVER_ITERATIONS: usize = 4;
+/// Torque of action 1 (N·m).
+pub const STRENGTH: f32 = 100.0;
+/// Scale of the uniform reset noise on joint angles and velocities.
+pub const RESET_NOISE: f32 = 5e-3;
+/// Reset height of the torso.
+pub const TORSO_HEIGHT: f32 = 1.19;
+
+const OBS: usize = 17;
+const ACTIONS: usize = 6;
+const LOW: [f32; ACTIONS] = [-1.0; ACTIONS];
+const HIGH: [f32; ACTIONS] = [1.0; ACTIONS];
+const TORSO: usize = 0;
+/// Bodies of the feet, right then left.
+const FEET: [usize; 2] = [3, 6];
+const CTRL_COST: f32 = 1e-3;
+const HEALTHY_REWARD: f32 = 1.0;
+
+/// The walker.
+pub struct Walker2d {
+    episode_length: u32,
+    body: Articulation,
+    ground: ColliderHandle,
+    angles: [f32; ACTIONS],
+    velocities: [f32; ACTIONS],
+    contacts: [bool; 2],
+}
+
+impl std::fmt::Debug for Walker2d {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Walker2d")
+            .field("episode_length", &self.episode_length)
+            .finish_non_exhaustive()
+    }
+}
+
+/// A capsule along `z` of total length `length` (caps included) centred at height `z` in
+/// the body frame.
+fn capsule_z(length: f32, radius: f32, z: f32) -> Part {
+    Part {
+        shape: SharedShape::capsule_z(0.5 * length - radius, radius),
+        pose: Pose::translation(0.0, 0.0, z),
+    }
+}
+
+impl Walker2d {
+    /// The walker with episodes of `episode_length` steps, simulated with `substeps` Rapier
+    /// steps of `solver_iterations` iterations per action.
+    pub fn new(episode_length: u32, substeps: u32, solver_iterations: usize) -> Self {
+        let physics = Physics {
+            control_dt: DT,
+            substeps,
+            solver_iterations,
+            gravity: -9.81,
+            friction: 0.948_683_3,
+            angular_damping: 0.05,
+            planar: true,
+        };
+        let mut b = Builder::new(physics);
+        let ground = b.fixed(SharedShape::halfspace(Vector::Z), Pose::IDENTITY);
+        let torso = b.body(3.665_191_4, 1.0, &[capsule_z(0.5, 0.05, 0.0)]);
+        let axis = Vector::new(0.0, -1.0, 0.0);
+        let hip_knee = [-150f32.to_radians(), 0.0];
+        let ankle = [-45f32.to_radians(), 45f32.to_radians()];
+        for _leg in 0..2 {
+            let thigh = b.body(4.057_890_4, 1.0, &[capsule_z(0.55, 0.05, -0.225)]);
+            let leg = b.body(2.781_356_8, 1.0, &[capsule_z(0.58, 0.04, 0.0)]);
+            let foot = b.body(
+                3.166_725_4,
+                1.0,
+                &[Part {
+                    shape: SharedShape::capsule_x(0.16 - 0.06, 0.06),
+                    pose: Pose::translation(-0.1, 0.0, -0.1),
+                }],
+            );
+            let hinge = |parent, child, parent_z: f32, child_offset: Vector, limits| HingeSpec {
+                parent,
+                child,
+                parent_offset: Vector::new(0.0, 0.0, parent_z),
+                child_offset,
+                axis,
+                limits,
+                strength: STRENGTH,
+                damping: 0.0,
+            };
+            b.hinge(hinge(torso, thigh, -0.2, Vector::ZERO, hip_knee));
+            b.hinge(hinge(
+                thigh,
+                leg,
+                -0.45,
+                Vector::new(0.0, 0.0, 0.25),
+                hip_knee,
+            ));
+            b.hinge(hinge(leg, foot, -0.25, Vector::new(-0.2, 0.0, -0.1), ankle));
+        }
+        Self {
+            episode_length,
+            body: b.build(),
+            ground,
+            angles: [0.0; ACTIONS],
+            velocities: [0.0; ACTIONS],
+            contacts: [false; 2],
+        }
+    }
+
+    /// The simulated bodies (torso 0, then thigh, leg and foot of the right and left leg).
+    pub fn articulation(&self) -> &Articulation {
+        &self.body
+    }
+
+    /// The torso's pitch, brax's Tait-Bryan `y` angle.
+    pub fn pitch(&self) -> f32 {
+        let q = self.body.body(TORSO).rotation();
+        libm::asinf((2.0 * (q.x * q.z + q.w * q.y)).clamp(-1.0, 1.0))
+    }
+
+    fn observe(&self, obs: &mut [f32]) {
+        let torso = self.body.body(TORSO);
+        obs[0] = torso.translation().z;
+        obs[1] = self.pitch();
+        for j in 0..ACTIONS {
+            obs[2 + j] = self.body.angle(j);
+            obs[11 + j] = self.body.angular_velocity(j);
+        }
+        let v = torso.linvel();
+        obs[8] = v.x;
+        obs[9] = v.z;
+        obs[10] = torso.angvel().y;
+    }
+}
+
+impl Environment for Walker2d {
+    fn name(&self) -> &'static str {
+        NAME
+    }
+
+    fn obs_dim(&self) -> usize {
+        OBS
+    }
+
+    fn action_dim(&self) -> usize {
+        ACTIONS
+    }
+
+    fn action_low(&self) -> &[f32] {
+        &LOW
+    }
+
+    fn action_high(&self) -> &[f32] {
+        &HIGH
+    }
+
+    fn episode_length(&self) -> u32 {
+        self.episode_length
+    }
+
+    fn reset(&mut self, seed: u64, obs: &mut [f32]) {
+        let mut rng = seed::rng(seed);
+        for a in &mut self.angles {
+            *a = rng.random_range(-RESET_NOISE..RESET_NOISE);
+        }
+        for v in &mut self.velocities {
+            *v = rng.random_range(-RESET_NOISE..RESET_NOISE);
+        }
+        let root = Pose::translation(0.0, 0.0, TORSO_HEIGHT);
+        self.body.reset(root, &self.angles, &self.velocities, None);
+        self.contacts = [false; 2];
+        self.observe(obs);
+    }
+
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
+        let x_before = self.body.body(TORSO).translation().x;
+        self.body.step(action);
+        for (c, &foot) in self.contacts.iter_mut().zip(&FEET) {
+            *c = self.body.touches(foot, self.ground);
+        }
+        self.observe(obs);
+        let p = self.body.body(TORSO).translation();
+        let ctrl = CTRL_COST * action.iter().map(|a| a * a).sum::<f32>();
+        let reward = (p.x - x_before) / DT + HEALTHY_REWARD - ctrl;
+        let pitch = obs[1];
+        let healthy = (0.7..=2.0).contains(&p.z) && (-1.0..=1.0).contains(&pitch);
+        Step {
+            reward,
+            done: !healthy,
+        }
+    }
+
+    /// QDax's reward offset of `walker2d_uni`, its experimentally determined minimum.
+    fn min_reward_per_step(&self) -> f32 {
+        -1.413
+    }
+
+    fn position(&self) -> Option<[f32; 2]> {
+        None
+    }
+
+    fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
+        None
+    }
+
+    fn reached_goal(&self) -> Option<bool> {
+        None
+    }
+
+    fn feet(&self) -> usize {
+        2
+    }
+
+    fn feet_contact(&self, out: &mut [f32]) {
+        for (o, &c) in out.iter_mut().zip(&self.contacts) {
+            *o = if c { 1.0 } else { 0.0 };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn walker() -> Walker2d {
+        Walker2d::new(DEFAULT_EPISODE_LENGTH, SUBSTEPS, SOLVER_ITERATIONS)
+    }
+
+    #[test]
+    fn zero_action_walker_falls_and_terminates_within_the_episode() {
+        let mut env = walker();
+        let mut obs = vec![0.0; OBS];
+        for seed in [0, 1, 2] {
+            env.reset(seed, &mut obs);
+            assert_eq!(obs[0], TORSO_HEIGHT);
+            let mut feet = [0.0; 2];
+            let mut done_at = None;
+            for t in 0..DEFAULT_EPISODE_LENGTH {
+                let step = env.step(&[0.0; ACTIONS], &mut obs);
+                env.feet_contact(&mut feet);
+                // Both feet stand on the ground while the walker collapses on its knees.
+                assert_eq!(feet, [1.0, 1.0], "seed {seed} step {t}");
+                if step.done {
+                    done_at = Some(t);
+                    break;
+                }
+            }
+            let t = done_at.expect("a walker without torques must fall");
+            assert!(
+                t > 20,
+                "seed {seed}: fell at once ({t} steps), unstable solver?"
+            );
+            assert!(obs[0] < 0.7 || obs[1].abs() > 1.0, "{obs:?}");
+        }
+    }
+
+    #[test]
+    fn random_actions_stay_planar_finite_and_within_limits() {
+        let mut env = walker();
+        let mut obs = vec![0.0; OBS];
+        let mut rng = seed::rng(11);
+        let limits = [
+            [-150f32.to_radians(), 0.0],
+            [-150f32.to_radians(), 0.0],
+            [-45f32.to_radians(), 45f32.to_radians()],
+        ];
+        let mut a = [0.0; ACTIONS];
+        let mut steps = 0;
+        for seed in 0..20 {
+            env.reset(seed, &mut obs);
+            for _ in 0..DEFAULT_EPISODE_LENGTH {
+                a.iter_mut().for_each(|x| *x = rng.random_range(-1.0..=1.0));
+                let step = env.step(&a, &mut obs);
+                steps += 1;
+                assert!(obs.iter().all(|v| v.is_finite()), "{obs:?}");
+                for j in 0..ACTIONS {
+                    let [low, high] = limits[j % 3];
+                    let angle = obs[2 + j];
+                    assert!(
+                        (low - 0.1..=high + 0.1).contains(&angle),
+                        "joint {j} at {angle}"
+                    );
+                }
+                for i in 0..7 {
+                    let body = env.articulation().body(i);
+                    let q = body.rotation();
+                    assert_eq!((body.translation().y, q.x, q.z), (0.0, 0.0, 0.0));
+                }
+                if step.done {
+                    break;
+                }
+            }
+        }
+        assert!(
+            steps > 20 * 10,
+            "episodes end too early: {steps} steps in 20"
+        );
+    }
+
+    #[test]
+    fn episodes_are_reproducible() {
+        let run = |env: &mut Walker2d, seed| {
+            let mut obs = vec![0.0; OBS];
+            env.reset(seed, &mut obs);
+            let mut out = obs.clone();
+            let mut rng = seed::rng(3);
+            for _ in 0..100 {
+                let a: Vec<f32> = (0..ACTIONS).map(|_| rng.random_range(-1.0..=1.0)).collect();
+                let done = env.step(&a, &mut obs).done;
+                out.extend_from_slice(&obs);
+                if done {
+                    break;
+                }
+            }
+            out.iter().map(|v| v.to_bits()).collect::<Vec<u32>>()
+        };
+        let mut env = walker();
+        let first = run(&mut env, 4);
+        assert_ne!(first, run(&mut env, 5));
+        assert_eq!(first, run(&mut env, 4));
+        assert_eq!(first, run(&mut walker(), 4));
+    }
+}
