@@ -19,6 +19,19 @@
 //! reading is exact), so even a step of a few nanoseconds is not dominated by it.
 //! [`WARMUP_STEPS`] steps before timing are not counted.
 //!
+//! `ELITES_BENCH_SUBSTEPS` and `ELITES_BENCH_SOLVER_ITERATIONS` set `env.substeps` and
+//! `env.solver_iterations` of every measured environment (Rapier environments only), to
+//! measure the cost of more physics per step.
+//!
+//! After each environment it also times the forward pass of an MLP policy with hidden
+//! layers `ELITES_BENCH_POLICY` (default `64,64`, the thesis setups' size) on that
+//! environment's observations, the third part of a rollout step besides physics and
+//! observation:
+//!
+//! ```text
+//! RESULT policy_act env=<name> hidden=<h> calls=<n> seconds_per_call=<s>
+//! ```
+//!
 //! Run with `cargo bench -p elites-common --bench env_steps`. Without cargo bench's
 //! `--bench` argument (as under `cargo test --benches`) it runs a short smoke test of
 //! 0.05 s per environment instead.
@@ -28,6 +41,7 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use elites_common::env::{self, EnvConfig, EnvError, Environment};
+use elites_common::policy::{MlpLayout, Policy, PolicyConfig, init_genome};
 use elites_common::seed;
 use rand::Rng;
 
@@ -121,6 +135,35 @@ fn measure(env: &mut dyn Environment, budget: Duration) -> Measurement {
     }
 }
 
+/// Seconds per `Policy::act` call of an MLP with `hidden` layers on `env`, over `calls`
+/// observations recorded from a random-action episode.
+fn time_policy(env: &mut dyn Environment, hidden: &[usize], calls: usize) -> Option<f64> {
+    let layout = MlpLayout::new(env.obs_dim(), hidden, env.action_dim()).ok()?;
+    let genome = init_genome(&layout, &PolicyConfig::default(), &mut seed::rng(3));
+    let mut policy = Policy::new(layout, env.action_low(), env.action_high()).ok()?;
+    policy.set_genome(&genome).ok()?;
+    let actions = action_block(env.action_low(), env.action_high(), ACTION_SEED);
+    let dim = env.action_dim();
+    let mut obs = vec![0.0f32; env.obs_dim()];
+    let mut observations = Vec::new();
+    env.reset(1, &mut obs);
+    for t in 0..256 {
+        observations.extend_from_slice(&obs);
+        if env.step(&actions[t * dim..(t + 1) * dim], &mut obs).done {
+            env.reset(t as u64 + 2, &mut obs);
+        }
+    }
+    let rows = observations.len() / obs.len();
+    let mut action = vec![0.0f32; dim];
+    let start = Instant::now();
+    for i in 0..calls {
+        let row = &observations[(i % rows) * obs.len()..(i % rows + 1) * obs.len()];
+        policy.act(row, &mut action).ok()?;
+        black_box(&action);
+    }
+    Some(start.elapsed().as_secs_f64() / calls as f64)
+}
+
 fn main() -> ExitCode {
     // cargo bench passes `--bench`; cargo test --benches does not.
     let benching = std::env::args().any(|a| a == "--bench");
@@ -137,10 +180,31 @@ fn main() -> ExitCode {
     };
     let seconds = if benching { seconds } else { 0.05 };
     let budget = Duration::from_secs_f64(seconds);
+    let hidden_text = std::env::var("ELITES_BENCH_POLICY").unwrap_or_else(|_| "64,64".to_owned());
+    let hidden: Vec<usize> = match hidden_text
+        .split(',')
+        .map(|h| h.trim().parse::<usize>())
+        .collect()
+    {
+        Ok(h) => h,
+        Err(_) => {
+            eprintln!(
+                "ELITES_BENCH_POLICY must be comma-separated layer sizes, got {hidden_text:?}"
+            );
+            return ExitCode::FAILURE;
+        }
+    };
     let mut failed = false;
     for name in names.split(',').map(str::trim).filter(|n| !n.is_empty()) {
+        let solver = |key: &str| {
+            std::env::var(key)
+                .ok()
+                .and_then(|v| v.trim().parse::<u32>().ok())
+        };
         let config = EnvConfig {
             name: name.to_owned(),
+            substeps: solver("ELITES_BENCH_SUBSTEPS"),
+            solver_iterations: solver("ELITES_BENCH_SOLVER_ITERATIONS"),
             ..Default::default()
         };
         let mut env = match env::make(&config) {
@@ -166,6 +230,13 @@ fn main() -> ExitCode {
             m.steps as f64 / m.seconds,
             m.resets
         );
+        let calls = if benching { 200_000 } else { 1000 };
+        match time_policy(env.as_mut(), &hidden, calls) {
+            Some(t) => println!(
+                "RESULT policy_act env={name} hidden={hidden_text} calls={calls} seconds_per_call={t:.3e}"
+            ),
+            None => eprintln!("env_steps: cannot build an MLP of hidden {hidden_text} for {name}"),
+        }
     }
     if failed {
         ExitCode::FAILURE

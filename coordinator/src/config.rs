@@ -544,6 +544,34 @@ fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError>
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn every_shipped_config_loads_and_validates() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let mut names = Vec::new();
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                if let Err(e) = super::RunConfig::load(&path, &[]) {
+                    panic!("{}: {e}", path.display());
+                }
+                names.push(path.file_stem().unwrap().to_string_lossy().into_owned());
+            }
+        }
+        names.sort();
+        for expected in [
+            "ant_maze",
+            "ant_trap",
+            "cart_pole",
+            "square_maze",
+            "walker2d",
+        ] {
+            assert!(
+                names.iter().any(|n| n == expected),
+                "configs/{expected}.toml"
+            );
+        }
+    }
+
     use super::*;
 
     const SMALL: &str = r#"

@@ -40,6 +40,10 @@ fn main() -> std::process::ExitCode {
             embedded_and_remote_workers_agree,
         ),
         trial(
+            "rapier_environments_agree_across_workers",
+            rapier_environments_agree_across_workers,
+        ),
+        trial(
             "pga_embedded_and_remote_workers_agree",
             pga_embedded_and_remote_workers_agree,
         ),
@@ -113,7 +117,18 @@ fn pga_reference_digest() -> anyhow::Result<String> {
 }
 
 fn run_embedded(workers: usize, algo: Algo, extra: &[&str]) -> anyhow::Result<String> {
-    let sb = Sandbox::new(&algo.config(GENERATIONS))?;
+    run_embedded_config(&algo.config(GENERATIONS), algo, workers, extra)
+}
+
+/// Runs `config` (of `GENERATIONS` generations) with embedded workers and returns its
+/// digest.
+fn run_embedded_config(
+    config: &str,
+    algo: Algo,
+    workers: usize,
+    extra: &[&str],
+) -> anyhow::Result<String> {
+    let sb = Sandbox::new(config)?;
     let db = sb.path("run.sqlite");
     let config = sb.config().display().to_string();
     let db_arg = db.display().to_string();
@@ -196,7 +211,11 @@ impl Served {
     }
 
     fn start_with(algo: Algo, extra: &[&str]) -> anyhow::Result<Self> {
-        let sb = Sandbox::new(&algo.config(GENERATIONS))?;
+        Self::start_config(&algo.config(GENERATIONS), extra)
+    }
+
+    fn start_config(config: &str, extra: &[&str]) -> anyhow::Result<Self> {
+        let sb = Sandbox::new(config)?;
         let config = sb.config().display().to_string();
         let db = sb.path("runs.sqlite").display().to_string();
         let mut args = vec![
@@ -264,6 +283,35 @@ fn pga_embedded_and_remote_workers_agree() -> anyhow::Result<()> {
     let _w2 = Proc::worker(&served.addr, 2)?;
     let remote = served.finish()?;
     ensure!(one == remote, "embedded: {one}, remote workers: {remote}");
+    Ok(())
+}
+
+/// The Rapier environments give the same archive with one embedded worker and with two
+/// remote worker processes: an episode of (environment, genome, seed) is the same on
+/// every worker, descriptors included.
+fn rapier_environments_agree_across_workers() -> anyhow::Result<()> {
+    for (env, kind) in [
+        ("ant_trap", "final_xy"),
+        ("ant_uni", "feet_contact"),
+        ("walker2d_uni", "feet_contact"),
+    ] {
+        let config = small_config(GENERATIONS)
+            .replace(
+                "name = \"point_maze\"\nepisode_length = 100",
+                &format!("name = \"{env}\"\nepisode_length = 40"),
+            )
+            .replace("kind = \"occupancy_l1\"", &format!("kind = \"{kind}\""));
+        ensure!(config.contains(env) && config.contains(kind), "{config}");
+        let one = run_embedded_config(&config, Algo::MapElites, 1, &[])?;
+        let served = Served::start_config(&config, &[])?;
+        let _w1 = Proc::worker(&served.addr, 1)?;
+        let _w2 = Proc::worker(&served.addr, 2)?;
+        let remote = served.finish()?;
+        ensure!(
+            one == remote,
+            "{env}: embedded: {one}, remote workers: {remote}"
+        );
+    }
     Ok(())
 }
 
