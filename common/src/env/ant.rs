@@ -102,6 +102,20 @@ const CTRL_COST: f32 = 0.5;
 const CONTACT_COST: f32 = 5e-4;
 const HEALTHY_REWARD: f32 = 1.0;
 
+/// The ant's physics: actions of [`DT`] simulated as [`SUBSTEPS`] Rapier steps of
+/// [`SOLVER_ITERATIONS`] iterations, gravity −9.8, friction 1.0, angular damping 0.05.
+pub fn physics() -> Physics {
+    Physics {
+        control_dt: DT,
+        substeps: SUBSTEPS,
+        solver_iterations: SOLVER_ITERATIONS,
+        gravity: -9.8,
+        friction: 1.0,
+        angular_damping: 0.05,
+        planar: false,
+    }
+}
+
 /// Which QD task the ant solves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Task {
@@ -269,23 +283,8 @@ fn hinge_limits(j: usize) -> [f32; 2] {
 
 impl Ant {
     /// The ant of `task`, registered as `name`, with episodes of `episode_length` steps,
-    /// simulated with `substeps` Rapier steps of `solver_iterations` iterations per action.
-    pub fn new(
-        task: Task,
-        name: &'static str,
-        episode_length: u32,
-        substeps: u32,
-        solver_iterations: usize,
-    ) -> Self {
-        let physics = Physics {
-            control_dt: DT,
-            substeps,
-            solver_iterations,
-            gravity: -9.8,
-            friction: 1.0,
-            angular_damping: 0.05,
-            planar: false,
-        };
+    /// simulated with `physics` (see [`physics`] for the ant's).
+    pub fn new(task: Task, name: &'static str, episode_length: u32, physics: Physics) -> Self {
         let mut b = Builder::new(physics);
         let ground = b.fixed(SharedShape::halfspace(Vector::Z), Pose::IDENTITY);
         let walls: &[Wall] = match task {
@@ -528,13 +527,7 @@ mod tests {
     use super::*;
 
     fn ant(task: Task) -> Ant {
-        Ant::new(
-            task,
-            "ant",
-            task.default_episode_length(),
-            SUBSTEPS,
-            SOLVER_ITERATIONS,
-        )
+        Ant::new(task, "ant", task.default_episode_length(), physics())
     }
 
     /// Plays up to `steps` steps from reset `seed`, `act` choosing each action; returns the

@@ -14,6 +14,7 @@ pub mod square_maze;
 pub mod walker2d;
 
 pub use ant::Ant;
+use articulation::Physics;
 pub use cart_pole::CartPole;
 pub use point_maze::PointMaze;
 pub use square_maze::SquareMaze;
@@ -93,7 +94,8 @@ pub struct EnvConfig {
     /// Episode length; `None` uses the environment's default.
     #[serde(default)]
     pub episode_length: Option<u32>,
-    /// Gravitational acceleration in m/s² (`cart_pole` only; default 9.8).
+    /// Gravitational acceleration in m/s² (`cart_pole`, default 9.8; the ant tasks, default
+    /// 9.8; `walker2d_uni`, default 9.81).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gravity: Option<f64>,
     /// Half the pole's length in m, Gymnasium's `length` (`cart_pole` only; default 0.5,
@@ -116,8 +118,8 @@ pub struct EnvConfig {
     pub solver_iterations: Option<u32>,
 }
 
-/// The solver keys of the Rapier environments.
-const SOLVER_KEYS: &[&str] = &["env.substeps", "env.solver_iterations"];
+/// The physics keys of the Rapier environments.
+const RAPIER_KEYS: &[&str] = &["env.substeps", "env.solver_iterations", "env.gravity"];
 
 /// Largest value of `env.substeps` and `env.solver_iterations`.
 pub const MAX_SOLVER_STEPS: u32 = 100;
@@ -156,8 +158,9 @@ impl EnvConfig {
         .filter_map(|(key, set)| set.then_some(key))
     }
 
-    /// `(substeps, solver_iterations)` of a Rapier environment, with its defaults.
-    fn solver(&self, substeps: u32, iterations: usize) -> Result<(u32, usize), EnvError> {
+    /// The physics of a Rapier environment: `defaults` with the config's `env.substeps`,
+    /// `env.solver_iterations` and `env.gravity` (a magnitude, pulling down) applied.
+    fn rapier_physics(&self, defaults: Physics) -> Result<Physics, EnvError> {
         let check = |key: &'static str, value: u32| {
             if (1..=MAX_SOLVER_STEPS).contains(&value) {
                 Ok(value)
@@ -172,15 +175,23 @@ impl EnvConfig {
                 })
             }
         };
-        let substeps = match self.substeps {
-            Some(v) => check("env.substeps", v)?,
-            None => substeps,
-        };
-        let iterations = match self.solver_iterations {
-            Some(v) => check("env.solver_iterations", v)? as usize,
-            None => iterations,
-        };
-        Ok((substeps, iterations))
+        let mut physics = defaults;
+        if let Some(v) = self.substeps {
+            physics.substeps = check("env.substeps", v)?;
+        }
+        if let Some(v) = self.solver_iterations {
+            physics.solver_iterations = check("env.solver_iterations", v)? as usize;
+        }
+        if let Some(g) = self.gravity {
+            if !(g.is_finite() && g > 0.0) {
+                return Err(EnvError::Parameter {
+                    key: "env.gravity",
+                    problem: ParameterProblem::NotPositive { value: g },
+                });
+            }
+            physics.gravity = -(g as f32);
+        }
+        Ok(physics)
     }
 
     /// Fails with [`ParameterProblem::Unsupported`] for the first parameter that is set
@@ -316,21 +327,20 @@ pub fn make(config: &EnvConfig) -> Result<Box<dyn Environment>, EnvError> {
         }
         name @ (ant::NAME | ant::UNI | ant::OMNI | ant::TRAP | ant::MAZE) => {
             let (task, name) = ant_task(name);
-            config.reject_unsupported(name, SOLVER_KEYS)?;
+            config.reject_unsupported(name, RAPIER_KEYS)?;
             let length = config
                 .episode_length
                 .unwrap_or_else(|| task.default_episode_length());
-            let (substeps, iterations) = config.solver(ant::SUBSTEPS, ant::SOLVER_ITERATIONS)?;
-            Ok(Box::new(Ant::new(task, name, length, substeps, iterations)))
+            let physics = config.rapier_physics(ant::physics())?;
+            Ok(Box::new(Ant::new(task, name, length, physics)))
         }
         walker2d::NAME => {
-            config.reject_unsupported(walker2d::NAME, SOLVER_KEYS)?;
+            config.reject_unsupported(walker2d::NAME, RAPIER_KEYS)?;
             let length = config
                 .episode_length
                 .unwrap_or(walker2d::DEFAULT_EPISODE_LENGTH);
-            let (substeps, iterations) =
-                config.solver(walker2d::SUBSTEPS, walker2d::SOLVER_ITERATIONS)?;
-            Ok(Box::new(Walker2d::new(length, substeps, iterations)))
+            let physics = config.rapier_physics(walker2d::physics())?;
+            Ok(Box::new(Walker2d::new(length, physics)))
         }
         other => Err(EnvError::Unknown {
             name: other.to_owned(),
@@ -478,6 +488,18 @@ mod tests {
                     format!("{key} must be an integer from 1 to 100, got {value}")
                 );
             }
+            make(&EnvConfig {
+                gravity: Some(3.7),
+                ..rapier(name, None, None)
+            })
+            .unwrap();
+            let err = make(&EnvConfig {
+                gravity: Some(-9.8),
+                ..rapier(name, None, None)
+            })
+            .err()
+            .unwrap();
+            assert_eq!(err.parameter_key(), Some("env.gravity"));
             let err = make(&EnvConfig {
                 maze_size: Some(6),
                 ..rapier(name, None, None)

@@ -73,6 +73,21 @@ const FEET: [usize; 2] = [3, 6];
 const CTRL_COST: f32 = 1e-3;
 const HEALTHY_REWARD: f32 = 1.0;
 
+/// The walker's physics: actions of [`DT`] simulated as [`SUBSTEPS`] Rapier steps of
+/// [`SOLVER_ITERATIONS`] iterations, gravity −9.81, friction 0.9487, angular damping 0.05,
+/// planar.
+pub fn physics() -> Physics {
+    Physics {
+        control_dt: DT,
+        substeps: SUBSTEPS,
+        solver_iterations: SOLVER_ITERATIONS,
+        gravity: -9.81,
+        friction: 0.948_683_3,
+        angular_damping: 0.05,
+        planar: true,
+    }
+}
+
 /// The walker.
 pub struct Walker2d {
     episode_length: u32,
@@ -101,18 +116,9 @@ fn capsule_z(length: f32, radius: f32, z: f32) -> Part {
 }
 
 impl Walker2d {
-    /// The walker with episodes of `episode_length` steps, simulated with `substeps` Rapier
-    /// steps of `solver_iterations` iterations per action.
-    pub fn new(episode_length: u32, substeps: u32, solver_iterations: usize) -> Self {
-        let physics = Physics {
-            control_dt: DT,
-            substeps,
-            solver_iterations,
-            gravity: -9.81,
-            friction: 0.948_683_3,
-            angular_damping: 0.05,
-            planar: true,
-        };
+    /// The walker with episodes of `episode_length` steps, simulated with `physics` (see
+    /// [`physics`] for the walker's).
+    pub fn new(episode_length: u32, physics: Physics) -> Self {
         let mut b = Builder::new(physics);
         let ground = b.fixed(SharedShape::halfspace(Vector::Z), Pose::IDENTITY);
         let torso = b.body(3.665_191_4, 1.0, &[capsule_z(0.5, 0.05, 0.0)]);
@@ -276,7 +282,7 @@ mod tests {
     use super::*;
 
     fn walker() -> Walker2d {
-        Walker2d::new(DEFAULT_EPISODE_LENGTH, SUBSTEPS, SOLVER_ITERATIONS)
+        Walker2d::new(DEFAULT_EPISODE_LENGTH, physics())
     }
 
     #[test]
