@@ -56,12 +56,10 @@
 //!
 //! Default episode lengths: 1000 steps, 3000 for `ant_maze` (thesis Table 6.2).
 
-use rand::Rng;
-use rapier3d::prelude::{ColliderHandle, Pose, SharedShape, Vector};
+use rapier3d::prelude::{Pose, SharedShape, Vector};
 
 use super::articulation::{Articulation, Builder, HingeSpec, Part, Physics};
 use super::{Environment, Step};
-use crate::seed;
 
 /// Registry name of the plain ant, the same task as [`UNI`].
 pub const NAME: &str = "ant";
@@ -96,8 +94,6 @@ const ACTIONS: usize = 8;
 const LOW: [f32; ACTIONS] = [-1.0; ACTIONS];
 const HIGH: [f32; ACTIONS] = [1.0; ACTIONS];
 const TORSO: usize = 0;
-/// Bodies of the lower links, whose far ends are the feet, in leg order.
-const FEET: [usize; 4] = [2, 4, 6, 8];
 const CTRL_COST: f32 = 0.5;
 const CONTACT_COST: f32 = 5e-4;
 const HEALTHY_REWARD: f32 = 1.0;
@@ -240,13 +236,7 @@ pub struct Ant {
     name: &'static str,
     episode_length: u32,
     body: Articulation,
-    ground: ColliderHandle,
     obs_dim: usize,
-    /// Scratch: reset angles and velocities.
-    angles: [f32; ACTIONS],
-    velocities: [f32; ACTIONS],
-    /// Feet touching the ground after the last step.
-    contacts: [bool; 4],
     masses: [f32; 9],
 }
 
@@ -286,7 +276,7 @@ impl Ant {
     /// simulated with `physics` (see [`physics`] for the ant's).
     pub fn new(task: Task, name: &'static str, episode_length: u32, physics: Physics) -> Self {
         let mut b = Builder::new(physics);
-        let ground = b.fixed(SharedShape::halfspace(Vector::Z), Pose::IDENTITY);
+        b.ground();
         let walls: &[Wall] = match task {
             Task::Trap => &TRAP_WALLS,
             Task::Maze => &MAZE_WALLS,
@@ -331,6 +321,7 @@ impl Ant {
                     pose: Pose::from_translation(step),
                 }],
             );
+            b.foot(lower);
             let ankle_axis = if leg % 2 == 0 {
                 Vector::new(-s, s, 0.0)
             } else {
@@ -368,11 +359,7 @@ impl Ant {
             name,
             episode_length,
             body: b.build(),
-            ground,
             obs_dim,
-            angles: [0.0; ACTIONS],
-            velocities: [0.0; ACTIONS],
-            contacts: [false; 4],
             masses,
         }
     }
@@ -453,16 +440,13 @@ impl Environment for Ant {
     }
 
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
-        let mut rng = seed::rng(seed);
-        for (a, d) in self.angles.iter_mut().zip(default_angles()) {
-            *a = d + rng.random_range(-RESET_NOISE..RESET_NOISE);
-        }
-        for v in &mut self.velocities {
-            *v = rng.random_range(-RESET_NOISE..RESET_NOISE);
-        }
-        self.body
-            .reset(Pose::IDENTITY, &self.angles, &self.velocities, Some(0.0));
-        self.contacts = [false; 4];
+        self.body.reset_with_noise(
+            seed,
+            Pose::IDENTITY,
+            &default_angles(),
+            RESET_NOISE,
+            Some(0.0),
+        );
         self.observe(obs);
     }
 
@@ -470,9 +454,6 @@ impl Environment for Ant {
         let x_before = self.torso_position().x;
         self.body.step(action);
         let p = self.torso_position();
-        for (c, &foot) in self.contacts.iter_mut().zip(&FEET) {
-            *c = self.body.touches(foot, self.ground);
-        }
         self.observe(obs);
         let ctrl = CTRL_COST * action.iter().map(|a| a * a).sum::<f32>();
         let (reward, done) = match self.task {
@@ -512,19 +493,19 @@ impl Environment for Ant {
     }
 
     fn feet(&self) -> usize {
-        4
+        self.body.feet()
     }
 
     fn feet_contact(&self, out: &mut [f32]) {
-        for (o, &c) in out.iter_mut().zip(&self.contacts) {
-            *o = if c { 1.0 } else { 0.0 };
-        }
+        self.body.feet_contact(out);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::seed;
+    use rand::Rng;
 
     fn ant(task: Task) -> Ant {
         Ant::new(task, "ant", task.default_episode_length(), physics())
@@ -662,7 +643,7 @@ mod tests {
         assert_eq!(defaults[1], 50f32.to_radians());
         assert_eq!(defaults[3], -50f32.to_radians());
         // Standing on its feet: the lowest point (a foot) touches the ground.
-        let foot_lowest = FEET
+        let foot_lowest = [2, 4, 6, 8]
             .iter()
             .map(|&f| env.body.body(f).position().transform_point(Vector::ZERO).z)
             .fold(f32::INFINITY, f32::min);

@@ -25,12 +25,13 @@
 //! `enhanced-determinism`, and every other transcendental function here is `libm`'s, so
 //! results agree across machines.
 
+use rand::Rng;
 use rapier3d::prelude::{
-    BroadPhaseBvh, CCDSolver, ColliderBuilder, ColliderHandle, ColliderSet, Group,
-    ImpulseJointHandle, ImpulseJointSet, IntegrationParameters, InteractionGroups,
-    InteractionTestMode, IslandManager, MassProperties, MotorModel, MultibodyJointSet, NarrowPhase,
-    PhysicsPipeline, Pose, RevoluteJointBuilder, RigidBody, RigidBodyBuilder, RigidBodyHandle,
-    RigidBodySet, Rotation, SharedShape, SoftBodySet, Vector,
+    BroadPhaseBvh, CCDSolver, ColliderBuilder, ColliderHandle, ColliderSet, Group, ImpulseJointSet,
+    IntegrationParameters, InteractionGroups, InteractionTestMode, IslandManager, MassProperties,
+    MotorModel, MultibodyJointSet, NarrowPhase, PhysicsPipeline, Pose, RevoluteJointBuilder,
+    RigidBody, RigidBodyBuilder, RigidBodyHandle, RigidBodySet, Rotation, SharedShape, SoftBodySet,
+    Vector,
 };
 
 /// Collision group of the articulation's colliders that touch the world.
@@ -105,13 +106,6 @@ struct Sets {
     soft_bodies: SoftBodySet,
 }
 
-/// A hinge as built.
-#[derive(Debug, Clone, Copy)]
-struct Hinge {
-    spec: HingeSpec,
-    joint: ImpulseJointHandle,
-}
-
 /// Builds an [`Articulation`]: bodies first (body 0 is the root), then hinges in an order
 /// where each hinge's parent is the root or the child of an earlier hinge.
 pub struct Builder {
@@ -119,8 +113,9 @@ pub struct Builder {
     sets: Sets,
     bodies: Vec<RigidBodyHandle>,
     contacts: Vec<Vec<ColliderHandle>>,
-    hinges: Vec<Hinge>,
-    world: Vec<ColliderHandle>,
+    hinges: Vec<HingeSpec>,
+    ground: Option<ColliderHandle>,
+    feet: Vec<usize>,
 }
 
 impl Builder {
@@ -142,8 +137,24 @@ impl Builder {
             bodies: Vec::new(),
             contacts: Vec::new(),
             hinges: Vec::new(),
-            world: Vec::new(),
+            ground: None,
+            feet: Vec::new(),
         }
+    }
+
+    /// Adds the ground, the plane `z = 0` (the half-space below it), whose contacts with
+    /// the feet [`Articulation::feet_contact`] reports.
+    pub fn ground(&mut self) -> ColliderHandle {
+        let handle = self.fixed(SharedShape::halfspace(Vector::Z), Pose::IDENTITY);
+        self.ground = Some(handle);
+        handle
+    }
+
+    /// Marks body `i` as a foot: its ground contact is reported after every step, in the
+    /// order the feet were marked.
+    pub fn foot(&mut self, i: usize) {
+        assert!(i < self.bodies.len());
+        self.feet.push(i);
     }
 
     /// Adds a fixed collider of the world (ground, wall) and returns its handle.
@@ -157,9 +168,7 @@ impl Builder {
                 InteractionTestMode::And,
             ))
             .build();
-        let handle = self.sets.colliders.insert(collider);
-        self.world.push(handle);
-        handle
+        self.sets.colliders.insert(collider)
     }
 
     /// Adds a body of `mass` and principal inertia `(inertia, inertia, inertia)` with the
@@ -203,7 +212,7 @@ impl Builder {
     pub fn hinge(&mut self, spec: HingeSpec) -> usize {
         assert!(spec.parent < self.bodies.len() && spec.child < self.bodies.len());
         assert!(
-            spec.parent == 0 || self.hinges.iter().any(|h| h.spec.child == spec.parent),
+            spec.parent == 0 || self.hinges.iter().any(|h| h.child == spec.parent),
             "hinges must be added parents first"
         );
         let mut joint = RevoluteJointBuilder::new(spec.axis)
@@ -216,16 +225,13 @@ impl Builder {
                 .motor_model(MotorModel::ForceBased)
                 .motor_velocity(0.0, spec.damping);
         }
-        let handle = self.sets.impulse_joints.insert(
+        self.sets.impulse_joints.insert(
             self.bodies[spec.parent],
             self.bodies[spec.child],
             joint,
             true,
         );
-        self.hinges.push(Hinge {
-            spec,
-            joint: handle,
-        });
+        self.hinges.push(spec);
         self.hinges.len() - 1
     }
 
@@ -246,7 +252,11 @@ impl Builder {
             bodies: self.bodies,
             contacts: self.contacts,
             hinges: self.hinges,
-            world: self.world,
+            ground: self.ground,
+            contacts_of_feet: vec![false; self.feet.len()],
+            feet: self.feet,
+            noisy_angles: Vec::new(),
+            noisy_velocities: Vec::new(),
             poses: Vec::new(),
             angvels: Vec::new(),
             impulses: Vec::new(),
@@ -263,8 +273,14 @@ pub struct Articulation {
     sets: Sets,
     bodies: Vec<RigidBodyHandle>,
     contacts: Vec<Vec<ColliderHandle>>,
-    hinges: Vec<Hinge>,
-    world: Vec<ColliderHandle>,
+    hinges: Vec<HingeSpec>,
+    ground: Option<ColliderHandle>,
+    feet: Vec<usize>,
+    /// Whether each foot touched the ground in the last Rapier step.
+    contacts_of_feet: Vec<bool>,
+    /// Scratch of [`Articulation::reset_with_noise`]: joint angles and velocities.
+    noisy_angles: Vec<f32>,
+    noisy_velocities: Vec<f32>,
     /// Scratch of [`Articulation::reset`]: body poses and angular velocities.
     poses: Vec<Pose>,
     angvels: Vec<Vector>,
@@ -289,9 +305,27 @@ impl Articulation {
         &self.sets.bodies[self.bodies[i]]
     }
 
-    /// The physics settings.
-    pub fn physics(&self) -> &Physics {
-        &self.physics
+    /// [`Articulation::reset`] with brax's reset noise: hinge `j` at `defaults[j]` plus
+    /// `U(−noise, noise)`, then every hinge velocity `U(−noise, noise)`, drawn in that
+    /// order from `seed::rng(seed)`.
+    pub fn reset_with_noise(
+        &mut self,
+        seed: u64,
+        root: Pose,
+        defaults: &[f32],
+        noise: f32,
+        ground_clearance: Option<f32>,
+    ) {
+        let mut rng = crate::seed::rng(seed);
+        let mut angles = std::mem::take(&mut self.noisy_angles);
+        let mut velocities = std::mem::take(&mut self.noisy_velocities);
+        angles.clear();
+        angles.extend(defaults.iter().map(|d| d + rng.random_range(-noise..noise)));
+        velocities.clear();
+        velocities.extend((0..defaults.len()).map(|_| rng.random_range(-noise..noise)));
+        self.reset(root, &angles, &velocities, ground_clearance);
+        self.noisy_angles = angles;
+        self.noisy_velocities = velocities;
     }
 
     /// Restores the template world and poses the tree: the root at `root` with zero
@@ -310,12 +344,12 @@ impl Articulation {
         debug_assert_eq!(angles.len(), self.hinges.len());
         debug_assert_eq!(velocities.len(), self.hinges.len());
         self.sets.clone_from(&self.template);
+        self.contacts_of_feet.fill(false);
         self.poses.clear();
         self.poses.resize(self.bodies.len(), root);
         self.angvels.clear();
         self.angvels.resize(self.bodies.len(), Vector::ZERO);
-        for (j, hinge) in self.hinges.iter().enumerate() {
-            let s = &hinge.spec;
+        for (j, s) in self.hinges.iter().enumerate() {
             let parent = self.poses[s.parent];
             let local = axis_angle(s.axis, angles[j]);
             let rotation = parent.rotation * local;
@@ -358,8 +392,7 @@ impl Articulation {
             for &handle in &self.bodies {
                 self.sets.bodies[handle].reset_torques(false);
             }
-            for (hinge, &a) in self.hinges.iter().zip(actions) {
-                let s = &hinge.spec;
+            for (s, &a) in self.hinges.iter().zip(actions) {
                 let parent = self.bodies[s.parent];
                 let axis = self.sets.bodies[parent].rotation() * s.axis;
                 let torque = axis * (s.strength * a.clamp(-1.0, 1.0));
@@ -392,6 +425,24 @@ impl Articulation {
                 }
             }
         }
+        if let Some(ground) = self.ground {
+            for k in 0..self.feet.len() {
+                self.contacts_of_feet[k] = self.touches(self.feet[k], ground);
+            }
+        }
+    }
+
+    /// Number of feet.
+    pub fn feet(&self) -> usize {
+        self.feet.len()
+    }
+
+    /// Writes 1.0 for each foot that touched the ground (had a solver contact with it) in
+    /// the last Rapier step, 0.0 for the others; all 0.0 after a reset.
+    pub fn feet_contact(&self, out: &mut [f32]) {
+        for (o, &c) in out.iter_mut().zip(&self.contacts_of_feet) {
+            *o = if c { 1.0 } else { 0.0 };
+        }
     }
 
     /// Projects every body onto the `xz` plane (see [`Physics::planar`]).
@@ -416,11 +467,11 @@ impl Articulation {
     /// Angle of hinge `j` in radians, `0` in the pose where all bodies share a rotation.
     pub fn angle(&self, j: usize) -> f32 {
         let hinge = &self.hinges[j];
-        let parent = self.body(hinge.spec.parent).rotation();
-        let child = self.body(hinge.spec.child).rotation();
+        let parent = self.body(hinge.parent).rotation();
+        let child = self.body(hinge.child).rotation();
         // The child's rotation relative to the parent, measured about the axis.
         let relative = parent.inverse() * *child;
-        let along = Vector::new(relative.x, relative.y, relative.z).dot(hinge.spec.axis);
+        let along = Vector::new(relative.x, relative.y, relative.z).dot(hinge.axis);
         2.0 * libm::atan2f(along, relative.w)
     }
 
@@ -428,15 +479,10 @@ impl Articulation {
     /// parent's, along the axis in world coordinates.
     pub fn angular_velocity(&self, j: usize) -> f32 {
         let hinge = &self.hinges[j];
-        let parent = self.body(hinge.spec.parent);
-        let child = self.body(hinge.spec.child);
-        let axis = parent.rotation() * hinge.spec.axis;
+        let parent = self.body(hinge.parent);
+        let child = self.body(hinge.child);
+        let axis = parent.rotation() * hinge.axis;
         (child.angvel() - parent.angvel()).dot(axis)
-    }
-
-    /// The Rapier joint of hinge `j`.
-    pub fn joint(&self, j: usize) -> ImpulseJointHandle {
-        self.hinges[j].joint
     }
 
     /// True when a world-touching collider of body `i` had a solver contact with the
@@ -473,10 +519,5 @@ impl Articulation {
     /// next reset.
     pub fn add_force(&mut self, i: usize, force: Vector) {
         self.sets.bodies[self.bodies[i]].add_force(force, true);
-    }
-
-    /// Handles of the world's fixed colliders, in the order they were added.
-    pub fn world(&self) -> &[ColliderHandle] {
-        &self.world
     }
 }

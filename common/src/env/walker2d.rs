@@ -39,12 +39,10 @@
 //! Two feet (right, left); a foot touches the ground when Rapier produced a solver contact
 //! between the foot and the ground in the last Rapier step of the action.
 
-use rand::Rng;
-use rapier3d::prelude::{ColliderHandle, Pose, SharedShape, Vector};
+use rapier3d::prelude::{Pose, SharedShape, Vector};
 
 use super::articulation::{Articulation, Builder, HingeSpec, Part, Physics};
 use super::{Environment, Step};
-use crate::seed;
 
 /// Registry name.
 pub const NAME: &str = "walker2d_uni";
@@ -68,8 +66,6 @@ const ACTIONS: usize = 6;
 const LOW: [f32; ACTIONS] = [-1.0; ACTIONS];
 const HIGH: [f32; ACTIONS] = [1.0; ACTIONS];
 const TORSO: usize = 0;
-/// Bodies of the feet, right then left.
-const FEET: [usize; 2] = [3, 6];
 const CTRL_COST: f32 = 1e-3;
 const HEALTHY_REWARD: f32 = 1.0;
 
@@ -92,10 +88,6 @@ pub fn physics() -> Physics {
 pub struct Walker2d {
     episode_length: u32,
     body: Articulation,
-    ground: ColliderHandle,
-    angles: [f32; ACTIONS],
-    velocities: [f32; ACTIONS],
-    contacts: [bool; 2],
 }
 
 impl std::fmt::Debug for Walker2d {
@@ -120,7 +112,7 @@ impl Walker2d {
     /// [`physics`] for the walker's).
     pub fn new(episode_length: u32, physics: Physics) -> Self {
         let mut b = Builder::new(physics);
-        let ground = b.fixed(SharedShape::halfspace(Vector::Z), Pose::IDENTITY);
+        b.ground();
         let torso = b.body(3.665_191_4, 1.0, &[capsule_z(0.5, 0.05, 0.0)]);
         let axis = Vector::new(0.0, -1.0, 0.0);
         let hip_knee = [-150f32.to_radians(), 0.0];
@@ -136,6 +128,7 @@ impl Walker2d {
                     pose: Pose::translation(-0.1, 0.0, -0.1),
                 }],
             );
+            b.foot(foot);
             let hinge = |parent, child, parent_z: f32, child_offset: Vector, limits| HingeSpec {
                 parent,
                 child,
@@ -159,10 +152,6 @@ impl Walker2d {
         Self {
             episode_length,
             body: b.build(),
-            ground,
-            angles: [0.0; ACTIONS],
-            velocities: [0.0; ACTIONS],
-            contacts: [false; 2],
         }
     }
 
@@ -218,25 +207,15 @@ impl Environment for Walker2d {
     }
 
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
-        let mut rng = seed::rng(seed);
-        for a in &mut self.angles {
-            *a = rng.random_range(-RESET_NOISE..RESET_NOISE);
-        }
-        for v in &mut self.velocities {
-            *v = rng.random_range(-RESET_NOISE..RESET_NOISE);
-        }
         let root = Pose::translation(0.0, 0.0, TORSO_HEIGHT);
-        self.body.reset(root, &self.angles, &self.velocities, None);
-        self.contacts = [false; 2];
+        self.body
+            .reset_with_noise(seed, root, &[0.0; ACTIONS], RESET_NOISE, None);
         self.observe(obs);
     }
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
         let x_before = self.body.body(TORSO).translation().x;
         self.body.step(action);
-        for (c, &foot) in self.contacts.iter_mut().zip(&FEET) {
-            *c = self.body.touches(foot, self.ground);
-        }
         self.observe(obs);
         let p = self.body.body(TORSO).translation();
         let ctrl = CTRL_COST * action.iter().map(|a| a * a).sum::<f32>();
@@ -267,19 +246,19 @@ impl Environment for Walker2d {
     }
 
     fn feet(&self) -> usize {
-        2
+        self.body.feet()
     }
 
     fn feet_contact(&self, out: &mut [f32]) {
-        for (o, &c) in out.iter_mut().zip(&self.contacts) {
-            *o = if c { 1.0 } else { 0.0 };
-        }
+        self.body.feet_contact(out);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::seed;
+    use rand::Rng;
 
     fn walker() -> Walker2d {
         Walker2d::new(DEFAULT_EPISODE_LENGTH, physics())
