@@ -419,6 +419,47 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn feet_contact_describes_the_rapier_robots_reproducibly() {
+        for (name, feet) in [("ant_uni", 4), ("walker2d_uni", 2)] {
+            let spec = EvaluationSpec {
+                env: EnvConfig {
+                    name: name.into(),
+                    episode_length: Some(60),
+                    ..Default::default()
+                },
+                descriptor: DescriptorConfig {
+                    kind: DescriptorKind::FeetContact,
+                    ..Default::default()
+                },
+                episodes: 2,
+                ..Default::default()
+            };
+            assert_eq!(spec.descriptor_dim().unwrap(), feet);
+            let mut ev = Evaluator::new(&spec, None).unwrap();
+            let g = genome(&spec, 4);
+            let r = ev.evaluate(&g, 9).unwrap();
+            assert_eq!(r.descriptor.len(), feet);
+            assert!(
+                r.descriptor.iter().all(|d| (0.0..=1.0).contains(d)),
+                "{r:?}"
+            );
+            // Standing or falling, a robot's feet touch the ground for part of the time.
+            assert!(
+                r.descriptor.iter().any(|&d| d > 0.0),
+                "{name}: {:?}",
+                r.descriptor
+            );
+            let again = Evaluator::new(&spec, None)
+                .unwrap()
+                .evaluate(&g, 9)
+                .unwrap();
+            assert_eq!(r.fitness.to_bits(), again.fitness.to_bits());
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&r.descriptor), bits(&again.descriptor));
+        }
+    }
+
+    #[test]
     fn other_descriptors_need_no_centroids() {
         for kind in [
             DescriptorKind::FinalXy,
