@@ -1,5 +1,5 @@
 //! SquareMaze: a particle in a procedural `n × n` maze (thesis Section 6.3.5, after
-//! [FG23]), with the walls as Rapier colliders.
+//! \[FG23\]), with the walls as Rapier colliders.
 //!
 //! * Maze: the square `[0, n]²` is parcelled into `n × n` unit cells; cell `(i, j)`
 //!   (row `i`, column `j`) is `[i, i + 1] × [j, j + 1]`. Walls are knocked down by an
