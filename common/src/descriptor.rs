@@ -18,6 +18,13 @@
 //!   descriptor. The fraction of an episode is its contact sum over its steps divided by
 //!   its number of steps, in `f64`; averaged over episodes. Environments without feet
 //!   cannot have it.
+//! * [`DescriptorKind::Snapshots`]: `K` snapshots of the states (thesis Definition 19,
+//!   `phi_snapK(tau) = (s_floor((j |tau| + 1) / (K - 1)))_{j = 0..K-1}`), each squashed
+//!   with `tanh`, concatenated: `K · ds` values in `[-1, 1]`. The states are indexed
+//!   `s_0, …, s_|tau|`: `s_t` for `t < |tau|` is the observation in which action `t` was
+//!   taken and `s_|tau|` the observation after the last step, so for `K ≥ 3` the
+//!   formula picks `s_0` first and `s_|tau|` last; only for `K = 2` would the last index be
+//!   `|tau| + 1`, which is taken as `|tau|` ([`snapshot_index`]). Averaged over episodes.
 //! * [`DescriptorKind::Random`]: `random_dim` values uniform in `[0, 1)`, drawn from
 //!   `seed::rng(seed::derive(task_seed, Stream::Task, &[u64::MAX]))`; a baseline that
 //!   ignores behaviour.
@@ -45,6 +52,8 @@ pub enum DescriptorKind {
     LastStateAction,
     /// Fraction of the steps each foot touched the ground.
     FeetContact,
+    /// `tanh`-squashed states at `K` instants of the episode (thesis Definition 19).
+    Snapshots,
     /// Uniform noise derived from the task seed.
     Random,
 }
@@ -62,6 +71,20 @@ pub struct DescriptorConfig {
     pub occupancy_cvt_samples: usize,
     /// Dimension of the random descriptor.
     pub random_dim: usize,
+    /// Number of snapshots `K` of the `snapshots` descriptor; `None` is
+    /// [`DEFAULT_SNAPSHOTS`] (left out of the JSON, so configs that do not set it
+    /// serialise as before it existed).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub snapshots: Option<usize>,
+}
+
+/// Default `K` of the snapshots descriptor (the thesis's *20 Snapshots*).
+pub const DEFAULT_SNAPSHOTS: usize = 20;
+
+/// Index into `s_0, …, s_len` of snapshot `j` of `k` (thesis Definition 19):
+/// `floor((j · len + 1) / (k − 1))`, at most `len`. `k` must be at least 2.
+pub fn snapshot_index(j: usize, k: usize, len: usize) -> usize {
+    ((j * len + 1) / (k - 1)).min(len)
 }
 
 impl Default for DescriptorConfig {
@@ -71,6 +94,7 @@ impl Default for DescriptorConfig {
             occupancy_centroids: 500,
             occupancy_cvt_samples: 50_000,
             random_dim: 2,
+            snapshots: None,
         }
     }
 }
@@ -116,6 +140,12 @@ pub enum DescriptorError {
         samples: usize,
         /// Configured centroids.
         centroids: usize,
+    },
+    /// The snapshots descriptor needs at least two snapshots.
+    #[error("snapshots must be at least 2, got {got}")]
+    TooFewSnapshots {
+        /// The configured `K`.
+        got: usize,
     },
     /// The random descriptor needs at least one dimension.
     #[error("random_dim must be at least 1")]
@@ -189,8 +219,14 @@ impl DescriptorConfig {
             DescriptorKind::FinalXy => 2,
             DescriptorKind::LastStateAction => env.obs_dim() + env.action_dim(),
             DescriptorKind::FeetContact => env.feet(),
+            DescriptorKind::Snapshots => self.snapshot_count() * env.obs_dim(),
             DescriptorKind::Random => self.random_dim,
         }
+    }
+
+    /// `K` of the snapshots descriptor.
+    pub fn snapshot_count(&self) -> usize {
+        self.snapshots.unwrap_or(DEFAULT_SNAPSHOTS)
     }
 
     /// The set the descriptor takes values in.
@@ -209,8 +245,8 @@ impl DescriptorConfig {
                     high: high.to_vec(),
                 }
             }
-            DescriptorKind::LastStateAction => {
-                let d = env.obs_dim() + env.action_dim();
+            DescriptorKind::LastStateAction | DescriptorKind::Snapshots => {
+                let d = self.dim(env);
                 DescriptorSpace::Box {
                     low: vec![-1.0; d],
                     high: vec![1.0; d],
@@ -268,6 +304,11 @@ impl DescriptorConfig {
             }
             DescriptorKind::Random if self.random_dim == 0 => {
                 return Err(DescriptorError::ZeroRandomDim);
+            }
+            DescriptorKind::Snapshots if self.snapshot_count() < 2 => {
+                return Err(DescriptorError::TooFewSnapshots {
+                    got: self.snapshot_count(),
+                });
             }
             _ => {}
         }
@@ -602,7 +643,8 @@ impl DescriptorAccumulator {
             }
             DescriptorKind::FinalXy
             | DescriptorKind::LastStateAction
-            | DescriptorKind::FeetContact => State::Mean {
+            | DescriptorKind::FeetContact
+            | DescriptorKind::Snapshots => State::Mean {
                 sums: vec![0.0; config.dim(env)],
             },
             DescriptorKind::Random => State::Random {
@@ -699,6 +741,21 @@ impl DescriptorAccumulator {
                             .map(|&c| f64::from(c))
                             .sum();
                         *s += touched / steps;
+                    }
+                }
+                DescriptorKind::Snapshots => {
+                    let len = episode.len();
+                    let k = sums.len() / od;
+                    for (j, part) in sums.chunks_exact_mut(od).enumerate() {
+                        let t = snapshot_index(j, k, len);
+                        let state = if t == len {
+                            &episode.final_observation[..]
+                        } else {
+                            episode.observation(t)
+                        };
+                        for (s, &v) in part.iter_mut().zip(state) {
+                            *s += f64::from(libm::tanhf(v));
+                        }
                     }
                 }
                 _ => {
@@ -1178,7 +1235,78 @@ mod tests {
         assert_ne!(out[0], (3.0f64 / 10.0) as f32);
     }
 
+    #[test]
+    fn snapshots_pick_the_states_of_definition_19() {
+        use crate::env::{EnvConfig, make};
+        use crate::policy::{MlpLayout, Policy, PolicyConfig, init_genome};
+        use crate::rollout::rollout;
+        let mut env = make(&EnvConfig::default()).unwrap();
+        let layout = MlpLayout::new(2, &[8], 2).unwrap();
+        let genome = init_genome(&layout, &PolicyConfig::default(), &mut seed::rng(1));
+        let mut policy = Policy::new(layout, env.action_low(), env.action_high()).unwrap();
+        let mut episodes = [Episode::default(), Episode::default()];
+        for (i, ep) in episodes.iter_mut().enumerate() {
+            rollout(env.as_mut(), &mut policy, &genome, 10 + i as u64, ep).unwrap();
+        }
+        for k in [2, 3, 5, 20] {
+            let config = DescriptorConfig {
+                kind: DescriptorKind::Snapshots,
+                snapshots: Some(k),
+                ..Default::default()
+            };
+            assert_eq!(config.dim(env.as_ref()), 2 * k);
+            let mut acc = DescriptorAccumulator::new(&config, env.as_ref(), None).unwrap();
+            let mut expected = vec![0.0f64; 2 * k];
+            for ep in &episodes {
+                acc.add_episode(ep).unwrap();
+                let len = ep.len();
+                for j in 0..k {
+                    // The literal index formula, on s_0..s_len (s_len the final observation).
+                    let t = ((j * len + 1) / (k - 1)).min(len);
+                    let state = if t == len {
+                        ep.final_observation.clone()
+                    } else {
+                        ep.observation(t).to_vec()
+                    };
+                    for d in 0..2 {
+                        expected[2 * j + d] += f64::from(libm::tanhf(state[d]));
+                    }
+                }
+            }
+            let mut out = Vec::new();
+            acc.finish(0, &mut out).unwrap();
+            let expected: Vec<f32> = expected.iter().map(|&v| (v / 2.0) as f32).collect();
+            assert_eq!(out, expected, "K = {k}");
+        }
+        let bad = DescriptorConfig {
+            kind: DescriptorKind::Snapshots,
+            snapshots: Some(1),
+            ..Default::default()
+        };
+        assert_eq!(
+            bad.validate().unwrap_err().to_string(),
+            "snapshots must be at least 2, got 1"
+        );
+        // Unset, K is left out of the JSON.
+        let json = serde_json::to_string(&DescriptorConfig::default()).unwrap();
+        assert!(!json.contains("snapshots"), "{json}");
+    }
+
     proptest! {
+        #[test]
+        fn snapshot_indices_follow_the_formula(k in 2usize..40, len in 1usize..2000) {
+            let idx: Vec<usize> = (0..k).map(|j| snapshot_index(j, k, len)).collect();
+            prop_assert!(idx.windows(2).all(|w| w[0] <= w[1]));
+            prop_assert!(idx.iter().all(|&t| t <= len));
+            for (j, &t) in idx.iter().enumerate() {
+                prop_assert_eq!(t, ((j * len + 1) / (k - 1)).min(len));
+            }
+            if k >= 3 {
+                prop_assert_eq!(idx[0], 0);
+                prop_assert_eq!(idx[k - 1], len);
+            }
+        }
+
         #[test]
         fn feet_contact_lies_in_the_unit_box(
             contacts in proptest::collection::vec(
