@@ -13,7 +13,7 @@
 //! Python side. Batches are cloned outside the timed section.
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
-use elites_common::archive::{Archive, Elite};
+use elites_common::archive::{Archive, CellRule, Elite};
 use elites_common::cvt::{Centroids, Metric, sample_dirichlet_ones};
 use elites_common::seed;
 use rand::Rng;
@@ -111,7 +111,11 @@ fn bench_nearest(c: &mut Criterion) {
             .iter()
             .flat_map(|e| e.descriptor.iter().copied())
             .collect();
-        let (centroids, metric) = (archive.centroids(), archive.metric());
+        let metric = match archive.rule() {
+            CellRule::Metric(m) => *m,
+            CellRule::Sinkhorn { .. } => unreachable!("the bench archives use metrics"),
+        };
+        let centroids = archive.centroids();
         g.bench_function(name, |b| {
             b.iter(|| centroids.nearest_batch(black_box(&flat), metric))
         });

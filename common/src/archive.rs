@@ -3,8 +3,87 @@
 use crate::cvt::{Centroids, Metric};
 use crate::ids::CellIndex;
 use crate::metrics::ArchiveMetrics;
+use crate::sinkhorn::{self, CostMatrix, SinkhornConfig};
 use sha2::{Digest, Sha256};
 use std::fmt;
+use std::sync::Arc;
+
+/// How the archive finds the cell of a descriptor.
+#[derive(Debug, Clone)]
+pub enum CellRule {
+    /// The nearest centroid under a metric ([`Centroids::nearest`]).
+    Metric(Metric),
+    /// The nearest centroid under the Sinkhorn distance between occupancy histograms
+    /// (thesis Section 6.1.4): the transport cost `<P, C>` of the entropic plan, with `C`
+    /// the distances between the occupancy centroids, found by [`sinkhorn::nearest_batch`]
+    /// (exact with respect to the computed costs, ties to the lowest index; in parallel,
+    /// the same on any number of threads).
+    Sinkhorn {
+        /// Ground cost between occupancy bins.
+        cost: Arc<CostMatrix>,
+        /// Iteration parameters.
+        config: SinkhornConfig,
+    },
+}
+
+impl PartialEq for CellRule {
+    fn eq(&self, other: &Self) -> bool {
+        match (self, other) {
+            (Self::Metric(a), Self::Metric(b)) => a == b,
+            (
+                Self::Sinkhorn { cost, config },
+                Self::Sinkhorn {
+                    cost: other_cost,
+                    config: other_config,
+                },
+            ) => {
+                config == other_config
+                    && cost.rows() == other_cost.rows()
+                    && cost.as_slice() == other_cost.as_slice()
+            }
+            _ => false,
+        }
+    }
+}
+
+impl From<Metric> for CellRule {
+    fn from(metric: Metric) -> Self {
+        Self::Metric(metric)
+    }
+}
+
+impl CellRule {
+    /// The cell of each row of `flat` (rows of `centroids.dim()` values).
+    pub fn nearest_batch(
+        &self,
+        centroids: &Centroids,
+        flat: &[f32],
+    ) -> Result<Vec<usize>, ArchiveError> {
+        match self {
+            Self::Metric(metric) => Ok(centroids.nearest_batch(flat, *metric)),
+            Self::Sinkhorn { cost, config } => {
+                let dim = centroids.dim();
+                let queries: Vec<&[f32]> = flat.chunks_exact(dim).collect();
+                let rows: Vec<&[f32]> = (0..centroids.len()).map(|i| centroids.row(i)).collect();
+                let found =
+                    sinkhorn::nearest_batch(&queries, &rows, cost, config).map_err(|e| {
+                        ArchiveError::CellSearch {
+                            reason: e.to_string(),
+                        }
+                    })?;
+                Ok(found.into_iter().map(|o| o.index).collect())
+            }
+        }
+    }
+
+    /// The cell of one descriptor.
+    pub fn nearest(&self, centroids: &Centroids, x: &[f32]) -> Result<usize, ArchiveError> {
+        match self {
+            Self::Metric(metric) => Ok(centroids.nearest(x, *metric)),
+            Self::Sinkhorn { .. } => Ok(self.nearest_batch(centroids, x)?[0]),
+        }
+    }
+}
 
 /// A solution stored in a cell.
 #[derive(Debug, Clone, PartialEq)]
@@ -88,24 +167,28 @@ pub enum ArchiveError {
     /// The cell does not exist.
     #[error("cell {cell} is out of range: the archive has {cells} cells")]
     CellOutOfRange { cell: CellIndex, cells: usize },
+    /// The cell search failed (a Sinkhorn input it could not use).
+    #[error("cannot find the cells of the batch: {reason}")]
+    CellSearch { reason: String },
 }
 
 /// An archive of at most one elite per centroid of a CVT.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Archive {
     centroids: Centroids,
-    metric: Metric,
+    rule: CellRule,
     cells: Vec<Option<Elite>>,
     filled: usize,
 }
 
 impl Archive {
-    /// An empty archive over `centroids`, finding cells with `metric`.
-    pub fn new(centroids: Centroids, metric: Metric) -> Self {
+    /// An empty archive over `centroids`, finding cells with `rule` (a [`Metric`] or a
+    /// [`CellRule`]).
+    pub fn new(centroids: Centroids, rule: impl Into<CellRule>) -> Self {
         let cells = vec![None; centroids.len()];
         Self {
             centroids,
-            metric,
+            rule: rule.into(),
             cells,
             filled: 0,
         }
@@ -131,7 +214,7 @@ impl Archive {
         for e in &batch {
             flat.extend_from_slice(&e.descriptor);
         }
-        let cells = self.centroids.nearest_batch(&flat, self.metric);
+        let cells = self.rule.nearest_batch(&self.centroids, &flat)?;
         let mut out = Vec::with_capacity(batch.len());
         for (e, i) in batch.into_iter().zip(cells) {
             let slot = &mut self.cells[i];
@@ -211,9 +294,9 @@ impl Archive {
         &self.centroids
     }
 
-    /// The metric used to find cells.
-    pub fn metric(&self) -> Metric {
-        self.metric
+    /// How cells are found.
+    pub fn rule(&self) -> &CellRule {
+        &self.rule
     }
 
     /// Lowercase hex SHA-256 of the archive's contents.
@@ -282,6 +365,53 @@ fn validate(e: &Elite, dim: usize) -> Result<(), InvalidElite> {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn sinkhorn_cells_are_the_argmin_of_the_sinkhorn_costs() {
+        use crate::cvt::sample_dirichlet_ones;
+        use crate::sinkhorn::{Sinkhorn, all_costs};
+        let mut rng = crate::seed::rng(5);
+        let bins = 12;
+        // Occupancy centroids on a circle; the ground cost is their distances.
+        let points: Vec<f64> = (0..bins)
+            .flat_map(|i| {
+                let t = i as f64 / bins as f64 * std::f64::consts::TAU;
+                [t.cos(), t.sin()]
+            })
+            .collect();
+        let cost = Arc::new(CostMatrix::euclidean(&points, &points, 2).unwrap());
+        let config = SinkhornConfig::default();
+        let centroids = Centroids::new(bins, sample_dirichlet_ones(20, bins, &mut rng)).unwrap();
+        let rule = CellRule::Sinkhorn {
+            cost: cost.clone(),
+            config,
+        };
+        let mut archive = Archive::new(centroids.clone(), rule.clone());
+        let queries = sample_dirichlet_ones(16, bins, &mut rng);
+        let batch: Vec<Elite> = queries
+            .chunks_exact(bins)
+            .enumerate()
+            .map(|(i, q)| Elite {
+                genome: vec![i as f32],
+                fitness: i as f32,
+                descriptor: q.to_vec(),
+                reached_goal: None,
+                generation: 1,
+            })
+            .collect();
+        let inserted = archive.insert_batch(batch).unwrap();
+        let rows: Vec<&[f32]> = (0..centroids.len()).map(|i| centroids.row(i)).collect();
+        let mut ws = Sinkhorn::new(config).unwrap();
+        for (q, ins) in queries.chunks_exact(bins).zip(&inserted) {
+            let costs = all_costs(q, &rows, &cost, &mut ws).unwrap();
+            let best = (0..costs.len()).fold(0, |b, i| if costs[i] < costs[b] { i } else { b });
+            assert_eq!(ins.cell.0 as usize, best, "{costs:?}");
+            assert_eq!(rule.nearest(&centroids, q).unwrap(), best);
+        }
+        // The metric rules are untouched.
+        assert_eq!(CellRule::from(Metric::L1), CellRule::Metric(Metric::L1));
+        assert_ne!(CellRule::from(Metric::L1), rule);
+    }
 
     /// Cells at 0, 1, ..., k-1 on a line.
     fn line_archive(k: usize, metric: Metric) -> Archive {

@@ -6,6 +6,11 @@
 //!   under the Euclidean distance, ties to the lowest index; the descriptor is the vector of
 //!   counts divided by the number of pairs. With several episodes the pairs of all episodes
 //!   are pooled. The archive compares these histograms with the L1 distance.
+//! * [`DescriptorKind::OccupancySinkhorn`]: the same histogram, compared in the archive
+//!   with the Sinkhorn distance (thesis Section 6.1.4): the transport cost of the
+//!   entropic plan whose ground cost is the Euclidean distance between occupancy
+//!   centroids ([`crate::sinkhorn`]; `descriptor.sinkhorn_reg`, `sinkhorn_tol`,
+//!   `sinkhorn_max_iter`, POT's defaults 0.05, 1e-9 and 1000).
 //! * [`DescriptorKind::FinalXy`]: the environment's position after the last step, averaged
 //!   over episodes.
 //! * [`DescriptorKind::LastStateAction`]: `(tanh(s_m), tanh(a_m))` of the last recorded step
@@ -25,6 +30,14 @@
 //!   taken and `s_|tau|` the observation after the last step, so for `K ≥ 3` the
 //!   formula picks `s_0` first and `s_|tau|` last; only for `K = 2` would the last index be
 //!   `|tau| + 1`, which is taken as `|tau|` ([`snapshot_index`]). Averaged over episodes.
+//! * [`DescriptorKind::Signature`]: the signature of depth `k` (`descriptor.signature_depth`,
+//!   thesis Section 4.1.4) of the piecewise-linear path through the `tanh`-squashed
+//!   state-action pairs `(tanh(s_t), tanh(a_t))`, `t = 0..|tau|`, in iisignature's layout
+//!   without the level-0 term ([`crate::signature`]); the mean over episodes (thesis Table
+//!   4.1, "Mean of Signatures"). Its nominal box, where the archive's CVT samples, is
+//!   `[-2^j/j!, 2^j/j!]` for the entries of level `j`: the range of a path in `[-1, 1]^d`
+//!   monotone in every coordinate. Other paths can leave it, which only puts them in the
+//!   nearest cell.
 //! * [`DescriptorKind::Random`]: `random_dim` values uniform in `[0, 1)`, drawn from
 //!   `seed::rng(seed::derive(task_seed, Stream::Task, &[u64::MAX]))`; a baseline that
 //!   ignores behaviour.
@@ -34,10 +47,15 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
+use std::sync::Arc;
+
+use crate::archive::CellRule;
 use crate::cvt::{Centroids, Metric};
 use crate::env::Environment;
 use crate::rollout::Episode;
 use crate::seed::{self, Stream};
+use crate::signature::{SignatureError, SignatureWorkspace, signature_len};
+use crate::sinkhorn::{CostMatrix, SinkhornConfig};
 
 /// Which behavioural descriptor to compute.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -46,6 +64,8 @@ pub enum DescriptorKind {
     /// Occupancy histogram over state-action centroids, compared with L1.
     #[default]
     OccupancyL1,
+    /// Occupancy histogram, compared with the Sinkhorn distance.
+    OccupancySinkhorn,
     /// Final planar position.
     FinalXy,
     /// `tanh`-squashed state and action of the last step.
@@ -54,6 +74,8 @@ pub enum DescriptorKind {
     FeetContact,
     /// `tanh`-squashed states at `K` instants of the episode (thesis Definition 19).
     Snapshots,
+    /// Truncated signature of the `tanh`-squashed state-action path.
+    Signature,
     /// Uniform noise derived from the task seed.
     Random,
 }
@@ -76,7 +98,26 @@ pub struct DescriptorConfig {
     /// serialise as before it existed).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub snapshots: Option<usize>,
+    /// Depth `k` of the `signature` descriptor; `None` is [`DEFAULT_SIGNATURE_DEPTH`] (left
+    /// out of the JSON).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub signature_depth: Option<usize>,
+    /// Entropic regularisation of `occupancy_sinkhorn`; `None` is
+    /// [`crate::sinkhorn::DEFAULT_REG`] (left out of the JSON).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sinkhorn_reg: Option<f64>,
+    /// Stopping threshold of `occupancy_sinkhorn` on the marginal violation; `None` is
+    /// [`crate::sinkhorn::DEFAULT_TOL`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sinkhorn_tol: Option<f64>,
+    /// Iteration cap of `occupancy_sinkhorn`; `None` is
+    /// [`crate::sinkhorn::DEFAULT_MAX_ITER`].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sinkhorn_max_iter: Option<usize>,
 }
+
+/// Default depth of the signature descriptor (the thesis's *Signature Depth 3*).
+pub const DEFAULT_SIGNATURE_DEPTH: usize = 3;
 
 /// Default `K` of the snapshots descriptor (the thesis's *20 Snapshots*).
 pub const DEFAULT_SNAPSHOTS: usize = 20;
@@ -95,6 +136,10 @@ impl Default for DescriptorConfig {
             occupancy_cvt_samples: 50_000,
             random_dim: 2,
             snapshots: None,
+            signature_depth: None,
+            sinkhorn_reg: None,
+            sinkhorn_tol: None,
+            sinkhorn_max_iter: None,
         }
     }
 }
@@ -141,6 +186,12 @@ pub enum DescriptorError {
         /// Configured centroids.
         centroids: usize,
     },
+    /// A Sinkhorn parameter or the ground cost is invalid.
+    #[error("occupancy_sinkhorn: {0}")]
+    Sinkhorn(String),
+    /// The signature descriptor's shape is invalid.
+    #[error("signature descriptor: {0}")]
+    Signature(#[from] SignatureError),
     /// The snapshots descriptor needs at least two snapshots.
     #[error("snapshots must be at least 2, got {got}")]
     TooFewSnapshots {
@@ -215,13 +266,23 @@ impl DescriptorConfig {
     /// Dimension of the descriptor in `env`.
     pub fn dim(&self, env: &dyn Environment) -> usize {
         match self.kind {
-            DescriptorKind::OccupancyL1 => self.occupancy_centroids,
+            DescriptorKind::OccupancyL1 | DescriptorKind::OccupancySinkhorn => {
+                self.occupancy_centroids
+            }
             DescriptorKind::FinalXy => 2,
             DescriptorKind::LastStateAction => env.obs_dim() + env.action_dim(),
             DescriptorKind::FeetContact => env.feet(),
             DescriptorKind::Snapshots => self.snapshot_count() * env.obs_dim(),
+            DescriptorKind::Signature => {
+                signature_len(Self::occupancy_dim(env), self.signature_depth()).unwrap_or(0)
+            }
             DescriptorKind::Random => self.random_dim,
         }
+    }
+
+    /// Depth of the signature descriptor.
+    pub fn signature_depth(&self) -> usize {
+        self.signature_depth.unwrap_or(DEFAULT_SIGNATURE_DEPTH)
     }
 
     /// `K` of the snapshots descriptor.
@@ -233,9 +294,11 @@ impl DescriptorConfig {
     pub fn space(&self, env: &dyn Environment) -> Result<DescriptorSpace, DescriptorError> {
         self.validate()?;
         Ok(match self.kind {
-            DescriptorKind::OccupancyL1 => DescriptorSpace::Simplex {
-                dim: self.occupancy_centroids,
-            },
+            DescriptorKind::OccupancyL1 | DescriptorKind::OccupancySinkhorn => {
+                DescriptorSpace::Simplex {
+                    dim: self.occupancy_centroids,
+                }
+            }
             DescriptorKind::FinalXy => {
                 let (low, high) = env
                     .position_bounds()
@@ -251,6 +314,21 @@ impl DescriptorConfig {
                     low: vec![-1.0; d],
                     high: vec![1.0; d],
                 }
+            }
+            DescriptorKind::Signature => {
+                let d = Self::occupancy_dim(env);
+                let depth = self.signature_depth();
+                signature_len(d, depth)?;
+                let mut low = Vec::new();
+                let mut high = Vec::new();
+                let mut bound = 1.0f64;
+                for level in 1..=depth {
+                    bound *= 2.0 / level as f64;
+                    let entries = d.pow(u32::try_from(level).unwrap_or(u32::MAX));
+                    low.extend(std::iter::repeat_n(-bound as f32, entries));
+                    high.extend(std::iter::repeat_n(bound as f32, entries));
+                }
+                DescriptorSpace::Box { low, high }
             }
             DescriptorKind::FeetContact => {
                 let feet = env.feet();
@@ -269,12 +347,44 @@ impl DescriptorConfig {
         })
     }
 
-    /// Distance the archive uses between descriptors: L1 for occupancy, L2 otherwise.
+    /// Metric the archive uses between descriptors: L1 for occupancy, L2 otherwise
+    /// (`occupancy_sinkhorn` finds cells with [`DescriptorConfig::cell_rule`] instead).
     pub fn archive_metric(&self) -> Metric {
         match self.kind {
-            DescriptorKind::OccupancyL1 => Metric::L1,
+            DescriptorKind::OccupancyL1 | DescriptorKind::OccupancySinkhorn => Metric::L1,
             _ => Metric::L2,
         }
+    }
+
+    /// The Sinkhorn iteration parameters of `occupancy_sinkhorn`.
+    pub fn sinkhorn_config(&self) -> SinkhornConfig {
+        let defaults = SinkhornConfig::default();
+        SinkhornConfig {
+            reg: self.sinkhorn_reg.unwrap_or(defaults.reg),
+            tol: self.sinkhorn_tol.unwrap_or(defaults.tol),
+            max_iter: self.sinkhorn_max_iter.unwrap_or(defaults.max_iter),
+        }
+    }
+
+    /// How the archive finds cells: [`DescriptorConfig::archive_metric`], or for
+    /// `occupancy_sinkhorn` the Sinkhorn distance with the Euclidean distances between
+    /// the `occupancy` centroids as ground cost.
+    pub fn cell_rule(&self, occupancy: Option<&Centroids>) -> Result<CellRule, DescriptorError> {
+        if self.kind != DescriptorKind::OccupancySinkhorn {
+            return Ok(CellRule::Metric(self.archive_metric()));
+        }
+        let centroids = occupancy.ok_or(DescriptorError::MissingOccupancy)?;
+        let points: Vec<f64> = centroids.as_slice().iter().map(|&v| f64::from(v)).collect();
+        let cost = CostMatrix::euclidean(&points, &points, centroids.dim())
+            .map_err(|e| DescriptorError::Sinkhorn(e.to_string()))?;
+        let config = self.sinkhorn_config();
+        config
+            .validate()
+            .map_err(|e| DescriptorError::Sinkhorn(e.to_string()))?;
+        Ok(CellRule::Sinkhorn {
+            cost: Arc::new(cost),
+            config,
+        })
     }
 
     /// Dimension `ds + da` of the state-action space `[-1, 1]^(ds + da)` of the occupancy
@@ -285,13 +395,21 @@ impl DescriptorConfig {
 
     /// True when the descriptor needs occupancy centroids.
     pub fn needs_occupancy_centroids(&self) -> bool {
-        self.kind == DescriptorKind::OccupancyL1
+        matches!(
+            self.kind,
+            DescriptorKind::OccupancyL1 | DescriptorKind::OccupancySinkhorn
+        )
     }
 
     /// Checks the parameters of the configured kind.
     pub fn validate(&self) -> Result<(), DescriptorError> {
         match self.kind {
-            DescriptorKind::OccupancyL1 => {
+            DescriptorKind::OccupancyL1 | DescriptorKind::OccupancySinkhorn => {
+                if self.kind == DescriptorKind::OccupancySinkhorn {
+                    self.sinkhorn_config()
+                        .validate()
+                        .map_err(|e| DescriptorError::Sinkhorn(e.to_string()))?;
+                }
                 if self.occupancy_centroids == 0 {
                     return Err(DescriptorError::ZeroCentroids);
                 }
@@ -304,6 +422,9 @@ impl DescriptorConfig {
             }
             DescriptorKind::Random if self.random_dim == 0 => {
                 return Err(DescriptorError::ZeroRandomDim);
+            }
+            DescriptorKind::Signature if self.signature_depth() == 0 => {
+                return Err(DescriptorError::Signature(SignatureError::ZeroDepth));
             }
             DescriptorKind::Snapshots if self.snapshot_count() < 2 => {
                 return Err(DescriptorError::TooFewSnapshots {
@@ -591,6 +712,12 @@ enum State {
     Mean {
         sums: Vec<f64>,
     },
+    /// Sums of the per-episode signatures, and the running signature of the episode.
+    Signature {
+        sums: Vec<f64>,
+        path: SignatureWorkspace,
+        point: Vec<f32>,
+    },
     Random {
         dim: usize,
     },
@@ -622,7 +749,7 @@ impl DescriptorAccumulator {
         config.space(env)?;
         let (obs_dim, action_dim) = (env.obs_dim(), env.action_dim());
         let state = match config.kind {
-            DescriptorKind::OccupancyL1 => {
+            DescriptorKind::OccupancyL1 | DescriptorKind::OccupancySinkhorn => {
                 let centroids = occupancy.ok_or(DescriptorError::MissingOccupancy)?;
                 let expected_dim = DescriptorConfig::occupancy_dim(env);
                 if centroids.dim() != expected_dim || centroids.len() != config.occupancy_centroids
@@ -647,6 +774,15 @@ impl DescriptorAccumulator {
             | DescriptorKind::Snapshots => State::Mean {
                 sums: vec![0.0; config.dim(env)],
             },
+            DescriptorKind::Signature => {
+                let d = DescriptorConfig::occupancy_dim(env);
+                let path = SignatureWorkspace::new(d, config.signature_depth())?;
+                State::Signature {
+                    sums: vec![0.0; path.len()],
+                    path,
+                    point: vec![0.0; d],
+                }
+            }
             DescriptorKind::Random => State::Random {
                 dim: config.random_dim,
             },
@@ -670,7 +806,7 @@ impl DescriptorAccumulator {
     pub fn dim(&self) -> usize {
         match &self.state {
             State::Occupancy { counts, .. } => counts.len(),
-            State::Mean { sums } => sums.len(),
+            State::Mean { sums } | State::Signature { sums, .. } => sums.len(),
             State::Random { dim } => *dim,
         }
     }
@@ -683,7 +819,7 @@ impl DescriptorAccumulator {
                 counts.fill(0);
                 *pairs = 0;
             }
-            State::Mean { sums } => sums.fill(0.0),
+            State::Mean { sums } | State::Signature { sums, .. } => sums.fill(0.0),
             State::Random { .. } => {}
         }
     }
@@ -769,6 +905,16 @@ impl DescriptorAccumulator {
                     }
                 }
             },
+            State::Signature { path, point, sums } => {
+                path.reset();
+                for t in 0..episode.len() {
+                    squash_pair(episode.observation(t), episode.action(t), point);
+                    path.push_point(point)?;
+                }
+                for (s, &v) in sums.iter_mut().zip(path.signature()) {
+                    *s += v;
+                }
+            }
             State::Random { .. } => {}
         }
         self.episodes += 1;
@@ -786,7 +932,7 @@ impl DescriptorAccumulator {
                 let n = *pairs as f64;
                 out.extend(counts.iter().map(|&c| (f64::from(c) / n) as f32));
             }
-            State::Mean { sums } => {
+            State::Mean { sums } | State::Signature { sums, .. } => {
                 let n = f64::from(self.episodes);
                 out.extend(sums.iter().map(|&s| (s / n) as f32));
             }
@@ -1290,6 +1436,63 @@ mod tests {
         // Unset, K is left out of the JSON.
         let json = serde_json::to_string(&DescriptorConfig::default()).unwrap();
         assert!(!json.contains("snapshots"), "{json}");
+    }
+
+    #[test]
+    fn signature_is_the_mean_signature_of_the_squashed_state_action_paths() {
+        use crate::env::{EnvConfig, make};
+        use crate::policy::{MlpLayout, Policy, PolicyConfig, init_genome};
+        use crate::rollout::rollout;
+        let mut env = make(&EnvConfig::default()).unwrap();
+        let layout = MlpLayout::new(2, &[8], 2).unwrap();
+        let genome = init_genome(&layout, &PolicyConfig::default(), &mut seed::rng(2));
+        let mut policy = Policy::new(layout, env.action_low(), env.action_high()).unwrap();
+        let mut episodes = [Episode::default(), Episode::default()];
+        for (i, ep) in episodes.iter_mut().enumerate() {
+            rollout(env.as_mut(), &mut policy, &genome, 20 + i as u64, ep).unwrap();
+        }
+        for depth in [1, 2, 3] {
+            let config = DescriptorConfig {
+                kind: DescriptorKind::Signature,
+                signature_depth: Some(depth),
+                ..Default::default()
+            };
+            let len: usize = (1..=depth).map(|j| 4usize.pow(j as u32)).sum();
+            assert_eq!(config.dim(env.as_ref()), len);
+            let DescriptorSpace::Box { low, high } = config.space(env.as_ref()).unwrap() else {
+                panic!("signature space is a box");
+            };
+            assert_eq!((low.len(), high.len()), (len, len));
+            assert_eq!((low[0], high[0]), (-2.0, 2.0));
+            // The top level's bound is 2^k / k!: 2, 2, 4/3.
+            let top = [2.0f32, 2.0, (8.0f64 / 6.0) as f32][depth - 1];
+            assert_eq!((low[len - 1], high[len - 1]), (-top, top));
+            let mut acc = DescriptorAccumulator::new(&config, env.as_ref(), None).unwrap();
+            let mut ws = SignatureWorkspace::new(4, depth).unwrap();
+            let mut expected = vec![0.0f64; len];
+            for ep in &episodes {
+                acc.add_episode(ep).unwrap();
+                let mut path = Vec::new();
+                let mut point = [0.0f32; 4];
+                for t in 0..ep.len() {
+                    squash_pair(ep.observation(t), ep.action(t), &mut point);
+                    path.extend_from_slice(&point);
+                }
+                for (e, v) in expected.iter_mut().zip(ws.compute(&path).unwrap()) {
+                    *e += v;
+                }
+            }
+            let mut out = Vec::new();
+            acc.finish(0, &mut out).unwrap();
+            let expected: Vec<f32> = expected.iter().map(|&v| (v / 2.0) as f32).collect();
+            assert_eq!(out, expected, "depth {depth}");
+        }
+        let bad = DescriptorConfig {
+            kind: DescriptorKind::Signature,
+            signature_depth: Some(0),
+            ..Default::default()
+        };
+        assert!(bad.validate().is_err());
     }
 
     proptest! {

@@ -429,7 +429,7 @@ impl RunConfig {
                 ),
             ));
         }
-        if self.descriptor.kind == DescriptorKind::OccupancyL1 {
+        if self.descriptor.needs_occupancy_centroids() {
             positive(
                 "descriptor.occupancy_centroids",
                 self.descriptor.occupancy_centroids as u64,
@@ -476,6 +476,25 @@ impl RunConfig {
         let spec = self.evaluation_spec();
         spec.validate()
             .map_err(|e| ConfigError::key("evaluation", e.to_string()))?;
+        let dim = spec
+            .descriptor_dim()
+            .map_err(|e| ConfigError::key("evaluation", e.to_string()))?;
+        // The archive's CVT samples, its centroids and one batch of offspring descriptors
+        // are held as f32 at once.
+        let rows = self.archive.cvt_samples + self.archive.cells + self.emitter.batch_size;
+        let bytes = (rows as u128) * (dim as u128) * 4;
+        if bytes > MAX_DESCRIPTOR_BYTES {
+            return Err(ConfigError::key(
+                "archive.cvt_samples",
+                format!(
+                    "descriptors of dimension {dim} for {rows} CVT samples, cells and offspring \
+                     need {:.1} GiB, more than the {} GiB allowed; lower archive.cvt_samples \
+                     or the descriptor's dimension (e.g. descriptor.signature_depth)",
+                    bytes as f64 / (1u64 << 30) as f64,
+                    MAX_DESCRIPTOR_BYTES >> 30
+                ),
+            ));
+        }
         Ok(())
     }
 
@@ -490,6 +509,10 @@ impl RunConfig {
         }
     }
 }
+
+/// Largest memory a run's descriptors (CVT samples, centroids, one offspring batch) may
+/// take: 4 GiB.
+pub const MAX_DESCRIPTOR_BYTES: u128 = 4 << 30;
 
 /// serde reports an unknown field at its parent's path; name the field itself.
 fn unknown_field_key(path: &str, message: &str) -> Option<String> {

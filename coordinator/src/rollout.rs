@@ -392,6 +392,7 @@ fn replay_elite(request: &Request, stored: StoredElite) -> anyhow::Result<Episod
                 && c.len() == config.descriptor.occupancy_centroids
         })
     };
+    let run_occupancy_for_cells = run_occupancy.clone();
     let occupancy = run_occupancy.filter(fits);
     let seed = request.seed.or(task.map(|t| t.episode_seed)).unwrap_or(0);
     let task_seed = task.map_or(seed, |t| t.seed);
@@ -411,9 +412,17 @@ fn replay_elite(request: &Request, stored: StoredElite) -> anyhow::Result<Episod
             elite.cell
         )
     })?;
-    let episode_cell = (same_descriptor && trace.descriptor.len() == archive.dim())
-        .then(|| archive.nearest(&trace.descriptor, run_config.descriptor.archive_metric()))
-        .and_then(|c| u32::try_from(c).ok());
+    let episode_cell = if same_descriptor && trace.descriptor.len() == archive.dim() {
+        let rule = run_config
+            .descriptor
+            .cell_rule(run_occupancy_for_cells.as_ref())
+            .with_context(|| format!("run {run_id}: the archive's cell rule"))?;
+        rule.nearest(&archive, &trace.descriptor)
+            .ok()
+            .and_then(|c| u32::try_from(c).ok())
+    } else {
+        None
+    };
     let source = SourceRecord::Elite {
         db: db.display().to_string(),
         run: run_id,

@@ -179,9 +179,13 @@ fn finish(
     centroids: Centroids,
     occupancy: Option<Centroids>,
 ) -> Result<PreparedRun, SetupError> {
+    let rule = config
+        .descriptor
+        .cell_rule(occupancy.as_ref())
+        .map_err(|e| SetupError::Config(e.to_string()))?;
     let spec = SpecBundle::new(config.evaluation_spec(), occupancy)
         .map_err(|e| SetupError::Config(e.to_string()))?;
-    let archive = Archive::new(centroids, config.descriptor.archive_metric());
+    let archive = Archive::new(centroids, rule);
     Ok(PreparedRun {
         config,
         spec: Arc::new(spec),

@@ -40,6 +40,10 @@ fn main() -> std::process::ExitCode {
             embedded_and_remote_workers_agree,
         ),
         trial(
+            "every_descriptor_runs_point_maze",
+            every_descriptor_runs_point_maze,
+        ),
+        trial(
             "rapier_environments_agree_across_workers",
             rapier_environments_agree_across_workers,
         ),
@@ -311,6 +315,27 @@ fn rapier_environments_agree_across_workers() -> anyhow::Result<()> {
             one == remote,
             "{env}: embedded: {one}, remote workers: {remote}"
         );
+    }
+    Ok(())
+}
+
+/// `elites run` completes PointMaze with every descriptor, each reproducibly.
+fn every_descriptor_runs_point_maze() -> anyhow::Result<()> {
+    for kind in [
+        "occupancy_l1",
+        "occupancy_sinkhorn",
+        "final_xy",
+        "last_state_action",
+        "snapshots",
+        "signature",
+        "random",
+    ] {
+        let config = small_config(GENERATIONS)
+            .replace("kind = \"occupancy_l1\"", &format!("kind = \"{kind}\""));
+        let one = run_embedded_config(&config, Algo::MapElites, 1, &[])
+            .with_context(|| format!("descriptor {kind}"))?;
+        let two = run_embedded_config(&config, Algo::MapElites, 2, &[])?;
+        ensure!(one == two, "{kind}: 1 worker {one}, 2 workers {two}");
     }
     Ok(())
 }

@@ -1,0 +1,918 @@
+//! Dynamic time warping (thesis eq. 4.3) and FastDTW (Salvador & Chan 2007) between
+//! multivariate time series of possibly different lengths.
+//!
+//! Exact DTW: `D[0][0] = 0`, `D[i][0] = D[0][j] = inf`,
+//! `D[i][j] = c(x_{i-1}, y_{j-1}) + min(D[i-1][j-1], D[i-1][j], D[i][j-1])`, and the
+//! distance is `D[n][m]`: the sum of point costs along an optimal warping path, with no
+//! window and no normalisation. The point cost `c` is [`PointMetric::L1`] or
+//! [`PointMetric::L2`], summed over coordinates in order. The distance alone needs two
+//! rows of `D` ([`DtwWorkspace::dtw`]); the warping path needs the whole matrix
+//! ([`DtwWorkspace::dtw_with_path`]).
+//!
+//! FastDTW follows the PyPI `fastdtw` 0.3.4 package step for step, so that its
+//! approximate value is reproduced bit for bit: if either series has fewer than
+//! `radius + 2` points, exact DTW; otherwise both series are coarsened by averaging
+//! consecutive pairs (`(x[2i] + x[2i+1]) / 2`, an odd last point dropped), FastDTW
+//! recurses on the coarse pair, the coarse warping path is widened by `radius` cells in
+//! every direction, each coarse cell becomes its 2x2 block of fine cells, and DTW is
+//! run inside that window. Its path breaks exact ties of `c + D[...]` as the package
+//! does: `(i-1, j)` first, then `(i, j-1)`, then the diagonal. The result is the cost of
+//! a valid warping path, so it is never below exact DTW, and equals it when
+//! `radius + 2 > min(n, m)` (no coarsening at all).
+//!
+//! All buffers live in a [`DtwWorkspace`]; once grown, repeated calls do not allocate.
+//!
+//! The thesis aggregates several episodes for DTW by the mean episode (Section 4.2.4,
+//! Table 4.1 "Mean of Episodes": the mean of each time step over the episodes, which
+//! needs episodes of equal length): [`mean_episode`].
+
+/// Errors of DTW and FastDTW.
+#[derive(Debug, Clone, thiserror::Error, PartialEq, Eq)]
+pub enum DtwError {
+    /// The point dimension is zero.
+    #[error("time series need a dimension of at least 1")]
+    ZeroDimension,
+    /// The flat buffer does not hold a whole number of points.
+    #[error("series buffer of {len} values is not a multiple of dimension {dim}")]
+    BadShape { len: usize, dim: usize },
+    /// A series has no point.
+    #[error("time series has no points")]
+    Empty,
+    /// A coordinate is NaN or infinite.
+    #[error("series value {index} is not finite")]
+    NotFinite { index: usize },
+    /// The two series have different point dimensions.
+    #[error("series dimensions differ: {x} and {y}")]
+    DimensionMismatch { x: usize, y: usize },
+    /// FastDTW's window does not reach the last cell (radius 0 with an odd length: the
+    /// dropped last point is never covered; `fastdtw` 0.3.4 raises here too).
+    #[error("FastDTW window of radius {radius} does not reach the end of the series")]
+    WindowMissesEnd { radius: usize },
+    /// The mean of no episode was asked for.
+    #[error("no episode to average")]
+    NoEpisodes,
+    /// Episodes to average differ in length or dimension.
+    #[error(
+        "episode {episode} has {len} points of dimension {dim}, expected {expected_len} of {expected_dim}"
+    )]
+    EpisodeShape {
+        episode: usize,
+        len: usize,
+        dim: usize,
+        expected_len: usize,
+        expected_dim: usize,
+    },
+}
+
+/// The cost of matching two points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PointMetric {
+    /// `sum_k |a_k - b_k|` (the thesis's Figure 4.2, `fastdtw`'s `dist=1`).
+    L1,
+    /// `sqrt(sum_k (a_k - b_k)^2)` (`fastdtw`'s `dist=2`).
+    L2,
+}
+
+impl PointMetric {
+    /// The cost of matching `a` with `b` (equal lengths), coordinates summed in order.
+    #[inline]
+    pub fn cost(self, a: &[f64], b: &[f64]) -> f64 {
+        match self {
+            Self::L1 => a.iter().zip(b).fold(0.0, |s, (x, y)| s + (x - y).abs()),
+            Self::L2 => a
+                .iter()
+                .zip(b)
+                .fold(0.0, |s, (x, y)| {
+                    let d = x - y;
+                    s + d * d
+                })
+                .sqrt(),
+        }
+    }
+}
+
+/// A validated, borrowed time series: `len` points of dimension `dim`, row-major.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Series<'a> {
+    data: &'a [f64],
+    dim: usize,
+}
+
+impl<'a> Series<'a> {
+    /// Wraps `data` (row-major, `points x dim`); needs at least one point and finite
+    /// values.
+    pub fn new(data: &'a [f64], dim: usize) -> Result<Self, DtwError> {
+        if dim == 0 {
+            return Err(DtwError::ZeroDimension);
+        }
+        if !data.len().is_multiple_of(dim) {
+            return Err(DtwError::BadShape {
+                len: data.len(),
+                dim,
+            });
+        }
+        if data.is_empty() {
+            return Err(DtwError::Empty);
+        }
+        if let Some(index) = data.iter().position(|v| !v.is_finite()) {
+            return Err(DtwError::NotFinite { index });
+        }
+        Ok(Self { data, dim })
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.data.len() / self.dim
+    }
+
+    /// Always false: a series has at least one point.
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+
+    /// Point dimension.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    /// The flat row-major values.
+    pub fn data(&self) -> &'a [f64] {
+        self.data
+    }
+
+    /// Point `i` (panics if out of range, like slice indexing).
+    pub fn point(&self, i: usize) -> &'a [f64] {
+        &self.data[i * self.dim..(i + 1) * self.dim]
+    }
+}
+
+fn check_dims(x: &Series<'_>, y: &Series<'_>) -> Result<(), DtwError> {
+    if x.dim != y.dim {
+        return Err(DtwError::DimensionMismatch { x: x.dim, y: y.dim });
+    }
+    Ok(())
+}
+
+/// Runs `$body` with `$cost` bound to the point cost of `$metric` in dimension `$dim`:
+/// unrolled for dimensions 1 to 8, generic above. All variants sum in coordinate order, so
+/// they give the same bits as [`PointMetric::cost`].
+macro_rules! with_cost {
+    ($metric:expr, $dim:expr, $cost:ident => $body:expr) => {
+        match ($metric, $dim) {
+            (PointMetric::L1, 1) => {
+                let $cost = fixed_cost::<1, false>;
+                $body
+            }
+            (PointMetric::L1, 2) => {
+                let $cost = fixed_cost::<2, false>;
+                $body
+            }
+            (PointMetric::L1, 3) => {
+                let $cost = fixed_cost::<3, false>;
+                $body
+            }
+            (PointMetric::L1, 4) => {
+                let $cost = fixed_cost::<4, false>;
+                $body
+            }
+            (PointMetric::L1, 5) => {
+                let $cost = fixed_cost::<5, false>;
+                $body
+            }
+            (PointMetric::L1, 6) => {
+                let $cost = fixed_cost::<6, false>;
+                $body
+            }
+            (PointMetric::L1, 7) => {
+                let $cost = fixed_cost::<7, false>;
+                $body
+            }
+            (PointMetric::L1, 8) => {
+                let $cost = fixed_cost::<8, false>;
+                $body
+            }
+            (PointMetric::L2, 1) => {
+                let $cost = fixed_cost::<1, true>;
+                $body
+            }
+            (PointMetric::L2, 2) => {
+                let $cost = fixed_cost::<2, true>;
+                $body
+            }
+            (PointMetric::L2, 3) => {
+                let $cost = fixed_cost::<3, true>;
+                $body
+            }
+            (PointMetric::L2, 4) => {
+                let $cost = fixed_cost::<4, true>;
+                $body
+            }
+            (PointMetric::L2, 5) => {
+                let $cost = fixed_cost::<5, true>;
+                $body
+            }
+            (PointMetric::L2, 6) => {
+                let $cost = fixed_cost::<6, true>;
+                $body
+            }
+            (PointMetric::L2, 7) => {
+                let $cost = fixed_cost::<7, true>;
+                $body
+            }
+            (PointMetric::L2, 8) => {
+                let $cost = fixed_cost::<8, true>;
+                $body
+            }
+            (metric, _) => {
+                let $cost = |a: &[f64], b: &[f64]| metric.cost(a, b);
+                $body
+            }
+        }
+    };
+}
+
+/// [`PointMetric::cost`] for points of exactly `D` coordinates (L2 if `L2`, else L1).
+#[inline(always)]
+fn fixed_cost<const D: usize, const L2: bool>(a: &[f64], b: &[f64]) -> f64 {
+    let (a, b) = (&a[..D], &b[..D]);
+    let mut s = 0.0;
+    for k in 0..D {
+        let t = a[k] - b[k];
+        s += if L2 { t * t } else { t.abs() };
+    }
+    if L2 { s.sqrt() } else { s }
+}
+
+/// `out[j] = cost(a, y_j)` for all `j`, with `y_t` the `d x m` transpose of `y`.
+/// Coordinates are summed in order from 0, as in [`PointMetric::cost`].
+fn cost_row(metric: PointMetric, a: &[f64], y_t: &[f64], out: &mut [f64]) {
+    let m = out.len();
+    out.fill(0.0);
+    for (&ak, yk) in a.iter().zip(y_t.chunks_exact(m)) {
+        match metric {
+            PointMetric::L1 => {
+                for (s, &v) in out.iter_mut().zip(yk) {
+                    *s += (ak - v).abs();
+                }
+            }
+            PointMetric::L2 => {
+                for (s, &v) in out.iter_mut().zip(yk) {
+                    let t = ak - v;
+                    *s += t * t;
+                }
+            }
+        }
+    }
+    if metric == PointMetric::L2 {
+        for s in out.iter_mut() {
+            *s = s.sqrt();
+        }
+    }
+}
+
+/// `R` rows of two-row DTW from their point costs (`R x m`, row-major): `prev` is the row
+/// of `D` above the block, `out` receives the block's last row. In step `t`, row `r`
+/// computes column `c = t - r`; `v1[r]` and `v2[r]` are row `r`'s values of the last two
+/// steps (inf before the row starts: `D[i][0]`).
+#[inline(always)]
+fn row_block<const R: usize>(costs: &[f64], prev: &[f64], out: &mut [f64]) {
+    let inf = f64::INFINITY;
+    let m = prev.len() - 1;
+    let (mut v1, mut v2) = ([inf; R], [inf; R]);
+    out[0] = inf;
+    // Steps where some row is before its first or past its last column...
+    let edge = |t: usize, v1: &[f64; R], v2: &[f64; R]| {
+        let mut new = [inf; R];
+        for r in 0..R {
+            let Some(c) = t.checked_sub(r).filter(|&c| c < m) else {
+                continue;
+            };
+            let (up, diag) = if r == 0 {
+                (prev[c + 1], prev[c])
+            } else {
+                (v1[r - 1], v2[r - 1])
+            };
+            new[r] = costs[r * m + c] + diag.min(up).min(v1[r]);
+        }
+        new
+    };
+    let middle = (R - 1)..m.max(R - 1);
+    for t in 0..m + R - 1 {
+        let new = if middle.contains(&t) {
+            // ...and the steps where every row is inside (no branches).
+            let mut new = [inf; R];
+            new[0] = costs[t] + prev[t].min(prev[t + 1]).min(v1[0]);
+            for r in 1..R {
+                new[r] = costs[r * m + t - r] + v2[r - 1].min(v1[r - 1]).min(v1[r]);
+            }
+            new
+        } else {
+            edge(t, &v1, &v2)
+        };
+        if let Some(c) = t.checked_sub(R - 1) {
+            out[c + 1] = new[R - 1];
+        }
+        v2 = v1;
+        v1 = new;
+    }
+}
+
+/// Moves of the FastDTW matrix, in `fastdtw`'s order of preference.
+const UP: u8 = 0;
+const LEFT: u8 = 1;
+const DIAG: u8 = 2;
+
+/// Reusable buffers of DTW and FastDTW.
+#[derive(Debug, Clone, Default)]
+pub struct DtwWorkspace {
+    prev: Vec<f64>,
+    curr: Vec<f64>,
+    /// `y` transposed (`d x m`) and the point costs of a block of rows, for exact DTW.
+    y_t: Vec<f64>,
+    costs: Vec<f64>,
+    matrix: Vec<f64>,
+    /// Coarsened series of levels 1.. for x and y, concatenated.
+    coarse_x: Vec<f64>,
+    coarse_y: Vec<f64>,
+    /// Per level: (offset in coarse_x, len x, offset in coarse_y, len y).
+    levels: Vec<(usize, usize, usize, usize)>,
+    /// Window of the current level: per row the column range `[lo, hi)` and the offset
+    /// of its first cell in `cells`.
+    rows: Vec<(usize, usize, usize)>,
+    cells: Vec<f64>,
+    moves: Vec<u8>,
+    /// Per coarse row, the first and last column of the coarse path.
+    row_span: Vec<(usize, usize)>,
+    path: Vec<(usize, usize)>,
+}
+
+impl DtwWorkspace {
+    /// An empty workspace; it grows to the largest problem it has seen.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Exact DTW distance `D[n][m]` with two rows of memory.
+    pub fn dtw(
+        &mut self,
+        x: Series<'_>,
+        y: Series<'_>,
+        metric: PointMetric,
+    ) -> Result<f64, DtwError> {
+        check_dims(&x, &y)?;
+        Ok(self.dtw_rows(x, y, metric))
+    }
+
+    /// Two-row DTW. The point costs of four rows are computed first, column-vectorised
+    /// over `y` transposed (coordinates still summed in order, so the same bits as
+    /// [`PointMetric::cost`]); then the four rows advance on a skewed front (row `r` of a
+    /// block at column `t - r` in step `t`), so that four independent dependency chains
+    /// overlap. Every cell sees the same operands as in the plain row loop.
+    fn dtw_rows(&mut self, x: Series<'_>, y: Series<'_>, metric: PointMetric) -> f64 {
+        const R: usize = 4;
+        let (n, m, d) = (x.len(), y.len(), x.dim);
+        self.prev.clear();
+        self.prev.resize(m + 1, f64::INFINITY);
+        self.curr.clear();
+        self.curr.resize(m + 1, f64::INFINITY);
+        self.prev[0] = 0.0;
+        self.y_t.clear();
+        self.y_t.resize(d * m, 0.0);
+        for (j, point) in y.data.chunks_exact(d).enumerate() {
+            for (k, &v) in point.iter().enumerate() {
+                self.y_t[k * m + j] = v;
+            }
+        }
+        self.costs.clear();
+        self.costs.resize(R * m, 0.0);
+        let mut i = 0;
+        while i < n {
+            let rows = (n - i).min(R);
+            for (r, costs) in self.costs.chunks_exact_mut(m).take(rows).enumerate() {
+                cost_row(metric, x.point(i + r), &self.y_t, costs);
+            }
+            if rows == R {
+                row_block::<R>(&self.costs, &self.prev, &mut self.curr);
+                std::mem::swap(&mut self.prev, &mut self.curr);
+            } else {
+                for costs in self.costs.chunks_exact(m).take(rows) {
+                    row_block::<1>(costs, &self.prev, &mut self.curr);
+                    std::mem::swap(&mut self.prev, &mut self.curr);
+                }
+            }
+            i += rows;
+        }
+        self.prev[m]
+    }
+
+    /// Exact DTW distance and an optimal warping path: 0-based `(i, j)` pairs from
+    /// `(0, 0)` to `(n-1, m-1)`, backtracking from `D[n][m]` and preferring on exact ties
+    /// of `D` the diagonal, then `(i-1, j)`, then `(i, j-1)`. Needs `(n+1)(m+1)` f64.
+    pub fn dtw_with_path(
+        &mut self,
+        x: Series<'_>,
+        y: Series<'_>,
+        metric: PointMetric,
+        path: &mut Vec<(usize, usize)>,
+    ) -> Result<f64, DtwError> {
+        check_dims(&x, &y)?;
+        let (n, m, d) = (x.len(), y.len(), x.dim);
+        let w = m + 1;
+        self.matrix.clear();
+        self.matrix.resize((n + 1) * w, f64::INFINITY);
+        self.matrix[0] = 0.0;
+        for (i, a) in x.data.chunks_exact(d).enumerate() {
+            let (above, below) = self.matrix.split_at_mut((i + 1) * w);
+            let prev = &above[i * w..];
+            let curr = &mut below[..w];
+            let mut left = f64::INFINITY;
+            for (j, b) in y.data.chunks_exact(d).enumerate() {
+                let value = metric.cost(a, b) + prev[j].min(prev[j + 1]).min(left);
+                curr[j + 1] = value;
+                left = value;
+            }
+        }
+        path.clear();
+        let (mut i, mut j) = (n, m);
+        loop {
+            path.push((i - 1, j - 1));
+            if i == 1 && j == 1 {
+                break;
+            }
+            let diag = self.matrix[(i - 1) * w + j - 1];
+            let up = self.matrix[(i - 1) * w + j];
+            let left = self.matrix[i * w + j - 1];
+            if diag <= up && diag <= left {
+                (i, j) = (i - 1, j - 1);
+            } else if up <= left {
+                i -= 1;
+            } else {
+                j -= 1;
+            }
+        }
+        path.reverse();
+        Ok(self.matrix[n * w + m])
+    }
+
+    /// FastDTW distance with the given radius, as `fastdtw.fastdtw(x, y, radius, dist)`
+    /// of `fastdtw` 0.3.4 computes it.
+    pub fn fastdtw(
+        &mut self,
+        x: Series<'_>,
+        y: Series<'_>,
+        metric: PointMetric,
+        radius: usize,
+    ) -> Result<f64, DtwError> {
+        self.fastdtw_inner(x, y, metric, radius, None)
+    }
+
+    /// FastDTW distance and its warping path (0-based pairs from `(0, 0)` to
+    /// `(n-1, m-1)`, `fastdtw`'s tie rule: `(i-1, j)`, then `(i, j-1)`, then diagonal).
+    pub fn fastdtw_with_path(
+        &mut self,
+        x: Series<'_>,
+        y: Series<'_>,
+        metric: PointMetric,
+        radius: usize,
+        path: &mut Vec<(usize, usize)>,
+    ) -> Result<f64, DtwError> {
+        self.fastdtw_inner(x, y, metric, radius, Some(path))
+    }
+
+    fn fastdtw_inner(
+        &mut self,
+        x: Series<'_>,
+        y: Series<'_>,
+        metric: PointMetric,
+        radius: usize,
+        out_path: Option<&mut Vec<(usize, usize)>>,
+    ) -> Result<f64, DtwError> {
+        check_dims(&x, &y)?;
+        let d = x.dim;
+        let min_size = radius.saturating_add(2);
+        // Build the pyramid: level 0 is the input; level l+1 halves level l while both
+        // series of level l have at least `radius + 2` points.
+        self.levels.clear();
+        self.coarse_x.clear();
+        self.coarse_y.clear();
+        self.levels.push((0, x.len(), 0, y.len()));
+        loop {
+            let &(ox, nx, oy, ny) = self.levels.last().unwrap_or(&(0, 0, 0, 0));
+            if nx < min_size || ny < min_size {
+                break;
+            }
+            let level = self.levels.len() - 1;
+            let new_ox = self.coarse_x.len() / d;
+            let new_oy = self.coarse_y.len() / d;
+            halve(&mut self.coarse_x, level == 0, x.data, ox, nx, d);
+            halve(&mut self.coarse_y, level == 0, y.data, oy, ny, d);
+            self.levels.push((new_ox, nx / 2, new_oy, ny / 2));
+        }
+        let top = self.levels.len() - 1;
+        if top == 0 && out_path.is_none() {
+            return self.dtw(x, y, metric);
+        }
+        // The coarse series are read while the window buffers are written.
+        let coarse_x = std::mem::take(&mut self.coarse_x);
+        let coarse_y = std::mem::take(&mut self.coarse_y);
+        let result = self.refine(x, y, &coarse_x, &coarse_y, metric, radius);
+        self.coarse_x = coarse_x;
+        self.coarse_y = coarse_y;
+        let value = result?;
+        if let Some(out) = out_path {
+            let (_, nx, _, ny) = self.levels[0];
+            self.backtrack(nx, ny);
+            out.clear();
+            out.extend_from_slice(&self.path);
+        }
+        Ok(value)
+    }
+
+    /// Runs the levels of the pyramid from the coarsest to the input; returns the value of
+    /// the input level, whose window and moves stay in the workspace.
+    fn refine(
+        &mut self,
+        x: Series<'_>,
+        y: Series<'_>,
+        coarse_x: &[f64],
+        coarse_y: &[f64],
+        metric: PointMetric,
+        radius: usize,
+    ) -> Result<f64, DtwError> {
+        let d = x.dim;
+        let top = self.levels.len() - 1;
+        let mut value = f64::INFINITY;
+        for level in (0..=top).rev() {
+            let (ox, nx, oy, ny) = self.levels[level];
+            let (xs, ys) = if level == 0 {
+                (x.data, y.data)
+            } else {
+                (
+                    &coarse_x[ox * d..(ox + nx) * d],
+                    &coarse_y[oy * d..(oy + ny) * d],
+                )
+            };
+            if level == top {
+                self.rows.clear();
+                self.rows.extend((0..nx).map(|i| (0, ny, i * ny)));
+            } else {
+                self.expand_window(nx, ny, radius)?;
+            }
+            value = with_cost!(metric, d, cost => self.windowed(xs, ys, d, ny, cost));
+            if !value.is_finite() {
+                return Err(DtwError::WindowMissesEnd { radius });
+            }
+            if level > 0 {
+                self.backtrack(nx, ny);
+            }
+        }
+        Ok(value)
+    }
+
+    /// DTW inside the window `self.rows`, `fastdtw`'s way: each cell takes the first of
+    /// `c + D[i-1][j]`, `c + D[i][j-1]`, `c + D[i-1][j-1]` that no later one undercuts.
+    /// Returns the last cell's value (inf if it is outside the window).
+    fn windowed(
+        &mut self,
+        xs: &[f64],
+        ys: &[f64],
+        d: usize,
+        ny: usize,
+        cost: impl Fn(&[f64], &[f64]) -> f64,
+    ) -> f64 {
+        let total = self.rows.last().map_or(0, |&(lo, hi, off)| off + hi - lo);
+        self.cells.clear();
+        self.cells.resize(total, f64::INFINITY);
+        self.moves.clear();
+        self.moves.resize(total, UP);
+        let inf = f64::INFINITY;
+        let (rows, cells, moves) = (&self.rows, &mut self.cells, &mut self.moves);
+        for (i, (&(lo, hi, off), a)) in rows.iter().zip(xs.chunks_exact(d)).enumerate() {
+            let (before, current) = cells.split_at_mut(off);
+            let current = &mut current[..hi - lo];
+            let current_moves = &mut moves[off..off + hi - lo];
+            // Row i-1 of the window (empty above the first row).
+            let (plo, phi, above) = match i.checked_sub(1).map(|p| rows[p]) {
+                Some((plo, phi, poff)) => (plo, phi, &before[poff..poff + phi - plo]),
+                None => (0, 0, &before[..0]),
+            };
+            let above_at = |j: usize| {
+                if (plo..phi).contains(&j) {
+                    above[j - plo]
+                } else {
+                    inf
+                }
+            };
+            let mut left = inf;
+            for ((j, out), mv_out) in (lo..hi).zip(current.iter_mut()).zip(current_moves) {
+                let c = cost(a, &ys[j * d..(j + 1) * d]);
+                let up = above_at(j);
+                let diag = match j.checked_sub(1) {
+                    Some(jj) => above_at(jj),
+                    None if i == 0 => 0.0,
+                    None => inf,
+                };
+                let (mut best, mut mv) = (up + c, UP);
+                let l = left + c;
+                if l < best {
+                    (best, mv) = (l, LEFT);
+                }
+                let g = diag + c;
+                if g < best {
+                    (best, mv) = (g, DIAG);
+                }
+                *out = best;
+                *mv_out = mv;
+                left = best;
+            }
+        }
+        match self.rows.last() {
+            Some(&(lo, hi, off)) if hi == ny && lo < hi => self.cells[off + hi - 1 - lo],
+            _ => inf,
+        }
+    }
+
+    /// Backtracks the windowed matrix from `(nx-1, ny-1)` into `self.path`; the last
+    /// cell is finite, so every move stays in the window.
+    fn backtrack(&mut self, nx: usize, ny: usize) {
+        self.path.clear();
+        let (mut i, mut j) = (nx - 1, ny - 1);
+        loop {
+            self.path.push((i, j));
+            if i == 0 && j == 0 {
+                break;
+            }
+            let (lo, _, off) = self.rows[i];
+            match self.moves[off + j - lo] {
+                UP => i -= 1,
+                LEFT => j -= 1,
+                _ => (i, j) = (i - 1, j - 1),
+            }
+        }
+        self.path.reverse();
+    }
+
+    /// `fastdtw`'s `__expand_window`: the coarse path in `self.path` (of the level with
+    /// `nx / 2` by `ny / 2` points), widened by `radius` and mapped to 2x2 blocks, as
+    /// per-row column ranges of the `nx` by `ny` level.
+    fn expand_window(&mut self, nx: usize, ny: usize, radius: usize) -> Result<(), DtwError> {
+        let cnx = self.path.last().map_or(0, |&(i, _)| i + 1);
+        self.row_span.clear();
+        self.row_span.resize(cnx, (usize::MAX, 0));
+        for &(i, j) in &self.path {
+            let span = &mut self.row_span[i];
+            span.0 = span.0.min(j);
+            span.1 = span.1.max(j);
+        }
+        self.rows.clear();
+        let mut start_j = 0usize;
+        let mut offset = 0usize;
+        for i in 0..nx {
+            let ci = i / 2;
+            // Coarse rows within `radius` of `ci` that the path visits; the path is
+            // monotone, so their columns span [min of the first, max of the last].
+            let range = if ci >= cnx.saturating_add(radius) {
+                None
+            } else {
+                let first = ci.saturating_sub(radius).min(cnx - 1);
+                let last = ci.saturating_add(radius).min(cnx - 1);
+                let jmin = self.row_span[first].0.saturating_sub(radius);
+                let jmax = self.row_span[last].1.saturating_add(radius);
+                let lo = (2 * jmin).max(start_j);
+                let hi = jmax.saturating_mul(2).saturating_add(2).min(ny);
+                (lo < hi).then_some((lo, hi))
+            };
+            let Some((lo, hi)) = range else {
+                // fastdtw 0.3.4 fails here as well (no cell, no start for the next row).
+                return Err(DtwError::WindowMissesEnd { radius });
+            };
+            self.rows.push((lo, hi, offset));
+            offset += hi - lo;
+            start_j = lo;
+        }
+        Ok(())
+    }
+}
+
+/// Appends the pairwise means of the `n` points of dimension `d` at point offset `off` of
+/// either the input (`from_input`) or `buf` itself.
+fn halve(buf: &mut Vec<f64>, from_input: bool, input: &[f64], off: usize, n: usize, d: usize) {
+    for i in 0..n / 2 {
+        for k in 0..d {
+            let (a, b) = if from_input {
+                (input[(2 * i) * d + k], input[(2 * i + 1) * d + k])
+            } else {
+                (buf[(off + 2 * i) * d + k], buf[(off + 2 * i + 1) * d + k])
+            };
+            buf.push((a + b) / 2.0);
+        }
+    }
+}
+
+/// Exact DTW distance with a temporary workspace (use [`DtwWorkspace::dtw`] in loops).
+pub fn dtw(x: Series<'_>, y: Series<'_>, metric: PointMetric) -> Result<f64, DtwError> {
+    DtwWorkspace::new().dtw(x, y, metric)
+}
+
+/// FastDTW distance with a temporary workspace (use [`DtwWorkspace::fastdtw`] in loops).
+pub fn fastdtw(
+    x: Series<'_>,
+    y: Series<'_>,
+    metric: PointMetric,
+    radius: usize,
+) -> Result<f64, DtwError> {
+    DtwWorkspace::new().fastdtw(x, y, metric, radius)
+}
+
+/// The thesis's aggregation of episodes for DTW (Section 4.2.4, Table 4.1 "Mean of
+/// Episodes"): the mean of each time step over all episodes, written row-major to `out`.
+/// The episodes must have equal lengths and dimensions (the thesis leaves episodes of
+/// different lengths open).
+pub fn mean_episode_into(episodes: &[Series<'_>], out: &mut Vec<f64>) -> Result<(), DtwError> {
+    let Some(first) = episodes.first() else {
+        return Err(DtwError::NoEpisodes);
+    };
+    for (episode, e) in episodes.iter().enumerate() {
+        if e.dim != first.dim || e.len() != first.len() {
+            return Err(DtwError::EpisodeShape {
+                episode,
+                len: e.len(),
+                dim: e.dim,
+                expected_len: first.len(),
+                expected_dim: first.dim,
+            });
+        }
+    }
+    out.clear();
+    out.extend_from_slice(first.data);
+    for e in &episodes[1..] {
+        for (o, &v) in out.iter_mut().zip(e.data) {
+            *o += v;
+        }
+    }
+    let n = episodes.len() as f64;
+    for o in out.iter_mut() {
+        *o /= n;
+    }
+    Ok(())
+}
+
+/// [`mean_episode_into`] into a new vector.
+pub fn mean_episode(episodes: &[Series<'_>]) -> Result<Vec<f64>, DtwError> {
+    let mut out = Vec::new();
+    mean_episode_into(episodes, &mut out)?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn series(data: &[f64], dim: usize) -> Series<'_> {
+        Series::new(data, dim).unwrap()
+    }
+
+    /// Strategy: (dim, x, y) random walks of 1..=max points.
+    fn pair(max: usize) -> impl Strategy<Value = (usize, Vec<f64>, Vec<f64>)> {
+        (1usize..4, 1..=max, 1..=max).prop_flat_map(|(dim, n, m)| {
+            (
+                Just(dim),
+                proptest::collection::vec(-3.0f64..3.0, n * dim),
+                proptest::collection::vec(-3.0f64..3.0, m * dim),
+            )
+        })
+    }
+
+    fn metrics() -> impl Strategy<Value = PointMetric> {
+        prop_oneof![Just(PointMetric::L1), Just(PointMetric::L2)]
+    }
+
+    /// Cost of a warping path, summed in path order.
+    fn path_cost(
+        x: Series<'_>,
+        y: Series<'_>,
+        metric: PointMetric,
+        path: &[(usize, usize)],
+    ) -> f64 {
+        path.iter()
+            .fold(0.0, |s, &(i, j)| s + metric.cost(x.point(i), y.point(j)))
+    }
+
+    fn valid_path(path: &[(usize, usize)], n: usize, m: usize) -> bool {
+        path.first() == Some(&(0, 0))
+            && path.last() == Some(&(n - 1, m - 1))
+            && path.windows(2).all(|w| {
+                let (di, dj) = (w[1].0 - w[0].0, w[1].1 - w[0].1);
+                di <= 1 && dj <= 1 && di + dj >= 1
+            })
+    }
+
+    #[test]
+    fn small_example() {
+        // fastdtw's docstring: x = 1..5, y = 2..4 gives 2 with path
+        // (0,0),(1,0),(2,1),(3,2),(4,2).
+        let x = [1.0, 2.0, 3.0, 4.0, 5.0];
+        let y = [2.0, 3.0, 4.0];
+        let (x, y) = (series(&x, 1), series(&y, 1));
+        let mut ws = DtwWorkspace::new();
+        let mut path = Vec::new();
+        assert_eq!(ws.dtw(x, y, PointMetric::L1), Ok(2.0));
+        assert_eq!(ws.dtw_with_path(x, y, PointMetric::L1, &mut path), Ok(2.0));
+        assert_eq!(path, [(0, 0), (1, 0), (2, 1), (3, 2), (4, 2)]);
+        assert_eq!(
+            ws.fastdtw_with_path(x, y, PointMetric::L1, 1, &mut path),
+            Ok(2.0)
+        );
+        assert_eq!(path, [(0, 0), (1, 0), (2, 1), (3, 2), (4, 2)]);
+        assert_eq!(
+            fastdtw(x, y, PointMetric::L2, 0),
+            Err(DtwError::WindowMissesEnd { radius: 0 })
+        );
+    }
+
+    #[test]
+    fn input_errors() {
+        assert_eq!(Series::new(&[1.0], 0), Err(DtwError::ZeroDimension));
+        assert_eq!(
+            Series::new(&[1.0, 2.0, 3.0], 2),
+            Err(DtwError::BadShape { len: 3, dim: 2 })
+        );
+        assert_eq!(Series::new(&[], 2), Err(DtwError::Empty));
+        assert_eq!(
+            Series::new(&[1.0, f64::INFINITY], 1),
+            Err(DtwError::NotFinite { index: 1 })
+        );
+        let (a, b) = ([1.0, 2.0], [1.0, 2.0, 3.0]);
+        assert_eq!(
+            dtw(series(&a, 2), series(&b, 1), PointMetric::L1),
+            Err(DtwError::DimensionMismatch { x: 2, y: 1 })
+        );
+        assert_eq!(mean_episode(&[]), Err(DtwError::NoEpisodes));
+        assert_eq!(
+            mean_episode(&[series(&a, 1), series(&b, 1)]),
+            Err(DtwError::EpisodeShape {
+                episode: 1,
+                len: 3,
+                dim: 1,
+                expected_len: 2,
+                expected_dim: 1
+            })
+        );
+    }
+
+    #[test]
+    fn mean_of_episodes() {
+        let (a, b) = ([0.0, 1.0, 2.0, 3.0], [2.0, 3.0, 4.0, 7.0]);
+        assert_eq!(
+            mean_episode(&[series(&a, 2), series(&b, 2)]),
+            Ok(vec![1.0, 2.0, 3.0, 5.0])
+        );
+    }
+
+    proptest! {
+        #[test]
+        fn symmetric((dim, x, y) in pair(12), metric in metrics()) {
+            let (x, y) = (series(&x, dim), series(&y, dim));
+            let mut ws = DtwWorkspace::new();
+            prop_assert_eq!(ws.dtw(x, y, metric)?, ws.dtw(y, x, metric)?);
+        }
+
+        #[test]
+        fn zero_on_identical((dim, x, _y) in pair(12), metric in metrics()) {
+            let x = series(&x, dim);
+            prop_assert_eq!(dtw(x, x, metric)?, 0.0);
+        }
+
+        #[test]
+        fn path_matches_distance((dim, x, y) in pair(12), metric in metrics()) {
+            let (x, y) = (series(&x, dim), series(&y, dim));
+            let mut ws = DtwWorkspace::new();
+            let mut path = Vec::new();
+            let with_path = ws.dtw_with_path(x, y, metric, &mut path)?;
+            prop_assert_eq!(with_path, ws.dtw(x, y, metric)?);
+            prop_assert!(valid_path(&path, x.len(), y.len()));
+            prop_assert!((path_cost(x, y, metric, &path) - with_path).abs() <= 1e-9 * with_path.max(1.0));
+        }
+
+        #[test]
+        fn fastdtw_is_an_upper_bound((dim, x, y) in pair(40), metric in metrics(), radius in 1usize..4) {
+            let (x, y) = (series(&x, dim), series(&y, dim));
+            let mut ws = DtwWorkspace::new();
+            let mut path = Vec::new();
+            let exact = ws.dtw(x, y, metric)?;
+            let approx = ws.fastdtw_with_path(x, y, metric, radius, &mut path)?;
+            prop_assert!(exact <= approx);
+            prop_assert!(valid_path(&path, x.len(), y.len()));
+            prop_assert!((path_cost(x, y, metric, &path) - approx).abs() <= 1e-9 * approx.max(1.0));
+        }
+
+        #[test]
+        fn fastdtw_with_large_radius_is_exact((dim, x, y) in pair(40), metric in metrics()) {
+            let (x, y) = (series(&x, dim), series(&y, dim));
+            let radius = x.len().max(y.len());
+            let mut ws = DtwWorkspace::new();
+            prop_assert_eq!(ws.fastdtw(x, y, metric, radius)?, ws.dtw(x, y, metric)?);
+        }
+    }
+}
