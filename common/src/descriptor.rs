@@ -1381,19 +1381,29 @@ mod tests {
         assert_ne!(out[0], (3.0f64 / 10.0) as f32);
     }
 
-    #[test]
-    fn snapshots_pick_the_states_of_definition_19() {
+    /// PointMaze and two episodes of a random 2-8-2 policy (genome from `genome_seed`) from
+    /// reset seeds `first_seed` and `first_seed + 1`.
+    fn point_maze_episodes(
+        genome_seed: u64,
+        first_seed: u64,
+    ) -> (Box<dyn Environment>, [Episode; 2]) {
         use crate::env::{EnvConfig, make};
         use crate::policy::{MlpLayout, Policy, PolicyConfig, init_genome};
         use crate::rollout::rollout;
         let mut env = make(&EnvConfig::default()).unwrap();
         let layout = MlpLayout::new(2, &[8], 2).unwrap();
-        let genome = init_genome(&layout, &PolicyConfig::default(), &mut seed::rng(1));
+        let genome = init_genome(&layout, &PolicyConfig::default(), &mut seed::rng(genome_seed));
         let mut policy = Policy::new(layout, env.action_low(), env.action_high()).unwrap();
         let mut episodes = [Episode::default(), Episode::default()];
         for (i, ep) in episodes.iter_mut().enumerate() {
-            rollout(env.as_mut(), &mut policy, &genome, 10 + i as u64, ep).unwrap();
+            rollout(env.as_mut(), &mut policy, &genome, first_seed + i as u64, ep).unwrap();
         }
+        (env, episodes)
+    }
+
+    #[test]
+    fn snapshots_pick_the_states_of_definition_19() {
+        let (env, episodes) = point_maze_episodes(1, 10);
         for k in [2, 3, 5, 20] {
             let config = DescriptorConfig {
                 kind: DescriptorKind::Snapshots,
@@ -1440,17 +1450,7 @@ mod tests {
 
     #[test]
     fn signature_is_the_mean_signature_of_the_squashed_state_action_paths() {
-        use crate::env::{EnvConfig, make};
-        use crate::policy::{MlpLayout, Policy, PolicyConfig, init_genome};
-        use crate::rollout::rollout;
-        let mut env = make(&EnvConfig::default()).unwrap();
-        let layout = MlpLayout::new(2, &[8], 2).unwrap();
-        let genome = init_genome(&layout, &PolicyConfig::default(), &mut seed::rng(2));
-        let mut policy = Policy::new(layout, env.action_low(), env.action_high()).unwrap();
-        let mut episodes = [Episode::default(), Episode::default()];
-        for (i, ep) in episodes.iter_mut().enumerate() {
-            rollout(env.as_mut(), &mut policy, &genome, 20 + i as u64, ep).unwrap();
-        }
+        let (env, episodes) = point_maze_episodes(2, 20);
         for depth in [1, 2, 3] {
             let config = DescriptorConfig {
                 kind: DescriptorKind::Signature,
