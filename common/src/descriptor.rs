@@ -1392,11 +1392,22 @@ mod tests {
         use crate::rollout::rollout;
         let mut env = make(&EnvConfig::default()).unwrap();
         let layout = MlpLayout::new(2, &[8], 2).unwrap();
-        let genome = init_genome(&layout, &PolicyConfig::default(), &mut seed::rng(genome_seed));
+        let genome = init_genome(
+            &layout,
+            &PolicyConfig::default(),
+            &mut seed::rng(genome_seed),
+        );
         let mut policy = Policy::new(layout, env.action_low(), env.action_high()).unwrap();
         let mut episodes = [Episode::default(), Episode::default()];
         for (i, ep) in episodes.iter_mut().enumerate() {
-            rollout(env.as_mut(), &mut policy, &genome, first_seed + i as u64, ep).unwrap();
+            rollout(
+                env.as_mut(),
+                &mut policy,
+                &genome,
+                first_seed + i as u64,
+                ep,
+            )
+            .unwrap();
         }
         (env, episodes)
     }
