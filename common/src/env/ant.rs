@@ -237,7 +237,6 @@ pub struct Ant {
     episode_length: u32,
     body: Articulation,
     obs_dim: usize,
-    masses: [f32; 9],
 }
 
 impl std::fmt::Debug for Ant {
@@ -276,6 +275,7 @@ impl Ant {
     /// simulated with `physics` (see [`physics`] for the ant's).
     pub fn new(task: Task, name: &'static str, episode_length: u32, physics: Physics) -> Self {
         let mut b = Builder::new(physics);
+        b.track_contact_impulses();
         b.ground();
         let walls: &[Wall] = match task {
             Task::Trap => &TRAP_WALLS,
@@ -304,8 +304,6 @@ impl Ant {
         );
         let s = std::f32::consts::FRAC_1_SQRT_2;
         let diagonals = [[s, s], [-s, s], [-s, -s], [s, -s]];
-        let mut masses = [1.0; 9];
-        masses[TORSO] = 10.0;
         for (leg, d) in diagonals.iter().enumerate() {
             let d = Vector::new(d[0], d[1], 0.0);
             let step = d * (0.2 * std::f32::consts::SQRT_2);
@@ -360,7 +358,6 @@ impl Ant {
             episode_length,
             body: b.build(),
             obs_dim,
-            masses,
         }
     }
 
@@ -403,8 +400,8 @@ impl Ant {
 
     fn contact_cost(&self) -> f32 {
         let mut sum = 0.0;
-        for (i, &m) in self.masses.iter().enumerate() {
-            let dv = self.body.contact_impulse(i) / m;
+        for i in 0..self.body.bodies() {
+            let dv = self.body.contact_impulse(i) / self.body.body(i).mass();
             for c in [dv.x, dv.y, dv.z] {
                 let c = c.clamp(-1.0, 1.0);
                 sum += c * c;

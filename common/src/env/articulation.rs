@@ -116,6 +116,7 @@ pub struct Builder {
     hinges: Vec<HingeSpec>,
     ground: Option<ColliderHandle>,
     feet: Vec<usize>,
+    track_impulses: bool,
 }
 
 impl Builder {
@@ -139,7 +140,15 @@ impl Builder {
             hinges: Vec::new(),
             ground: None,
             feet: Vec::new(),
+            track_impulses: false,
         }
+    }
+
+    /// Sums the contact impulses of every body over each control step, for
+    /// [`Articulation::contact_impulse`] (off by default: it costs a pass over the contact
+    /// pairs at every Rapier step).
+    pub fn track_contact_impulses(&mut self) {
+        self.track_impulses = true;
     }
 
     /// Adds the ground, the plane `z = 0` (the half-space below it), whose contacts with
@@ -253,6 +262,7 @@ impl Builder {
             contacts: self.contacts,
             hinges: self.hinges,
             ground: self.ground,
+            track_impulses: self.track_impulses,
             contacts_of_feet: vec![false; self.feet.len()],
             feet: self.feet,
             noisy_angles: Vec::new(),
@@ -276,6 +286,7 @@ pub struct Articulation {
     hinges: Vec<HingeSpec>,
     ground: Option<ColliderHandle>,
     feet: Vec<usize>,
+    track_impulses: bool,
     /// Whether each foot touched the ground in the last Rapier step.
     contacts_of_feet: Vec<bool>,
     /// Scratch of [`Articulation::reset_with_noise`]: joint angles and velocities.
@@ -295,6 +306,11 @@ pub fn axis_angle(axis: Vector, angle: f32) -> Rotation {
 }
 
 impl Articulation {
+    /// Number of bodies.
+    pub fn bodies(&self) -> usize {
+        self.bodies.len()
+    }
+
     /// Number of hinges (the action dimension).
     pub fn hinges(&self) -> usize {
         self.hinges.len()
@@ -419,7 +435,7 @@ impl Articulation {
                 self.project_to_plane();
             }
             for i in 0..self.bodies.len() {
-                if !self.contacts[i].is_empty() {
+                if self.track_impulses && !self.contacts[i].is_empty() {
                     let impulse = self.last_contact_impulse(i);
                     self.impulses[i] += impulse;
                 }
@@ -498,6 +514,7 @@ impl Articulation {
 
     /// The contact impulse on body `i` over the last control step, summed over its
     /// contacts with the world and the Rapier steps (N·s); its sign is Rapier's pair order.
+    /// Zero unless the builder asked for [`Builder::track_contact_impulses`].
     pub fn contact_impulse(&self, i: usize) -> Vector {
         self.impulses.get(i).copied().unwrap_or(Vector::ZERO)
     }
