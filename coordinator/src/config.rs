@@ -568,6 +568,36 @@ fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError>
 #[cfg(test)]
 mod tests {
     #[test]
+    fn oversized_descriptors_and_bad_sinkhorn_parameters_are_refused_by_key() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/ant_trap.toml");
+        let set = |kv: &[&str]| kv.iter().map(|s| (*s).to_owned()).collect::<Vec<_>>();
+        let err = super::RunConfig::load(&path, &set(&["descriptor.kind=signature"]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("archive.cvt_samples") && err.contains("dimension 52059"),
+            "{err}"
+        );
+        // Fewer samples at depth 2 fit.
+        super::RunConfig::load(
+            &path,
+            &set(&["descriptor.kind=signature", "descriptor.signature_depth=2"]),
+        )
+        .unwrap();
+        let err = super::RunConfig::load(
+            &path,
+            &set(&[
+                "descriptor.kind=occupancy_sinkhorn",
+                "descriptor.sinkhorn_reg=-1",
+            ]),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("occupancy_sinkhorn"), "{err}");
+    }
+
+    #[test]
     fn every_shipped_config_loads_and_validates() {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
         let mut names = Vec::new();
