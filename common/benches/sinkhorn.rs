@@ -66,6 +66,7 @@ fn main() {
         reg: 0.05,
         tol: 1e-9,
         max_iter: 1000,
+        overrelaxation: std::env::var("ELITES_SINKHORN_PLAIN").is_err(),
     };
     let mut rng = ChaCha8Rng::seed_from_u64(20_240_615);
     let points: Vec<f64> = (0..bins * DIM)

@@ -114,6 +114,10 @@ pub struct DescriptorConfig {
     /// [`crate::sinkhorn::DEFAULT_MAX_ITER`].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sinkhorn_max_iter: Option<usize>,
+    /// Whether `occupancy_sinkhorn` over-relaxes its scaling updates; `None` is `true`
+    /// (see [`crate::sinkhorn`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sinkhorn_overrelaxation: Option<bool>,
 }
 
 /// Default depth of the signature descriptor (the thesis's *Signature Depth 3*).
@@ -140,6 +144,7 @@ impl Default for DescriptorConfig {
             sinkhorn_reg: None,
             sinkhorn_tol: None,
             sinkhorn_max_iter: None,
+            sinkhorn_overrelaxation: None,
         }
     }
 }
@@ -363,6 +368,9 @@ impl DescriptorConfig {
             reg: self.sinkhorn_reg.unwrap_or(defaults.reg),
             tol: self.sinkhorn_tol.unwrap_or(defaults.tol),
             max_iter: self.sinkhorn_max_iter.unwrap_or(defaults.max_iter),
+            overrelaxation: self
+                .sinkhorn_overrelaxation
+                .unwrap_or(defaults.overrelaxation),
         }
     }
 

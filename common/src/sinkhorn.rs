@@ -8,16 +8,24 @@
 //! transport cost** `<P, C> = sum_ij P_ij C_ij`, without the entropy term: what POT
 //! 0.9.7 `ot.sinkhorn2(a, b, C, reg)` returns.
 //!
-//! # Iteration and convergence (as POT's `sinkhorn_knopp`)
+//! # Iteration and convergence
 //!
 //! From `u = 1/n`, iteration `ii = 0, 1, ..` sets `v = b / (K^T u)`, then
 //! `u = a / (K v)` (so the rows of `P` sum to `a`); when `ii % 10 == 0` it measures
 //! the violation of the other marginal, `err = ||P^T 1 - b||_2`, and stops when
 //! `err < tol`. [`SinkhornOutcome::iterations`] counts the iterations done (POT's
-//! `log["niter"]` is that minus one). Mathematically this is POT's loop; the
-//! floating-point trajectory differs only by rounding, and, when `a` has zero bins,
-//! in the first half-iteration (POT lets the zero rows take part in the first
-//! `K^T u`; here they are removed, see below).
+//! `log["niter"]` is that minus one).
+//!
+//! With [`SinkhornConfig::overrelaxation`] off this is POT's `sinkhorn_knopp` loop;
+//! the floating-point trajectory differs only by rounding, and, when `a` has zero
+//! bins, in the first half-iteration (POT lets the zero rows take part in the first
+//! `K^T u`; here they are removed, see below). With it on (the default), the updates
+//! between checks are over-relaxed, `u <- u^(1 - w) (a / K v)^w` and likewise `v`,
+//! with a factor `w` in `[1, 1.95]` adapted from the measured errors (successive
+//! over-relaxation [Thibault et al. 2017]; see `Overrelaxation`): the fixed point,
+//! the stopping rule and the cost returned are the same, in about 2.5 to 4 times
+//! fewer iterations at `reg = 0.05`. The `u` update of every check iteration is
+//! plain, so a converged plan's rows still sum to `a` exactly.
 //!
 //! # Zero bins and normalisation
 //!
@@ -31,15 +39,17 @@
 //! # Numerical stability
 //!
 //! The iteration runs on scaling vectors over a kernel `K~_ij = exp((f_i + g_j -
-//! C_ij) / reg)` whose dual potentials `f`, `g` absorb the scalings whenever these
-//! leave `[1e-150, 1e150]` (absorption-stabilised Sinkhorn, as in Schmitzer 2019
-//! and POT's `sinkhorn_stabilized`): `P` is unchanged by an absorption, so the
-//! iteration is still POT's. If a scaling update nevertheless meets a zero or
+//! C_ij) / reg)` (each row shifted so that its largest entry is 1) whose dual
+//! potentials `f`, `g` absorb the scalings whenever `v` or `u / a` leave
+//! `[1e-150, 1e150]` (absorption-stabilised Sinkhorn, as in Schmitzer 2019 and
+//! POT's `sinkhorn_stabilized`): `P` is unchanged by an absorption, so the
+//! iteration is still the same. If a scaling update nevertheless meets a zero or
 //! non-finite value, that half-iteration is done in the log domain (log-sum-exp)
 //! and the kernel rebuilt. Small `reg` (0.05 with costs of order 1 to 10, or far
-//! smaller) is therefore safe; each iteration costs one pass over the kernel (the
-//! `K v` for `u` and the `K^T u` for the next `v` and for the convergence check
-//! are fused).
+//! smaller) is therefore safe. Each iteration costs one pass over the kernel: the
+//! `K v` for `u` and the `K^T u` for the next `v` and for the convergence check are
+//! fused, with fused multiply-adds in a fixed order of lanes (the same bits at every
+//! SIMD level; AVX-512 intrinsics for the dot products).
 //!
 //! # Nearest centroid
 //!
@@ -190,6 +200,10 @@ pub struct SinkhornConfig {
     pub tol: f64,
     /// Iteration cap, `>= 1`. Default [`DEFAULT_MAX_ITER`] (1000).
     pub max_iter: usize,
+    /// Adaptive over-relaxation of the scaling updates (see the module docs): the
+    /// same fixed point in fewer iterations. `false` runs POT's plain loop. Default
+    /// `true`.
+    pub overrelaxation: bool,
 }
 
 impl Default for SinkhornConfig {
@@ -198,11 +212,22 @@ impl Default for SinkhornConfig {
             reg: DEFAULT_REG,
             tol: DEFAULT_TOL,
             max_iter: DEFAULT_MAX_ITER,
+            overrelaxation: true,
         }
     }
 }
 
 impl SinkhornConfig {
+    /// POT's `sinkhorn_knopp` loop with these parameters (no over-relaxation).
+    pub fn plain(reg: f64, tol: f64, max_iter: usize) -> Self {
+        Self {
+            reg,
+            tol,
+            max_iter,
+            overrelaxation: false,
+        }
+    }
+
     /// Checks `reg > 0` finite, `tol > 0`, `max_iter >= 1`.
     pub fn validate(&self) -> Result<(), SinkhornError> {
         if !(self.reg > 0.0 && self.reg.is_finite()) {
@@ -472,6 +497,7 @@ pub struct Sinkhorn {
     a: Vec<f64>,
     b: Vec<f64>,
     cost: Vec<f64>,
+    /// `exp((f_i + g_j - C_ij) / reg)`, every row's largest entry 1.
     kernel: Vec<f64>,
     f: Vec<f64>,
     g: Vec<f64>,
@@ -539,9 +565,9 @@ impl Sinkhorn {
         if m == 0 {
             return plan;
         }
-        for (r, (&i, krow)) in self.ia.iter().zip(self.kernel.chunks_exact(m)).enumerate() {
-            for (c, (&j, k)) in self.ib.iter().zip(krow).enumerate() {
-                plan[i * self.cols + j] = self.u[r] * k * self.v[c];
+        for (r, &i) in self.ia.iter().enumerate() {
+            for (c, &j) in self.ib.iter().enumerate() {
+                plan[i * self.cols + j] = self.u[r] * self.kernel[r * m + c] * self.v[c];
             }
         }
         plan
@@ -560,7 +586,7 @@ impl Sinkhorn {
         self.f.clear();
         self.g.clear();
         if (hi - lo) / reg <= SAFE_EXPONENT {
-            // exp(-(C - lo) / reg): the constant shift only rescales u.
+            // POT's start, u = 1/n on exp(-(C - lo) / reg): the shift only rescales u.
             self.f.resize(n, lo);
             self.g.resize(m, 0.0);
         } else {
@@ -573,56 +599,65 @@ impl Sinkhorn {
                 }
             }
         }
-        self.rebuild_kernel();
         self.u.clear();
         self.u.resize(n, 1.0 / n as f64);
         self.v.clear();
         self.v.resize(m, 1.0);
         self.w.clear();
         self.w.resize(m, 0.0);
-        weighted_column_sums(self.isa, &self.kernel, m, &self.u, &mut self.w);
+        self.rebuild_kernel();
 
+        let mut omega = Overrelaxation::new(self.config.overrelaxation);
         let mut iterations = 0;
         let mut converged = false;
         let mut err = f64::INFINITY;
         for ii in 0..self.config.max_iter {
             iterations = ii + 1;
-            // v = b / (K^T u).
+            let w = omega.factor();
+            // v = b / (K^T u), over-relaxed.
             let mut ok = true;
-            for ((v, &b), &w) in self.v.iter_mut().zip(&self.b).zip(&self.w) {
-                *v = b / w;
+            for ((v, &b), &s) in self.v.iter_mut().zip(&self.b).zip(&self.w) {
+                *v = relax(*v, b / s, w);
                 ok &= v.is_finite() && *v > 0.0;
             }
             if !ok {
                 self.log_v_update();
             }
-            // u = a / (K v), fused with w = K^T u.
+            // u = a / (K v), over-relaxed, fused with w = K^T u; plain at the checks
+            // and at the cap, so the plan returned has rows summing to `a` exactly.
+            let check = ii.is_multiple_of(CHECK_EVERY);
+            let w = if check || ii + 1 == self.config.max_iter {
+                1.0
+            } else {
+                w
+            };
             if !scale_pass(
                 self.isa,
                 &self.kernel,
                 m,
                 &self.v,
                 &self.a,
+                w,
                 &mut self.u,
                 &mut self.w,
             ) {
                 self.log_u_update();
             }
-            if ii.is_multiple_of(CHECK_EVERY) {
+            if check {
                 err = self.marginal_error();
                 if err < self.config.tol {
                     converged = true;
                     break;
                 }
+                omega.observe(err);
             }
-            if out_of_range(&self.u) || out_of_range(&self.v) {
+            if self.drifted() {
                 self.absorb();
             }
         }
         if !converged {
             err = self.marginal_error();
         }
-        let m = self.b.len();
         let mut total = 0.0;
         for ((krow, crow), &u) in self
             .kernel
@@ -660,17 +695,38 @@ impl Sinkhorn {
             .sqrt()
     }
 
-    /// `K~_ij = exp((f_i + g_j - C_ij) / reg)`.
+    /// Whether the scalings have moved far enough from the kernel's potentials that
+    /// they should be absorbed: `v` or `u / a` outside `[1 / ABSORB, ABSORB]` (each
+    /// row of the kernel has largest entry 1, so `u_i / a_i` stays near `1 / v`).
+    fn drifted(&self) -> bool {
+        let out = |x: f64| !(1.0 / ABSORB..=ABSORB).contains(&x);
+        self.v.iter().any(|&v| out(v)) || self.u.iter().zip(&self.a).any(|(&u, &a)| out(u / a))
+    }
+
+    /// `K~_ij = exp((f_i + g_j - C_ij) / reg)`, each row shifted so that its largest
+    /// entry is 1 (`f_i = min_j (C_ij - g_j)`; `u_i` takes the shift, so `P` is
+    /// unchanged).
     fn rebuild_kernel(&mut self) {
         let m = self.g.len();
         let inv = 1.0 / self.config.reg;
         self.kernel.clear();
         self.kernel.reserve(self.cost.len());
-        for (crow, &f) in self.cost.chunks_exact(m).zip(&self.f) {
+        for ((crow, f), u) in self
+            .cost
+            .chunks_exact(m)
+            .zip(self.f.iter_mut())
+            .zip(self.u.iter_mut())
+        {
+            let top = crow
+                .iter()
+                .zip(&self.g)
+                .fold(f64::INFINITY, |t, (&c, &g)| t.min(c - g));
+            *u *= ((*f - top) * inv).exp();
+            *f = top;
             self.kernel.extend(
                 crow.iter()
                     .zip(&self.g)
-                    .map(|(&c, &g)| ((f + g - c) * inv).exp()),
+                    .map(|(&c, &g)| ((top + g - c) * inv).exp()),
             );
         }
     }
@@ -682,21 +738,22 @@ impl Sinkhorn {
             *f += reg * u.ln();
             *u = 1.0;
         }
-        for ((g, v), w) in self
-            .g
-            .iter_mut()
-            .zip(self.v.iter_mut())
-            .zip(self.w.iter_mut())
-        {
+        for (g, v) in self.g.iter_mut().zip(self.v.iter_mut()) {
             *g += reg * v.ln();
-            *w *= *v;
             *v = 1.0;
         }
         self.rebuild_kernel();
+        self.refresh_column_sums();
     }
 
-    /// The `v` update in the log domain from the current (finite, positive) `u`;
-    /// leaves `u = v = 1` on a rebuilt kernel.
+    /// `w = K~^T u` from scratch.
+    fn refresh_column_sums(&mut self) {
+        self.w.fill(0.0);
+        weighted_column_sums(self.isa, &self.kernel, self.b.len(), &self.u, &mut self.w);
+    }
+
+    /// The plain `v` update in the log domain from the current (finite, positive)
+    /// `u`; leaves `v = 1` on a rebuilt kernel.
     fn log_v_update(&mut self) {
         let reg = self.config.reg;
         let m = self.b.len();
@@ -717,8 +774,8 @@ impl Sinkhorn {
         self.rebuild_kernel();
     }
 
-    /// The `u` update in the log domain from the current (finite, positive) `v`;
-    /// leaves `u = v = 1` on a rebuilt kernel and `w = K~^T 1`.
+    /// The plain `u` update in the log domain from the current (finite, positive)
+    /// `v`; leaves a rebuilt kernel and `w = K~^T u`.
     fn log_u_update(&mut self) {
         let reg = self.config.reg;
         let m = self.b.len();
@@ -732,14 +789,103 @@ impl Sinkhorn {
         }
         self.u.fill(1.0);
         self.rebuild_kernel();
-        self.w.fill(0.0);
-        weighted_column_sums(self.isa, &self.kernel, m, &self.u, &mut self.w);
+        self.refresh_column_sums();
     }
 }
 
-/// Whether some scaling left `[1 / ABSORB, ABSORB]`.
-fn out_of_range(xs: &[f64]) -> bool {
-    xs.iter().any(|x| !(1.0 / ABSORB..=ABSORB).contains(x))
+/// The over-relaxed scaling update: `plain` itself for `w = 1` (bit for bit), else
+/// `old * (plain / old)^w`, which near the fixed point (`plain / old` within
+/// [`LINEAR_RELAX`] of 1) is replaced by its first-order form `old * (1 + w (t - 1))`
+/// (the same local convergence, without a `pow` per entry).
+#[inline(always)]
+fn relax(old: f64, plain: f64, w: f64) -> f64 {
+    if w == 1.0 {
+        return plain;
+    }
+    let t = plain / old;
+    let r = t - 1.0;
+    if r.abs() <= LINEAR_RELAX {
+        old * w.mul_add(r, 1.0)
+    } else {
+        old * t.powf(w)
+    }
+}
+
+/// How close to 1 the ratio of [`relax`] must be for its first-order form.
+const LINEAR_RELAX: f64 = 0.25;
+
+/// The adaptive over-relaxation factor `w` of the scaling updates, decided only
+/// from the marginal errors measured at the checks (so deterministic).
+///
+/// Plain Sinkhorn (`w = 1`) converges linearly at some rate `theta` per iteration;
+/// successive over-relaxation with `w <= w* = 2 / (1 + sqrt(1 - theta))` then
+/// converges at the largest root `rho` of `(rho + w - 1)^2 = rho w^2 theta`, and `w*`
+/// is the fastest. Whenever the error has decayed at a steady rate over two check
+/// intervals (their per-iteration rates agree to a tenth of `1 - rate`), `theta` is
+/// estimated from that rate and the current `w` (inverting the relation above), and
+/// `w` is raised to the `w*` of the estimate (at most [`MAX_OMEGA`]). If the error
+/// grows between two checks, `w` falls halfway back to 1 and is not raised again.
+#[derive(Debug, Clone)]
+struct Overrelaxation {
+    enabled: bool,
+    raise: bool,
+    omega: f64,
+    errors: [f64; 2],
+    seen: usize,
+}
+
+/// Upper bound of the over-relaxation factor (the iteration diverges at 2).
+const MAX_OMEGA: f64 = 1.95;
+
+impl Overrelaxation {
+    fn new(enabled: bool) -> Self {
+        Self {
+            enabled,
+            raise: enabled,
+            omega: 1.0,
+            errors: [f64::NAN; 2],
+            seen: 0,
+        }
+    }
+
+    fn factor(&self) -> f64 {
+        self.omega
+    }
+
+    /// Takes the marginal error measured at a check.
+    fn observe(&mut self, err: f64) {
+        if !self.enabled || !err.is_finite() {
+            return;
+        }
+        let [e2, e1] = self.errors;
+        self.errors = [e1, err];
+        self.seen += 1;
+        if self.seen < 3 {
+            return;
+        }
+        if self.omega > 1.0 && err > e1 {
+            self.omega = 1.0 + 0.5 * (self.omega - 1.0);
+            self.raise = false;
+            self.seen = 1;
+            return;
+        }
+        if !self.raise {
+            return;
+        }
+        let per = 1.0 / CHECK_EVERY as f64;
+        let (r0, r1) = ((e1 / e2).powf(per), (err / e1).powf(per));
+        if !(r1 < 1.0 && r1 > 0.0 && (r1 - r0).abs() < 0.1 * (1.0 - r1)) {
+            return;
+        }
+        let w = self.omega;
+        let theta = ((r1 + w - 1.0).powi(2) / (r1 * w * w)).min(1.0);
+        let best = (2.0 / (1.0 + (1.0 - theta).sqrt())).min(MAX_OMEGA);
+        if best > w {
+            self.omega = best;
+            // Rates measured across the change are not steady ones.
+            self.seen = 1;
+        }
+    }
 }
 
 /// `ln sum exp(x)`, stably.
@@ -793,57 +939,158 @@ fn gather<T: Copy + Into<f64>>(
 }
 
 /// Lanes of the dot product (fixed, so results do not depend on the SIMD level):
-/// two independent accumulators of 8 hide the latency of the additions.
-const LANES: usize = 16;
+/// four independent accumulators of 8 hide the latency of the additions.
+const LANES: usize = 32;
 
+/// `sum_j k_j y_j`: lane `l` of `LANES` accumulates the entries `j = l (mod LANES)`
+/// by fused multiply-adds (the last partial chunk as if padded with zeros), then
+/// [`reduce`] adds the lanes in a fixed order. [`zmm::dot`] does the same with
+/// AVX-512 registers.
 #[inline(always)]
-fn dot(x: &[f64], y: &[f64]) -> f64 {
+fn dot(k: &[f64], y: &[f64]) -> f64 {
     let mut acc = [0.0f64; LANES];
-    let xc = x.chunks_exact(LANES);
+    let kc = k.chunks_exact(LANES);
     let yc = y.chunks_exact(LANES);
-    let (xr, yr) = (xc.remainder(), yc.remainder());
-    for (xs, ys) in xc.zip(yc) {
+    let (kr, yr) = (kc.remainder(), yc.remainder());
+    for (ks, ys) in kc.zip(yc) {
         for l in 0..LANES {
-            acc[l] += xs[l] * ys[l];
+            acc[l] = ks[l].mul_add(ys[l], acc[l]);
         }
     }
-    let mut tail = 0.0;
-    for (a, b) in xr.iter().zip(yr) {
-        tail += a * b;
+    for (l, (&a, &b)) in kr.iter().zip(yr).enumerate() {
+        acc[l] = a.mul_add(b, acc[l]);
     }
+    reduce(&acc)
+}
+
+/// The fixed reduction of [`dot`]'s accumulators: the four groups of 8 lanes
+/// pairwise, then the 8 lanes as `((0 + 4) + (1 + 5)) + ((2 + 6) + (3 + 7))`.
+#[inline(always)]
+fn reduce(acc: &[f64; LANES]) -> f64 {
     let mut half = [0.0f64; 8];
     for l in 0..8 {
-        half[l] = acc[l] + acc[l + 8];
+        half[l] = (acc[l] + acc[l + 8]) + (acc[l + 16] + acc[l + 24]);
     }
-    let s =
-        ((half[0] + half[4]) + (half[1] + half[5])) + ((half[2] + half[6]) + (half[3] + half[7]));
-    s + tail
+    ((half[0] + half[4]) + (half[1] + half[5])) + ((half[2] + half[6]) + (half[3] + half[7]))
 }
 
+/// [`dot`] with AVX-512 intrinsics (LLVM vectorises the generic loop poorly): the
+/// same operations in the same order.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod zmm {
+    use super::{LANES, reduce};
+    use std::arch::x86_64::{
+        __m512d, _mm512_fmadd_pd, _mm512_loadu_pd, _mm512_maskz_loadu_pd, _mm512_setzero_pd,
+        _mm512_storeu_pd,
+    };
+
+    /// [`super::dot`].
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F and FMA, and the caller must be compiled with them.
+    #[inline(always)]
+    pub(super) unsafe fn dot(k: &[f64], y: &[f64]) -> f64 {
+        let n = k.len().min(y.len());
+        let whole = n - n % LANES;
+        // SAFETY: AVX-512F and FMA (the caller's guarantee); full loads read 8 entries
+        // at `i + 8 q + 8 <= whole <= n` of both slices, masked loads only the
+        // `count` entries before `n`.
+        unsafe {
+            let mut acc: [__m512d; 4] = [_mm512_setzero_pd(); 4];
+            let (kp, yp) = (k.as_ptr(), y.as_ptr());
+            let mut i = 0;
+            while i < whole {
+                for (q, a) in acc.iter_mut().enumerate() {
+                    let x = _mm512_loadu_pd(kp.add(i + 8 * q));
+                    *a = _mm512_fmadd_pd(x, _mm512_loadu_pd(yp.add(i + 8 * q)), *a);
+                }
+                i += LANES;
+            }
+            // The partial chunk, as if padded with zeros (fma(0, 0, a) = a).
+            for (q, a) in acc.iter_mut().enumerate() {
+                let start = whole + 8 * q;
+                if start >= n {
+                    break;
+                }
+                let mask = ((1u32 << (n - start).min(8)) - 1) as u8;
+                let x = _mm512_maskz_loadu_pd(mask, kp.add(start));
+                let z = _mm512_maskz_loadu_pd(mask, yp.add(start));
+                *a = _mm512_fmadd_pd(x, z, *a);
+            }
+            let mut lanes = [0.0f64; LANES];
+            for (q, a) in acc.iter().enumerate() {
+                _mm512_storeu_pd(lanes.as_mut_ptr().add(8 * q), *a);
+            }
+            reduce(&lanes)
+        }
+    }
+}
+
+/// `y += alpha * k` (fused multiply-adds).
 #[inline(always)]
-fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
-    for (y, x) in y.iter_mut().zip(x) {
-        *y += alpha * x;
+fn axpy(alpha: f64, k: &[f64], y: &mut [f64]) {
+    for (y, &k) in y.iter_mut().zip(k) {
+        *y = alpha.mul_add(k, *y);
     }
 }
 
+/// Rows of the kernel whose `axpy`s into `w` are done in one sweep (each `w_j` kept in
+/// a register across them; the same operations in the same order as one `axpy` per
+/// row).
+const AXPY_ROWS: usize = 4;
+
+/// `y += alpha_0 k_0 + .. + alpha_3 k_3`, added row after row.
+#[inline(always)]
+fn axpy4(alpha: [f64; AXPY_ROWS], k: [&[f64]; AXPY_ROWS], y: &mut [f64]) {
+    for (j, y) in y.iter_mut().enumerate() {
+        let mut t = *y;
+        for r in 0..AXPY_ROWS {
+            t = alpha[r].mul_add(k[r][j], t);
+        }
+        *y = t;
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn scale_pass_body(
     kernel: &[f64],
     m: usize,
     v: &[f64],
     a: &[f64],
+    omega: f64,
     u: &mut [f64],
     w: &mut [f64],
+    dot: impl Fn(&[f64], &[f64]) -> f64,
 ) -> bool {
     w.fill(0.0);
-    for ((row, &ai), ui) in kernel.chunks_exact(m).zip(a).zip(u.iter_mut()) {
-        let x = ai / dot(row, v);
-        if !(x.is_finite() && x > 0.0) {
+    let n = a.len();
+    let blocks = n / AXPY_ROWS;
+    for blk in 0..blocks {
+        let i0 = blk * AXPY_ROWS;
+        let mut x = [0.0; AXPY_ROWS];
+        for (r, x) in x.iter_mut().enumerate() {
+            let i = i0 + r;
+            let xi = relax(u[i], a[i] / dot(&kernel[i * m..(i + 1) * m], v), omega);
+            if !(xi.is_finite() && xi > 0.0) {
+                return false;
+            }
+            u[i] = xi;
+            *x = xi;
+        }
+        let rows: [&[f64]; AXPY_ROWS] =
+            std::array::from_fn(|r| &kernel[(i0 + r) * m..(i0 + r + 1) * m]);
+        axpy4(x, rows, &mut w[..m]);
+    }
+    for i in blocks * AXPY_ROWS..n {
+        let row = &kernel[i * m..(i + 1) * m];
+        let xi = relax(u[i], a[i] / dot(row, v), omega);
+        if !(xi.is_finite() && xi > 0.0) {
             return false;
         }
-        *ui = x;
-        axpy(x, row, w);
+        u[i] = xi;
+        axpy(xi, row, w);
     }
     true
 }
@@ -856,17 +1103,25 @@ fn column_sums_body(kernel: &[f64], m: usize, u: &[f64], w: &mut [f64]) {
 }
 
 multiversion! {
-    /// `u_i = a_i / (K v)_i` and `w = K^T u` in one pass over the kernel; `false` if
-    /// some `u_i` is zero or not finite (then `u`, `w` are partial).
+    /// `u_i = relax(u_i, a_i / (K v)_i, omega)` and `w = K^T u` in one pass over the
+    /// kernel; `false` if some `u_i` is zero or not finite (then `u`, `w` are partial).
     fn scale_pass(
         kernel: &[f64],
         m: usize,
         v: &[f64],
         a: &[f64],
+        omega: f64,
         u: &mut [f64],
         w: &mut [f64],
     ) -> bool {
-        all => scale_pass_body(kernel, m, v, a, u, w)
+        // SAFETY: the AVX-512 variant runs only on CPUs with AVX-512F and FMA.
+        avx512 => scale_pass_body(kernel, m, v, a, omega, u, w, |k, y| {
+            #[allow(unsafe_code)]
+            unsafe { zmm::dot(k, y) }
+        }),
+        avx2 => scale_pass_body(kernel, m, v, a, omega, u, w, dot),
+        avx => scale_pass_body(kernel, m, v, a, omega, u, w, dot),
+        base => scale_pass_body(kernel, m, v, a, omega, u, w, dot),
     }
 }
 
@@ -1086,6 +1341,7 @@ mod tests {
             reg,
             tol: 1e-12,
             max_iter: 200_000,
+            overrelaxation: true,
         }
     }
 
@@ -1180,7 +1436,12 @@ mod tests {
             (0.1, f64::NAN, 10),
             (0.1, 1e-9, 0),
         ] {
-            let c = SinkhornConfig { reg, tol, max_iter };
+            let c = SinkhornConfig {
+                reg,
+                tol,
+                max_iter,
+                overrelaxation: true,
+            };
             assert!(c.validate().is_err(), "{c:?}");
             assert!(Sinkhorn::new(c).is_err());
         }
@@ -1288,7 +1549,7 @@ mod tests {
 
         #[test]
         fn marginals_match((cost, a, b) in problem(), reg in 0.05f64..1.0) {
-            let cfg = SinkhornConfig { reg, tol: 1e-9, max_iter: 100_000 };
+            let cfg = SinkhornConfig { reg, tol: 1e-9, max_iter: 100_000, overrelaxation: true };
             let mut ws = Sinkhorn::new(cfg).unwrap();
             let out = ws.transport_cost(&a, &b, &cost).unwrap();
             prop_assert!(out.converged);
@@ -1338,7 +1599,7 @@ mod tests {
                 centroids[2] = centroids[0].clone(); // an exact tie
             }
             let query = hist(&mut rng, true);
-            let cfg = SinkhornConfig { reg, tol: 1e-9, max_iter: 5000 };
+            let cfg = SinkhornConfig { reg, tol: 1e-9, max_iter: 5000, overrelaxation: true };
             let mut ws = Sinkhorn::new(cfg).unwrap();
             let all = all_costs(&query, &centroids, &cost, &mut ws).unwrap();
             let (mut bi, mut bc) = (0, f64::INFINITY);

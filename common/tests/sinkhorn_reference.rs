@@ -123,32 +123,35 @@ fn converged_runs_match_pot_within_1e_8_relative() {
     let f = fixture();
     let regs = f.regs.clone();
     let run = f.runs["converged"];
-    let config = |reg| SinkhornConfig {
+    let config = |reg, overrelaxation| SinkhornConfig {
         reg,
         tol: run.stop_thr,
         max_iter: run.num_iter_max,
+        overrelaxation,
     };
     let mut checked = 0;
     for case in cases(f) {
         for &reg in &regs {
             let rec = &case.results["converged"][&key(reg)];
-            let mut ws = Sinkhorn::new(config(reg)).expect("config");
-            let out = ws
-                .transport_cost(&case.a, &case.b, &case.cost)
-                .expect("run");
-            assert!(out.converged, "{} reg {reg}: {out:?}", case.name);
-            assert!(
-                rel(out.cost, rec.sinkhorn2) < 1e-8,
-                "{} reg {reg}: elites {} POT {} (rel {:e})",
-                case.name,
-                out.cost,
-                rec.sinkhorn2,
-                rel(out.cost, rec.sinkhorn2)
-            );
-            checked += 1;
+            for overrelaxation in [false, true] {
+                let mut ws = Sinkhorn::new(config(reg, overrelaxation)).expect("config");
+                let out = ws
+                    .transport_cost(&case.a, &case.b, &case.cost)
+                    .expect("run");
+                assert!(out.converged, "{} reg {reg}: {out:?}", case.name);
+                assert!(
+                    rel(out.cost, rec.sinkhorn2) < 1e-8,
+                    "{} reg {reg} overrelaxation {overrelaxation}: elites {} POT {} (rel {:e})",
+                    case.name,
+                    out.cost,
+                    rec.sinkhorn2,
+                    rel(out.cost, rec.sinkhorn2)
+                );
+                checked += 1;
+            }
         }
     }
-    assert_eq!(checked, 24);
+    assert_eq!(checked, 48);
 }
 
 #[test]
@@ -166,11 +169,7 @@ fn pot_default_runs_match_pot_loop_on_full_supports() {
         }
         for &reg in &regs {
             let rec = &case.results["pot_default"][&key(reg)];
-            let config = SinkhornConfig {
-                reg,
-                tol: run.stop_thr,
-                max_iter: run.num_iter_max,
-            };
+            let config = SinkhornConfig::plain(reg, run.stop_thr, run.num_iter_max);
             let mut ws = Sinkhorn::new(config).expect("config");
             let out = ws
                 .transport_cost(&case.a, &case.b, &case.cost)
@@ -209,11 +208,7 @@ fn pot_default_runs_with_zero_bins_are_close() {
     for case in cases(f).into_iter().filter(|c| c.has_zero_bins) {
         for &reg in &regs {
             let rec = &case.results["pot_default"][&key(reg)];
-            let config = SinkhornConfig {
-                reg,
-                tol: run.stop_thr,
-                max_iter: run.num_iter_max,
-            };
+            let config = SinkhornConfig::plain(reg, run.stop_thr, run.num_iter_max);
             let mut ws = Sinkhorn::new(config).expect("config");
             let out = ws
                 .transport_cost(&case.a, &case.b, &case.cost)
@@ -238,6 +233,7 @@ fn f32_histograms_agree_with_f64() {
             reg: 0.1,
             tol: 1e-12,
             max_iter: 100_000,
+            overrelaxation: true,
         };
         let mut ws = Sinkhorn::new(config).expect("config");
         let a32: Vec<f32> = case.a.iter().map(|&x| x as f32).collect();
