@@ -5,7 +5,8 @@
 //! `RESULT <kernel> case=<case> seconds_per_call=<median> calls=<n> ...`:
 //! - `signature`: depth-3 signature of a 200 x 4 path (PointMaze state-action) and of a
 //!   1000 x 23 path (Walker2D state-action), paths `cumsum` of N(0, 0.5^2) steps;
-//! - `dtw_l2`: exact DTW (two rows) between two 500 x 4 random walks (`cumsum` of N(0, 1));
+//! - `dtw_l2`, `dtw_l1`: exact DTW (the band kernel of `dtw.rs`) between two 500 x 4
+//!   random walks (`cumsum` of N(0, 1));
 //! - `fastdtw_l2_r1`: FastDTW radius 1 on the same pair (the thesis names no radius;
 //!   radius 1 is `fastdtw`'s default, which the thesis's FastDTW runs presumably used).
 //!

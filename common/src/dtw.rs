@@ -5,9 +5,23 @@
 //! `D[i][j] = c(x_{i-1}, y_{j-1}) + min(D[i-1][j-1], D[i-1][j], D[i][j-1])`, and the
 //! distance is `D[n][m]`: the sum of point costs along an optimal warping path, with no
 //! window and no normalisation. The point cost `c` is [`PointMetric::L1`] or
-//! [`PointMetric::L2`], summed over coordinates in order. The distance alone needs two
-//! rows of `D` ([`DtwWorkspace::dtw`]); the warping path needs the whole matrix
+//! [`PointMetric::L2`], summed over coordinates in order. The distance alone needs
+//! `O(n + m)` memory ([`DtwWorkspace::dtw`]); the warping path needs the whole matrix
 //! ([`DtwWorkspace::dtw_with_path`]).
+//!
+//! The distance runs on SIMD lanes, each row keeping its serial chain
+//! `D[i][j-1] -> D[i][j]`: the columns are cut into 16 bands (two vectors of 8
+//! `f64` lanes, one band per lane; 8 bands for small inputs), and in step `s` band `b`
+//! computes row `s - b` of its columns, left to right, with the point costs in the same
+//! loop. A step is thus a plain loop of vector updates, two independent chains in flight,
+//! and a band reads its left neighbours `D[i][.]`, `D[i-1][.]` from the last column of
+//! the band before it in the previous two steps (a skewed wavefront of at most `n + 15`
+//! steps). Each cell still does the textbook operations in the textbook order (cost summed
+//! over coordinates in order, then `c + min` of the same three neighbours), so the value
+//! is bit for bit that of the plain row loop, on every SIMD level ([`crate::linalg::Isa`]).
+//! On the 2-core AVX-512 Xeon of `bench/README.md`, two 500 x 4 series take about 1.0 ns
+//! per cell with L2 (half of it the `sqrt` of every cell) and 0.45 ns with L1; the former
+//! two-row loop took 2.4 to 3.6 ns.
 //!
 //! FastDTW follows the PyPI `fastdtw` 0.3.4 package step for step, so that its
 //! approximate value is reproduced bit for bit: if either series has fewer than
@@ -25,6 +39,8 @@
 //! The thesis aggregates several episodes for DTW by the mean episode (Section 4.2.4,
 //! Table 4.1 "Mean of Episodes": the mean of each time step over the episodes, which
 //! needs episodes of equal length): [`mean_episode`].
+
+use crate::linalg::{Isa, multiversion};
 
 /// Errors of DTW and FastDTW.
 #[derive(Debug, Clone, thiserror::Error, PartialEq, Eq)]
@@ -243,77 +259,199 @@ fn fixed_cost<const D: usize, const L2: bool>(a: &[f64], b: &[f64]) -> f64 {
     if L2 { s.sqrt() } else { s }
 }
 
-/// `out[j] = cost(a, y_j)` for all `j`, with `y_t` the `d x m` transpose of `y`.
-/// Coordinates are summed in order from 0, as in [`PointMetric::cost`].
-fn cost_row(metric: PointMetric, a: &[f64], y_t: &[f64], out: &mut [f64]) {
-    let m = out.len();
-    out.fill(0.0);
-    for (&ak, yk) in a.iter().zip(y_t.chunks_exact(m)) {
-        match metric {
-            PointMetric::L1 => {
-                for (s, &v) in out.iter_mut().zip(yk) {
-                    *s += (ak - v).abs();
-                }
-            }
-            PointMetric::L2 => {
-                for (s, &v) in out.iter_mut().zip(yk) {
-                    let t = ak - v;
-                    *s += t * t;
+/// Lanes of one vector of the exact-DTW kernel (one AVX-512 register of `f64`).
+const LANES: usize = 8;
+type Lanes = [f64; LANES];
+
+/// Buffers of the exact-DTW kernel [`bands`] (`B` bands of `w` columns).
+#[derive(Debug, Clone, Default)]
+struct BandBuffers {
+    /// `x` coordinate-major and reversed, between `B` inf points on either side.
+    x_rev: Vec<f64>,
+    /// `y` as `[column in band][coordinate][band]`, zero past the last column.
+    y_bands: Vec<f64>,
+    /// Every band's latest row of `D`, as `[column in band][band]`.
+    rows: Vec<f64>,
+    /// Every band's point of `x` in the current step, as `[coordinate][band]`.
+    x_step: Vec<f64>,
+}
+
+/// `|a - b|` (or `(a - b)^2` if `L2`) lane by lane.
+#[inline(always)]
+fn term<const L2: bool>(a: &Lanes, b: &Lanes) -> Lanes {
+    let mut out = [0.0; LANES];
+    for l in 0..LANES {
+        let t = a[l] - b[l];
+        out[l] = if L2 { t * t } else { t.abs() };
+    }
+    out
+}
+
+/// `f64::min` for the kernel's values, which are never NaN (finite inputs, inf padding,
+/// sums of non-negative terms) nor `-0.0`; a single `minpd` where `f64::min` also needs
+/// a NaN fix-up.
+#[inline(always)]
+fn min(a: f64, b: f64) -> f64 {
+    if a < b { a } else { b }
+}
+
+/// Exact DTW `D[n][m]` (see the module docs): the columns are cut into `B = 8 K` bands
+/// of `w = ceil(m / B)` columns, band `b` being lane `b % 8` of vector `b / 8`. In step
+/// `s`, band `b` computes row `s - b` of its columns from left to right, taking
+/// `D[i][b w]` and `D[i-1][b w]` from band `b - 1`'s last column of the previous two
+/// steps. Bands outside the matrix meet inf points of `x` (rows before 1 or after `n`:
+/// inf costs and values, like `D[0][j]`) or zero points of `y` (columns after `m`, which
+/// no cell up to column `m` reads). With `D > 0` the dimension is the constant `D`.
+#[inline(always)]
+fn bands<const K: usize, const D: usize, const L2: bool>(
+    buf: &mut BandBuffers,
+    x: Series<'_>,
+    y: Series<'_>,
+) -> f64 {
+    debug_assert!(D == 0 || x.dim == D);
+    let inf = f64::INFINITY;
+    let (n, m, d) = (x.len(), y.len(), if D > 0 { D } else { x.dim });
+    let nb = LANES * K;
+    let w = m.div_ceil(nb);
+    // Point i of x at `n + nb - i`, so that band b reads `n + nb - s + b` in step s.
+    let lx = n + 2 * nb;
+    buf.x_rev.clear();
+    buf.x_rev.resize(d * lx, inf);
+    for (i, point) in x.data.chunks_exact(d).enumerate() {
+        for (k, &v) in point.iter().enumerate() {
+            buf.x_rev[k * lx + n + nb - i] = v;
+        }
+    }
+    buf.y_bands.clear();
+    buf.y_bands.resize(w * d * nb, 0.0);
+    for (col, point) in y.data.chunks_exact(d).enumerate() {
+        let (band, j) = (col / w, col % w);
+        for (k, &v) in point.iter().enumerate() {
+            buf.y_bands[(j * d + k) * nb + band] = v;
+        }
+    }
+    buf.rows.clear();
+    buf.rows.resize(w * nb, inf);
+    buf.x_step.clear();
+    buf.x_step.resize(d * nb, 0.0);
+    let x_rev = &buf.x_rev[..];
+    let (y_bands, _) = buf.y_bands.as_chunks::<LANES>();
+    let (rows, _) = buf.rows.as_chunks_mut::<LANES>();
+    let (x_step, _) = buf.x_step.as_chunks_mut::<LANES>();
+    // D[n][m] is column `last_j` of band `last_band`, whose row n is step n - 1 + last_band.
+    let last_band = (m - 1) / w;
+    let last_j = m - 1 - last_band * w;
+    // Per band: its last column in the previous step, and its `D[i][b w]` of the previous
+    // step, which is `D[i-1][b w]` now (`D[0][0] = 0` for band 0's first row).
+    let mut last = [[inf; LANES]; K];
+    let mut left_before = [[inf; LANES]; K];
+    left_before[0][0] = 0.0;
+    for s in 0..n + last_band {
+        // This step's point of x for every band: in registers if D is fixed.
+        let at = n + nb - s;
+        let mut xs = [[[0.0; LANES]; K]; D];
+        for k in 0..d {
+            for q in 0..K {
+                let v: Lanes = x_rev[k * lx + at + LANES * q..][..LANES]
+                    .try_into()
+                    .unwrap();
+                if D > 0 {
+                    xs[k][q] = v;
+                } else {
+                    x_step[k * K + q] = v;
                 }
             }
         }
+        // `D[i][b w]`: band b - 1's last column of the previous step, one lane over.
+        let mut left: [Lanes; K] = std::array::from_fn(|q| {
+            let carry = if q == 0 { inf } else { last[q - 1][LANES - 1] };
+            std::array::from_fn(|l| if l == 0 { carry } else { last[q][l - 1] })
+        });
+        let mut diag = std::mem::replace(&mut left_before, left);
+        for (yj, row) in y_bands.chunks_exact(d * K).zip(rows.chunks_exact_mut(K)) {
+            // Point costs, coordinates summed in order (the first term is never -0.0,
+            // so starting from it gives the bits of `0.0 + ...`).
+            let mut c = [[0.0; LANES]; K];
+            if D > 0 {
+                for (q, c) in c.iter_mut().enumerate() {
+                    for k in 0..D {
+                        let t = term::<L2>(&xs[k][q], &yj[k * K + q]);
+                        for l in 0..LANES {
+                            c[l] = if k == 0 { t[l] } else { c[l] + t[l] };
+                        }
+                    }
+                }
+            } else {
+                // Coordinates outermost: `K` independent sums in flight.
+                for q in 0..K {
+                    c[q] = term::<L2>(&x_step[q], &yj[q]);
+                }
+                for k in 1..d {
+                    for q in 0..K {
+                        let t = term::<L2>(&x_step[k * K + q], &yj[k * K + q]);
+                        for l in 0..LANES {
+                            c[q][l] += t[l];
+                        }
+                    }
+                }
+            }
+            for q in 0..K {
+                if L2 {
+                    for v in &mut c[q] {
+                        *v = v.sqrt();
+                    }
+                }
+                let up = row[q];
+                let mut new = [0.0; LANES];
+                for l in 0..LANES {
+                    new[l] = c[q][l] + min(min(up[l], diag[q][l]), left[q][l]);
+                }
+                row[q] = new;
+                diag[q] = up;
+                left[q] = new;
+            }
+        }
+        last = left;
     }
-    if metric == PointMetric::L2 {
-        for s in out.iter_mut() {
-            *s = s.sqrt();
+    rows[last_j * K + last_band / LANES][last_band % LANES]
+}
+
+multiversion! {
+    /// [`bands`] compiled for the SIMD level `isa`, with `vectors` (1 or 2) vectors of
+    /// bands and the dimension fixed for dimensions 1 to 4 (any dimension works).
+    fn bands_on(
+        buf: &mut BandBuffers,
+        x: Series<'_>,
+        y: Series<'_>,
+        metric: PointMetric,
+        vectors: usize,
+    ) -> f64 {
+        all => match vectors {
+            1 => bands_for::<1>(buf, x, y, metric),
+            _ => bands_for::<2>(buf, x, y, metric),
         }
     }
 }
 
-/// `R` rows of two-row DTW from their point costs (`R x m`, row-major): `prev` is the row
-/// of `D` above the block, `out` receives the block's last row. In step `t`, row `r`
-/// computes column `c = t - r`; `v1[r]` and `v2[r]` are row `r`'s values of the last two
-/// steps (inf before the row starts: `D[i][0]`).
+/// [`bands`] with `K` vectors, the metric and small dimensions as constants.
 #[inline(always)]
-fn row_block<const R: usize>(costs: &[f64], prev: &[f64], out: &mut [f64]) {
-    let inf = f64::INFINITY;
-    let m = prev.len() - 1;
-    let (mut v1, mut v2) = ([inf; R], [inf; R]);
-    out[0] = inf;
-    // Steps where some row is before its first or past its last column...
-    let edge = |t: usize, v1: &[f64; R], v2: &[f64; R]| {
-        let mut new = [inf; R];
-        for r in 0..R {
-            let Some(c) = t.checked_sub(r).filter(|&c| c < m) else {
-                continue;
-            };
-            let (up, diag) = if r == 0 {
-                (prev[c + 1], prev[c])
-            } else {
-                (v1[r - 1], v2[r - 1])
-            };
-            new[r] = costs[r * m + c] + diag.min(up).min(v1[r]);
-        }
-        new
-    };
-    let middle = (R - 1)..m.max(R - 1);
-    for t in 0..m + R - 1 {
-        let new = if middle.contains(&t) {
-            // ...and the steps where every row is inside (no branches).
-            let mut new = [inf; R];
-            new[0] = costs[t] + prev[t].min(prev[t + 1]).min(v1[0]);
-            for r in 1..R {
-                new[r] = costs[r * m + t - r] + v2[r - 1].min(v1[r - 1]).min(v1[r]);
-            }
-            new
-        } else {
-            edge(t, &v1, &v2)
-        };
-        if let Some(c) = t.checked_sub(R - 1) {
-            out[c + 1] = new[R - 1];
-        }
-        v2 = v1;
-        v1 = new;
+fn bands_for<const K: usize>(
+    buf: &mut BandBuffers,
+    x: Series<'_>,
+    y: Series<'_>,
+    metric: PointMetric,
+) -> f64 {
+    match (metric, x.dim) {
+        (PointMetric::L1, 1) => bands::<K, 1, false>(buf, x, y),
+        (PointMetric::L1, 2) => bands::<K, 2, false>(buf, x, y),
+        (PointMetric::L1, 3) => bands::<K, 3, false>(buf, x, y),
+        (PointMetric::L1, 4) => bands::<K, 4, false>(buf, x, y),
+        (PointMetric::L1, _) => bands::<K, 0, false>(buf, x, y),
+        (PointMetric::L2, 1) => bands::<K, 1, true>(buf, x, y),
+        (PointMetric::L2, 2) => bands::<K, 2, true>(buf, x, y),
+        (PointMetric::L2, 3) => bands::<K, 3, true>(buf, x, y),
+        (PointMetric::L2, 4) => bands::<K, 4, true>(buf, x, y),
+        (PointMetric::L2, _) => bands::<K, 0, true>(buf, x, y),
     }
 }
 
@@ -325,11 +463,9 @@ const DIAG: u8 = 2;
 /// Reusable buffers of DTW and FastDTW.
 #[derive(Debug, Clone, Default)]
 pub struct DtwWorkspace {
-    prev: Vec<f64>,
-    curr: Vec<f64>,
-    /// `y` transposed (`d x m`) and the point costs of a block of rows, for exact DTW.
-    y_t: Vec<f64>,
-    costs: Vec<f64>,
+    /// Exact DTW's buffers.
+    bands: BandBuffers,
+    /// The full matrix of [`DtwWorkspace::dtw_with_path`].
     matrix: Vec<f64>,
     /// Coarsened series of levels 1.. for x and y, concatenated.
     coarse_x: Vec<f64>,
@@ -352,7 +488,8 @@ impl DtwWorkspace {
         Self::default()
     }
 
-    /// Exact DTW distance `D[n][m]` with two rows of memory.
+    /// Exact DTW distance `D[n][m]`, by the band kernel of the module docs (`O(n + m)`
+    /// memory).
     pub fn dtw(
         &mut self,
         x: Series<'_>,
@@ -360,49 +497,21 @@ impl DtwWorkspace {
         metric: PointMetric,
     ) -> Result<f64, DtwError> {
         check_dims(&x, &y)?;
-        Ok(self.dtw_rows(x, y, metric))
-    }
-
-    /// Two-row DTW. The point costs of four rows are computed first, column-vectorised
-    /// over `y` transposed (coordinates still summed in order, so the same bits as
-    /// [`PointMetric::cost`]); then the four rows advance on a skewed front (row `r` of a
-    /// block at column `t - r` in step `t`), so that four independent dependency chains
-    /// overlap. Every cell sees the same operands as in the plain row loop.
-    fn dtw_rows(&mut self, x: Series<'_>, y: Series<'_>, metric: PointMetric) -> f64 {
-        const R: usize = 4;
-        let (n, m, d) = (x.len(), y.len(), x.dim);
-        self.prev.clear();
-        self.prev.resize(m + 1, f64::INFINITY);
-        self.curr.clear();
-        self.curr.resize(m + 1, f64::INFINITY);
-        self.prev[0] = 0.0;
-        self.y_t.clear();
-        self.y_t.resize(d * m, 0.0);
-        for (j, point) in y.data.chunks_exact(d).enumerate() {
-            for (k, &v) in point.iter().enumerate() {
-                self.y_t[k * m + j] = v;
-            }
-        }
-        self.costs.clear();
-        self.costs.resize(R * m, 0.0);
-        let mut i = 0;
-        while i < n {
-            let rows = (n - i).min(R);
-            for (r, costs) in self.costs.chunks_exact_mut(m).take(rows).enumerate() {
-                cost_row(metric, x.point(i + r), &self.y_t, costs);
-            }
-            if rows == R {
-                row_block::<R>(&self.costs, &self.prev, &mut self.curr);
-                std::mem::swap(&mut self.prev, &mut self.curr);
-            } else {
-                for costs in self.costs.chunks_exact(m).take(rows) {
-                    row_block::<1>(costs, &self.prev, &mut self.curr);
-                    std::mem::swap(&mut self.prev, &mut self.curr);
-                }
-            }
-            i += rows;
-        }
-        self.prev[m]
+        // Two vectors (16 bands) hide the latency of the row recurrence; one is enough
+        // for small problems, where the 16-step ramp and the padding would dominate.
+        let vectors = if y.len() >= 128 && x.len() >= 64 {
+            2
+        } else {
+            1
+        };
+        Ok(bands_on(
+            Isa::detect(),
+            &mut self.bands,
+            x,
+            y,
+            metric,
+            vectors,
+        ))
     }
 
     /// Exact DTW distance and an optimal warping path: 0-based `(i, j)` pairs from
@@ -788,6 +897,49 @@ mod tests {
         prop_oneof![Just(PointMetric::L1), Just(PointMetric::L2)]
     }
 
+    /// Lengths at and around the band kernel's edges (1, 8, 16 bands; 64 and 128 points,
+    /// where it switches to 16 bands) and anything up to 150.
+    fn edge_len() -> impl Strategy<Value = usize> {
+        prop_oneof![
+            proptest::sample::select(vec![
+                1usize, 2, 7, 8, 9, 15, 16, 17, 31, 33, 63, 64, 65, 127, 128, 129, 145
+            ]),
+            1usize..150,
+        ]
+    }
+
+    /// Strategy: (dim, x, y) with edge lengths, dimensions 1 to 6 (fixed 1 to 4 and
+    /// generic in the kernel), values often repeated (ties, zero costs).
+    fn edge_pair() -> impl Strategy<Value = (usize, Vec<f64>, Vec<f64>)> {
+        let value = || {
+            prop_oneof![
+                -3.0f64..3.0,
+                proptest::sample::select(vec![-1.0, 0.0, 0.5, 1.0])
+            ]
+        };
+        (1usize..7, edge_len(), edge_len()).prop_flat_map(move |(dim, n, m)| {
+            (
+                Just(dim),
+                proptest::collection::vec(value(), n * dim),
+                proptest::collection::vec(value(), m * dim),
+            )
+        })
+    }
+
+    /// Textbook DTW (eq. 4.3) on the full matrix, cell by cell.
+    fn naive_dtw(x: Series<'_>, y: Series<'_>, metric: PointMetric) -> f64 {
+        let (n, m) = (x.len(), y.len());
+        let mut d = vec![vec![f64::INFINITY; m + 1]; n + 1];
+        d[0][0] = 0.0;
+        for i in 1..=n {
+            for j in 1..=m {
+                let c = metric.cost(x.point(i - 1), y.point(j - 1));
+                d[i][j] = c + d[i - 1][j - 1].min(d[i - 1][j]).min(d[i][j - 1]);
+            }
+        }
+        d[n][m]
+    }
+
     /// Cost of a warping path, summed in path order.
     fn path_cost(
         x: Series<'_>,
@@ -871,6 +1023,19 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn dtw_equals_naive_reference((dim, x, y) in edge_pair(), metric in metrics()) {
+            let (x, y) = (series(&x, dim), series(&y, dim));
+            let want = naive_dtw(x, y, metric);
+            let mut ws = DtwWorkspace::new();
+            for isa in Isa::available() {
+                let got = crate::linalg::with_isa_cap(isa, || ws.dtw(x, y, metric))?;
+                prop_assert_eq!(got.to_bits(), want.to_bits(), "{:?} {} x {}", isa, x.len(), y.len());
+            }
+            let mut path = Vec::new();
+            prop_assert_eq!(ws.dtw_with_path(x, y, metric, &mut path)?.to_bits(), want.to_bits());
+        }
+
         #[test]
         fn symmetric((dim, x, y) in pair(12), metric in metrics()) {
             let (x, y) = (series(&x, dim), series(&y, dim));
