@@ -65,6 +65,8 @@ use thiserror::Error;
 
 use crate::linalg::{Isa, multiversion};
 
+mod batch;
+
 /// Default entropic regularisation `reg` (the thesis' alpha): 0.05, small against
 /// occupancy costs of order 1.
 pub const DEFAULT_REG: f64 = 0.05;
@@ -504,6 +506,7 @@ pub struct Sinkhorn {
     u: Vec<f64>,
     v: Vec<f64>,
     w: Vec<f64>,
+    batch: batch::Batch,
 }
 
 impl Sinkhorn {
@@ -526,6 +529,7 @@ impl Sinkhorn {
             u: Vec::new(),
             v: Vec::new(),
             w: Vec::new(),
+            batch: batch::Batch::default(),
         })
     }
 
@@ -805,7 +809,8 @@ fn relax(old: f64, plain: f64, w: f64) -> f64 {
     let t = plain / old;
     let r = t - 1.0;
     if r.abs() <= LINEAR_RELAX {
-        old * w.mul_add(r, 1.0)
+        // Not `mul_add`: outside the SIMD kernels that would be a libm call.
+        old * (1.0 + w * r)
     } else {
         old * t.powf(w)
     }
@@ -1142,7 +1147,7 @@ pub struct NearestOutcome {
     pub index: usize,
     /// Its Sinkhorn cost `<P, C>` (query as `a`, centroid as `b`).
     pub cost: f64,
-    /// Sinkhorn runs done (the rest were pruned by the lower bound).
+    /// Centroids whose cost was computed (the rest were pruned by the lower bound).
     pub evaluations: usize,
     /// Whether every run done converged (the guarantee's condition, see [`nearest`]).
     pub all_converged: bool,
@@ -1198,26 +1203,63 @@ impl Prepared {
             .map(|(k, lb)| (lb, k))
             .collect();
         order.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        // The best-bound centroid's cost (one stabilised run) bounds the search: a
+        // centroid whose lower bound exceeds it (plus what the tolerance and the
+        // batch's other summation order can move a cost) cannot be the nearest.
+        let first = order[0].1;
+        let single = ws.transport_cost(&p, self.centroid(first), cost)?;
+        let margin = 2.0 * slack * cost.max_abs + 1e-12 * cost.max_abs;
+        let candidates: Vec<usize> = order
+            .iter()
+            .take_while(|(lb, _)| *lb <= single.cost + margin)
+            .map(|&(_, k)| k)
+            .collect();
+        let costs = self.costs_of(&p, &candidates, cost, ws)?;
         let mut best = NearestOutcome {
             index: usize::MAX,
             cost: f64::INFINITY,
-            evaluations: 0,
-            all_converged: true,
+            evaluations: candidates.len(),
+            all_converged: single.converged,
         };
-        for &(lb, k) in &order {
-            if lb > best.cost {
-                break;
-            }
-            let q = &self.centroids[k * self.n..(k + 1) * self.n];
-            let out = ws.transport_cost(&p, q, cost)?;
-            best.evaluations += 1;
-            best.all_converged &= out.converged;
-            if out.cost < best.cost || (out.cost == best.cost && k < best.index) {
-                best.cost = out.cost;
+        for (&k, &(c, converged)) in candidates.iter().zip(&costs) {
+            best.all_converged &= converged;
+            if c < best.cost || (c == best.cost && k < best.index) {
+                best.cost = c;
                 best.index = k;
             }
         }
         Ok(best)
+    }
+
+    /// Centroid `k`, unit mass.
+    fn centroid(&self, k: usize) -> &[f64] {
+        &self.centroids[k * self.n..(k + 1) * self.n]
+    }
+
+    /// The Sinkhorn costs (query `p` as `a`) and convergence of the centroids
+    /// `which`, batched ([`batch`]), with the stabilised single solver for any the
+    /// batch hands back.
+    fn costs_of(
+        &self,
+        p: &[f64],
+        which: &[usize],
+        cost: &CostMatrix,
+        ws: &mut Sinkhorn,
+    ) -> Result<Vec<(f64, bool)>, SinkhornError> {
+        let support: Vec<usize> = (0..self.n).filter(|&i| p[i] > 0.0).collect();
+        let a: Vec<f64> = support.iter().map(|&i| p[i]).collect();
+        let targets: Vec<&[f64]> = which.iter().map(|&k| self.centroid(k)).collect();
+        let config = ws.config;
+        let isa = ws.isa;
+        let batched = ws.batch.run(isa, &config, cost, &support, &a, &targets);
+        batched
+            .into_iter()
+            .zip(&targets)
+            .map(|(out, q)| match out {
+                Some(o) => Ok((o.cost, o.converged)),
+                None => ws.transport_cost(p, q, cost).map(|o| (o.cost, o.converged)),
+            })
+            .collect()
     }
 }
 
@@ -1314,7 +1356,8 @@ where
         .collect()
 }
 
-/// Brute force: every centroid's Sinkhorn cost (query as `a`), in index order.
+/// Brute force: every centroid's Sinkhorn cost (query as `a`), in index order, as
+/// [`nearest`] computes them (batched).
 pub fn all_costs<C: AsRef<[T]>, T: Copy + Into<f64>>(
     query: &[T],
     centroids: &[C],
@@ -1324,11 +1367,12 @@ pub fn all_costs<C: AsRef<[T]>, T: Copy + Into<f64>>(
     let prepared = Prepared::new(centroids, cost)?;
     let mut p = Vec::with_capacity(prepared.n);
     dense_unit(query, prepared.n, Operand::Query(0), &mut p)?;
-    prepared
-        .centroids
-        .chunks_exact(prepared.n)
-        .map(|q| ws.transport_cost(&p, q, cost).map(|o| o.cost))
-        .collect()
+    let all: Vec<usize> = (0..centroids.len()).collect();
+    Ok(prepared
+        .costs_of(&p, &all, cost, ws)?
+        .into_iter()
+        .map(|(c, _)| c)
+        .collect())
 }
 
 #[cfg(test)]
@@ -1614,6 +1658,67 @@ mod tests {
             let batch = nearest_batch(&[query.clone(), query], &centroids, &cost, &cfg).unwrap();
             prop_assert_eq!(batch[0], got);
             prop_assert_eq!(batch[1], got);
+        }
+    }
+
+    #[test]
+    fn batched_costs_match_single_runs() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let n = 70;
+        let x: Vec<f64> = (0..2 * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let cost = CostMatrix::euclidean(&x, &x, 2).unwrap();
+        let mut h = |zeros: bool| -> Vec<f64> {
+            (0..n)
+                .map(|_| {
+                    if zeros && rng.random_bool(0.5) {
+                        0.0
+                    } else {
+                        rng.random_range(0.0..1.0)
+                    }
+                })
+                .collect()
+        };
+        let centroids: Vec<Vec<f64>> = (0..45).map(|i| h(i % 3 == 0)).collect();
+        let query = h(true);
+        // 0.008 puts the kernel's exponents out of the batch's range: the stabilised
+        // single solver takes over.
+        for (reg, overrelaxation) in [(0.05, true), (0.05, false), (1.0, true), (0.008, true)] {
+            let cfg = SinkhornConfig {
+                reg,
+                tol: 1e-10,
+                max_iter: 20_000,
+                overrelaxation,
+            };
+            let widest = (0..n)
+                .filter(|&i| query[i] > 0.0)
+                .map(|i| {
+                    let row = &cost.as_slice()[i * n..(i + 1) * n];
+                    let hi = row.iter().fold(f64::NEG_INFINITY, |m, &c| m.max(c));
+                    let lo = row.iter().fold(f64::INFINITY, |m, &c| m.min(c));
+                    hi - lo
+                })
+                .fold(0.0, f64::max);
+            assert_eq!(
+                widest / reg > SAFE_EXPONENT,
+                reg < 0.01,
+                "reg {reg}: {widest}"
+            );
+            let mut ws = Sinkhorn::new(cfg).unwrap();
+            let batched = all_costs(&query, &centroids, &cost, &mut ws).unwrap();
+            for (c, &b) in centroids.iter().zip(&batched) {
+                let single = ws.transport_cost(&query, c, &cost).unwrap();
+                assert!(
+                    single.converged,
+                    "reg {reg} overrelaxation {overrelaxation}: {single:?}"
+                );
+                let rel = (b - single.cost).abs() / single.cost;
+                assert!(
+                    rel < 1e-7,
+                    "reg {reg}: batch {b} single {} ({rel:e})",
+                    single.cost
+                );
+            }
         }
     }
 
