@@ -397,6 +397,17 @@ fn start_learner(
     Ok(Some(Learner::start(core)?))
 }
 
+/// Prints what the run's descriptors take in memory (validated configs only).
+fn report_memory(config: &RunConfig) {
+    if let Ok(memory) = config.descriptor_memory() {
+        let kind = serde_json::to_value(config.descriptor.kind)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_owned))
+            .unwrap_or_default();
+        eprintln!("descriptor {kind}: {memory}");
+    }
+}
+
 async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
     let db_name = plan.db.display().to_string();
     let (store, driver) = match plan.start {
@@ -420,6 +431,7 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
                 })
                 .await?;
             eprintln!("run {run_id} created in {db_name}");
+            report_memory(&prepared.config);
             let learner = start_learner(&prepared.config, None)?;
             (store, Driver::new(run_id, prepared, None, 0, learner, None))
         }
@@ -475,6 +487,7 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
                 );
             }
             store.set_state(&run, RunState::Running, unix_ms()).await?;
+            report_memory(&prepared.config);
             eprintln!(
                 "resuming run {run} from {db_name} after generation {}",
                 summary
