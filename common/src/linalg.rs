@@ -1438,6 +1438,67 @@ multiversion! {
     }
 }
 
+/// `exp` of every element, in place, deterministically (the same bits on every
+/// machine and SIMD width): for `|x| <= 708`, Cody-Waite reduction to
+/// `|r| <= ln 2 / 2` and a degree-13 Taylor polynomial in separately rounded
+/// operations, within 2 ulp of the true value; other inputs (subnormal or infinite
+/// results, NaN) go through `f64::exp`. Vectorised unless some input is outside.
+pub fn exp_in_place(xs: &mut [f64]) {
+    exp_kernel(Isa::detect(), xs);
+}
+
+/// The inputs [`exp_in_place`] computes itself: `|x| <= EXP_RANGE`.
+const EXP_RANGE: f64 = 708.0;
+
+multiversion! {
+    fn exp_kernel(xs: &mut [f64]) {
+        all => {
+            let inside = |v: f64| (-EXP_RANGE..=EXP_RANGE).contains(&v);
+            if xs.iter().all(|&v| inside(v)) {
+                for x in xs.iter_mut() {
+                    *x = exp_core(*x);
+                }
+            } else {
+                for x in xs.iter_mut() {
+                    *x = if inside(*x) { exp_core(*x) } else { x.exp() };
+                }
+            }
+        }
+    }
+}
+
+/// `exp(y)` for `|y| <= EXP_RANGE` (see [`exp_in_place`]).
+#[inline(always)]
+fn exp_core(y: f64) -> f64 {
+    let kf = y * std::f64::consts::LOG2_E + ROUND_MAGIC;
+    let n = kf - ROUND_MAGIC;
+    let r = (y - n * LN2_HI) - n * LN2_LO;
+    // Taylor to r^13 for |r| <= 0.347: truncation below 1e-17 relative.
+    const C: [f64; 14] = [
+        1.0,
+        1.0,
+        1.0 / 2.0,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5040.0,
+        1.0 / 40320.0,
+        1.0 / 362_880.0,
+        1.0 / 3_628_800.0,
+        1.0 / 39_916_800.0,
+        1.0 / 479_001_600.0,
+        1.0 / 6_227_020_800.0,
+    ];
+    let mut e = C[13];
+    for &c in C[..13].iter().rev() {
+        e = e * r + c;
+    }
+    // 2^n, |n| <= 1022, from its bits (the low bits of `kf` hold n).
+    let n_bits = kf.to_bits().wrapping_sub(ROUND_MAGIC.to_bits());
+    e * f64::from_bits(n_bits.wrapping_add(1023) << 52)
+}
+
 /// `ln 2` split for Cody-Waite reduction: `LN2_HI` has 21 trailing zero bits, so
 /// `n * LN2_HI` is exact for the `|n| <= 64` used here (fdlibm's constants).
 const LN2_HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
@@ -1497,6 +1558,53 @@ pub fn tanh(x: f32) -> f32 {
 mod tests {
     use super::*;
     use rand::Rng;
+
+    #[test]
+    fn exp_is_within_two_ulp_of_libm_and_handles_the_edges() {
+        let mut rng = rand::rng();
+        let mut xs: Vec<f64> = (0..20_000)
+            .map(|_| rng.random_range(-708.0..708.0))
+            .collect();
+        xs.extend((0..20_000).map(|_| rng.random_range(-1.0..1.0)));
+        xs.extend([
+            0.0,
+            -0.0,
+            1e-300,
+            -1e-300,
+            708.0,
+            -708.0,
+            0.5 * std::f64::consts::LN_2,
+        ]);
+        let mut ys = xs.clone();
+        exp_in_place(&mut ys);
+        for (&x, &y) in xs.iter().zip(&ys) {
+            let want = x.exp();
+            assert!(
+                (y - want).abs() <= 4.5e-16 * want,
+                "exp({x}) = {y}, libm {want}"
+            );
+        }
+        // Outside the range (and NaN): libm's values, and the inside ones unchanged.
+        let mut edge = vec![
+            -1.0,
+            -745.0,
+            -800.0,
+            709.5,
+            1000.0,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        exp_in_place(&mut edge);
+        let mut one = [-1.0];
+        exp_in_place(&mut one);
+        assert_eq!(edge[0], one[0]);
+        assert_eq!(edge[1], (-745.0f64).exp());
+        assert_eq!(edge[2], 0.0);
+        assert_eq!(edge[3], 709.5f64.exp());
+        assert_eq!(edge[4], f64::INFINITY);
+        assert_eq!(edge[5], 0.0);
+        assert!(edge[6].is_nan());
+    }
 
     fn naive(m: usize, k: usize, n: usize, a: &[f32], op_a: Op, b: &[f32], op_b: Op) -> Vec<f64> {
         let at = |i: usize, p: usize| match op_a {

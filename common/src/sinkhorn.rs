@@ -63,7 +63,7 @@ use std::fmt;
 use rayon::prelude::*;
 use thiserror::Error;
 
-use crate::linalg::{Isa, multiversion};
+use crate::linalg::{Isa, exp_in_place, multiversion};
 
 mod batch;
 
@@ -727,11 +727,10 @@ impl Sinkhorn {
                 .fold(f64::INFINITY, |t, (&c, &g)| t.min(c - g));
             *u *= ((*f - top) * inv).exp();
             *f = top;
-            self.kernel.extend(
-                crow.iter()
-                    .zip(&self.g)
-                    .map(|(&c, &g)| ((top + g - c) * inv).exp()),
-            );
+            let start = self.kernel.len();
+            self.kernel
+                .extend(crow.iter().zip(&self.g).map(|(&c, &g)| (top + g - c) * inv));
+            exp_in_place(&mut self.kernel[start..]);
         }
     }
 
@@ -1294,9 +1293,9 @@ pub fn nearest<C: AsRef<[T]>, T: Copy + Into<f64>>(
     Ok((out.index, out.cost))
 }
 
-/// [`nearest`], also reporting the number of Sinkhorn runs done.
+/// [`nearest`], also reporting how many centroids' costs were computed.
 ///
-/// # Guarantee
+/// # Search
 ///
 /// For each centroid `k` an exact lower bound `LB_k` on `<P, C>` over **all**
 /// couplings `P` of (query, centroid) is computed: the larger of the mass bound
@@ -1308,16 +1307,26 @@ pub fn nearest<C: AsRef<[T]>, T: Copy + Into<f64>>(
 /// entropic plan has rows summing to `p` exactly but columns only within the
 /// tolerance, so each bound is lowered by what a column-marginal error of
 /// `||.||_1 <= sqrt(n) tol` (the most a converged run leaves) and rounding could
-/// change. Candidates are evaluated in increasing bound order and the search stops
-/// at the first whose bound exceeds the best cost found.
+/// change.
 ///
-/// So the result is **exactly** `argmin_k cost_k` over the Sinkhorn costs as this
-/// workspace computes them (each run from the same cold start, so a centroid's cost
-/// does not depend on the search), with ties to the lowest index, whenever every
-/// skipped centroid's run would have converged (`||P^T 1 - q||_2 < tol` within
-/// `max_iter`); a skipped run that would hit `max_iter` could in principle come out
-/// below its bound by `(c - d) * ||P^T 1 - q||_1 / 2`. `all_converged` tells
-/// whether the runs done converged.
+/// The centroid of smallest bound is run once (stabilised single solver); every
+/// centroid whose bound is at most that cost, plus `2 sqrt(n) tol max|C|` for the
+/// tolerance, is a candidate, and the candidates' costs are computed together, as
+/// one batch of matrix products (falling back to the single solver for any the
+/// batch cannot run, see the `batch` module). The result is the candidate of
+/// least batched cost, ties to the lowest index.
+///
+/// # Guarantee
+///
+/// A centroid's batched cost depends only on the query, the centroid and the
+/// config (not on the other candidates, the search or the thread count), and agrees
+/// with the single solver's to within the tolerance. The result is **exactly**
+/// `argmin_k cost_k` over these costs ([`all_costs`]) whenever every pruned
+/// centroid's run would have converged and the batched and single costs of the
+/// best-bound centroid differ by less than the margin above; a pruned run that would
+/// hit `max_iter` could in principle come out below its bound by
+/// `(c - d) * ||P^T 1 - q||_1 / 2`. `all_converged` tells whether the runs done
+/// converged.
 pub fn nearest_with_stats<C: AsRef<[T]>, T: Copy + Into<f64>>(
     query: &[T],
     centroids: &[C],

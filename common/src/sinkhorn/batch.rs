@@ -18,7 +18,7 @@
 //! tolerance (the sums are the same in exact arithmetic, in another order).
 
 use super::{CHECK_EVERY, CostMatrix, LINEAR_RELAX, Overrelaxation, SAFE_EXPONENT, SinkhornConfig};
-use crate::linalg::{Isa, multiversion};
+use crate::linalg::{Isa, exp_in_place, multiversion};
 
 /// Targets per register tile (the padded width of the scaling matrices).
 const NB: usize = 32;
@@ -195,7 +195,9 @@ impl Batch {
         self.u0.clear();
         for (&s, &l) in support.iter().zip(&mins) {
             let row = &cost[s * n..(s + 1) * n];
-            self.kern.extend(row.iter().map(|&c| ((l - c) * inv).exp()));
+            let start = self.kern.len();
+            self.kern.extend(row.iter().map(|&c| (l - c) * inv));
+            exp_in_place(&mut self.kern[start..]);
             // POT's u = 1/k on exp(-(C - lo) / reg), in terms of the shifted rows.
             let u = ((lo - l) * inv).exp() / k as f64;
             if !(u > 0.0 && u.is_finite()) {
