@@ -1470,9 +1470,7 @@ multiversion! {
 /// `exp(y)` for `|y| <= EXP_RANGE` (see [`exp_in_place`]).
 #[inline(always)]
 fn exp_core(y: f64) -> f64 {
-    let kf = y * std::f64::consts::LOG2_E + ROUND_MAGIC;
-    let n = kf - ROUND_MAGIC;
-    let r = (y - n * LN2_HI) - n * LN2_LO;
+    let (kf, r) = reduce_ln2(y);
     // Taylor to r^13 for |r| <= 0.347: truncation below 1e-17 relative.
     const C: [f64; 14] = [
         1.0,
@@ -1494,9 +1492,24 @@ fn exp_core(y: f64) -> f64 {
     for &c in C[..13].iter().rev() {
         e = e * r + c;
     }
-    // 2^n, |n| <= 1022, from its bits (the low bits of `kf` hold n).
+    // |n| <= 1022 here.
+    e * pow2_of_reduced(kf)
+}
+
+/// Cody-Waite reduction `y = n ln 2 + r`, `|r| <= ln 2 / 2` (up to rounding): returns
+/// `kf`, which holds `n` in its low mantissa bits, and `r`.
+#[inline(always)]
+fn reduce_ln2(y: f64) -> (f64, f64) {
+    let kf = y * std::f64::consts::LOG2_E + ROUND_MAGIC;
+    let n = kf - ROUND_MAGIC;
+    (kf, (y - n * LN2_HI) - n * LN2_LO)
+}
+
+/// `2^n` from the bits of the `kf` of [`reduce_ln2`], for `|n| <= 1022`.
+#[inline(always)]
+fn pow2_of_reduced(kf: f64) -> f64 {
     let n_bits = kf.to_bits().wrapping_sub(ROUND_MAGIC.to_bits());
-    e * f64::from_bits(n_bits.wrapping_add(1023) << 52)
+    f64::from_bits(n_bits.wrapping_add(1023) << 52)
 }
 
 /// `ln 2` split for Cody-Waite reduction: `LN2_HI` has 21 trailing zero bits, so
@@ -1523,9 +1536,7 @@ pub fn tanh(x: f32) -> f32 {
     let y = 2.0 * f64::from(ax);
     // tanh(20) is 1 in f32 already; the clamp keeps NaN (the comparison is false).
     let y = if y > 40.0 { 40.0 } else { y };
-    let kf = y * std::f64::consts::LOG2_E + ROUND_MAGIC;
-    let n = kf - ROUND_MAGIC;
-    let r = (y - n * LN2_HI) - n * LN2_LO;
+    let (kf, r) = reduce_ln2(y);
     // exp(r) for |r| <= 0.35: Taylor to r^11 (truncation below 1e-14 relative).
     const C: [f64; 12] = [
         1.0,
@@ -1545,10 +1556,8 @@ pub fn tanh(x: f32) -> f32 {
     for &c in C[..11].iter().rev() {
         e = e * r + c;
     }
-    // 2^n, n in 0..=58, from its bits (the low bits of `kf` hold n).
-    let n_bits = kf.to_bits().wrapping_sub(ROUND_MAGIC.to_bits());
-    let scale = f64::from_bits(n_bits.wrapping_add(1023) << 52);
-    let e = e * scale;
+    // n in 0..=58 here.
+    let e = e * pow2_of_reduced(kf);
     let t = (1.0 - 2.0 / (e + 1.0)) as f32;
     let t = f32::copysign(t, x);
     if ax < TANH_TINY { x } else { t }

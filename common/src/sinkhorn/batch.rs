@@ -372,13 +372,14 @@ fn relax_row_body(
     flags: &mut Vec<bool>,
 ) -> bool {
     let count = x.len();
+    let num_at = |c: usize| if num.is_empty() { scalar } else { num[c] };
     flags.clear();
     flags.resize(count, false);
     // A vectorisable pass for the plain and first-order updates; entries that need
     // `pow` keep their old value and are flagged.
     let mut far = false;
     for c in 0..count {
-        let nc = if num.is_empty() { scalar } else { num[c] };
+        let nc = num_at(c);
         let plain = nc / den[c];
         let old = x[c];
         let r = plain / old - 1.0;
@@ -400,14 +401,14 @@ fn relax_row_body(
     if far {
         for c in 0..count {
             if flags[c] {
-                let nc = if num.is_empty() { scalar } else { num[c] };
+                let nc = num_at(c);
                 x[c] *= (nc / den[c] / x[c]).powf(w[c]);
             }
         }
     }
     let mut ok = true;
     for c in 0..count {
-        let nc = if num.is_empty() { scalar } else { num[c] };
+        let nc = num_at(c);
         let good = x[c].is_finite() && (x[c] > 0.0 || nc == 0.0);
         flags[c] = !good;
         ok &= good;
