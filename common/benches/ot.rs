@@ -19,7 +19,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use elites_common::normal::Gaussian;
-use elites_common::ot::{EmdWorkspace, Ground, emd, emd_point_clouds};
+use elites_common::ot::{EmdWorkspace, Ground, OtError, emd, emd_point_clouds};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -51,21 +51,44 @@ fn histogram(rng: &mut ChaCha8Rng, n: usize) -> Vec<f64> {
     w
 }
 
-fn report(case: &str, seconds: f64, calls: usize, value: f64, iterations: usize, instances: usize) {
+/// Times `sizes.reps` solves of each of `sizes.instances` instances drawn by `draw` (not
+/// timed) and prints the case's `RESULT` line.
+fn run_case<I>(
+    name: &str,
+    sizes: &Sizes,
+    seed: u64,
+    mut draw: impl FnMut(&mut ChaCha8Rng) -> I,
+    mut solve: impl FnMut(&I, &mut EmdWorkspace) -> Result<f64, OtError>,
+) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut ws = EmdWorkspace::new();
+    let (mut seconds, mut value, mut iterations) = (0.0, 0.0, 0);
+    for _ in 0..sizes.instances {
+        let instance = draw(&mut rng);
+        let start = Instant::now();
+        let mut v = 0.0;
+        for _ in 0..sizes.reps {
+            v = match solve(black_box(&instance), &mut ws) {
+                Ok(v) => v,
+                Err(e) => panic!("{name}: {e}"),
+            };
+        }
+        seconds += start.elapsed().as_secs_f64();
+        value += v;
+        iterations += ws.last_iterations();
+    }
+    let calls = sizes.instances * sizes.reps;
     println!(
-        "RESULT ot case={case} seconds_per_call={:.6e} value={:.6} iterations={}",
+        "RESULT ot case={name} seconds_per_call={:.6e} value={:.6} iterations={}",
         seconds / calls as f64,
-        value / instances as f64,
-        iterations / instances
+        value / sizes.instances as f64,
+        iterations / sizes.instances
     );
 }
 
 fn hist_case(name: &str, sizes: &Sizes, seed: u64) {
     let n = sizes.bins;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut ws = EmdWorkspace::new();
-    let (mut seconds, mut value, mut iterations) = (0.0, 0.0, 0);
-    for _ in 0..sizes.instances {
+    let draw = |rng: &mut ChaCha8Rng| {
         let p: Vec<[f64; 3]> = (0..n)
             .map(|_| [rng.random(), rng.random(), rng.random()])
             .collect();
@@ -81,59 +104,26 @@ fn hist_case(name: &str, sizes: &Sizes, seed: u64) {
                 })
             })
             .collect();
-        let a = histogram(&mut rng, n);
-        let b = histogram(&mut rng, n);
-        let start = Instant::now();
-        let mut v = 0.0;
-        for _ in 0..sizes.reps {
-            v = match emd(black_box(&a), black_box(&b), black_box(&cost), &mut ws) {
-                Ok(v) => v,
-                Err(e) => panic!("{name}: {e}"),
-            };
-        }
-        seconds += start.elapsed().as_secs_f64();
-        value += v;
-        iterations += ws.last_iterations();
-    }
-    report(
-        name,
-        seconds,
-        sizes.instances * sizes.reps,
-        value,
-        iterations,
-        sizes.instances,
-    );
+        let a = histogram(rng, n);
+        let b = histogram(rng, n);
+        (a, b, cost)
+    };
+    run_case(name, sizes, seed, draw, |(a, b, cost), ws| {
+        emd(a, b, cost, ws)
+    });
 }
 
 fn cloud_case(name: &str, sizes: &Sizes, dim: usize, ground: Ground, seed: u64) {
     let n = sizes.points;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut gauss = Gaussian::new();
-    let mut ws = EmdWorkspace::new();
-    let (mut seconds, mut value, mut iterations) = (0.0, 0.0, 0);
-    for _ in 0..sizes.instances {
-        let x: Vec<f64> = (0..n * dim).map(|_| gauss.sample(&mut rng)).collect();
-        let y: Vec<f64> = (0..n * dim).map(|_| 0.5 + gauss.sample(&mut rng)).collect();
-        let start = Instant::now();
-        let mut v = 0.0;
-        for _ in 0..sizes.reps {
-            v = match emd_point_clouds(black_box(&x), black_box(&y), dim, ground, &mut ws) {
-                Ok(v) => v,
-                Err(e) => panic!("{name}: {e}"),
-            };
-        }
-        seconds += start.elapsed().as_secs_f64();
-        value += v;
-        iterations += ws.last_iterations();
-    }
-    report(
-        name,
-        seconds,
-        sizes.instances * sizes.reps,
-        value,
-        iterations,
-        sizes.instances,
-    );
+    let draw = |rng: &mut ChaCha8Rng| {
+        let x: Vec<f64> = (0..n * dim).map(|_| gauss.sample(rng)).collect();
+        let y: Vec<f64> = (0..n * dim).map(|_| 0.5 + gauss.sample(rng)).collect();
+        (x, y)
+    };
+    run_case(name, sizes, seed, draw, |(x, y), ws| {
+        emd_point_clouds(x, y, dim, ground, ws)
+    });
 }
 
 fn main() {

@@ -374,6 +374,15 @@ impl DescriptorConfig {
         }
     }
 
+    /// [`DescriptorConfig::sinkhorn_config`], checked.
+    fn validated_sinkhorn_config(&self) -> Result<SinkhornConfig, DescriptorError> {
+        let config = self.sinkhorn_config();
+        config
+            .validate()
+            .map_err(|e| DescriptorError::Sinkhorn(e.to_string()))?;
+        Ok(config)
+    }
+
     /// How the archive finds cells: [`DescriptorConfig::archive_metric`], or for
     /// `occupancy_sinkhorn` the Sinkhorn distance with the Euclidean distances between
     /// the `occupancy` centroids as ground cost.
@@ -385,10 +394,7 @@ impl DescriptorConfig {
         let points: Vec<f64> = centroids.as_slice().iter().map(|&v| f64::from(v)).collect();
         let cost = CostMatrix::euclidean(&points, &points, centroids.dim())
             .map_err(|e| DescriptorError::Sinkhorn(e.to_string()))?;
-        let config = self.sinkhorn_config();
-        config
-            .validate()
-            .map_err(|e| DescriptorError::Sinkhorn(e.to_string()))?;
+        let config = self.validated_sinkhorn_config()?;
         Ok(CellRule::Sinkhorn {
             cost: Arc::new(cost),
             config,
@@ -414,9 +420,7 @@ impl DescriptorConfig {
         match self.kind {
             DescriptorKind::OccupancyL1 | DescriptorKind::OccupancySinkhorn => {
                 if self.kind == DescriptorKind::OccupancySinkhorn {
-                    self.sinkhorn_config()
-                        .validate()
-                        .map_err(|e| DescriptorError::Sinkhorn(e.to_string()))?;
+                    self.validated_sinkhorn_config()?;
                 }
                 if self.occupancy_centroids == 0 {
                     return Err(DescriptorError::ZeroCentroids);

@@ -1472,28 +1472,37 @@ multiversion! {
 fn exp_core(y: f64) -> f64 {
     let (kf, r) = reduce_ln2(y);
     // Taylor to r^13 for |r| <= 0.347: truncation below 1e-17 relative.
-    const C: [f64; 14] = [
-        1.0,
-        1.0,
-        1.0 / 2.0,
-        1.0 / 6.0,
-        1.0 / 24.0,
-        1.0 / 120.0,
-        1.0 / 720.0,
-        1.0 / 5040.0,
-        1.0 / 40320.0,
-        1.0 / 362_880.0,
-        1.0 / 3_628_800.0,
-        1.0 / 39_916_800.0,
-        1.0 / 479_001_600.0,
-        1.0 / 6_227_020_800.0,
-    ];
-    let mut e = C[13];
-    for &c in C[..13].iter().rev() {
-        e = e * r + c;
-    }
+    let e = exp_taylor::<13>(r);
     // |n| <= 1022 here.
     e * pow2_of_reduced(kf)
+}
+
+/// `1 / j!` for `j = 0..=13`.
+const INV_FACTORIALS: [f64; 14] = [
+    1.0,
+    1.0,
+    1.0 / 2.0,
+    1.0 / 6.0,
+    1.0 / 24.0,
+    1.0 / 120.0,
+    1.0 / 720.0,
+    1.0 / 5040.0,
+    1.0 / 40320.0,
+    1.0 / 362_880.0,
+    1.0 / 3_628_800.0,
+    1.0 / 39_916_800.0,
+    1.0 / 479_001_600.0,
+    1.0 / 6_227_020_800.0,
+];
+
+/// The Taylor polynomial of `exp` of degree `D` (at most 13) at `r`, by Horner's scheme.
+#[inline(always)]
+fn exp_taylor<const D: usize>(r: f64) -> f64 {
+    let mut e = INV_FACTORIALS[D];
+    for &c in INV_FACTORIALS[..D].iter().rev() {
+        e = e * r + c;
+    }
+    e
 }
 
 /// Cody-Waite reduction `y = n ln 2 + r`, `|r| <= ln 2 / 2` (up to rounding): returns
@@ -1538,24 +1547,7 @@ pub fn tanh(x: f32) -> f32 {
     let y = if y > 40.0 { 40.0 } else { y };
     let (kf, r) = reduce_ln2(y);
     // exp(r) for |r| <= 0.35: Taylor to r^11 (truncation below 1e-14 relative).
-    const C: [f64; 12] = [
-        1.0,
-        1.0,
-        1.0 / 2.0,
-        1.0 / 6.0,
-        1.0 / 24.0,
-        1.0 / 120.0,
-        1.0 / 720.0,
-        1.0 / 5040.0,
-        1.0 / 40320.0,
-        1.0 / 362_880.0,
-        1.0 / 3_628_800.0,
-        1.0 / 39_916_800.0,
-    ];
-    let mut e = C[11];
-    for &c in C[..11].iter().rev() {
-        e = e * r + c;
-    }
+    let e = exp_taylor::<11>(r);
     // n in 0..=58 here.
     let e = e * pow2_of_reduced(kf);
     let t = (1.0 - 2.0 / (e + 1.0)) as f32;

@@ -10,7 +10,7 @@
 
 use std::collections::BTreeMap;
 
-use elites_common::sinkhorn::{CostMatrix, Sinkhorn, SinkhornConfig};
+use elites_common::sinkhorn::{CostMatrix, Sinkhorn, SinkhornConfig, SinkhornOutcome};
 use serde::Deserialize;
 
 #[derive(Deserialize)]
@@ -118,6 +118,22 @@ fn rel(x: f64, y: f64) -> f64 {
     (x - y).abs() / y.abs().max(1e-300)
 }
 
+/// One Sinkhorn run of `case` with `config`.
+fn solve(case: &Case, config: SinkhornConfig) -> SinkhornOutcome {
+    let mut ws = Sinkhorn::new(config).expect("config");
+    ws.transport_cost(&case.a, &case.b, &case.cost)
+        .expect("run")
+}
+
+/// Asserts that elites's cost is within `tol` relative of POT's.
+fn assert_matches_pot(elites: f64, pot: f64, tol: f64, what: &str) {
+    assert!(
+        rel(elites, pot) < tol,
+        "{what}: elites {elites} POT {pot} (rel {:e})",
+        rel(elites, pot)
+    );
+}
+
 #[test]
 fn converged_runs_match_pot_within_1e_8_relative() {
     let f = fixture();
@@ -134,19 +150,10 @@ fn converged_runs_match_pot_within_1e_8_relative() {
         for &reg in &regs {
             let rec = &case.results["converged"][&key(reg)];
             for overrelaxation in [false, true] {
-                let mut ws = Sinkhorn::new(config(reg, overrelaxation)).expect("config");
-                let out = ws
-                    .transport_cost(&case.a, &case.b, &case.cost)
-                    .expect("run");
+                let out = solve(&case, config(reg, overrelaxation));
                 assert!(out.converged, "{} reg {reg}: {out:?}", case.name);
-                assert!(
-                    rel(out.cost, rec.sinkhorn2) < 1e-8,
-                    "{} reg {reg} overrelaxation {overrelaxation}: elites {} POT {} (rel {:e})",
-                    case.name,
-                    out.cost,
-                    rec.sinkhorn2,
-                    rel(out.cost, rec.sinkhorn2)
-                );
+                let what = format!("{} reg {reg} overrelaxation {overrelaxation}", case.name);
+                assert_matches_pot(out.cost, rec.sinkhorn2, 1e-8, &what);
                 checked += 1;
             }
         }
@@ -170,10 +177,7 @@ fn pot_default_runs_match_pot_loop_on_full_supports() {
         for &reg in &regs {
             let rec = &case.results["pot_default"][&key(reg)];
             let config = SinkhornConfig::plain(reg, run.stop_thr, run.num_iter_max);
-            let mut ws = Sinkhorn::new(config).expect("config");
-            let out = ws
-                .transport_cost(&case.a, &case.b, &case.cost)
-                .expect("run");
+            let out = solve(&case, config);
             assert_eq!(
                 out.iterations,
                 rec.niter + 1,
@@ -185,14 +189,8 @@ fn pot_default_runs_match_pot_loop_on_full_supports() {
             if !pot_converged {
                 capped += 1;
             }
-            assert!(
-                rel(out.cost, rec.sinkhorn2) < 1e-9,
-                "{} reg {reg}: elites {} POT {} (rel {:e})",
-                case.name,
-                out.cost,
-                rec.sinkhorn2,
-                rel(out.cost, rec.sinkhorn2)
-            );
+            let what = format!("{} reg {reg}", case.name);
+            assert_matches_pot(out.cost, rec.sinkhorn2, 1e-9, &what);
             checked += 1;
         }
     }
@@ -209,18 +207,10 @@ fn pot_default_runs_with_zero_bins_are_close() {
         for &reg in &regs {
             let rec = &case.results["pot_default"][&key(reg)];
             let config = SinkhornConfig::plain(reg, run.stop_thr, run.num_iter_max);
-            let mut ws = Sinkhorn::new(config).expect("config");
-            let out = ws
-                .transport_cost(&case.a, &case.b, &case.cost)
-                .expect("run");
+            let out = solve(&case, config);
             assert!(out.converged, "{} reg {reg}", case.name);
-            assert!(
-                rel(out.cost, rec.sinkhorn2) < 1e-7,
-                "{} reg {reg}: elites {} POT {}",
-                case.name,
-                out.cost,
-                rec.sinkhorn2
-            );
+            let what = format!("{} reg {reg}", case.name);
+            assert_matches_pot(out.cost, rec.sinkhorn2, 1e-7, &what);
         }
     }
 }

@@ -8,7 +8,7 @@ use crate::local::LocalSource;
 use crate::rollout::{self, Request, Source};
 use crate::service;
 use crate::setup::{self, PreparedRun, Tessellation};
-use crate::status::{STALE_AFTER_MS, StatusReport};
+use crate::status::{STALE_AFTER_MS, StatusReport, descriptor_name};
 use crate::storage::{NewRun, ReplayChunk, RunState, Store};
 use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand};
@@ -400,11 +400,7 @@ fn start_learner(
 /// Prints what the run's descriptors take in memory (validated configs only).
 fn report_memory(config: &RunConfig) {
     if let Ok(memory) = config.descriptor_memory() {
-        let kind = serde_json::to_value(config.descriptor.kind)
-            .ok()
-            .and_then(|v| v.as_str().map(str::to_owned))
-            .unwrap_or_default();
-        eprintln!("descriptor {kind}: {memory}");
+        eprintln!("descriptor {}: {memory}", descriptor_name(config));
     }
 }
 
