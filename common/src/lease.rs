@@ -28,6 +28,10 @@ pub struct LeaseConfig {
     pub worker_timeout_ms: u64,
     /// Failures reported by workers before a task is exhausted.
     pub max_failures: u32,
+    /// Most leases one worker holds at once: a poll never takes more than the room left.
+    pub max_leases_per_worker: u32,
+    /// Most workers known at once: [`LeaseTable::register`] refuses more.
+    pub max_workers: u32,
 }
 
 impl Default for LeaseConfig {
@@ -36,8 +40,18 @@ impl Default for LeaseConfig {
             lease_timeout_ms: 60_000,
             worker_timeout_ms: 15_000,
             max_failures: 3,
+            max_leases_per_worker: 64,
+            max_workers: 4096,
         }
     }
+}
+
+/// [`LeaseTable::register`] refused a worker: the table knows `max_workers` already.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("the coordinator already serves its maximum of {max_workers} workers")]
+pub struct TooManyWorkers {
+    /// The limit.
+    pub max_workers: u32,
 }
 
 /// A task handed to a worker: the task and the attempt whose result will be accepted.
@@ -101,6 +115,8 @@ struct TaskState {
 struct WorkerState {
     last_seen_ms: u64,
     leases: BTreeSet<u32>,
+    /// Whether the worker polled at least once since it registered.
+    polled: bool,
 }
 
 /// The lease table of one run.
@@ -167,15 +183,27 @@ impl LeaseTable {
         self.generation
     }
 
-    /// Registers `worker`, or records that it is alive.
-    pub fn touch(&mut self, worker: WorkerId, now_ms: u64) {
-        self.workers
-            .entry(worker)
-            .and_modify(|w| w.last_seen_ms = now_ms)
-            .or_insert(WorkerState {
+    /// Registers `worker` (or records that a known one is alive), unless the table
+    /// already knows `max_workers` others.
+    pub fn register(&mut self, worker: WorkerId, now_ms: u64) -> Result<(), TooManyWorkers> {
+        if let Some(w) = self.workers.get_mut(&worker) {
+            w.last_seen_ms = now_ms;
+            return Ok(());
+        }
+        if self.workers.len() >= self.config.max_workers as usize {
+            return Err(TooManyWorkers {
+                max_workers: self.config.max_workers,
+            });
+        }
+        self.workers.insert(
+            worker,
+            WorkerState {
                 last_seen_ms: now_ms,
                 leases: BTreeSet::new(),
-            });
+                polled: false,
+            },
+        );
+        Ok(())
     }
 
     /// Records a sign of life of a known worker; an unknown one stays unknown.
@@ -190,21 +218,34 @@ impl LeaseTable {
         self.workers.contains_key(&worker)
     }
 
-    /// Number of workers heard from within the worker timeout.
+    /// Number of workers that polled at least once and were heard from within the
+    /// worker timeout (registrations that never polled are not counted).
     pub fn connected_workers(&self) -> usize {
-        self.workers.len()
+        self.workers.values().filter(|w| w.polled).count()
     }
 
-    /// A poll from `worker` with `free_slots`: the heartbeat, and up to that many leases
-    /// of pending tasks in task order.
+    /// Number of leases `worker` holds.
+    pub fn held_by(&self, worker: WorkerId) -> usize {
+        self.workers.get(&worker).map_or(0, |w| w.leases.len())
+    }
+
+    /// A poll from a known `worker` with `free_slots`: the heartbeat, and up to that many
+    /// leases of pending tasks in task order, never more than the worker's room under
+    /// `max_leases_per_worker`. An unknown worker gets nothing and stays unknown.
     pub fn poll(&mut self, worker: WorkerId, free_slots: u32, now_ms: u64) -> Vec<Lease> {
-        self.touch(worker, now_ms);
+        let cap = self.config.max_leases_per_worker as usize;
+        let Some(w) = self.workers.get_mut(&worker) else {
+            return Vec::new();
+        };
+        w.last_seen_ms = now_ms;
+        w.polled = true;
+        let room = cap.saturating_sub(w.leases.len()).min(free_slots as usize);
         let Some(generation) = self.generation else {
             return Vec::new();
         };
         let deadline_ms = now_ms.saturating_add(self.config.lease_timeout_ms);
         let mut leases = Vec::new();
-        while leases.len() < free_slots as usize {
+        while leases.len() < room {
             let Some(index) = self.pending.pop_front() else {
                 break;
             };
@@ -381,12 +422,17 @@ impl LeaseTable {
 mod tests {
     use super::*;
 
+    /// A table with short timeouts that knows W1 and W2.
     fn table() -> LeaseTable {
-        LeaseTable::new(LeaseConfig {
+        let mut t = LeaseTable::new(LeaseConfig {
             lease_timeout_ms: 100,
             worker_timeout_ms: 1_000,
             max_failures: 2,
-        })
+            ..LeaseConfig::default()
+        });
+        t.register(W1, 0).unwrap();
+        t.register(W2, 0).unwrap();
+        t
     }
 
     const W1: WorkerId = WorkerId(1);
@@ -464,7 +510,7 @@ mod tests {
         t.begin_generation(0, 3);
         let l = t.poll(W1, 3, 0);
         assert_eq!(l.len(), 3);
-        t.touch(W2, 900);
+        t.poll(W2, 0, 900);
         let report = t.tick(1_001);
         assert_eq!(report.lost_workers, vec![W1]);
         assert_eq!(report.expired.len(), 3);
@@ -517,5 +563,56 @@ mod tests {
         assert!(!t.is_complete());
         t.end_generation();
         assert!(t.poll(W1, 1, 2).is_empty());
+    }
+
+    #[test]
+    fn a_worker_never_holds_more_than_its_cap() {
+        let mut t = LeaseTable::new(LeaseConfig {
+            max_leases_per_worker: 3,
+            ..LeaseConfig::default()
+        });
+        t.register(W1, 0).unwrap();
+        t.register(W2, 0).unwrap();
+        t.begin_generation(0, 10);
+        assert_eq!(t.poll(W1, u32::MAX, 0).len(), 3);
+        assert!(t.poll(W1, u32::MAX, 1).is_empty());
+        assert_eq!(t.held_by(W1), 3);
+        // Another worker gets the rest of its room.
+        assert_eq!(t.poll(W2, 2, 1).len(), 2);
+        // Completing a lease makes room for one more.
+        let l = t.poll(W2, 5, 2);
+        assert_eq!(l.len(), 1);
+        assert_eq!(
+            t.complete(W2, l[0].task, l[0].attempt, 3),
+            Completion::Accepted
+        );
+        assert_eq!(t.poll(W2, 5, 4).len(), 1);
+    }
+
+    #[test]
+    fn registrations_are_bounded_and_only_polling_workers_count_as_connected() {
+        let mut t = LeaseTable::new(LeaseConfig {
+            max_workers: 2,
+            ..LeaseConfig::default()
+        });
+        t.register(W1, 0).unwrap();
+        t.register(W2, 0).unwrap();
+        assert_eq!(
+            t.register(WorkerId(3), 0),
+            Err(TooManyWorkers { max_workers: 2 })
+        );
+        // A known worker may register again (it is only touched).
+        t.register(W1, 1).unwrap();
+        assert_eq!(t.connected_workers(), 0);
+        t.poll(W1, 0, 2);
+        assert_eq!(t.connected_workers(), 1);
+        // Registrations that never poll expire like lost workers and free their place.
+        let report = t.tick(2 + LeaseConfig::default().worker_timeout_ms + 1);
+        assert_eq!(report.lost_workers, vec![W1, W2]);
+        t.register(WorkerId(3), 20_000).unwrap();
+        // An unknown worker's poll leases nothing and does not register it.
+        t.begin_generation(0, 1);
+        assert!(t.poll(WorkerId(4), 1, 20_001).is_empty());
+        assert!(!t.knows(WorkerId(4)));
     }
 }

@@ -325,6 +325,7 @@ fn whole(pga: bool, workers: usize, generations: u64) {
             lease: c.lease.lease_config(),
             heartbeat: Duration::from_millis(c.lease.heartbeat_ms),
             long_poll: Duration::from_millis(500),
+            wire: elites_coordinator::wire_limits::WireLimits::default(),
         });
         let stop = CancellationToken::new();
         let elapsed = rt.block_on(async {

@@ -10,6 +10,7 @@ use crate::service;
 use crate::setup::{self, PreparedRun, Tessellation};
 use crate::status::{STALE_AFTER_MS, StatusReport, descriptor_name};
 use crate::storage::{NewRun, ReplayChunk, RunState, Store};
+use crate::wire_limits::WireLimits;
 use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand};
 use elites_common::cvt::KMeansProgress;
@@ -505,10 +506,13 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
     };
     let run_id = driver.run_id().clone();
     let config = driver.config().clone();
+    let wire = WireLimits::for_spec(driver.spec(), run_id.0.len())
+        .with_context(|| format!("cannot size the messages of run {run_id}"))?;
     let engine = Engine::new(EngineOptions {
         lease: config.lease.lease_config(),
         heartbeat: Duration::from_millis(config.lease.heartbeat_ms),
         long_poll: Duration::from_millis(500),
+        wire,
     });
 
     let server_stop = CancellationToken::new();

@@ -187,15 +187,23 @@ pub struct LeaseSettings {
     pub heartbeat_ms: u64,
     /// Failures of one task reported by workers before the run stops with an error.
     pub max_failures: u32,
+    /// Most leases one worker holds at once; its free slots beyond are ignored.
+    pub max_leases_per_worker: u32,
+    /// Most workers registered at once; further registrations are refused until some
+    /// leave or are lost.
+    pub max_workers: u32,
 }
 
 impl Default for LeaseSettings {
     fn default() -> Self {
+        let defaults = LeaseConfig::default();
         Self {
-            timeout_ms: 60_000,
-            worker_timeout_ms: 15_000,
+            timeout_ms: defaults.lease_timeout_ms,
+            worker_timeout_ms: defaults.worker_timeout_ms,
             heartbeat_ms: 2_000,
-            max_failures: 3,
+            max_failures: defaults.max_failures,
+            max_leases_per_worker: defaults.max_leases_per_worker,
+            max_workers: defaults.max_workers,
         }
     }
 }
@@ -207,6 +215,8 @@ impl LeaseSettings {
             lease_timeout_ms: self.timeout_ms,
             worker_timeout_ms: self.worker_timeout_ms,
             max_failures: self.max_failures,
+            max_leases_per_worker: self.max_leases_per_worker,
+            max_workers: self.max_workers,
         }
     }
 }
@@ -472,6 +482,11 @@ impl RunConfig {
             ));
         }
         positive("lease.max_failures", u64::from(self.lease.max_failures))?;
+        positive(
+            "lease.max_leases_per_worker",
+            u64::from(self.lease.max_leases_per_worker),
+        )?;
+        positive("lease.max_workers", u64::from(self.lease.max_workers))?;
         self.pga.validate()?;
         let spec = self.evaluation_spec();
         spec.validate()
@@ -612,6 +627,18 @@ fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError>
         Ok(mut t) => t
             .remove("v")
             .unwrap_or_else(|| toml::Value::String(raw.to_string())),
+        Err(_) if looks_like_integer(raw.trim()) => {
+            return Err(ConfigError::key(
+                key,
+                format!(
+                    "{} is out of range: configuration integers are at most {} (2^63 - 1) \
+                     and at least {}",
+                    raw.trim(),
+                    i64::MAX,
+                    i64::MIN
+                ),
+            ));
+        }
         Err(_) => toml::Value::String(raw.trim().to_string()),
     };
     let parts: Vec<&str> = key.split('.').collect();
@@ -634,6 +661,14 @@ fn apply_override(table: &mut toml::Table, arg: &str) -> Result<(), ConfigError>
     }
     cursor.insert(last.to_string(), value);
     Ok(())
+}
+
+/// Whether `s` is written as a decimal integer (optional sign, digits, `_` separators), so
+/// that a failed parse means it is out of range rather than a bare string.
+fn looks_like_integer(s: &str) -> bool {
+    let digits = s.strip_prefix(['+', '-']).unwrap_or(s);
+    digits.starts_with(|c: char| c.is_ascii_digit())
+        && digits.chars().all(|c| c.is_ascii_digit() || c == '_')
 }
 
 #[cfg(test)]
@@ -853,6 +888,33 @@ cvt_samples = 100
         assert!(matches!(err, ConfigError::BadOverride(_)));
         let err = RunConfig::parse(SMALL, "t", &["seed.x=1".into()]).unwrap_err();
         assert!(err.to_string().contains("seed"), "{err}");
+    }
+
+    #[test]
+    fn overrides_beyond_i64_name_the_key_and_the_range() {
+        for (arg, key) in [
+            ("seed=18446744073709551615", "seed"),
+            ("generations=9223372036854775808", "generations"),
+            (
+                "emitter.batch_size=-99999999999999999999",
+                "emitter.batch_size",
+            ),
+            ("seed=1_000_000_000_000_000_000_000", "seed"),
+        ] {
+            let err = RunConfig::parse(SMALL, "t", &[arg.into()])
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains(&format!("`{key}`")) && err.contains("out of range"),
+                "{arg}: {err}"
+            );
+            assert!(!err.contains("invalid type"), "{arg}: {err}");
+        }
+        // The largest seed still fits; words stay strings.
+        let c = RunConfig::parse(SMALL, "t", &["seed=9223372036854775807".into()]).unwrap();
+        assert_eq!(c.seed, i64::MAX as u64);
+        let c = RunConfig::parse(SMALL, "t", &["descriptor.kind=final_xy".into()]).unwrap();
+        assert_eq!(c.descriptor.kind, DescriptorKind::FinalXy);
     }
 
     #[test]

@@ -1,11 +1,12 @@
 //! The generation loop: ask, lease, collect, tell in task order, commit.
 
 use crate::config::RunConfig;
-use crate::engine::{Engine, GenerationState, GenerationTasks};
+use crate::engine::{Engine, GenerationState, GenerationTasks, TaskOutput};
 use crate::learner::{self, Learner, LearnerError};
 use crate::setup::PreparedRun;
 use crate::status::{LearnerReport, StatusReport, descriptor_name};
 use crate::storage::{EliteRecord, GenerationRecord, LearnerRecord, RunState, Store, StoreError};
+use crate::untrusted::{MAX_MESSAGE_CHARS, shown};
 use elites_common::archive::{AddStatus, Archive, Elite, Insertion};
 use elites_common::emitter::IsoLineEmitter;
 use elites_common::evaluation::Evaluation;
@@ -88,6 +89,8 @@ pub struct Driver {
     evaluations: u64,
     learner: Option<Learner>,
     learner_record: Option<LearnerRecord>,
+    /// Offspring of the run so far whose evaluation failed because of their policy.
+    policy_failures: u64,
 }
 
 /// The genomes of a generation and where they came from.
@@ -121,7 +124,14 @@ impl Driver {
             prepared,
             learner,
             learner_record,
+            policy_failures: 0,
         }
+    }
+
+    /// Continues counting policy failures from `count` (a resumed run's committed count).
+    pub fn with_policy_failures(mut self, count: u64) -> Self {
+        self.policy_failures = count;
+        self
     }
 
     /// The run id.
@@ -137,6 +147,11 @@ impl Driver {
     /// The run's configuration.
     pub fn config(&self) -> &RunConfig {
         &self.prepared.config
+    }
+
+    /// The evaluation spec workers receive.
+    pub fn spec(&self) -> &elites_worker::SpecBundle {
+        &self.prepared.spec
     }
 
     /// The run's status for status queries (the live worker count is the engine's).
@@ -353,35 +368,49 @@ impl Driver {
     }
 
     /// Inserts the generation's results in task order and hands their transitions to
-    /// the learner.
+    /// the learner. Offspring whose evaluation failed because of their policy are not
+    /// inserted and give no transitions; they are counted in the run's policy failures.
     async fn tell(
         &mut self,
         g: u64,
         asked: Asked,
-        mut results: Vec<Evaluation>,
+        mut results: Vec<TaskOutput>,
         started: Instant,
     ) -> Result<Told, RunError> {
         let n = results.len() as u64;
+        self.note_policy_failures(g, &results);
         let transitions = self.learner.as_ref().map(|_| {
-            let total = results.iter().map(|e| e.transitions.len()).sum();
+            let total = results
+                .iter()
+                .map(|r| evaluated(r).map_or(0, |e| e.transitions.len()))
+                .sum();
             let mut rows = Vec::with_capacity(total);
-            for e in &mut results {
-                rows.extend_from_slice(&e.transitions);
-                e.transitions = Vec::new();
+            for r in &mut results {
+                if let TaskOutput::Evaluated(e) = r {
+                    rows.extend_from_slice(&e.transitions);
+                    e.transitions = Vec::new();
+                }
             }
             rows
         });
-        let greedy_fitness = asked.greedy.and_then(|i| results.get(i)).map(|e| e.fitness);
+        let greedy_fitness = asked
+            .greedy
+            .and_then(|i| results.get(i))
+            .and_then(evaluated)
+            .map(|e| e.fitness);
         let batch: Vec<Elite> = asked
             .genomes
             .into_iter()
             .zip(results)
-            .map(|(genome, e)| Elite {
-                genome: genome.to_vec(),
-                fitness: e.fitness,
-                descriptor: e.descriptor,
-                reached_goal: e.reached_goal,
-                generation: g,
+            .filter_map(|(genome, r)| match r {
+                TaskOutput::Evaluated(e) => Some(Elite {
+                    genome: genome.to_vec(),
+                    fitness: e.fitness,
+                    descriptor: e.descriptor,
+                    reached_goal: e.reached_goal,
+                    generation: g,
+                }),
+                TaskOutput::PolicyFailed(_) => None,
             })
             .collect();
         // A few milliseconds of CPU (the nearest-cell search is parallel inside).
@@ -419,6 +448,35 @@ impl Driver {
             metrics,
             learner: learner_commit,
         })
+    }
+}
+
+/// The evaluation of a task's output, unless its policy failed.
+fn evaluated(output: &TaskOutput) -> Option<&Evaluation> {
+    match output {
+        TaskOutput::Evaluated(e) => Some(e),
+        TaskOutput::PolicyFailed(_) => None,
+    }
+}
+
+impl Driver {
+    /// Counts and logs the offspring of generation `g` whose policy failed.
+    fn note_policy_failures(&mut self, g: u64, results: &[TaskOutput]) {
+        let mut failed = results.iter().enumerate().filter_map(|(i, r)| match r {
+            TaskOutput::PolicyFailed(why) => Some((i, why)),
+            TaskOutput::Evaluated(_) => None,
+        });
+        let Some((first, why)) = failed.next() else {
+            return;
+        };
+        let count = 1 + failed.count() as u64;
+        self.policy_failures += count;
+        tracing::info!(
+            generation = g,
+            count,
+            "offspring failed because of their policy and are not inserted (first: task {first}: {})",
+            shown(why, MAX_MESSAGE_CHARS)
+        );
     }
 }
 

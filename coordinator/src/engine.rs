@@ -4,13 +4,28 @@
 //! generation loop ([`crate::driver`]) hands it a batch of tasks and waits for all of
 //! their results. Results are kept per task index and handed back in task order, so
 //! nothing about arrival order, worker count or timing reaches the archive.
+//!
+//! What a reported result becomes:
+//! - a valid evaluation, or a policy failure (the worker evaluated honestly, and the
+//!   policy made the result invalid), is the task's result;
+//! - a result that fails the checks (wrong shape, non-finite, out of the environment's
+//!   bounds) is rejected and counts as a failure of its attempt, like a failure the worker
+//!   reports; the report's other results are applied all the same;
+//! - a task that fails `max_failures` times ends the generation with an error, which
+//!   stops the run (it is never left waiting).
+//!
+//! Text from workers (host names, error messages) is logged bounded and escaped, at most
+//! [`crate::log_limit::LINES_PER_WINDOW`] lines per peer and window.
 
+use crate::log_limit::{Admit, LogLimiter};
 use crate::status::StatusReport;
+use crate::untrusted::{MAX_HOSTNAME_CHARS, MAX_MESSAGE_CHARS, quoted_id, shown};
+use crate::wire_limits::WireLimits;
 use elites_common::evaluation::Evaluation;
 use elites_common::ids::{RunId, TaskId, WorkerId};
 use elites_common::lease::{Completion, FailureOutcome, LeaseConfig, LeaseTable};
 use elites_common::transition::TransitionLayout;
-use elites_worker::{SpecBundle, Verdict, WorkResult, WorkTask};
+use elites_worker::{Outcome, SpecBundle, Verdict, WorkResult, WorkTask};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -22,26 +37,31 @@ pub enum EngineError {
     /// The worker id is not registered (the coordinator restarted or lost it).
     #[error("unknown worker {0}: register again")]
     UnknownWorker(WorkerId),
+    /// The coordinator serves as many workers as it may.
+    #[error("{0}")]
+    TooManyWorkers(#[from] elites_common::lease::TooManyWorkers),
     /// The result names a run this coordinator does not serve.
-    #[error("unknown run `{0}`")]
+    #[error("unknown run {}", quoted_id(.0))]
     UnknownRun(String),
     /// The result names a task that does not exist.
-    #[error("unknown task {task} of run `{run}`")]
+    #[error("unknown task {task} of run {}", quoted_id(.run))]
     UnknownTask { run: String, task: TaskId },
     /// The result is malformed.
     #[error("invalid result for task {task}: {reason}")]
     InvalidResult { task: TaskId, reason: String },
 }
 
-/// Engine timing.
+/// Engine timing and limits.
 #[derive(Debug, Clone)]
 pub struct EngineOptions {
-    /// Lease and worker timeouts, retry limit.
+    /// Lease and worker timeouts, retry limit, leases per worker, workers.
     pub lease: LeaseConfig,
     /// How often a busy worker must poll.
     pub heartbeat: Duration,
     /// How long a poll with free slots waits for tasks before returning empty.
     pub long_poll: Duration,
+    /// Message-size limits of the served run (tasks per poll reply among them).
+    pub wire: WireLimits,
 }
 
 /// The tasks of one generation, in task order.
@@ -61,21 +81,40 @@ pub struct GenerationTasks {
     pub seeds: Vec<u64>,
 }
 
+/// The result of one task of a complete generation.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TaskOutput {
+    /// A valid evaluation.
+    Evaluated(Evaluation),
+    /// The policy made the evaluation invalid; the reason, as the worker gave it.
+    PolicyFailed(String),
+}
+
 struct Generation {
     tasks: GenerationTasks,
     /// The row shape results' transitions must have, when the spec asks for them.
     transitions: Option<TransitionLayout>,
-    results: Vec<Option<Evaluation>>,
+    results: Vec<Option<TaskOutput>>,
+}
+
+/// What the engine knows of a registered worker, for its log lines.
+struct WorkerInfo {
+    /// The peer it registered from (an address, or `local`), the key of log limiting.
+    peer: String,
+    /// Its host name as it gave it, escaped and bounded.
+    hostname: String,
 }
 
 struct State {
     lease: LeaseTable,
     next_worker: u64,
+    workers: HashMap<WorkerId, WorkerInfo>,
     specs: HashMap<String, Arc<SpecBundle>>,
     current: Option<Generation>,
     served_run: Option<RunId>,
     failure: Option<String>,
     status: Option<StatusReport>,
+    log_limit: LogLimiter,
 }
 
 struct Shared {
@@ -105,9 +144,68 @@ pub enum GenerationState {
     /// Still waiting for results.
     Waiting,
     /// Every result is in, in task order.
-    Complete(Vec<Evaluation>),
+    Complete(Vec<TaskOutput>),
     /// A task failed on workers too many times.
     Failed(String),
+}
+
+/// The peer name of embedded workers.
+pub const LOCAL_PEER: &str = "local";
+
+impl State {
+    /// Logs a warning about `worker`, rate-limited per peer.
+    fn warn(&mut self, worker: WorkerId, now_ms: u64, message: std::fmt::Arguments<'_>) {
+        let (peer, host) = self
+            .workers
+            .get(&worker)
+            .map_or(("unknown", ""), |w| (w.peer.as_str(), w.hostname.as_str()));
+        match self.log_limit.admit(peer, now_ms) {
+            Admit::Log { suppressed: 0 } => {
+                tracing::warn!(%worker, peer, host, "{message}");
+            }
+            Admit::Log { suppressed } => {
+                tracing::warn!(%worker, peer, host, suppressed, "{message} (and {suppressed} more lines of this peer suppressed)");
+            }
+            Admit::Drop => {}
+        }
+    }
+
+    /// Counts a failure of (`task`, `attempt`) held by `worker`; a task past its retry
+    /// limit fails the generation with `message` as the last error.
+    fn fail_attempt(
+        &mut self,
+        worker: WorkerId,
+        task: TaskId,
+        attempt: u32,
+        now_ms: u64,
+        message: &str,
+    ) -> FailureOutcome {
+        let outcome = self.lease.fail(worker, task, attempt, now_ms);
+        let message = shown(message, MAX_MESSAGE_CHARS);
+        match outcome {
+            FailureOutcome::Retried { failures } => {
+                self.warn(
+                    worker,
+                    now_ms,
+                    format_args!("task {task} failed on worker ({failures} so far): {message}"),
+                );
+            }
+            FailureOutcome::Exhausted => {
+                let host = self
+                    .workers
+                    .get(&worker)
+                    .map_or_else(String::new, |w| format!(" ({} {})", w.peer, w.hostname));
+                self.failure.get_or_insert_with(|| {
+                    format!(
+                        "task {task} failed {} times; the last failure, from worker {worker}{host}: {message}",
+                        self.lease.config().max_failures
+                    )
+                });
+            }
+            FailureOutcome::Stale => {}
+        }
+        outcome
+    }
 }
 
 impl Engine {
@@ -123,11 +221,13 @@ impl Engine {
                 state: Mutex::new(State {
                     lease: LeaseTable::new(options.lease.clone()),
                     next_worker: 1,
+                    workers: HashMap::new(),
                     specs: HashMap::new(),
                     current: None,
                     served_run: None,
                     failure: None,
                     status: None,
+                    log_limit: LogLimiter::new(),
                 }),
                 work: Notify::new(),
                 progress: Notify::new(),
@@ -156,6 +256,16 @@ impl Engine {
         Duration::from_millis(self.shared.options.lease.lease_timeout_ms)
     }
 
+    /// The message-size limits workers are told.
+    pub fn wire_limits(&self) -> WireLimits {
+        self.shared.options.wire
+    }
+
+    /// Most leases one worker holds at once.
+    pub fn max_leases_per_worker(&self) -> u32 {
+        self.shared.options.lease.max_leases_per_worker
+    }
+
     /// Makes `spec` available to workers by its hash and marks `run` as served.
     pub fn serve_run(&self, run: RunId, spec: Arc<SpecBundle>) {
         let mut s = self.lock();
@@ -168,26 +278,44 @@ impl Engine {
         self.lock().served_run.clone()
     }
 
-    /// Registers a worker.
-    pub fn register(&self) -> WorkerId {
+    /// Registers a worker from `peer` (its address, or [`LOCAL_PEER`]) that calls itself
+    /// `hostname`; refused past `max_workers`.
+    pub fn register(&self, peer: &str, hostname: &str) -> Result<WorkerId, EngineError> {
         let now = self.now_ms();
         let mut s = self.lock();
         let id = WorkerId(self.shared.worker_epoch | s.next_worker);
+        s.lease.register(id, now)?;
         s.next_worker += 1;
-        s.lease.touch(id, now);
-        id
+        let info = WorkerInfo {
+            peer: shown(peer, MAX_HOSTNAME_CHARS),
+            hostname: shown(hostname, MAX_HOSTNAME_CHARS),
+        };
+        if info.peer != LOCAL_PEER
+            && matches!(s.log_limit.admit(&info.peer, now), Admit::Log { .. })
+        {
+            tracing::info!(worker = %id, peer = %info.peer, host = %info.hostname, "worker registered");
+        }
+        s.workers.insert(id, info);
+        Ok(id)
     }
 
     /// Forgets a worker that says goodbye; its leases go back to pending.
     pub fn goodbye(&self, worker: WorkerId) {
-        let returned = self.lock().lease.remove_worker(worker);
+        let mut s = self.lock();
+        let returned = s.lease.remove_worker(worker);
+        let info = s.workers.remove(&worker);
+        drop(s);
+        if let Some(info) = info
+            && info.peer != LOCAL_PEER
+        {
+            tracing::info!(%worker, peer = %info.peer, tasks = returned.len(), "worker said goodbye");
+        }
         if !returned.is_empty() {
-            tracing::info!(%worker, tasks = returned.len(), "worker left; its tasks go back to pending");
             self.shared.work.notify_waiters();
         }
     }
 
-    /// Workers heard from within the worker timeout.
+    /// Workers that polled and were heard from within the worker timeout.
     pub fn connected_workers(&self) -> usize {
         self.lock().lease.connected_workers()
     }
@@ -197,14 +325,16 @@ impl Engine {
         self.lock().specs.get(hash).cloned()
     }
 
-    /// A poll: up to `free_slots` tasks. With free slots and nothing pending, waits up
-    /// to the long-poll time for tasks to appear.
+    /// A poll: up to `free_slots` tasks (fewer if the worker's lease cap or the reply's
+    /// size limit says so). With free slots and nothing pending, waits up to the
+    /// long-poll time for tasks to appear.
     pub async fn poll(
         &self,
         worker: WorkerId,
         free_slots: u32,
     ) -> Result<Vec<WorkTask>, EngineError> {
         let deadline = tokio::time::Instant::now() + self.shared.options.long_poll;
+        let free_slots = free_slots.min(self.shared.options.wire.max_tasks_per_reply);
         loop {
             let notified = self.shared.work.notified();
             tokio::pin!(notified);
@@ -244,8 +374,12 @@ impl Engine {
         }
     }
 
-    /// Results reported by `worker`. Every result is checked before any is applied:
-    /// a malformed one rejects the whole report (and counts as a failure of its task).
+    /// Results reported by `worker`, one verdict each, in order.
+    ///
+    /// Each result is checked on its own: a rejected one counts as a failure of its
+    /// attempt and does not keep the others from being applied. A report none of whose
+    /// results could be used (every one rejected) fails as a whole with the first
+    /// rejection, so that a caller sending one bad result gets an error.
     pub fn report(
         &self,
         worker: WorkerId,
@@ -259,55 +393,63 @@ impl Engine {
             return Err(EngineError::UnknownWorker(worker));
         }
         let state = &mut *s;
-        for r in &results {
-            if let Err(e) = validate(state, r) {
-                if let EngineError::InvalidResult { task, .. } = &e
-                    && state.lease.is_current(*task, r.attempt)
-                {
-                    let _ = state.lease.fail(worker, *task, r.attempt, now);
-                    self.shared.work.notify_waiters();
-                }
-                tracing::warn!(%worker, "rejected report: {e}");
-                return Err(e);
-            }
-        }
         let mut verdicts = Vec::with_capacity(results.len());
+        let mut first_rejection = None;
+        let mut requeued = false;
         for r in results {
-            let verdict = match r.outcome {
-                Ok(evaluation) => match state.lease.complete(worker, r.task, r.attempt, now) {
-                    Completion::Accepted => {
-                        if let Some(g) = state.current.as_mut() {
-                            g.results[r.task.index as usize] = Some(evaluation);
+            let (task, attempt) = (r.task, r.attempt);
+            let verdict = match validate(state, &r) {
+                Err(e) => {
+                    if let EngineError::InvalidResult { task, reason } = &e
+                        && state.lease.is_current(*task, r.attempt)
+                    {
+                        let outcome = state.fail_attempt(worker, *task, r.attempt, now, reason);
+                        requeued |= matches!(outcome, FailureOutcome::Retried { .. });
+                    } else {
+                        state.warn(worker, now, format_args!("rejected result: {e}"));
+                    }
+                    let verdict = Verdict::Rejected(e.to_string());
+                    first_rejection.get_or_insert(e);
+                    verdict
+                }
+                Ok(()) => match r.outcome {
+                    Outcome::Evaluated(evaluation) => complete(
+                        state,
+                        worker,
+                        (task, attempt),
+                        now,
+                        TaskOutput::Evaluated(evaluation),
+                    ),
+                    Outcome::PolicyFailed(reason) => complete(
+                        state,
+                        worker,
+                        (task, attempt),
+                        now,
+                        TaskOutput::PolicyFailed(reason),
+                    ),
+                    Outcome::Failed(message) => {
+                        match state.fail_attempt(worker, task, attempt, now, &message) {
+                            FailureOutcome::Retried { .. } => {
+                                requeued = true;
+                                Verdict::Accepted
+                            }
+                            FailureOutcome::Exhausted => Verdict::Accepted,
+                            FailureOutcome::Stale => Verdict::Stale,
                         }
-                        Verdict::Accepted
                     }
-                    Completion::Stale => {
-                        tracing::debug!(%worker, task = %r.task, attempt = r.attempt, "dropped stale result");
-                        Verdict::Stale
-                    }
-                },
-                Err(message) => match state.lease.fail(worker, r.task, r.attempt, now) {
-                    FailureOutcome::Retried { failures } => {
-                        tracing::warn!(%worker, task = %r.task, failures, "task failed on worker: {message}");
-                        self.shared.work.notify_waiters();
-                        Verdict::Accepted
-                    }
-                    FailureOutcome::Exhausted => {
-                        state.failure = Some(format!(
-                            "task {} failed {} times; last error from {worker}: {message}",
-                            r.task,
-                            state.lease.config().max_failures
-                        ));
-                        Verdict::Accepted
-                    }
-                    FailureOutcome::Stale => Verdict::Stale,
                 },
             };
             verdicts.push(verdict);
         }
         drop(s);
+        if requeued {
+            self.shared.work.notify_waiters();
+        }
         self.shared.progress.notify_one();
-        Ok(verdicts)
+        match first_rejection {
+            Some(e) if verdicts.iter().all(|v| matches!(v, Verdict::Rejected(_))) => Err(e),
+            _ => Ok(verdicts),
+        }
     }
 
     /// Starts a generation: its tasks become pending.
@@ -350,10 +492,16 @@ impl Engine {
     /// Expires leases and lost workers; call periodically.
     pub fn tick(&self) {
         let now = self.now_ms();
-        let report = self.lock().lease.tick(now);
+        let mut s = self.lock();
+        let report = s.lease.tick(now);
         for w in &report.lost_workers {
-            tracing::warn!(worker = %w, "worker lost (no poll within the worker timeout)");
+            if let Some(info) = s.workers.remove(w)
+                && matches!(s.log_limit.admit(&info.peer, now), Admit::Log { .. })
+            {
+                tracing::warn!(worker = %w, peer = %info.peer, host = %info.hostname, "worker lost (no poll within the worker timeout)");
+            }
         }
+        drop(s);
         if !report.expired.is_empty() {
             tracing::info!(
                 tasks = report.expired.len(),
@@ -375,7 +523,7 @@ impl Engine {
         let Some(g) = s.current.as_mut() else {
             return GenerationState::Waiting;
         };
-        let results: Option<Vec<Evaluation>> = g.results.iter_mut().map(Option::take).collect();
+        let results: Option<Vec<TaskOutput>> = g.results.iter_mut().map(Option::take).collect();
         match results {
             Some(r) => GenerationState::Complete(r),
             None => GenerationState::Failed(format!(
@@ -405,6 +553,28 @@ impl Engine {
     }
 }
 
+/// Records `output` as the result of `task` if `attempt` is its current attempt.
+fn complete(
+    state: &mut State,
+    worker: WorkerId,
+    (task, attempt): (TaskId, u32),
+    now_ms: u64,
+    output: TaskOutput,
+) -> Verdict {
+    match state.lease.complete(worker, task, attempt, now_ms) {
+        Completion::Accepted => {
+            if let Some(g) = state.current.as_mut() {
+                g.results[task.index as usize] = Some(output);
+            }
+            Verdict::Accepted
+        }
+        Completion::Stale => {
+            tracing::debug!(%worker, %task, attempt, "dropped stale result");
+            Verdict::Stale
+        }
+    }
+}
+
 fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
     let served = state.served_run.as_ref();
     if served != Some(&r.run_id) {
@@ -431,7 +601,7 @@ fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
             task: r.task,
         });
     }
-    if let Ok(e) = &r.outcome {
+    if let Outcome::Evaluated(e) = &r.outcome {
         let invalid = |reason: String| EngineError::InvalidResult {
             task: r.task,
             reason,
@@ -479,9 +649,11 @@ mod tests {
                 lease_timeout_ms: 10_000,
                 worker_timeout_ms: 10_000,
                 max_failures: 2,
+                ..LeaseConfig::default()
             },
             heartbeat: Duration::from_millis(100),
             long_poll: Duration::from_millis(200),
+            wire: WireLimits::default(),
         })
     }
 
@@ -528,7 +700,7 @@ mod tests {
             run_id: run.clone(),
             task: t.task,
             attempt: t.attempt,
-            outcome: Ok(Evaluation {
+            outcome: Outcome::Evaluated(Evaluation {
                 fitness: t.task.index as f32,
                 descriptor,
                 reached_goal: None,
@@ -540,7 +712,7 @@ mod tests {
 
     fn with_transitions(run: &RunId, t: &WorkTask, steps: u32, data: Vec<f32>) -> WorkResult {
         let mut r = ok(run, t, vec![0.0, 0.0]);
-        if let Ok(e) = r.outcome.as_mut() {
+        if let Outcome::Evaluated(e) = &mut r.outcome {
             e.steps = steps;
             e.transitions = data;
         }
@@ -566,7 +738,7 @@ mod tests {
     async fn transitions_are_required_and_checked_when_the_spec_asks_for_them() {
         let e = engine();
         let run = start_with(&e, 6, spec_with(true));
-        let w = e.register();
+        let w = e.register(LOCAL_PEER, "test").unwrap();
         let tasks = e.poll(w, 6).await.unwrap();
         let good = two_rows();
         let mut nan = good.clone();
@@ -604,14 +776,18 @@ mod tests {
         let GenerationState::Complete(results) = e.check_generation() else {
             panic!("generation should be complete");
         };
-        assert!(results.iter().all(|r| r.transitions == good));
+        assert!(
+            results
+                .iter()
+                .all(|r| matches!(r, TaskOutput::Evaluated(e) if e.transitions == good))
+        );
     }
 
     #[tokio::test]
     async fn transitions_are_refused_when_the_spec_does_not_ask_for_them() {
         let e = engine();
         let run = start(&e, 2);
-        let w = e.register();
+        let w = e.register(LOCAL_PEER, "test").unwrap();
         let tasks = e.poll(w, 2).await.unwrap();
         let reason = rejection(&e, w, with_transitions(&run, &tasks[0], 2, two_rows()));
         assert!(reason.contains("asks for none"), "{reason}");
@@ -629,7 +805,7 @@ mod tests {
         let e = engine();
         let bundle = spec_with(true);
         let run = start_with(&e, 2, Arc::clone(&bundle));
-        let w = e.register();
+        let w = e.register(LOCAL_PEER, "test").unwrap();
         let tasks = e.poll(w, 2).await.unwrap();
         let mut evaluator = Evaluator::new(&bundle.spec, None).unwrap();
         let layout = bundle.spec.transition_layout().unwrap();
@@ -655,14 +831,20 @@ mod tests {
                 run_id: run.clone(),
                 task: t.task,
                 attempt: t.attempt,
-                outcome: Ok(ev.clone()),
+                outcome: Outcome::Evaluated(ev.clone()),
             })
             .collect();
         assert_eq!(e.report(w, results).unwrap(), vec![Verdict::Accepted; 2]);
         let GenerationState::Complete(results) = e.check_generation() else {
             panic!("generation should be complete");
         };
-        assert_eq!(results, evaluations);
+        assert_eq!(
+            results,
+            evaluations
+                .into_iter()
+                .map(TaskOutput::Evaluated)
+                .collect::<Vec<_>>()
+        );
     }
 
     #[tokio::test]
@@ -678,7 +860,7 @@ mod tests {
     async fn results_come_back_in_task_order() {
         let e = engine();
         let run = start(&e, 3);
-        let w = e.register();
+        let w = e.register(LOCAL_PEER, "test").unwrap();
         let tasks = e.poll(w, 3).await.unwrap();
         assert_eq!(tasks.len(), 3);
         assert_eq!(&*tasks[1].genome, &[1.0; 3]);
@@ -691,40 +873,47 @@ mod tests {
         let GenerationState::Complete(results) = e.check_generation() else {
             panic!("generation should be complete");
         };
+        let fitness = |r: &TaskOutput| match r {
+            TaskOutput::Evaluated(e) => e.fitness,
+            TaskOutput::PolicyFailed(_) => f32::NAN,
+        };
         assert_eq!(
-            results.iter().map(|r| r.fitness).collect::<Vec<_>>(),
+            results.iter().map(fitness).collect::<Vec<_>>(),
             vec![0.0, 1.0, 2.0]
         );
     }
 
     #[tokio::test]
-    async fn malformed_results_are_rejected_whole() {
+    async fn a_malformed_result_does_not_discard_the_valid_ones_of_its_report() {
         let e = engine();
         let run = start(&e, 2);
-        let w = e.register();
+        let w = e.register(LOCAL_PEER, "test").unwrap();
         let tasks = e.poll(w, 2).await.unwrap();
         let good = ok(&run, &tasks[0], vec![0.0, 0.0]);
         let bad = ok(&run, &tasks[1], vec![0.0; 3]);
-        assert!(matches!(
-            e.report(w, vec![good.clone(), bad]),
-            Err(EngineError::InvalidResult { .. })
-        ));
-        // Nothing was applied: the good result is still accepted afterwards.
-        assert_eq!(
-            e.report(w, vec![good.clone()]).unwrap(),
-            vec![Verdict::Accepted]
+        let verdicts = e.report(w, vec![bad, good.clone()]).unwrap();
+        assert!(
+            matches!(&verdicts[0], Verdict::Rejected(why) if why.contains("descriptor has 3 values")),
+            "{verdicts:?}"
         );
+        assert_eq!(verdicts[1], Verdict::Accepted);
+        // The good result was applied; sending it again is a duplicate.
         assert_eq!(e.report(w, vec![good]).unwrap(), vec![Verdict::Stale]);
-        let mut nan = ok(&run, &tasks[1], vec![0.0, 0.0]);
-        nan.attempt += 1;
-        if let Ok(ev) = nan.outcome.as_mut() {
+        // The rejection failed the bad task's attempt: it is handed out again.
+        let again = e.poll(w, 2).await.unwrap();
+        assert_eq!(again.len(), 1);
+        assert_eq!(again[0].task, tasks[1].task);
+        assert_eq!(again[0].attempt, tasks[1].attempt + 1);
+        // A report whose every result is rejected fails as a whole.
+        let mut nan = ok(&run, &again[0], vec![0.0, 0.0]);
+        if let Outcome::Evaluated(ev) = &mut nan.outcome {
             ev.fitness = f32::NAN;
         }
         assert!(matches!(
             e.report(w, vec![nan]),
             Err(EngineError::InvalidResult { .. })
         ));
-        let mut foreign = ok(&run, &tasks[1], vec![0.0, 0.0]);
+        let mut foreign = ok(&run, &again[0], vec![0.0, 0.0]);
         foreign.run_id = RunId("other".into());
         assert!(matches!(
             e.report(w, vec![foreign]),
@@ -733,10 +922,86 @@ mod tests {
     }
 
     #[tokio::test]
+    async fn policy_failures_are_results_and_complete_the_generation() {
+        let e = engine();
+        let run = start(&e, 2);
+        let w = e.register(LOCAL_PEER, "test").unwrap();
+        let tasks = e.poll(w, 2).await.unwrap();
+        let failed = WorkResult {
+            run_id: run.clone(),
+            task: tasks[1].task,
+            attempt: tasks[1].attempt,
+            outcome: Outcome::PolicyFailed("fitness inf is not finite".into()),
+        };
+        let verdicts = e
+            .report(w, vec![failed, ok(&run, &tasks[0], vec![0.5, 0.5])])
+            .unwrap();
+        assert_eq!(verdicts, vec![Verdict::Accepted; 2]);
+        let GenerationState::Complete(results) = e.check_generation() else {
+            panic!("generation should be complete");
+        };
+        assert!(matches!(&results[0], TaskOutput::Evaluated(_)));
+        assert_eq!(
+            results[1],
+            TaskOutput::PolicyFailed("fitness inf is not finite".into())
+        );
+    }
+
+    #[tokio::test]
+    async fn rejections_past_the_retry_limit_fail_the_generation_instead_of_hanging() {
+        let e = engine();
+        let run = start(&e, 1);
+        let w = e.register(LOCAL_PEER, "test").unwrap();
+        for _ in 0..2 {
+            assert!(matches!(e.check_generation(), GenerationState::Waiting));
+            let t = e.poll(w, 1).await.unwrap().remove(0);
+            let mut r = ok(&run, &t, vec![0.0, 0.0]);
+            if let Outcome::Evaluated(ev) = &mut r.outcome {
+                ev.fitness = f32::INFINITY;
+            }
+            assert!(e.report(w, vec![r]).is_err());
+        }
+        match e.check_generation() {
+            GenerationState::Failed(why) => {
+                assert!(why.contains("failed 2 times"), "{why}");
+                assert!(why.contains("fitness inf is not finite"), "{why}");
+            }
+            other => panic!("expected a failed generation, got {other:?}"),
+        }
+    }
+
+    #[tokio::test]
+    async fn polls_are_capped_per_worker_and_by_the_reply_size() {
+        let e = Engine::new(EngineOptions {
+            lease: LeaseConfig {
+                max_leases_per_worker: 5,
+                ..LeaseConfig::default()
+            },
+            heartbeat: Duration::from_millis(100),
+            long_poll: Duration::from_millis(10),
+            wire: WireLimits {
+                max_tasks_per_reply: 3,
+                ..WireLimits::default()
+            },
+        });
+        start(&e, 20);
+        let w = e.register(LOCAL_PEER, "test").unwrap();
+        assert_eq!(e.poll(w, u32::MAX).await.unwrap().len(), 3);
+        assert_eq!(e.poll(w, u32::MAX).await.unwrap().len(), 2);
+        assert!(e.poll(w, u32::MAX).await.unwrap().is_empty());
+        let other = e.register(LOCAL_PEER, "test").unwrap();
+        assert_eq!(e.poll(other, 2).await.unwrap().len(), 2);
+        assert_eq!(e.connected_workers(), 2);
+        // A registration that never polls is not a connected worker.
+        e.register(LOCAL_PEER, "test").unwrap();
+        assert_eq!(e.connected_workers(), 2);
+    }
+
+    #[tokio::test]
     async fn leases_belong_to_their_worker() {
         let e = engine();
         let run = start(&e, 1);
-        let w = e.register();
+        let w = e.register(LOCAL_PEER, "test").unwrap();
         let t = e.poll(w, 1).await.unwrap().remove(0);
         // A worker of another coordinator process is refused and must register again.
         assert!(matches!(
@@ -744,7 +1009,7 @@ mod tests {
             Err(EngineError::UnknownWorker(WorkerId(7)))
         ));
         // Another registered worker cannot complete a lease it does not hold.
-        let other = e.register();
+        let other = e.register(LOCAL_PEER, "test").unwrap();
         assert_eq!(
             e.report(other, vec![ok(&run, &t, vec![0.0, 0.0])]).unwrap(),
             vec![Verdict::Stale]
@@ -758,7 +1023,7 @@ mod tests {
     #[tokio::test]
     async fn long_poll_wakes_when_tasks_appear() {
         let e = engine();
-        let w = e.register();
+        let w = e.register(LOCAL_PEER, "test").unwrap();
         let waiter = {
             let e = e.clone();
             tokio::spawn(async move { e.poll(w, 4).await })
@@ -773,14 +1038,14 @@ mod tests {
     async fn repeated_failures_fail_the_generation() {
         let e = engine();
         let run = start(&e, 1);
-        let w = e.register();
+        let w = e.register(LOCAL_PEER, "test").unwrap();
         for _ in 0..2 {
             let t = e.poll(w, 1).await.unwrap().remove(0);
             let r = WorkResult {
                 run_id: run.clone(),
                 task: t.task,
                 attempt: t.attempt,
-                outcome: Err("boom".into()),
+                outcome: Outcome::Failed("boom".into()),
             };
             e.report(w, vec![r]).unwrap();
         }

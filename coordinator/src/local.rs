@@ -1,7 +1,7 @@
 //! The in-process task source of embedded workers: the same engine calls as the
 //! gRPC worker service, without the network.
 
-use crate::engine::{Engine, EngineError};
+use crate::engine::{Engine, EngineError, LOCAL_PEER};
 use elites_common::ids::WorkerId;
 use elites_worker::{
     PollOutcome, Registration, SourceError, SpecBundle, TaskSource, Verdict, WorkResult,
@@ -23,6 +23,7 @@ impl LocalSource {
 fn map(e: EngineError) -> SourceError {
     match e {
         EngineError::UnknownWorker(w) => SourceError::UnknownWorker(w),
+        EngineError::TooManyWorkers(e) => SourceError::Unavailable(e.to_string()),
         other => SourceError::Rejected(other.to_string()),
     }
 }
@@ -30,8 +31,9 @@ fn map(e: EngineError) -> SourceError {
 impl TaskSource for LocalSource {
     async fn register(&self, _threads: u32) -> Result<Registration, SourceError> {
         Ok(Registration {
-            worker_id: self.engine.register(),
+            worker_id: self.engine.register(LOCAL_PEER, "").map_err(map)?,
             heartbeat: self.engine.heartbeat(),
+            max_leases: Some(self.engine.max_leases_per_worker()),
         })
     }
 
@@ -67,10 +69,12 @@ impl TaskSource for LocalSource {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::{EngineOptions, GenerationState, GenerationTasks};
+    use crate::engine::{EngineOptions, GenerationState, GenerationTasks, TaskOutput};
+    use crate::wire_limits::WireLimits;
     use elites_common::evaluation::{Evaluation, EvaluationSpec};
     use elites_common::ids::RunId;
     use elites_common::lease::LeaseConfig;
+    use elites_worker::Outcome;
     use std::sync::Arc;
     use std::time::Duration;
 
@@ -81,9 +85,11 @@ mod tests {
                 lease_timeout_ms: 10_000,
                 worker_timeout_ms: 10_000,
                 max_failures: 2,
+                ..LeaseConfig::default()
             },
             heartbeat: Duration::from_millis(100),
             long_poll: Duration::from_millis(100),
+            wire: WireLimits::default(),
         });
         let spec = EvaluationSpec {
             transitions: true,
@@ -122,7 +128,7 @@ mod tests {
             run_id: run,
             task: task.task,
             attempt: task.attempt,
-            outcome: Ok(evaluation.clone()),
+            outcome: Outcome::Evaluated(evaluation.clone()),
         };
         assert_eq!(
             source.report(w, vec![result]).await.unwrap(),
@@ -131,6 +137,6 @@ mod tests {
         let GenerationState::Complete(results) = engine.check_generation() else {
             panic!("generation should be complete");
         };
-        assert_eq!(results, vec![evaluation]);
+        assert_eq!(results, vec![TaskOutput::Evaluated(evaluation)]);
     }
 }

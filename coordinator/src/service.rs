@@ -5,13 +5,15 @@ use crate::driver::unix_ms;
 use crate::engine::{Engine, EngineError};
 use crate::status::StatusReport;
 use crate::storage::{EliteRecord, Store, StoreError};
+use crate::untrusted::quoted_id;
+use crate::wire_limits::WireLimits;
 use elites_common::evaluation::Evaluation;
 use elites_common::ids::{RunId, TaskId, WorkerId};
 use elites_proto::v1::status_service_server::{StatusService, StatusServiceServer};
 use elites_proto::v1::worker_service_server::{WorkerService, WorkerServiceServer};
-use elites_proto::v1::{self as pb, task_result::Outcome};
+use elites_proto::v1::{self as pb, task_result::Outcome as WireOutcome};
 use elites_proto::{PROTOCOL_VERSION, bytes_to_f32s, f32s_to_bytes};
-use elites_worker::{Verdict, WorkResult};
+use elites_worker::{Outcome, Verdict, WorkResult, bounded_message};
 use std::future::Future;
 use std::pin::Pin;
 use tokio_stream::Stream;
@@ -21,6 +23,7 @@ use tonic::{Request, Response, Status};
 fn engine_status(e: EngineError) -> Status {
     match e {
         EngineError::UnknownWorker(_) => Status::not_found(e.to_string()),
+        EngineError::TooManyWorkers(_) => Status::resource_exhausted(e.to_string()),
         EngineError::UnknownRun(_) | EngineError::UnknownTask { .. } => {
             Status::not_found(e.to_string())
         }
@@ -30,7 +33,9 @@ fn engine_status(e: EngineError) -> Status {
 
 fn store_status(e: StoreError) -> Status {
     match e {
-        StoreError::UnknownRun { .. } => Status::not_found(e.to_string()),
+        StoreError::UnknownRun { run, .. } => {
+            Status::not_found(format!("unknown run {}", quoted_id(&run)))
+        }
         other => Status::internal(other.to_string()),
     }
 }
@@ -59,7 +64,7 @@ fn result_from_proto(r: pb::TaskResult) -> Result<WorkResult, Status> {
         index: r.index,
     };
     let outcome = match r.outcome {
-        Some(Outcome::Evaluation(e)) => {
+        Some(WireOutcome::Evaluation(e)) => {
             let descriptor = bytes_to_f32s(&e.descriptor).ok_or_else(|| {
                 Status::invalid_argument(format!(
                     "invalid result for task {task}: descriptor of {} bytes is not a whole number of f32",
@@ -72,7 +77,7 @@ fn result_from_proto(r: pb::TaskResult) -> Result<WorkResult, Status> {
                     e.transitions.len()
                 ))
             })?;
-            Ok(Evaluation {
+            Outcome::Evaluated(Evaluation {
                 fitness: e.fitness,
                 descriptor,
                 reached_goal: e.reached_goal,
@@ -80,7 +85,8 @@ fn result_from_proto(r: pb::TaskResult) -> Result<WorkResult, Status> {
                 transitions,
             })
         }
-        Some(Outcome::Error(message)) => Err(message),
+        Some(WireOutcome::Error(message)) => Outcome::Failed(bounded_message(message)),
+        Some(WireOutcome::PolicyFailure(reason)) => Outcome::PolicyFailed(bounded_message(reason)),
         None => {
             return Err(Status::invalid_argument(format!(
                 "invalid result for task {task}: neither an evaluation nor an error"
@@ -101,13 +107,23 @@ impl WorkerService for WorkerApi {
         &self,
         request: Request<pb::RegisterRequest>,
     ) -> Result<Response<pb::RegisterReply>, Status> {
+        let peer = request
+            .remote_addr()
+            .map_or_else(|| "unknown".to_string(), |a| a.ip().to_string());
         let r = request.into_inner();
         check_version(r.protocol_version)?;
-        let id = self.engine.register();
-        tracing::info!(worker = %id, host = %r.hostname, threads = r.threads, "worker registered");
+        let id = self
+            .engine
+            .register(&peer, &r.hostname)
+            .map_err(engine_status)?;
+        let limits = self.engine.wire_limits();
         Ok(Response::new(pb::RegisterReply {
             worker_id: id.0,
-            heartbeat_interval_ms: self.engine.heartbeat().as_millis() as u32,
+            heartbeat_interval_ms: u32::try_from(self.engine.heartbeat().as_millis())
+                .unwrap_or(u32::MAX),
+            max_request_bytes: limits.max_request_bytes as u64,
+            max_reply_bytes: limits.max_reply_bytes as u64,
+            max_leases: self.engine.max_leases_per_worker(),
         }))
     }
 
@@ -156,14 +172,21 @@ impl WorkerService for WorkerApi {
             .engine
             .report(WorkerId(r.worker_id), results)
             .map_err(engine_status)?;
+        let mut rejections = Vec::new();
+        let verdicts = verdicts
+            .into_iter()
+            .map(|v| match v {
+                Verdict::Accepted => pb::ResultVerdict::Accepted as i32,
+                Verdict::Stale => pb::ResultVerdict::Stale as i32,
+                Verdict::Rejected(why) => {
+                    rejections.push(why);
+                    pb::ResultVerdict::Rejected as i32
+                }
+            })
+            .collect();
         Ok(Response::new(pb::ReportReply {
-            verdicts: verdicts
-                .into_iter()
-                .map(|v| match v {
-                    Verdict::Accepted => pb::ResultVerdict::Accepted as i32,
-                    Verdict::Stale => pb::ResultVerdict::Stale as i32,
-                })
-                .collect(),
+            verdicts,
+            rejections,
         }))
     }
 
@@ -172,10 +195,9 @@ impl WorkerService for WorkerApi {
         request: Request<pb::GetEvaluationSpecRequest>,
     ) -> Result<Response<pb::EvaluationSpec>, Status> {
         let hash = request.into_inner().spec_hash;
-        let spec = self
-            .engine
-            .spec(&hash)
-            .ok_or_else(|| Status::not_found(format!("unknown evaluation spec `{hash}`")))?;
+        let spec = self.engine.spec(&hash).ok_or_else(|| {
+            Status::not_found(format!("unknown evaluation spec {}", quoted_id(&hash)))
+        })?;
         Ok(Response::new(pb::EvaluationSpec {
             spec_hash: spec.hash.clone(),
             spec_json: spec.spec_json.clone(),
@@ -193,7 +215,6 @@ impl WorkerService for WorkerApi {
     ) -> Result<Response<pb::GoodbyeReply>, Status> {
         let id = WorkerId(request.into_inner().worker_id);
         self.engine.goodbye(id);
-        tracing::info!(worker = %id, "worker said goodbye");
         Ok(Response::new(pb::GoodbyeReply {}))
     }
 }
@@ -297,19 +318,29 @@ impl StatusService for StatusApi {
         elite
             .map(|e| Response::new(elite_to_proto(e, true)))
             .ok_or_else(|| {
-                Status::not_found(format!("cell {} of run `{run_id}` holds no elite", r.cell))
+                Status::not_found(format!(
+                    "cell {} of run {} holds no elite",
+                    r.cell,
+                    quoted_id(&run_id)
+                ))
             })
     }
 }
 
 /// Serves the worker and status services, health checking and reflection on a bound
-/// listener until `shutdown` resolves.
+/// listener until `shutdown` resolves. Messages are limited to the engine's
+/// [`WireLimits`]: requests to `max_request_bytes`, replies to `max_reply_bytes`.
 pub fn serve(
     listener: tokio::net::TcpListener,
     engine: Engine,
     store: Store,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<impl Future<Output = Result<(), tonic::transport::Error>>, ServeError> {
+    let WireLimits {
+        max_request_bytes,
+        max_reply_bytes,
+        ..
+    } = engine.wire_limits();
     let (health_reporter, health) = tonic_health::server::health_reporter();
     let reflection = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
@@ -318,8 +349,11 @@ pub fn serve(
         .map_err(|e| ServeError(e.to_string()))?;
     let worker = WorkerServiceServer::new(WorkerApi {
         engine: engine.clone(),
-    });
-    let status = StatusServiceServer::new(StatusApi { engine, store });
+    })
+    .max_decoding_message_size(max_request_bytes)
+    .max_encoding_message_size(max_reply_bytes);
+    let status = StatusServiceServer::new(StatusApi { engine, store })
+        .max_encoding_message_size(max_reply_bytes);
     Ok(async move {
         health_reporter
             .set_serving::<WorkerServiceServer<WorkerApi>>()
@@ -394,7 +428,7 @@ mod tests {
                 index: 7,
             },
             attempt: 1,
-            outcome: Ok(evaluation),
+            outcome: Outcome::Evaluated(evaluation),
         }
     }
 
@@ -431,7 +465,9 @@ mod tests {
                 transitions: data,
             };
             let back = over_the_wire(result(sent.clone())).unwrap();
-            let got = back.outcome.unwrap();
+            let Outcome::Evaluated(got) = back.outcome else {
+                panic!("expected an evaluation");
+            };
             assert_eq!(
                 bits(&got.transitions),
                 bits(&sent.transitions),
@@ -472,10 +508,10 @@ mod tests {
         for s in 0..4 {
             let genome = init_genome(&spec.layout().unwrap(), &spec.policy, &mut seed::rng(s));
             let sent = evaluator.evaluate(&genome, s).unwrap();
-            let got = over_the_wire(result(sent.clone()))
-                .unwrap()
-                .outcome
-                .unwrap();
+            let Outcome::Evaluated(got) = over_the_wire(result(sent.clone())).unwrap().outcome
+            else {
+                panic!("expected an evaluation");
+            };
             assert_eq!(got, sent);
             layout
                 .validate(&got.transitions, got.steps as usize)
@@ -493,13 +529,13 @@ mod tests {
             transitions: Vec::new(),
         };
         let proto = elites_worker::grpc::result_to_proto(result(sent.clone()));
-        let Some(Outcome::Evaluation(e)) = &proto.outcome else {
+        let Some(WireOutcome::Evaluation(e)) = &proto.outcome else {
             panic!("expected an evaluation");
         };
         assert!(e.transitions.is_empty());
         assert_eq!(
             over_the_wire(result(sent.clone())).unwrap().outcome,
-            Ok(sent)
+            Outcome::Evaluated(sent)
         );
     }
 
@@ -512,7 +548,7 @@ mod tests {
             steps: 1,
             transitions: vec![0.0; 8],
         }));
-        if let Some(Outcome::Evaluation(e)) = proto.outcome.as_mut() {
+        if let Some(WireOutcome::Evaluation(e)) = proto.outcome.as_mut() {
             e.transitions.pop();
         }
         let err = result_from_proto(proto).unwrap_err();

@@ -15,8 +15,9 @@ pub mod v1 {
 }
 
 /// Protocol version spoken by this build; a mismatch is refused with `FailedPrecondition`.
-/// Version 2 added transitions to evaluations and the `transitions` flag of the spec.
-pub const PROTOCOL_VERSION: u32 = 2;
+/// Version 2 added transitions to evaluations and the `transitions` flag of the spec;
+/// version 3 policy failures, per-result rejections and the message limits of registration.
+pub const PROTOCOL_VERSION: u32 = 3;
 
 /// Encodes floats as little-endian bytes, the wire form of every float array.
 ///

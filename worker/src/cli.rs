@@ -87,6 +87,8 @@ fn run(args: Args) -> anyhow::Result<()> {
             accepted = stats.accepted,
             stale = stats.stale,
             failed = stats.failed,
+            policy_failures = stats.policy_failures,
+            rejected = stats.rejected,
             "worker stopped"
         );
         Ok(())

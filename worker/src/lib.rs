@@ -11,4 +11,7 @@ pub mod task;
 
 pub use runner::{WorkerOptions, WorkerStats, run_worker};
 pub use source::{PollOutcome, Registration, SourceError, TaskSource};
-pub use task::{SpecBundle, Verdict, WorkResult, WorkTask, spec_hash};
+pub use task::{
+    MAX_MESSAGE_BYTES, Outcome, SpecBundle, Verdict, WorkResult, WorkTask, bounded_message,
+    spec_hash,
+};

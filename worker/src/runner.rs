@@ -7,8 +7,8 @@
 //! out again.
 
 use crate::source::{SourceError, TaskSource};
-use crate::task::{SpecBundle, Verdict, WorkResult, WorkTask};
-use elites_common::evaluation::Evaluator;
+use crate::task::{Outcome, SpecBundle, Verdict, WorkResult, WorkTask, bounded_message};
+use elites_common::evaluation::{EvalError, Evaluation, Evaluator};
 use elites_common::ids::WorkerId;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -55,6 +55,10 @@ pub struct WorkerStats {
     pub stale: u64,
     /// Tasks that failed on this worker.
     pub failed: u64,
+    /// Evaluations the policy made invalid (reported as policy failures).
+    pub policy_failures: u64,
+    /// Results the coordinator rejected.
+    pub rejected: u64,
 }
 
 /// Fatal errors of a worker.
@@ -81,6 +85,8 @@ struct Shared {
     accepted: AtomicU64,
     stale: AtomicU64,
     failed: AtomicU64,
+    policy_failures: AtomicU64,
+    rejected: AtomicU64,
 }
 
 impl Shared {
@@ -109,6 +115,8 @@ pub async fn run_worker<S: TaskSource>(
         accepted: AtomicU64::new(0),
         stale: AtomicU64::new(0),
         failed: AtomicU64::new(0),
+        policy_failures: AtomicU64::new(0),
+        rejected: AtomicU64::new(0),
     });
     let (job_tx, job_rx) = mpsc::channel::<Job>();
     let job_rx = Arc::new(Mutex::new(job_rx));
@@ -152,6 +160,8 @@ pub async fn run_worker<S: TaskSource>(
         accepted: shared.accepted.load(Ordering::Relaxed),
         stale: shared.stale.load(Ordering::Relaxed),
         failed: shared.failed.load(Ordering::Relaxed),
+        policy_failures: shared.policy_failures.load(Ordering::Relaxed),
+        rejected: shared.rejected.load(Ordering::Relaxed),
     })
 }
 
@@ -180,23 +190,23 @@ fn rollout_thread(
                 }
                 Err(e) => {
                     shared.failed.fetch_add(1, Ordering::Relaxed);
-                    let _ = tx.send(result(&task, Err(format!("cannot build evaluator: {e}"))));
+                    let message = format!("cannot build evaluator: {e}");
+                    let _ = tx.send(result(&task, Outcome::Failed(message)));
                     continue;
                 }
             }
         }
         let outcome = match evaluators.get_mut(&spec.hash) {
-            Some(evaluator) => evaluator
-                .evaluate(&task.genome, task.seed)
-                .map_err(|e| e.to_string()),
-            None => Err("evaluator missing".to_string()),
+            Some(evaluator) => classify(evaluator.evaluate(&task.genome, task.seed)),
+            None => Outcome::Failed("evaluator missing".to_string()),
         };
         if !delay.is_zero() {
             std::thread::sleep(delay);
         }
         match &outcome {
-            Ok(_) => shared.evaluated.fetch_add(1, Ordering::Relaxed),
-            Err(_) => shared.failed.fetch_add(1, Ordering::Relaxed),
+            Outcome::Evaluated(_) => shared.evaluated.fetch_add(1, Ordering::Relaxed),
+            Outcome::PolicyFailed(_) => shared.policy_failures.fetch_add(1, Ordering::Relaxed),
+            Outcome::Failed(_) => shared.failed.fetch_add(1, Ordering::Relaxed),
         };
         if tx.send(result(&task, outcome)).is_err() {
             return;
@@ -204,10 +214,37 @@ fn rollout_thread(
     }
 }
 
-fn result(
-    task: &WorkTask,
-    outcome: Result<elites_common::evaluation::Evaluation, String>,
-) -> WorkResult {
+/// What an honest evaluation is to report: a valid evaluation; a policy failure when
+/// the genome or the result it gave is unusable (non-finite); a failure otherwise.
+///
+/// The decision is a pure function of the evaluation, which is a pure function of the
+/// task, so every worker reports the same outcome for the same task.
+fn classify(evaluation: Result<Evaluation, EvalError>) -> Outcome {
+    match evaluation {
+        Ok(e) => match policy_fault(&e) {
+            Some(reason) => Outcome::PolicyFailed(reason),
+            None => Outcome::Evaluated(e),
+        },
+        Err(e @ EvalError::NonFiniteGenome { .. }) => Outcome::PolicyFailed(e.to_string()),
+        Err(e) => Outcome::Failed(bounded_message(e.to_string())),
+    }
+}
+
+/// Why an honest evaluation cannot be used, if it cannot.
+fn policy_fault(e: &Evaluation) -> Option<String> {
+    if !e.fitness.is_finite() {
+        return Some(format!("fitness {} is not finite", e.fitness));
+    }
+    if let Some(i) = e.descriptor.iter().position(|v| !v.is_finite()) {
+        return Some(format!("descriptor value {i} is not finite"));
+    }
+    if let Some(i) = e.transitions.iter().position(|v| !v.is_finite()) {
+        return Some(format!("transition value {i} is not finite"));
+    }
+    None
+}
+
+fn result(task: &WorkTask, outcome: Outcome) -> WorkResult {
     WorkResult {
         run_id: task.run_id.clone(),
         task: task.task,
@@ -235,6 +272,8 @@ async fn poll_loop<S: TaskSource>(
     let mut specs: HashMap<String, Arc<SpecBundle>> = HashMap::new();
     let mut backoff = options.min_backoff;
     let mut heartbeat = Duration::from_secs(2);
+    let mut capacity = capacity;
+    let wanted = capacity;
     while !shutdown.is_cancelled() {
         let worker = match shared.worker() {
             Some(w) => w,
@@ -243,6 +282,9 @@ async fn poll_loop<S: TaskSource>(
                     tracing::info!(worker = %reg.worker_id, "registered");
                     shared.set_worker(Some(reg.worker_id));
                     heartbeat = reg.heartbeat;
+                    capacity = reg
+                        .max_leases
+                        .map_or(wanted, |m| wanted.min(m.max(1) as usize));
                     backoff = options.min_backoff;
                     reg.worker_id
                 }
@@ -310,6 +352,13 @@ async fn poll_loop<S: TaskSource>(
                 shared.set_worker(None);
             }
             Err(e) if e.is_fatal() => return Err(e.into()),
+            Err(e @ SourceError::TooLarge(_)) => {
+                tracing::error!("poll failed: {e}; retrying in {backoff:?}");
+                if !sleep_or_cancel(backoff, shutdown).await {
+                    break;
+                }
+                backoff = (backoff * 2).min(options.max_backoff);
+            }
             Err(e) => {
                 tracing::warn!("poll failed: {e}; retrying in {backoff:?}");
                 if !sleep_or_cancel(backoff, shutdown).await {
@@ -343,10 +392,17 @@ async fn report_loop<S: TaskSource>(
             };
             match source.report(worker, batch.clone()).await {
                 Ok(verdicts) => {
-                    for v in verdicts {
+                    for (r, v) in batch.iter().zip(verdicts) {
                         match v {
                             Verdict::Accepted => shared.accepted.fetch_add(1, Ordering::Relaxed),
                             Verdict::Stale => shared.stale.fetch_add(1, Ordering::Relaxed),
+                            Verdict::Rejected(why) => {
+                                tracing::error!(
+                                    "coordinator rejected the result of task {}: {why}",
+                                    r.task
+                                );
+                                shared.rejected.fetch_add(1, Ordering::Relaxed)
+                            }
                         };
                     }
                     break;
@@ -362,6 +418,11 @@ async fn report_loop<S: TaskSource>(
                         "dropping {n} results of leases the coordinator no longer knows"
                     );
                     break;
+                }
+                Err(e @ SourceError::TooLarge(_)) => {
+                    tracing::error!("report of {n} results failed (try {}): {e}", attempt + 1);
+                    tokio::time::sleep(backoff).await;
+                    backoff = (backoff * 2).min(options.max_backoff);
                 }
                 Err(e) => {
                     tracing::warn!("report failed (try {}): {e}", attempt + 1);

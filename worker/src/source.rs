@@ -20,6 +20,9 @@ pub enum SourceError {
     /// The coordinator refused the request as invalid.
     #[error("the coordinator refused the request: {0}")]
     Rejected(String),
+    /// A message exceeded a size limit; the text says whose.
+    #[error("{0}")]
+    TooLarge(String),
 }
 
 impl SourceError {
@@ -36,6 +39,8 @@ pub struct Registration {
     pub worker_id: WorkerId,
     /// How often to poll even with no free slot.
     pub heartbeat: Duration,
+    /// Most leases the coordinator lets this worker hold at once, if it says.
+    pub max_leases: Option<u32>,
 }
 
 /// The answer to a poll.

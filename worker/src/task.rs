@@ -32,17 +32,48 @@ pub struct WorkResult {
     pub task: TaskId,
     /// Attempt that produced the result.
     pub attempt: u32,
-    /// The evaluation, or why it failed.
-    pub outcome: Result<Evaluation, String>,
+    /// What the evaluation gave.
+    pub outcome: Outcome,
+}
+
+/// What evaluating a task gave.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// A valid evaluation.
+    Evaluated(Evaluation),
+    /// The policy made the evaluation invalid (a non-finite genome, or a rollout whose
+    /// results are non-finite or out of the environment's bounds). A deterministic,
+    /// legitimate result: the offspring is not inserted.
+    PolicyFailed(String),
+    /// The task failed on the worker for another reason; it is retried elsewhere.
+    Failed(String),
+}
+
+/// Longest failure message a worker sends, in bytes; longer ones are cut.
+pub const MAX_MESSAGE_BYTES: usize = 4096;
+
+/// `message` cut to at most [`MAX_MESSAGE_BYTES`] bytes at a character boundary.
+pub fn bounded_message(mut message: String) -> String {
+    if message.len() > MAX_MESSAGE_BYTES {
+        let mut end = MAX_MESSAGE_BYTES - 3;
+        while !message.is_char_boundary(end) {
+            end -= 1;
+        }
+        message.truncate(end);
+        message.push_str("...");
+    }
+    message
 }
 
 /// What a reported result became at the coordinator.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Verdict {
     /// Accepted as its task's result.
     Accepted,
     /// Dropped: an older attempt, a duplicate or a finished generation.
     Stale,
+    /// Refused as malformed or out of range; the reason says why.
+    Rejected(String),
 }
 
 /// An evaluation spec with the occupancy centroids it needs, identified by content hash.
