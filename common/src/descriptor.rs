@@ -80,6 +80,22 @@ pub enum DescriptorKind {
     Random,
 }
 
+impl DescriptorKind {
+    /// The kind's name in a configuration (`descriptor.kind`), such as `occupancy_l1`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::OccupancyL1 => "occupancy_l1",
+            Self::OccupancySinkhorn => "occupancy_sinkhorn",
+            Self::FinalXy => "final_xy",
+            Self::LastStateAction => "last_state_action",
+            Self::FeetContact => "feet_contact",
+            Self::Snapshots => "snapshots",
+            Self::Signature => "signature",
+            Self::Random => "random",
+        }
+    }
+}
+
 /// Descriptor choice and its parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -1325,6 +1341,22 @@ mod tests {
             serde_json::to_value(DescriptorKind::FeetContact).unwrap(),
             "feet_contact"
         );
+    }
+
+    #[test]
+    fn kind_names_are_the_config_names() {
+        for kind in [
+            DescriptorKind::OccupancyL1,
+            DescriptorKind::OccupancySinkhorn,
+            DescriptorKind::FinalXy,
+            DescriptorKind::LastStateAction,
+            DescriptorKind::FeetContact,
+            DescriptorKind::Snapshots,
+            DescriptorKind::Signature,
+            DescriptorKind::Random,
+        ] {
+            assert_eq!(serde_json::to_value(kind).unwrap(), kind.name());
+        }
     }
 
     #[test]

@@ -304,6 +304,18 @@ impl Policy {
         &self.layout
     }
 
+    /// Per action coordinate, the range `(low, high)` of every action [`Policy::act`] can
+    /// produce: `mid + half · t` for `t = −1` and `t = 1` in f32 (`half · ±1` is exact),
+    /// as `act` computes it. `tanh` stays in `[−1, 1]` and f32 rounding is monotone, so
+    /// non-NaN actions lie in this range, which for the box `[−1, 1]` (or any box
+    /// symmetric about 0) is the box itself.
+    pub fn action_range(&self) -> impl ExactSizeIterator<Item = (f32, f32)> + '_ {
+        self.mid
+            .iter()
+            .zip(&self.half)
+            .map(|(&m, &h)| (m - h, m + h))
+    }
+
     /// Loads `genome` (laid out as in the module documentation) for the following
     /// [`Policy::act`] calls.
     pub fn set_genome(&mut self, genome: &[f32]) -> Result<(), PolicyError> {

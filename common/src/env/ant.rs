@@ -476,6 +476,40 @@ impl Environment for Ant {
         self.task.min_reward()
     }
 
+    /// * `ant_uni`, `ant_trap`: unbounded, as the forward velocity is (Rapier caps no
+    ///   velocity the reward could rely on).
+    /// * `ant_omni`: at most the healthy reward 1 (the costs are non-negative) and at
+    ///   least `1 − 0.5 · 8 − 5·10⁻⁴ · 27`, all actions at ±1 and every clipped contact
+    ///   term at 1 for the 9 bodies, computed in the step's own f32 operations (so below
+    ///   QDax's offset −3, which saturated actions reach).
+    /// * `ant_maze`: minus a distance, at most 0, unbounded below (walls can be jumped or
+    ///   tunnelled through, so the position is not confined).
+    fn reward_bounds(&self) -> (f32, f32) {
+        match self.task {
+            Task::Uni | Task::Trap => (f32::NEG_INFINITY, f32::INFINITY),
+            Task::Omni => {
+                let ctrl = CTRL_COST * ACTIONS as f32;
+                let contact = CONTACT_COST * (3 * self.body.bodies()) as f32;
+                (HEALTHY_REWARD - ctrl - contact, HEALTHY_REWARD)
+            }
+            Task::Maze => (f32::NEG_INFINITY, 0.0),
+        }
+    }
+
+    /// Joint angles are `2 atan2(·, ·)`, within `±2π` (`libm`'s `atan2f` returns at most
+    /// the f32 `π`). Everything else is unbounded: the position and height (the torso
+    /// can be flung anywhere; the height leaves `[0.2, 1]` at the terminating step), the
+    /// velocities (physically unbounded), and the quaternion (Rapier normalises it when
+    /// it integrates, but its continuous collision detection interpolates poses without
+    /// normalising, so no bound follows from the code).
+    fn observation_bounds(&self, low: &mut [f32], high: &mut [f32]) {
+        low.fill(f32::NEG_INFINITY);
+        high.fill(f32::INFINITY);
+        let k = self.obs_dim - OBS;
+        low[k + 5..k + 5 + ACTIONS].fill(-std::f32::consts::TAU);
+        high[k + 5..k + 5 + ACTIONS].fill(std::f32::consts::TAU);
+    }
+
     fn position(&self) -> Option<[f32; 2]> {
         let p = self.torso_position();
         Some([p.x, p.y])
@@ -483,6 +517,12 @@ impl Environment for Ant {
 
     fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
         Some(self.task.position_bounds())
+    }
+
+    /// Unbounded: the torso's position is not clipped to [`Environment::position_bounds`]
+    /// and an ant running at 0.6 m/s leaves `[−30, 30]` within 1000 steps.
+    fn position_range(&self) -> Option<([f32; 2], [f32; 2])> {
+        Some(([f32::NEG_INFINITY; 2], [f32::INFINITY; 2]))
     }
 
     fn reached_goal(&self) -> Option<bool> {

@@ -56,6 +56,7 @@
 use rand::Rng;
 
 use super::{EnvError, Environment, ParameterProblem, Step};
+use crate::rounding;
 use crate::seed;
 
 /// Registry name.
@@ -224,6 +225,48 @@ impl CartPole {
         }
     }
 
+    /// Bounds of `|x|`, `|x_dot|`, `|theta|` and `|theta_dot|` over every state of a played
+    /// episode (from a reset up to and including its first terminating step, or its
+    /// episode length; see [`Environment::reward_bounds`]), for these physics.
+    ///
+    /// Every state but the last is inside the termination thresholds (`|x| <= 2.4`,
+    /// `|theta| <= 12°`; reset states are within 0.05), so a state whose successor is
+    /// inside too moves at most the width of the thresholds in one step of `tau`:
+    /// `|x_dot| <= 4.8 / 0.02 = 240` m/s and `|theta_dot| <= 2 · 12° / 0.02` rad/s. The
+    /// last two states' velocities exceed these by at most `tau` times the largest
+    /// accelerations an inside state with such velocities has (from the dynamics with
+    /// `|sin theta| <= sin 12°`, `cos theta <= 1` and the denominator at least
+    /// `length · (4/3 − masspole / total_mass)`), and the last state's position and
+    /// angle exceed the thresholds by at most `tau` times its predecessor's velocities.
+    /// Widened by `1e-6` relative for rounding. Steps after termination (which a played
+    /// episode never takes) are not covered.
+    pub fn state_bounds(&self) -> [f64; 4] {
+        let sin_max = libm::sin(THETA_THRESHOLD_RADIANS);
+        let denominator = self.length * (4.0 / 3.0 - MASSPOLE / TOTAL_MASS);
+        // Largest |theta_acc| and |x_acc| of an inside state with |theta_dot| <= w.
+        let acc = |w: f64| {
+            let temp = (FORCE_MAG + self.polemass_length * (w * w) * sin_max) / TOTAL_MASS;
+            let theta_acc = (self.gravity * sin_max + temp) / denominator;
+            let x_acc = temp + self.polemass_length * theta_acc / TOTAL_MASS;
+            (x_acc, theta_acc)
+        };
+        let v0 = (2.0 * X_THRESHOLD / TAU).max(RESET_BOUND);
+        let w0 = (2.0 * THETA_THRESHOLD_RADIANS / TAU).max(RESET_BOUND);
+        // The last inside state.
+        let (x_acc, theta_acc) = acc(w0);
+        let v1 = v0 + TAU * x_acc;
+        let w1 = w0 + TAU * theta_acc;
+        // The state after the last step.
+        let (x_acc, theta_acc) = acc(w1);
+        let bounds = [
+            X_THRESHOLD + TAU * v1,
+            v1 + TAU * x_acc,
+            THETA_THRESHOLD_RADIANS + TAU * w1,
+            w1 + TAU * theta_acc,
+        ];
+        bounds.map(|b| b * (1.0 + 1e-6))
+    }
+
     /// Applies Gymnasium's discrete action; [`Environment::step`] maps a policy output
     /// through [`Push::from_output`] and calls this.
     pub fn push(&mut self, push: Push) -> CartStep {
@@ -301,6 +344,21 @@ impl Environment for CartPole {
     /// Rewards are 0 or 1; 0 bounds them and makes the QD score the sum of the returns.
     fn min_reward_per_step(&self) -> f32 {
         0.0
+    }
+
+    /// Exactly 1: every step up to and including the terminating one earns 1; the 0 of a
+    /// step after termination never occurs in a played episode.
+    fn reward_bounds(&self) -> (f32, f32) {
+        (1.0, 1.0)
+    }
+
+    /// See [`CartPole::state_bounds`].
+    fn observation_bounds(&self, low: &mut [f32], high: &mut [f32]) {
+        for ((l, h), b) in low.iter_mut().zip(high.iter_mut()).zip(self.state_bounds()) {
+            let b = rounding::at_least(b);
+            *l = -b;
+            *h = b;
+        }
     }
 
     fn position(&self) -> Option<[f32; 2]> {

@@ -53,11 +53,49 @@ pub trait Environment: Send {
     /// [`Environment::obs_dim`].
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step;
     /// A lower bound of the reward of any step, used to offset the QD score.
+    ///
+    /// For the Rapier robots this is QDax's offset, an empirical minimum that honest steps
+    /// can go below; [`Environment::reward_bounds`] is the guaranteed range.
     fn min_reward_per_step(&self) -> f32;
+    /// Bounds `(low, high)` of the reward of every step of a *played episode*: an episode
+    /// from [`Environment::reset`] up to and including its first done step (or its
+    /// episode length), as [`crate::rollout`] plays it, with actions in
+    /// `[action_low, action_high]`. Infinite where the reward is unbounded. Unlike
+    /// [`Environment::min_reward_per_step`], these hold for every such step; the result
+    /// checks of [`crate::evaluation_bounds`] rely on them. Steps with a NaN action may
+    /// have a NaN reward.
+    fn reward_bounds(&self) -> (f32, f32) {
+        (f32::NEG_INFINITY, f32::INFINITY)
+    }
+    /// Bounds `(low, high)` of the return of a played episode (see
+    /// [`Environment::reward_bounds`]), its rewards summed in `f64` in step order, where
+    /// the environment bounds it more tightly than its episode length times the reward
+    /// bounds; infinite otherwise.
+    fn return_bounds(&self) -> (f32, f32) {
+        (f32::NEG_INFINITY, f32::INFINITY)
+    }
+    /// Writes, per coordinate, bounds of every observation of a played episode (see
+    /// [`Environment::reward_bounds`]): the reset observation and the observation after
+    /// every step, the last one included. `-inf`/`+inf` where the coordinate is
+    /// unbounded. `low.len()` and `high.len()` must equal [`Environment::obs_dim`]. A NaN
+    /// action may make observations NaN.
+    fn observation_bounds(&self, low: &mut [f32], high: &mut [f32]) {
+        low.fill(f32::NEG_INFINITY);
+        high.fill(f32::INFINITY);
+    }
     /// Current position in the plane, for environments that have one.
     fn position(&self) -> Option<[f32; 2]>;
-    /// Bounds `(low, high)` of [`Environment::position`], for environments that have one.
+    /// Bounds `(low, high)` of [`Environment::position`], for environments that have one:
+    /// the nominal box of the `final_xy` descriptor, which the positions of some
+    /// environments can leave (see [`Environment::position_range`]).
     fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])>;
+    /// The box `(low, high)` that [`Environment::position`] never leaves during a played
+    /// episode (see [`Environment::reward_bounds`]), for environments that have a
+    /// position; infinite where the position is unbounded.
+    fn position_range(&self) -> Option<([f32; 2], [f32; 2])> {
+        self.position_bounds()
+            .map(|_| ([f32::NEG_INFINITY; 2], [f32::INFINITY; 2]))
+    }
     /// Whether the last step ended in the goal; `None` for environments without a goal.
     fn reached_goal(&self) -> Option<bool>;
     /// Number of feet whose ground contact [`Environment::feet_contact`] reports; 0 for

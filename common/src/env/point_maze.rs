@@ -229,12 +229,30 @@ impl Environment for PointMaze {
         MIN_REWARD_PER_STEP
     }
 
+    /// Minus a distance, so at most 0; at least [`MIN_REWARD_PER_STEP`], the farthest
+    /// corner's distance rounded down (the position is clamped to the arena).
+    fn reward_bounds(&self) -> (f32, f32) {
+        (MIN_REWARD_PER_STEP, 0.0)
+    }
+
+    /// The arena `[-1, 1]^2`: the reset position is inside it and every step clamps both
+    /// coordinates to it.
+    fn observation_bounds(&self, low: &mut [f32], high: &mut [f32]) {
+        low.copy_from_slice(&[X_MIN, Y_MIN]);
+        high.copy_from_slice(&[X_MAX, Y_MAX]);
+    }
+
     fn position(&self) -> Option<[f32; 2]> {
         Some(self.position)
     }
 
     fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
         Some(([X_MIN, Y_MIN], [X_MAX, Y_MAX]))
+    }
+
+    /// The arena, as for the observation (the position is the observation).
+    fn position_range(&self) -> Option<([f32; 2], [f32; 2])> {
+        self.position_bounds()
     }
 
     fn reached_goal(&self) -> Option<bool> {

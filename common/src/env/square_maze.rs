@@ -53,6 +53,7 @@ use rapier3d::prelude::{
 };
 
 use super::{EnvError, Environment, ParameterProblem, Step};
+use crate::rounding;
 use crate::seed;
 
 /// Registry name.
@@ -405,6 +406,40 @@ impl Environment for SquareMaze {
         (-0.5 / (self.maze.n as f64 - 1.0) * 1.001) as f32
     }
 
+    /// `±(0.5 √2) / ((n − 1) √2)`, widened by 0.1%: a step changes the distance to the
+    /// goal by at most its displacement, at most `0.5 √2` (both coordinates capped to
+    /// `±0.5`); f32 rounding of the distances and the scale adds well under 0.1%.
+    fn reward_bounds(&self) -> (f32, f32) {
+        let max = 0.5 / (self.maze.n as f64 - 1.0) * 1.001;
+        (rounding::at_most(-max), rounding::at_least(max))
+    }
+
+    /// The rewards telescope to `(d_start − d_end) / d_start` with `d_start` the
+    /// start-to-goal distance `(n − 1) √2` and `0 <= d_end <= (n − 0.5) √2` (the position
+    /// stays in `[0, n]²`), so a return lies in `[−0.5 / (n − 1), 1]`. Each step's
+    /// distances are rounded once and reused by the next step, so the sum telescopes up to
+    /// the rounding of each step's difference and scaling (at most `2^-23` of a step's
+    /// largest reward each) and of the start distance and scale (`2^-22`), widened here to
+    /// `2^-20` each.
+    fn return_bounds(&self) -> (f32, f32) {
+        let n = self.maze.n as f64;
+        let per_step = 0.5 / (n - 1.0);
+        let slack = 2f64.powi(-20) * (1.0 + f64::from(self.episode_length) * per_step);
+        (
+            rounding::at_most(-per_step - slack),
+            rounding::at_least(1.0 + slack),
+        )
+    }
+
+    /// `[-1, 1]²`, the rescaled position: the particle starts at `(0.5, 0.5)` and every
+    /// axis move stops 0.1 before a wall's centre plane (or does not move), and the outer
+    /// walls enclose `[0, n]²`, so `2 p / n − 1` stays at least `0.2 / n` inside the
+    /// square, far more than its rounding.
+    fn observation_bounds(&self, low: &mut [f32], high: &mut [f32]) {
+        low.fill(-1.0);
+        high.fill(1.0);
+    }
+
     fn position(&self) -> Option<[f32; 2]> {
         Some(self.position)
     }
@@ -412,6 +447,11 @@ impl Environment for SquareMaze {
     fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
         let n = self.maze.n as f32;
         Some(([0.0, 0.0], [n, n]))
+    }
+
+    /// `[0, n]²`: the outer walls enclose it and moves stop 0.1 before any wall.
+    fn position_range(&self) -> Option<([f32; 2], [f32; 2])> {
+        self.position_bounds()
     }
 
     fn reached_goal(&self) -> Option<bool> {

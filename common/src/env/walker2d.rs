@@ -233,6 +233,25 @@ impl Environment for Walker2d {
         -1.413
     }
 
+    /// Unbounded both ways, as the forward velocity is.
+    fn reward_bounds(&self) -> (f32, f32) {
+        (f32::NEG_INFINITY, f32::INFINITY)
+    }
+
+    /// The pitch is `asin` of a value clamped to `[−1, 1]`, within `±π/2` (`libm`'s
+    /// `asinf` returns at most the f32 `π/2`); joint angles are `2 atan2(·, ·)`, within
+    /// `±2π`. The height (it leaves `[0.7, 2]` at the terminating step) and the
+    /// velocities are unbounded.
+    fn observation_bounds(&self, low: &mut [f32], high: &mut [f32]) {
+        use std::f32::consts::{FRAC_PI_2, TAU};
+        low.fill(f32::NEG_INFINITY);
+        high.fill(f32::INFINITY);
+        low[1] = -FRAC_PI_2;
+        high[1] = FRAC_PI_2;
+        low[2..2 + ACTIONS].fill(-TAU);
+        high[2..2 + ACTIONS].fill(TAU);
+    }
+
     fn position(&self) -> Option<[f32; 2]> {
         None
     }
