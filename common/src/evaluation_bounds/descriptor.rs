@@ -367,3 +367,44 @@ fn check_occupancy(kind: &'static str, h: &[f32], steps: u32) -> Result<(), Inva
         Err(mass)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_are_recovered_from_their_fractions() {
+        for n in [1u32, 3, 200, 400, 12_345, EXACT_COUNTS - 1] {
+            for c in [0u64, 1, u64::from(n) / 3, u64::from(n)] {
+                assert_eq!(count_of(fraction(c, n), n), Some(c), "{c} of {n}");
+            }
+            assert_eq!(count_of(fraction(1, n).next_up(), n), None, "{n}");
+            assert_eq!(count_of(1.5, n), None);
+            assert_eq!(count_of(-0.0, n), None);
+        }
+    }
+
+    #[test]
+    fn occupancy_of_many_steps_checks_its_mass() {
+        // Beyond EXACT_COUNTS steps only the mass is checked: honest bins pass.
+        let steps = EXACT_COUNTS + 7;
+        let counts = [u64::from(steps) / 3, u64::from(steps) / 3 + 5, 0];
+        let rest = u64::from(steps) - counts.iter().sum::<u64>();
+        let bins: Vec<f32> = counts
+            .iter()
+            .chain(&[rest])
+            .map(|&c| fraction(c, steps))
+            .collect();
+        check_occupancy("occupancy_l1", &bins, steps).unwrap();
+        let mut light = bins.clone();
+        light[3] = 0.0;
+        assert!(matches!(
+            check_occupancy("occupancy_l1", &light, steps),
+            Err(InvalidEvaluation::OccupancyMass { .. })
+        ));
+        assert!(matches!(
+            check_occupancy("occupancy_l1", &[0.0; 4], steps),
+            Err(InvalidEvaluation::OccupancyMass { sum: 0.0, .. })
+        ));
+    }
+}

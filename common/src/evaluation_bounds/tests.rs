@@ -964,6 +964,13 @@ fn cart_pole_state_bounds_cover_the_last_state() {
 }
 
 #[test]
+fn bounds_are_send_and_sync() {
+    fn assert_send_sync<T: Send + Sync>() {}
+    assert_send_sync::<EvaluationBounds>();
+    assert_send_sync::<InvalidEvaluation>();
+}
+
+#[test]
 fn bounds_need_a_valid_spec() {
     let s = EvaluationSpec {
         episodes: 0,
