@@ -60,6 +60,7 @@ use rapier3d::prelude::{Pose, SharedShape, Vector};
 
 use super::articulation::{Articulation, Builder, HingeSpec, Part, Physics};
 use super::{Environment, Step};
+use crate::rounding;
 
 /// Registry name of the plain ant, the same task as [`UNI`].
 pub const NAME: &str = "ant";
@@ -97,6 +98,9 @@ const TORSO: usize = 0;
 const CTRL_COST: f32 = 0.5;
 const CONTACT_COST: f32 = 5e-4;
 const HEALTHY_REWARD: f32 = 1.0;
+/// Rounding slack of a normalised quaternion's components: glam's `normalize` (a
+/// reciprocal square root and a product) leaves them within a few ulp of `[-1, 1]`.
+const QUATERNION_SLACK: f32 = 1.0 / (1u32 << 20) as f32;
 
 /// The ant's physics: actions of [`DT`] simulated as [`SUBSTEPS`] Rapier steps of
 /// [`SOLVER_ITERATIONS`] iterations, gravity −9.8, friction 1.0, angular damping 0.05.
@@ -398,6 +402,12 @@ impl Ant {
         obs[13..19].copy_from_slice(&[v.x, v.y, v.z, w.x, w.y, w.z]);
     }
 
+    /// [`Articulation::motion_bounds`] of the torso over an episode: its reset position is
+    /// within 1 of the origin in every coordinate.
+    fn motion(&self) -> (f64, f64) {
+        self.body.motion_bounds(1.0, self.episode_length)
+    }
+
     fn contact_cost(&self) -> f32 {
         let mut sum = 0.0;
         for i in 0..self.body.bodies() {
@@ -476,38 +486,81 @@ impl Environment for Ant {
         self.task.min_reward()
     }
 
-    /// * `ant_uni`, `ant_trap`: unbounded, as the forward velocity is (Rapier caps no
-    ///   velocity the reward could rely on).
-    /// * `ant_omni`: at most the healthy reward 1 (the costs are non-negative) and at
-    ///   least `1 − 0.5 · 8 − 5·10⁻⁴ · 27`, all actions at ±1 and every clipped contact
-    ///   term at 1 for the 9 bodies, computed in the step's own f32 operations (so below
-    ///   QDax's offset −3, which saturated actions reach).
-    /// * `ant_maze`: minus a distance, at most 0, unbounded below (walls can be jumped or
-    ///   tunnelled through, so the position is not confined).
+    /// * `ant_uni`, `ant_trap`: the forward velocity is at most the torso's largest move
+    ///   in a step ([`Articulation::motion_bounds`]: Rapier's 400 m/s speed cap) over `dt`
+    ///   in magnitude, plus the healthy reward 1 and minus the costs, which are at most
+    ///   `0.5 · 8` (all actions at ±1) and `5·10⁻⁴ · 27` (every clipped contact term of the
+    ///   9 bodies at 1).
+    /// * `ant_omni`: at most 1 and at least `1 − 0.5 · 8 − 5·10⁻⁴ · 27` (below QDax's
+    ///   offset −3, which saturated actions reach).
+    /// * `ant_maze`: minus the distance to the target, at most 0 and at least minus the
+    ///   distance of the farthest point the torso can reach in the episode length (the
+    ///   walls are only physics; the code confines nothing).
+    ///
+    /// The end points are computed in the step's own f32 operations, which are monotone.
     fn reward_bounds(&self) -> (f32, f32) {
+        let worst = |forward: f32| {
+            let ctrl = CTRL_COST * ACTIONS as f32;
+            let contact = CONTACT_COST * (3 * self.body.bodies()) as f32;
+            forward + HEALTHY_REWARD - ctrl - contact
+        };
         match self.task {
-            Task::Uni | Task::Trap => (f32::NEG_INFINITY, f32::INFINITY),
-            Task::Omni => {
-                let ctrl = CTRL_COST * ACTIONS as f32;
-                let contact = CONTACT_COST * (3 * self.body.bodies()) as f32;
-                (HEALTHY_REWARD - ctrl - contact, HEALTHY_REWARD)
+            Task::Omni => (worst(0.0), HEALTHY_REWARD),
+            Task::Uni | Task::Trap => {
+                let (_, step) = self.motion();
+                let forward = step / f64::from(DT) * (1.0 + 2f64.powi(-20));
+                (
+                    worst(rounding::at_most(-forward)),
+                    rounding::at_least(forward) + HEALTHY_REWARD,
+                )
             }
-            Task::Maze => (f32::NEG_INFINITY, 0.0),
+            Task::Maze => {
+                let (reach, _) = self.motion();
+                let dx = reach + f64::from(MAZE_TARGET[0].abs().max(MAZE_TARGET[1].abs()));
+                let distance = (dx * dx + reach * reach).sqrt() * (1.0 + 2f64.powi(-20));
+                (rounding::at_most(-distance), 0.0)
+            }
         }
     }
 
-    /// Joint angles are `2 atan2(·, ·)`, within `±2π` (`libm`'s `atan2f` returns at most
-    /// the f32 `π`). Everything else is unbounded: the position and height (the torso
-    /// can be flung anywhere; the height leaves `[0.2, 1]` at the terminating step), the
-    /// velocities (physically unbounded), and the quaternion (Rapier normalises it when
-    /// it integrates, but its continuous collision detection interpolates poses without
-    /// normalising, so no bound follows from the code).
+    /// Bounds that follow from the code, per coordinate:
+    ///
+    /// * the normalised position (`ant_trap`, `ant_maze`): from the torso's reach in the
+    ///   episode length from the origin ([`Articulation::motion_bounds`]);
+    /// * the height: in `[0.2, 1]` (`[0.2, 5]` for `ant_maze`) at every state but the last
+    ///   (the reset lifts the ant so its lowest point touches the ground, which puts the
+    ///   torso centre between its radius 0.25 and 0.93, the legs' greatest depth
+    ///   `0.6 √2` plus the foot radius), and the last state at most one step's move
+    ///   outside;
+    /// * the quaternion: `±1` widened by `2^-20`, as Rapier normalises the rotation at
+    ///   every integration and continuous collision detection interpolates it with a
+    ///   normalised lerp (the reset rotation is the identity);
+    /// * the joint angles: `2 atan2(·, ·)`, within `±2π` (`libm`'s `atan2f` returns at most
+    ///   the f32 `π`);
+    /// * the velocities: unbounded (Rapier's speed cap is applied before later solver
+    ///   passes change the velocities).
     fn observation_bounds(&self, low: &mut [f32], high: &mut [f32]) {
+        use std::f32::consts::TAU;
         low.fill(f32::NEG_INFINITY);
         high.fill(f32::INFINITY);
-        let k = self.obs_dim - OBS;
-        low[k + 5..k + 5 + ACTIONS].fill(-std::f32::consts::TAU);
-        high[k + 5..k + 5 + ACTIONS].fill(std::f32::consts::TAU);
+        let (reach, step) = self.motion();
+        let mut k = 0;
+        if let Some((offset, scale)) = self.task.position_observation() {
+            for i in 0..2 {
+                let (o, s) = (f64::from(offset[i]), f64::from(scale[i]));
+                let widen = 1.0 + 2f64.powi(-20);
+                low[i] = rounding::at_most((-reach - o) / s * widen);
+                high[i] = rounding::at_least((reach - o) / s * widen);
+            }
+            k = 2;
+        }
+        let top = if self.task == Task::Maze { 5.0 } else { 1.0 };
+        low[k] = rounding::at_most(0.2 - step);
+        high[k] = rounding::at_least(top + step);
+        low[k + 1..k + 5].fill(-1.0 - QUATERNION_SLACK);
+        high[k + 1..k + 5].fill(1.0 + QUATERNION_SLACK);
+        low[k + 5..k + 5 + ACTIONS].fill(-TAU);
+        high[k + 5..k + 5 + ACTIONS].fill(TAU);
     }
 
     fn position(&self) -> Option<[f32; 2]> {
@@ -519,10 +572,13 @@ impl Environment for Ant {
         Some(self.task.position_bounds())
     }
 
-    /// Unbounded: the torso's position is not clipped to [`Environment::position_bounds`]
-    /// and an ant running at 0.6 m/s leaves `[−30, 30]` within 1000 steps.
+    /// The torso's reach from the origin in the episode length
+    /// ([`Articulation::motion_bounds`]; 20 km for 1000 steps), not
+    /// [`Environment::position_bounds`]: the position is not clipped to that box, and an
+    /// ant running at 0.6 m/s leaves `[−30, 30]` within 1000 steps.
     fn position_range(&self) -> Option<([f32; 2], [f32; 2])> {
-        Some(([f32::NEG_INFINITY; 2], [f32::INFINITY; 2]))
+        let reach = rounding::at_least(self.motion().0);
+        Some(([-reach; 2], [reach; 2]))
     }
 
     fn reached_goal(&self) -> Option<bool> {
@@ -717,6 +773,48 @@ mod tests {
         let max_x = push(Task::Trap, [9.0, 0.0], Vector::new(300.0, 0.0, 0.0), 200);
         assert!(max_x < 11.5, "the torso reached x = {max_x}");
         assert!(max_x > 10.5, "the push did not reach the wall: {max_x}");
+    }
+
+    #[test]
+    fn rapier_caps_the_torso_speed_that_bounds_the_rewards() {
+        for task in [Task::Uni, Task::Maze] {
+            let mut env = Ant::new(task, "ant", 30, physics());
+            let mut obs = vec![0.0; env.obs_dim()];
+            env.reset(0, &mut obs);
+            // 10⁹ N on a 10 kg torso: far beyond 400 m/s within one substep.
+            env.body.add_force(TORSO, Vector::new(1e9, 0.0, 0.0));
+            let (reach, step) = env.motion();
+            let (low, high) = env.reward_bounds();
+            let mut fastest = 0.0f32;
+            for _ in 0..30 {
+                let before = env.torso_position();
+                let s = env.step(&[1.0; ACTIONS], &mut obs);
+                let d = env.torso_position() - before;
+                for c in [d.x, d.y, d.z] {
+                    assert!(f64::from(c.abs()) <= step, "{c} > {step}");
+                }
+                fastest = fastest.max(d.x.abs());
+                assert!(
+                    low <= s.reward && s.reward <= high,
+                    "{low} {} {high}",
+                    s.reward
+                );
+            }
+            let p = env.torso_position();
+            assert!(f64::from(p.x.abs()) <= reach, "{} > {reach}", p.x);
+            // The cap is what binds: the torso moves at nearly 400 m/s.
+            assert!(fastest > 0.9 * 400.0 * DT, "{fastest}");
+            let (mut lo, mut hi) = (vec![0.0; env.obs_dim()], vec![0.0; env.obs_dim()]);
+            env.observation_bounds(&mut lo, &mut hi);
+            let inside = obs.iter().zip(lo.iter().zip(&hi));
+            for (i, (v, (l, h))) in inside.enumerate() {
+                // The height is bounded for played episodes only, which end when it leaves
+                // its range.
+                if i != env.obs_dim() - OBS {
+                    assert!(l <= v && v <= h, "{i}: {v} outside [{l}, {h}]");
+                }
+            }
+        }
     }
 
     #[test]

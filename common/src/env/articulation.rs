@@ -316,6 +316,40 @@ impl Articulation {
         self.hinges.len()
     }
 
+    /// Bounds `(reach, step)` of the motion of any body's centre, in m per coordinate:
+    /// `reach` bounds its distance from its reset position after at most `steps` control
+    /// steps, `step` its change in one control step; `start` bounds the magnitude of the
+    /// reset coordinate. Infinite when Rapier's speed cap is off or `steps` is too many
+    /// for the rounding bound.
+    ///
+    /// Rapier caps every body's linear speed after each solver substep at
+    /// `max_linear_velocity` (`IntegrationParameters::normalized_max_linear_velocity`,
+    /// 400 m/s by default) before integrating the position with that velocity, the
+    /// substeps of a Rapier step add up to its `dt`, and continuous collision detection
+    /// only moves a body back along its motion. So a control step moves a body's centre
+    /// (its origin, the centre of mass here) by at most the cap times `control_dt`, plus
+    /// the rounding of its position updates: at most half an f32 ulp of the coordinate
+    /// each, counted generously as `2 · substeps · (solver_iterations + 6)`. Velocities
+    /// are not bounded this way: the solver changes them after the cap.
+    pub fn motion_bounds(&self, start: f64, steps: u32) -> (f64, f64) {
+        let cap = f64::from(self.params.max_linear_velocity());
+        if !(cap.is_finite() && cap < f64::from(f32::MAX)) {
+            return (f64::INFINITY, f64::INFINITY);
+        }
+        let per_step = cap * (1.0 + 2f64.powi(-20)) * f64::from(self.physics.control_dt);
+        let updates =
+            2.0 * f64::from(self.physics.substeps) * (self.physics.solver_iterations as f64 + 6.0);
+        // Half an ulp of a coordinate `c` is at most `2^-24 |c|`.
+        let rounding = updates * 2f64.powi(-24);
+        let steps = f64::from(steps);
+        if steps * rounding > 0.5 {
+            return (f64::INFINITY, f64::INFINITY);
+        }
+        // reach = steps · (per_step + rounding · (start + reach)), solved for reach.
+        let reach = steps * (per_step + rounding * start) / (1.0 - steps * rounding);
+        (reach, per_step + rounding * (start + reach))
+    }
+
     /// Body `i` as simulated.
     pub fn body(&self, i: usize) -> &RigidBody {
         &self.sets.bodies[self.bodies[i]]

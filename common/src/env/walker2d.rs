@@ -43,6 +43,7 @@ use rapier3d::prelude::{Pose, SharedShape, Vector};
 
 use super::articulation::{Articulation, Builder, HingeSpec, Part, Physics};
 use super::{Environment, Step};
+use crate::rounding;
 
 /// Registry name.
 pub const NAME: &str = "walker2d_uni";
@@ -166,6 +167,12 @@ impl Walker2d {
         libm::asinf((2.0 * (q.x * q.z + q.w * q.y)).clamp(-1.0, 1.0))
     }
 
+    /// [`Articulation::motion_bounds`] of the torso over an episode: its reset position is
+    /// within 2 of the origin in every coordinate.
+    fn motion(&self) -> (f64, f64) {
+        self.body.motion_bounds(2.0, self.episode_length)
+    }
+
     fn observe(&self, obs: &mut [f32]) {
         let torso = self.body.body(TORSO);
         obs[0] = torso.translation().z;
@@ -233,19 +240,34 @@ impl Environment for Walker2d {
         -1.413
     }
 
-    /// Unbounded both ways, as the forward velocity is.
+    /// The forward velocity is at most the torso's largest move in a step
+    /// ([`Articulation::motion_bounds`]: Rapier's 400 m/s speed cap) over `dt` in
+    /// magnitude; plus the healthy reward 1, minus the control cost, at most `10⁻³ · 6`
+    /// (all actions at ±1). The end points are computed in the step's own f32
+    /// operations, which are monotone.
     fn reward_bounds(&self) -> (f32, f32) {
-        (f32::NEG_INFINITY, f32::INFINITY)
+        let (_, step) = self.motion();
+        let forward = step / f64::from(DT) * (1.0 + 2f64.powi(-20));
+        let ctrl = CTRL_COST * ACTIONS as f32;
+        (
+            rounding::at_most(-forward) + HEALTHY_REWARD - ctrl,
+            rounding::at_least(forward) + HEALTHY_REWARD,
+        )
     }
 
-    /// The pitch is `asin` of a value clamped to `[−1, 1]`, within `±π/2` (`libm`'s
+    /// The height is in `[0.7, 2]` at every state but the last (the reset puts the torso at
+    /// 1.19) and at most one step's move ([`Articulation::motion_bounds`]) outside at the
+    /// last; the pitch is `asin` of a value clamped to `[−1, 1]`, within `±π/2` (`libm`'s
     /// `asinf` returns at most the f32 `π/2`); joint angles are `2 atan2(·, ·)`, within
-    /// `±2π`. The height (it leaves `[0.7, 2]` at the terminating step) and the
-    /// velocities are unbounded.
+    /// `±2π`. The velocities are unbounded (Rapier's speed cap is applied before later
+    /// solver passes change them).
     fn observation_bounds(&self, low: &mut [f32], high: &mut [f32]) {
         use std::f32::consts::{FRAC_PI_2, TAU};
         low.fill(f32::NEG_INFINITY);
         high.fill(f32::INFINITY);
+        let (_, step) = self.motion();
+        low[0] = rounding::at_most(0.7 - step);
+        high[0] = rounding::at_least(2.0 + step);
         low[1] = -FRAC_PI_2;
         high[1] = FRAC_PI_2;
         low[2..2 + ACTIONS].fill(-TAU);
@@ -281,6 +303,30 @@ mod tests {
 
     fn walker() -> Walker2d {
         Walker2d::new(DEFAULT_EPISODE_LENGTH, physics())
+    }
+
+    #[test]
+    fn rapier_caps_the_torso_speed_that_bounds_the_reward() {
+        let mut env = Walker2d::new(30, physics());
+        let mut obs = vec![0.0; OBS];
+        env.reset(0, &mut obs);
+        env.body.add_force(TORSO, Vector::new(1e9, 0.0, 0.0));
+        let (_, step) = env.motion();
+        let (low, high) = env.reward_bounds();
+        let mut fastest = 0.0f32;
+        for _ in 0..30 {
+            let before = env.body.body(TORSO).translation();
+            let s = env.step(&[1.0; ACTIONS], &mut obs);
+            let d = env.body.body(TORSO).translation() - before;
+            assert!(f64::from(d.x.abs().max(d.z.abs())) <= step, "{d:?} {step}");
+            fastest = fastest.max(d.x.abs());
+            assert!(
+                low <= s.reward && s.reward <= high,
+                "{low} {} {high}",
+                s.reward
+            );
+        }
+        assert!(fastest > 0.9 * 400.0 * DT, "{fastest}");
     }
 
     #[test]

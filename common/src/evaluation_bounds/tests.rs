@@ -201,13 +201,19 @@ proptest! {
         ]),
         kind in 0usize..8,
         length in 1u32..=25,
+        substeps in prop::option::of(1u32..=3),
+        solver_iterations in prop::option::of(1u32..=8),
         episodes in 1u32..=3,
         transitions in any::<bool>(),
         init in init_strategy(),
         genome_seed in any::<u64>(),
         task_seed in any::<u64>(),
     ) {
-        let env = env_config(name, Some(length));
+        let env = EnvConfig {
+            substeps,
+            solver_iterations,
+            ..env_config(name, Some(length))
+        };
         let kinds = kinds_of(&env);
         let mut spec = spec(env, kinds[kind % kinds.len()], episodes, transitions, init);
         // Depth 2 keeps the ants' signatures (d = 35 or 37) small.
@@ -433,7 +439,8 @@ fn final_xy_outside_the_position_range_is_rejected() {
         matches!(err, InvalidEvaluation::DescriptorRange { high: 6.0, .. }),
         "{err:?}"
     );
-    // The ants' torso positions are not confined to the nominal box: only finiteness.
+    // The ants' torso positions are not confined to the nominal box [-30, 30]², only to
+    // what Rapier's 400 m/s speed cap lets the torso reach: 5 steps of 0.05 s, 100 m.
     let ant = spec(
         env_config("ant_omni", Some(5)),
         DescriptorKind::FinalXy,
@@ -442,8 +449,15 @@ fn final_xy_outside_the_position_range_is_rejected() {
         INITS[0],
     );
     let (bounds, mut e) = fixture(&ant);
-    e.descriptor = vec![1e6, -1e6];
+    e.descriptor = vec![99.0, -99.0];
     bounds.check(&e).unwrap();
+    let (err, _) = forged(&bounds, &e, |e| e.descriptor[1] = -1e6);
+    match err {
+        InvalidEvaluation::DescriptorRange { index: 1, low, .. } => {
+            assert!((-100.01..-100.0).contains(&low), "{low}");
+        }
+        other => panic!("{other:?}"),
+    }
     let (err, msg) = forged(&bounds, &e, |e| e.descriptor[0] = f32::INFINITY);
     assert!(
         matches!(err, InvalidEvaluation::DescriptorNotFinite { index: 0, .. }),
@@ -701,6 +715,25 @@ fn fitness_beyond_the_return_bounds_is_rejected() {
     assert!(matches!(err, InvalidEvaluation::Fitness { .. }), "{err:?}");
     let (err, _) = forged(&bounds, &e, |e| e.fitness = -0.25);
     assert!(matches!(err, InvalidEvaluation::Fitness { .. }), "{err:?}");
+    // The walker: at most (400 m/s + 1) per step.
+    let walker = spec(
+        env_config("walker2d_uni", Some(10)),
+        DescriptorKind::Random,
+        1,
+        false,
+        INITS[0],
+    );
+    let (bounds, e) = fixture(&walker);
+    let (err, _) = forged(&bounds, &e, |e| e.fitness = 4020.0);
+    match err {
+        InvalidEvaluation::Fitness { high, .. } => {
+            assert!(
+                f64::from(high) >= 4010.0 && f64::from(high) < 4020.0,
+                "{high}"
+            )
+        }
+        other => panic!("{other:?}"),
+    }
 }
 
 #[test]
@@ -820,6 +853,18 @@ fn transitions_outside_the_environment_bounds_are_rejected() {
         ),
         "{err:?}"
     );
+    // Rapier's speed cap bounds the forward-velocity reward: 3e38 is far outside.
+    let (err, _) = forged(&bounds, &e, |e| *cell(&ant, e, 2, 29 + 8) = 3e38);
+    match err {
+        InvalidEvaluation::TransitionRange {
+            row: 2,
+            field: Column::Reward,
+            low,
+            high,
+            ..
+        } => assert!((400.0..402.0).contains(&high) && (-404.0..-403.0).contains(&low)),
+        other => panic!("{other:?}"),
+    }
     let mut fast = e.clone();
     // The last row's next observation has no successor row to agree with.
     *cell(&ant, &mut fast, 5, 29 + 8 + 1 + 15) = 1e30;
