@@ -1041,14 +1041,13 @@ fn bounds_need_a_valid_spec() {
 #[test]
 fn a_long_pga_result_checks_in_one_pass() {
     // 18,000 rows of 68 values (ant_trap: 29 observations, 8 actions), one episode.
-    let mut s = spec(
+    let s = spec(
         env_config("ant_trap", Some(18_000)),
         DescriptorKind::FeetContact,
         1,
         true,
         INITS[0],
     );
-    s.descriptor.kind = DescriptorKind::FeetContact;
     let bounds = EvaluationBounds::new(&s).unwrap();
     let layout = s.transition_layout().unwrap();
     assert_eq!(layout.width(), 68);
