@@ -194,21 +194,14 @@ impl Driver {
     /// The genomes of generation `g`: the random initial population; then, with the
     /// learner, its policy-gradient offspring and the greedy actor, and Iso+LineDD
     /// offspring for the rest of the batch.
+    ///
+    /// Should every offspring so far have failed because of its policy, the archive is
+    /// empty and Iso+LineDD has no parents: its share of the batch is then drawn at random
+    /// like the initial population, from streams of generation `g`.
     async fn ask(&self, g: u64) -> Result<Asked, RunError> {
         let c = &self.prepared.config;
         if g == 0 {
-            let layout = self
-                .prepared
-                .spec
-                .spec
-                .layout()
-                .map_err(|e| RunError::Internal(e.to_string()))?;
-            let genomes = (0..c.emitter.initial_batch as u64)
-                .map(|i| {
-                    let mut rng = seed::rng(seed::derive(c.seed, Stream::InitialPopulation, &[i]));
-                    policy::init_genome(&layout, &c.policy, &mut rng).into()
-                })
-                .collect();
+            let genomes = self.random_genomes(c.emitter.initial_batch, |i| vec![i])?;
             return Ok(Asked {
                 genomes,
                 greedy: None,
@@ -229,17 +222,44 @@ impl Driver {
             }
             stats = Some(emitted.stats);
         }
-        let mut rng = seed::rng(seed::derive(c.seed, Stream::Emitter, &[g]));
-        let offspring = self
-            .emitter
-            .ask(&self.prepared.archive, batch - genomes.len(), &mut rng)
-            .map_err(|e| RunError::Internal(e.to_string()))?;
-        genomes.extend(offspring.into_iter().map(Into::into));
+        let rest = batch - genomes.len();
+        if self.prepared.archive.is_empty() {
+            genomes.extend(self.random_genomes(rest, |i| vec![g, i])?);
+        } else {
+            let mut rng = seed::rng(seed::derive(c.seed, Stream::Emitter, &[g]));
+            let offspring = self
+                .emitter
+                .ask(&self.prepared.archive, rest, &mut rng)
+                .map_err(|e| RunError::Internal(e.to_string()))?;
+            genomes.extend(offspring.into_iter().map(Into::into));
+        }
         Ok(Asked {
             genomes,
             greedy,
             stats,
         })
+    }
+
+    /// `n` random genomes of the policy's initialisation, genome `i` from the initial
+    /// population stream at `path(i)`.
+    fn random_genomes(
+        &self,
+        n: usize,
+        path: impl Fn(u64) -> Vec<u64>,
+    ) -> Result<Vec<Arc<[f32]>>, RunError> {
+        let c = &self.prepared.config;
+        let layout = self
+            .prepared
+            .spec
+            .spec
+            .layout()
+            .map_err(|e| RunError::Internal(e.to_string()))?;
+        Ok((0..n as u64)
+            .map(|i| {
+                let mut rng = seed::rng(seed::derive(c.seed, Stream::InitialPopulation, &path(i)));
+                policy::init_genome(&layout, &c.policy, &mut rng).into()
+            })
+            .collect())
     }
 
     /// `n` elites drawn uniformly with replacement from the filled cells (in cell order),

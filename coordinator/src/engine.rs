@@ -22,9 +22,9 @@ use crate::status::StatusReport;
 use crate::untrusted::{MAX_HOSTNAME_CHARS, MAX_MESSAGE_CHARS, quoted_id, shown};
 use crate::wire_limits::WireLimits;
 use elites_common::evaluation::Evaluation;
+use elites_common::evaluation_bounds::EvaluationBounds;
 use elites_common::ids::{RunId, TaskId, WorkerId};
 use elites_common::lease::{Completion, FailureOutcome, LeaseConfig, LeaseTable};
-use elites_common::transition::TransitionLayout;
 use elites_worker::{Outcome, SpecBundle, Verdict, WorkResult, WorkTask};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -92,8 +92,9 @@ pub enum TaskOutput {
 
 struct Generation {
     tasks: GenerationTasks,
-    /// The row shape results' transitions must have, when the spec asks for them.
-    transitions: Option<TransitionLayout>,
+    /// What an honest evaluation of the generation's spec can be; `None` only when the
+    /// bounds could not be built (the generation then fails).
+    bounds: Option<Arc<EvaluationBounds>>,
     results: Vec<Option<TaskOutput>>,
 }
 
@@ -110,6 +111,7 @@ struct State {
     next_worker: u64,
     workers: HashMap<WorkerId, WorkerInfo>,
     specs: HashMap<String, Arc<SpecBundle>>,
+    bounds: HashMap<String, Arc<EvaluationBounds>>,
     current: Option<Generation>,
     served_run: Option<RunId>,
     failure: Option<String>,
@@ -223,6 +225,7 @@ impl Engine {
                     next_worker: 1,
                     workers: HashMap::new(),
                     specs: HashMap::new(),
+                    bounds: HashMap::new(),
                     current: None,
                     served_run: None,
                     failure: None,
@@ -454,28 +457,44 @@ impl Engine {
 
     /// Starts a generation: its tasks become pending.
     ///
-    /// Results are checked against the spec served under `tasks.spec_hash` (see
-    /// [`Engine::serve_run`]): when it asks for transitions, every result must carry
-    /// exactly its `steps` rows of them; otherwise none.
+    /// Evaluations are checked against the [`EvaluationBounds`] of the spec served under
+    /// `tasks.spec_hash` (see [`Engine::serve_run`]): shape, finiteness and every range
+    /// an honest evaluation stays in, transitions included.
     pub fn begin_generation(&self, tasks: GenerationTasks) {
         let n = tasks.genomes.len();
         let mut s = self.lock();
-        let wanted = s.specs.get(&tasks.spec_hash).filter(|b| b.spec.transitions);
-        // A layout error cannot happen for a spec that passed validation; should it, the
-        // generation fails instead of accepting transitions nobody can check.
-        let (transitions, failure) = match wanted.map(|b| b.spec.transition_layout()) {
-            None => (None, None),
-            Some(Ok(layout)) => (Some(layout), None),
-            Some(Err(e)) => (
-                None,
-                Some(format!("cannot lay out the transitions of the spec: {e}")),
-            ),
+        // Bounds cannot fail for a spec that passed validation; should they, the
+        // generation fails instead of accepting results nobody can check.
+        let (bounds, failure) = match s.bounds.get(&tasks.spec_hash) {
+            Some(b) => (Some(Arc::clone(b)), None),
+            None => match s
+                .specs
+                .get(&tasks.spec_hash)
+                .map(|b| EvaluationBounds::new(&b.spec))
+            {
+                Some(Ok(b)) => {
+                    let b = Arc::new(b);
+                    s.bounds.insert(tasks.spec_hash.clone(), Arc::clone(&b));
+                    (Some(b), None)
+                }
+                Some(Err(e)) => (
+                    None,
+                    Some(format!("cannot bound the evaluations of the spec: {e}")),
+                ),
+                None => (
+                    None,
+                    Some(format!(
+                        "generation {} uses evaluation spec {}, which is not served",
+                        tasks.generation, tasks.spec_hash
+                    )),
+                ),
+            },
         };
         s.lease.begin_generation(tasks.generation, n as u32);
         s.failure = failure;
         s.current = Some(Generation {
             tasks,
-            transitions,
+            bounds,
             results: vec![None; n],
         });
         drop(s);
@@ -606,9 +625,6 @@ fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
             task: r.task,
             reason,
         };
-        if !e.fitness.is_finite() {
-            return Err(invalid(format!("fitness {} is not finite", e.fitness)));
-        }
         if e.descriptor.len() != g.descriptor_dim {
             return Err(invalid(format!(
                 "descriptor has {} values, the run's descriptor has {}",
@@ -616,21 +632,11 @@ fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
                 g.descriptor_dim
             )));
         }
-        if let Some(i) = e.descriptor.iter().position(|v| !v.is_finite()) {
-            return Err(invalid(format!("descriptor value {i} is not finite")));
-        }
-        match generation.transitions {
-            Some(layout) => layout
-                .validate(&e.transitions, e.steps as usize)
-                .map_err(|t| invalid(t.to_string()))?,
-            None if !e.transitions.is_empty() => {
-                return Err(invalid(format!(
-                    "{} transition values reported, but the run's spec asks for none",
-                    e.transitions.len()
-                )));
-            }
-            None => {}
-        }
+        let bounds = generation
+            .bounds
+            .as_ref()
+            .ok_or_else(|| invalid("the run's evaluations cannot be checked".into()))?;
+        bounds.check(e).map_err(|why| invalid(why.to_string()))?;
     }
     Ok(())
 }
@@ -700,30 +706,39 @@ mod tests {
             run_id: run.clone(),
             task: t.task,
             attempt: t.attempt,
+            // One PointMaze step whose reward is minus half the task index.
             outcome: Outcome::Evaluated(Evaluation {
-                fitness: t.task.index as f32,
+                fitness: -0.5 * t.task.index as f32,
                 descriptor,
-                reached_goal: None,
+                reached_goal: Some(false),
                 steps: 1,
                 transitions: Vec::new(),
             }),
         }
     }
 
+    /// A result of `steps` steps with the PointMaze transition rows `data`, its fitness
+    /// the sum of their rewards (one episode).
     fn with_transitions(run: &RunId, t: &WorkTask, steps: u32, data: Vec<f32>) -> WorkResult {
         let mut r = ok(run, t, vec![0.0, 0.0]);
         if let Outcome::Evaluated(e) = &mut r.outcome {
             e.steps = steps;
+            e.fitness = data.chunks(8).map(|row| row[4]).sum();
             e.transitions = data;
         }
         r
     }
 
-    /// Two valid PointMaze transition rows, the second terminal.
+    /// Two valid PointMaze transition rows of one episode, the second terminal.
     fn two_rows() -> Vec<f32> {
-        let row = |terminal: f32| [0.1, 0.2, 0.5, -0.5, -1.0, 0.15, 0.25, terminal];
-        let data = [row(0.0), row(1.0)].concat();
-        TransitionLayout::new(2, 2).validate(&data, 2).unwrap();
+        let data = [
+            [0.1, 0.2, 0.5, -0.5, -1.0, 0.15, 0.25, 0.0],
+            [0.15, 0.25, 0.5, -0.5, -1.0, 0.2, 0.3, 1.0],
+        ]
+        .concat();
+        elites_common::transition::TransitionLayout::new(2, 2)
+            .validate(&data, 2)
+            .unwrap();
         data
     }
 
@@ -879,7 +894,7 @@ mod tests {
         };
         assert_eq!(
             results.iter().map(fitness).collect::<Vec<_>>(),
-            vec![0.0, 1.0, 2.0]
+            vec![0.0, -0.5, -1.0]
         );
     }
 

@@ -9,6 +9,7 @@
 use crate::source::{SourceError, TaskSource};
 use crate::task::{Outcome, SpecBundle, Verdict, WorkResult, WorkTask, bounded_message};
 use elites_common::evaluation::{EvalError, Evaluation, Evaluator};
+use elites_common::evaluation_bounds::EvaluationBounds;
 use elites_common::ids::WorkerId;
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -171,7 +172,7 @@ fn rollout_thread(
     shared: &Shared,
     delay: Duration,
 ) {
-    let mut evaluators: HashMap<String, Evaluator> = HashMap::new();
+    let mut evaluators: HashMap<String, (Evaluator, EvaluationBounds)> = HashMap::new();
     loop {
         let job = {
             let guard = rx.lock().unwrap_or_else(|e| e.into_inner());
@@ -184,7 +185,9 @@ fn rollout_thread(
             if evaluators.len() >= 4 {
                 evaluators.clear();
             }
-            match Evaluator::new(&spec.spec, spec.occupancy.clone()) {
+            let built = Evaluator::new(&spec.spec, spec.occupancy.clone())
+                .and_then(|e| Ok((e, EvaluationBounds::new(&spec.spec)?)));
+            match built {
                 Ok(e) => {
                     evaluators.insert(spec.hash.clone(), e);
                 }
@@ -197,7 +200,9 @@ fn rollout_thread(
             }
         }
         let outcome = match evaluators.get_mut(&spec.hash) {
-            Some(evaluator) => classify(evaluator.evaluate(&task.genome, task.seed)),
+            Some((evaluator, bounds)) => {
+                classify(evaluator.evaluate(&task.genome, task.seed), bounds)
+            }
             None => Outcome::Failed("evaluator missing".to_string()),
         };
         if !delay.is_zero() {
@@ -215,33 +220,21 @@ fn rollout_thread(
 }
 
 /// What an honest evaluation is to report: a valid evaluation; a policy failure when
-/// the genome or the result it gave is unusable (non-finite); a failure otherwise.
+/// the genome is not finite or the result it gave fails the spec's bounds (the check
+/// the coordinator applies: an honest evaluation only fails it when the policy made it
+/// degenerate, with NaN or infinite values); a failure otherwise.
 ///
 /// The decision is a pure function of the evaluation, which is a pure function of the
 /// task, so every worker reports the same outcome for the same task.
-fn classify(evaluation: Result<Evaluation, EvalError>) -> Outcome {
+fn classify(evaluation: Result<Evaluation, EvalError>, bounds: &EvaluationBounds) -> Outcome {
     match evaluation {
-        Ok(e) => match policy_fault(&e) {
-            Some(reason) => Outcome::PolicyFailed(reason),
-            None => Outcome::Evaluated(e),
+        Ok(e) => match bounds.check(&e) {
+            Ok(()) => Outcome::Evaluated(e),
+            Err(why) => Outcome::PolicyFailed(bounded_message(why.to_string())),
         },
         Err(e @ EvalError::NonFiniteGenome { .. }) => Outcome::PolicyFailed(e.to_string()),
         Err(e) => Outcome::Failed(bounded_message(e.to_string())),
     }
-}
-
-/// Why an honest evaluation cannot be used, if it cannot.
-fn policy_fault(e: &Evaluation) -> Option<String> {
-    if !e.fitness.is_finite() {
-        return Some(format!("fitness {} is not finite", e.fitness));
-    }
-    if let Some(i) = e.descriptor.iter().position(|v| !v.is_finite()) {
-        return Some(format!("descriptor value {i} is not finite"));
-    }
-    if let Some(i) = e.transitions.iter().position(|v| !v.is_finite()) {
-        return Some(format!("transition value {i} is not finite"));
-    }
-    None
 }
 
 fn result(task: &WorkTask, outcome: Outcome) -> WorkResult {
