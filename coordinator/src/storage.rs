@@ -19,10 +19,18 @@
 //! Ownership: every database created here carries `PRAGMA application_id =`
 //! [`APPLICATION_ID`]. Opening an existing file that is not an elites database fails with
 //! [`StoreError::NotOurs`] before anything is written, leaving the file byte for byte unchanged.
+//!
+//! Schema: the migrations in `coordinator/migrations` are applied on open by a runner of ours,
+//! not by sqlx's `Migrator::run`, which takes no lock on SQLite: several processes may create or
+//! upgrade one file at the same moment, and the runner applies every pending migration, with
+//! the probe and the application id of a fresh file, in one `BEGIN IMMEDIATE` transaction. It
+//! keeps sqlx's bookkeeping (`_sqlx_migrations`) exactly, so databases of earlier builds open
+//! unchanged; see the `schema` module.
 
 mod codec;
 mod error;
 mod records;
+mod schema;
 #[cfg(test)]
 mod tests;
 
@@ -83,16 +91,6 @@ const GENERATION_COLUMNS: &str = "generation, filled, coverage, qd_score, max_fi
 
 const ELITE_COLUMNS: &str = "cell, fitness, descriptor, genome, reached_goal, generation";
 
-/// What a first look at an existing database found.
-enum Probe {
-    /// Carries our application id.
-    Ours,
-    /// No application id and no schema objects: a fresh database.
-    Empty,
-    /// Someone else's database; the reason says why.
-    Foreign(String),
-}
-
 /// A handle on one run database. Cheap to clone; clones share one connection pool.
 #[derive(Debug, Clone)]
 pub struct Store {
@@ -150,27 +148,18 @@ impl Store {
             Err(source) => return Err(StoreError::Io { path, source }),
         }
 
-        // Look before touching: this connection sets no persistent pragma, so a foreign
-        // database is only read.
+        // Look before touching: until the file is known to be ours (or fresh), this connection
+        // sets no persistent pragma and writes nothing, so a foreign database is only read.
         let probe_options = SqliteConnectOptions::new()
             .filename(&path)
-            .create_if_missing(create);
+            .create_if_missing(create)
+            .busy_timeout(BUSY_TIMEOUT);
         let mut conn = SqliteConnection::connect_with(&probe_options)
             .await
             .map_err(|e| open_error(&path, e))?;
-        let probed = probe(&mut conn).await;
-        let outcome = match probed {
-            Ok(Probe::Ours) => Ok(()),
-            Ok(Probe::Empty) if create => {
-                sqlx::query(&format!("PRAGMA application_id = {APPLICATION_ID}"))
-                    .execute(&mut conn)
-                    .await
-                    .map(drop)
-                    .map_err(|e| open_error(&path, e))
-            }
-            Ok(Probe::Empty) => Err(not_ours(&path, "it is an empty database")),
-            Ok(Probe::Foreign(reason)) => Err(not_ours(&path, &reason)),
-            Err(e) => Err(open_error(&path, e)),
+        let outcome = match schema::prepare(&mut conn, &path, create).await {
+            Ok(()) => schema::enable_wal(&mut conn, &path).await,
+            Err(e) => Err(e),
         };
         let closed = conn.close().await;
         outcome?;
@@ -188,7 +177,6 @@ impl Store {
             .connect_with(options)
             .await
             .map_err(|e| open_error(&path, e))?;
-        MIGRATOR.run(&pool).await?;
         Ok(Store {
             pool,
             path: Arc::new(path),
@@ -1091,42 +1079,6 @@ fn check_header(path: &Path, len: u64, create: bool) -> Result<(), StoreError> {
         return Err(not_ours(path, "it is not a SQLite database file"));
     }
     Ok(())
-}
-
-/// Reads the application id and the schema, writing nothing.
-async fn probe(conn: &mut SqliteConnection) -> Result<Probe, sqlx::Error> {
-    let application_id: i64 = sqlx::query_scalar("PRAGMA application_id")
-        .fetch_one(&mut *conn)
-        .await?;
-    if application_id == i64::from(APPLICATION_ID) {
-        return Ok(Probe::Ours);
-    }
-    if application_id != 0 {
-        return Ok(Probe::Foreign(format!(
-            "its application id is {application_id:#010x}, not elites' {APPLICATION_ID:#010x}"
-        )));
-    }
-    let names: Vec<String> = sqlx::query_scalar(
-        "SELECT name FROM sqlite_master WHERE name NOT LIKE 'sqlite\\_%' ESCAPE '\\' \
-         ORDER BY name LIMIT 6",
-    )
-    .fetch_all(&mut *conn)
-    .await?;
-    if names.is_empty() {
-        return Ok(Probe::Empty);
-    }
-    let mut listed = names
-        .iter()
-        .take(5)
-        .map(|n| format!("`{n}`"))
-        .collect::<Vec<_>>()
-        .join(", ");
-    if names.len() > 5 {
-        listed.push_str(", ...");
-    }
-    Ok(Probe::Foreign(format!(
-        "it holds other data ({listed}) and no elites application id"
-    )))
 }
 
 fn not_ours(path: &Path, reason: &str) -> StoreError {

@@ -67,9 +67,42 @@ pub enum StoreError {
     #[error(transparent)]
     Sqlx(#[from] sqlx::Error),
 
-    /// Applying the embedded schema migrations failed.
-    #[error("schema migration failed: {0}")]
-    Migrate(#[from] sqlx::migrate::MigrateError),
+    /// The database records a schema migration as failed (`success` false in
+    /// `_sqlx_migrations`): it was left half-migrated, and is not touched.
+    #[error(
+        "`{}`: schema migration {version} is recorded as failed; the database needs repair \
+         (restore a backup) before elites can use it",
+        path.display()
+    )]
+    MigrationDirty { version: i64, path: PathBuf },
+
+    /// A schema migration was applied from other contents than this build's (its checksum
+    /// differs); the database is not touched.
+    #[error(
+        "`{}`: schema migration {version} was applied from other contents than this build of \
+         elites has (checksum mismatch)",
+        path.display()
+    )]
+    MigrationChanged { version: i64, path: PathBuf },
+
+    /// The database has a schema migration this build does not know (it was written by a
+    /// newer build); it is not touched.
+    #[error(
+        "`{}` has schema migration {version}, which this build of elites does not know: it was \
+         written by a newer version",
+        path.display()
+    )]
+    MigrationUnknown { version: i64, path: PathBuf },
+
+    /// Applying a schema migration failed; nothing of the open was kept.
+    #[error("`{}`: applying schema migration {version} ({description}) failed", path.display())]
+    MigrationFailed {
+        version: i64,
+        description: String,
+        path: PathBuf,
+        #[source]
+        source: sqlx::Error,
+    },
 
     /// Reading the file header failed.
     #[error("cannot read `{}`", path.display())]

@@ -1506,3 +1506,172 @@ async fn learner_commit_timing() {
         std::fs::metadata(&path).unwrap().len() as f64 / (1024.0 * 1024.0)
     );
 }
+
+/// The schema objects of the database at `path`, as SQLite stores their definitions.
+async fn schema_of(path: &Path) -> Vec<(String, Option<String>)> {
+    let mut conn = raw_connection(path).await;
+    let rows: Vec<(String, Option<String>)> =
+        sqlx::query_as("SELECT name, sql FROM sqlite_master ORDER BY name")
+            .fetch_all(&mut conn)
+            .await
+            .unwrap();
+    conn.close().await.unwrap();
+    rows
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn concurrent_opens_of_a_new_file_share_one_schema() {
+    const OPENERS: usize = 4;
+    const TRIES: usize = 25;
+    let reference_dir = TempDir::new().unwrap();
+    let reference = db_path(&reference_dir);
+    Store::open(&reference).await.unwrap().close().await;
+    let want_schema = schema_of(&reference).await;
+    let want_versions: Vec<i64> = MIGRATOR.iter().map(|m| m.version).collect();
+
+    for attempt in 0..TRIES {
+        let dir = TempDir::new().unwrap();
+        let path = db_path(&dir);
+        // Half the openers are `open` on a missing file, as `elites run` and `serve` are.
+        let opens: Vec<_> = (0..OPENERS)
+            .map(|_| {
+                let path = path.clone();
+                tokio::spawn(async move { Store::open(&path).await })
+            })
+            .collect();
+        let mut stores = Vec::new();
+        for open in opens {
+            match open.await.unwrap() {
+                Ok(store) => stores.push(store),
+                Err(e) => panic!("try {attempt}: a concurrent open failed: {e:#?}"),
+            }
+        }
+        for (i, store) in stores.iter().enumerate() {
+            store
+                .create_run(&new_run(&format!("r{i}"), i as u64))
+                .await
+                .unwrap();
+        }
+        assert_eq!(stores[0].list_runs().await.unwrap().len(), OPENERS);
+        let versions: Vec<i64> =
+            sqlx::query_scalar("SELECT version FROM _sqlx_migrations ORDER BY version")
+                .fetch_all(&stores[0].pool)
+                .await
+                .unwrap();
+        assert_eq!(versions, want_versions, "try {attempt}");
+        for store in &stores {
+            store.close().await;
+        }
+        assert_eq!(schema_of(&path).await, want_schema, "try {attempt}");
+    }
+}
+
+/// A row of `_sqlx_migrations`: version, description, installed_on, success, checksum,
+/// execution_time.
+type MigrationRow = (i64, String, String, bool, Vec<u8>, i64);
+
+/// The rows of `_sqlx_migrations`, every column.
+async fn migration_rows(path: &Path) -> Vec<MigrationRow> {
+    let mut conn = raw_connection(path).await;
+    let rows = sqlx::query_as(
+        "SELECT version, description, installed_on, success, checksum, execution_time \
+         FROM _sqlx_migrations ORDER BY version",
+    )
+    .fetch_all(&mut conn)
+    .await
+    .unwrap();
+    conn.close().await.unwrap();
+    rows
+}
+
+/// Creates at `path` a database as builds before the locked runner did: the application id,
+/// then sqlx's `Migrator::run` in WAL mode.
+async fn create_with_sqlx_migrator(path: &Path) {
+    let mut conn = SqliteConnection::connect_with(
+        &SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true)
+            .journal_mode(sqlx::sqlite::SqliteJournalMode::Wal),
+    )
+    .await
+    .unwrap();
+    sqlx::query(&format!("PRAGMA application_id = {APPLICATION_ID}"))
+        .execute(&mut conn)
+        .await
+        .unwrap();
+    MIGRATOR.run(&mut conn).await.unwrap();
+    conn.close().await.unwrap();
+}
+
+#[tokio::test]
+async fn migrations_are_recorded_as_sqlx_records_them() {
+    // A database migrated by sqlx opens unchanged ...
+    let dir = TempDir::new().unwrap();
+    let by_sqlx = dir.path().join("by-sqlx.sqlite");
+    create_with_sqlx_migrator(&by_sqlx).await;
+    let before = migration_rows(&by_sqlx).await;
+    assert_eq!(before.len(), MIGRATOR.iter().count());
+    let store = Store::open(&by_sqlx).await.unwrap();
+    store.create_run(&new_run("r1", 1)).await.unwrap();
+    store.close().await;
+    assert_eq!(migration_rows(&by_sqlx).await, before);
+
+    // ... and one migrated here has the same schema and bookkeeping, which sqlx accepts as is.
+    let ours = dir.path().join("ours.sqlite");
+    Store::open(&ours).await.unwrap().close().await;
+    assert_eq!(schema_of(&ours).await, schema_of(&by_sqlx).await);
+    let rows = migration_rows(&ours).await;
+    let key = |r: &MigrationRow| (r.0, r.1.clone(), r.3, r.4.clone());
+    assert_eq!(
+        rows.iter().map(key).collect::<Vec<_>>(),
+        before.iter().map(key).collect::<Vec<_>>()
+    );
+    assert!(rows.iter().all(|r| r.5 >= 0), "execution times {rows:?}");
+    let mut conn = raw_connection(&ours).await;
+    MIGRATOR.run(&mut conn).await.unwrap();
+    conn.close().await.unwrap();
+    assert_eq!(migration_rows(&ours).await, rows);
+}
+
+#[tokio::test]
+async fn unusable_migration_records_are_refused_unchanged() {
+    /// A change to the bookkeeping, the error it must give, and a word of its message.
+    type Case = (&'static str, fn(&StoreError) -> bool, &'static str);
+    let cases: [Case; 3] = [
+        (
+            "UPDATE _sqlx_migrations SET success = false WHERE version = 2",
+            |e| matches!(e, StoreError::MigrationDirty { version: 2, .. }),
+            "recorded as failed",
+        ),
+        (
+            "UPDATE _sqlx_migrations SET checksum = x'00' WHERE version = 1",
+            |e| matches!(e, StoreError::MigrationChanged { version: 1, .. }),
+            "checksum",
+        ),
+        (
+            "INSERT INTO _sqlx_migrations (version, description, success, checksum, \
+             execution_time) VALUES (9999, 'future', TRUE, x'00', 0)",
+            |e| matches!(e, StoreError::MigrationUnknown { version: 9999, .. }),
+            "newer version",
+        ),
+    ];
+    for (tamper, expected, needle) in cases {
+        let dir = TempDir::new().unwrap();
+        let path = db_path(&dir);
+        Store::open(&path).await.unwrap().close().await;
+        let mut conn = raw_connection(&path).await;
+        sqlx::query(tamper).execute(&mut conn).await.unwrap();
+        conn.close().await.unwrap();
+        let contents = std::fs::read(&path).unwrap();
+        for err in [
+            Store::open(&path).await.unwrap_err(),
+            Store::open_existing(&path).await.unwrap_err(),
+        ] {
+            assert!(expected(&err), "{tamper}: {err:?}");
+            let message = err.to_string();
+            assert!(message.contains(needle), "{message}");
+            assert!(message.contains(&path.display().to_string()), "{message}");
+        }
+        assert_eq!(std::fs::read(&path).unwrap(), contents, "{tamper}");
+    }
+}
