@@ -9,7 +9,7 @@ use crate::rollout::{self, Request, Source};
 use crate::service;
 use crate::setup::{self, PreparedRun, Tessellation};
 use crate::status::{STALE_AFTER_MS, StatusReport, descriptor_name};
-use crate::storage::{NewRun, ReplayChunk, RunState, Store};
+use crate::storage::{NewRun, ReplayChunk, RunState, Store, StoreError};
 use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand};
 use elites_common::cvt::KMeansProgress;
@@ -404,14 +404,85 @@ fn report_memory(config: &RunConfig) {
     }
 }
 
+/// The driver of claimed run `run`, from its last committed generation.
+async fn resume_driver(store: &Store, run: &str, db_name: &str) -> anyhow::Result<Driver> {
+    let stored = store.load_run(run).await?;
+    let summary = stored.summary.clone();
+    let config = RunConfig::parse(
+        &stored.config_toml,
+        &format!("config stored with run {run}"),
+        &[],
+    )?;
+    let evaluations = summary.latest.as_ref().map_or(0, |g| g.evaluations);
+    let prepared = setup::prepare_resume(config, stored)?;
+    let learner = match summary.last_generation {
+        Some(last) if prepared.config.pga.enabled => {
+            let stored = load_learner(store, run, last).await?;
+            start_learner(&prepared.config, Some(stored))?
+        }
+        _ => start_learner(&prepared.config, None)?,
+    };
+    let digest = prepared.archive.digest();
+    if let Some(latest) = &summary.latest
+        && latest.archive_digest != digest
+    {
+        bail!(
+            "run {run}: the stored archive hashes to {digest}, but generation {} recorded {}; \
+             the database is inconsistent",
+            latest.generation,
+            latest.archive_digest
+        );
+    }
+    report_memory(&prepared.config);
+    eprintln!(
+        "resuming run {run} from {db_name} after generation {}",
+        summary
+            .last_generation
+            .map_or_else(|| "none (from the start)".into(), |g| g.to_string())
+    );
+    Ok(Driver::new(
+        RunId(run.to_owned()),
+        prepared,
+        summary.last_generation,
+        evaluations,
+        learner,
+        summary.learner.clone(),
+    ))
+}
+
+/// Passes `result` on; when it is an error, first releases the claim of `run`, created or
+/// claimed by this process, leaving it `interrupted` (a start that fails leaves no phantom
+/// `running` run).
+async fn released<T>(store: &Store, run: &str, result: anyhow::Result<T>) -> anyhow::Result<T> {
+    if result.is_err()
+        && let Err(e) = store.set_state(run, RunState::Interrupted, unix_ms()).await
+    {
+        tracing::warn!("run {run}: the failed start could not release the run: {e}");
+    }
+    result
+}
+
 async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
     let db_name = plan.db.display().to_string();
+    // Everything that can refuse the start is checked before a run is created or claimed.
+    if plan.workers == 0 && plan.listen.is_none() {
+        bail!("no workers: give --workers N (at least 1), or --listen ADDR for remote workers");
+    }
+    let listener = match plan.listen {
+        Some(addr) => Some(
+            tokio::net::TcpListener::bind(addr)
+                .await
+                .with_context(|| format!("cannot listen on {addr}"))?,
+        ),
+        None => None,
+    };
     let (store, driver) = match plan.start {
         Start::New(config) => {
             let store = Store::open(&plan.db).await?;
             let config = *config;
             let config_toml = config.to_toml()?;
             let prepared = prepare(config, plan.quiet).await?;
+            let learner = start_learner(&prepared.config, None)?;
             let run_id = new_run_id();
             let now = unix_ms();
             store
@@ -428,15 +499,17 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
                 .await?;
             eprintln!("run {run_id} created in {db_name}");
             report_memory(&prepared.config);
-            let learner = start_learner(&prepared.config, None)?;
             (store, Driver::new(run_id, prepared, None, 0, learner, None))
         }
         Start::Resume { run, force } => {
             let store = Store::open_existing(&plan.db).await?;
-            let stored = store.load_run(&run).await?;
-            let summary = stored.summary.clone();
-            match summary.state {
-                RunState::Finished => {
+            match store
+                .claim_run(&run, unix_ms(), STALE_AFTER_MS, force)
+                .await
+            {
+                Ok(()) => {}
+                Err(StoreError::RunFinished { .. }) => {
+                    let summary = store.run_summary(&run).await?;
                     println!(
                         "run {run} already finished at generation {} of {}; nothing to do",
                         summary
@@ -446,61 +519,18 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
                     );
                     return Ok(ExitCode::SUCCESS);
                 }
-                RunState::Running
-                    if !force && unix_ms() - summary.heartbeat_at_ms < STALE_AFTER_MS =>
-                {
-                    bail!(
-                        "run {run} looks alive: its last heartbeat is {} s old; stop its process first, \
-                         or pass --force if it is really gone",
-                        (unix_ms() - summary.heartbeat_at_ms) / 1000
-                    );
-                }
-                _ => {}
-            }
-            let config = RunConfig::parse(
-                &stored.config_toml,
-                &format!("config stored with run {run}"),
-                &[],
-            )?;
-            let evaluations = summary.latest.as_ref().map_or(0, |g| g.evaluations);
-            let prepared = setup::prepare_resume(config, stored)?;
-            let learner = match summary.last_generation {
-                Some(last) if prepared.config.pga.enabled => {
-                    let stored = load_learner(&store, &run, last).await?;
-                    start_learner(&prepared.config, Some(stored))?
-                }
-                _ => start_learner(&prepared.config, None)?,
-            };
-            let digest = prepared.archive.digest();
-            if let Some(latest) = &summary.latest
-                && latest.archive_digest != digest
-            {
-                bail!(
-                    "run {run}: the stored archive hashes to {digest}, but generation {} recorded {}; \
-                     the database is inconsistent",
-                    latest.generation,
-                    latest.archive_digest
-                );
-            }
-            store.set_state(&run, RunState::Running, unix_ms()).await?;
-            report_memory(&prepared.config);
-            eprintln!(
-                "resuming run {run} from {db_name} after generation {}",
-                summary
-                    .last_generation
-                    .map_or_else(|| "none (from the start)".into(), |g| g.to_string())
-            );
-            (
-                store,
-                Driver::new(
-                    RunId(run),
-                    prepared,
-                    summary.last_generation,
-                    evaluations,
-                    learner,
-                    summary.learner.clone(),
+                Err(StoreError::RunBusy {
+                    heartbeat_age_ms, ..
+                }) => bail!(
+                    "run {run} looks alive: its last heartbeat is {:.1} s old; stop its process \
+                     first, or pass --force if it is really gone",
+                    heartbeat_age_ms as f64 / 1e3
                 ),
-            )
+                Err(e) => return Err(e.into()),
+            }
+            let driver =
+                released(&store, &run, resume_driver(&store, &run, &db_name).await).await?;
+            (store, driver)
         }
     };
     let run_id = driver.run_id().clone();
@@ -512,24 +542,19 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
     });
 
     let server_stop = CancellationToken::new();
-    let server = match plan.listen {
-        Some(addr) => {
-            let listener = tokio::net::TcpListener::bind(addr)
-                .await
-                .with_context(|| format!("cannot listen on {addr}"))?;
-            let bound = listener.local_addr().unwrap_or(addr);
+    let server = match listener {
+        Some(listener) => {
+            let bound = listener.local_addr()?;
             let stop = server_stop.clone();
             let fut = service::serve(listener, engine.clone(), store.clone(), async move {
                 stop.cancelled().await
-            })?;
+            });
+            let fut = released(&store, &run_id.0, fut.map_err(anyhow::Error::from)).await?;
             eprintln!("serving gRPC on {bound} (run {run_id})");
             Some(tokio::spawn(fut))
         }
         None => None,
     };
-    if plan.workers == 0 && plan.listen.is_none() {
-        bail!("no workers: give --workers N (at least 1), or --listen ADDR for remote workers");
-    }
 
     let workers_stop = CancellationToken::new();
     let mut workers = Vec::new();

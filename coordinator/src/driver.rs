@@ -1,7 +1,9 @@
 //! The generation loop: ask, lease, collect, tell in task order, commit.
 
+use crate::blocking::cpu_bound;
 use crate::config::RunConfig;
 use crate::engine::{Engine, GenerationState, GenerationTasks};
+use crate::heartbeat::Heartbeat;
 use crate::learner::{self, Learner, LearnerError};
 use crate::setup::PreparedRun;
 use crate::status::{LearnerReport, StatusReport, descriptor_name};
@@ -64,6 +66,9 @@ pub struct GenerationReport {
     pub digest: String,
 }
 
+/// How often a running coordinator writes its run's heartbeat.
+pub const HEARTBEAT_EVERY: Duration = Duration::from_secs(2);
+
 /// Milliseconds since the Unix epoch.
 pub fn unix_ms() -> i64 {
     SystemTime::now()
@@ -88,6 +93,9 @@ pub struct Driver {
     evaluations: u64,
     learner: Option<Learner>,
     learner_record: Option<LearnerRecord>,
+    /// The `policy_failures` of the last committed generation (0 before the first commit).
+    policy_failures: u64,
+    heartbeat_every: Duration,
 }
 
 /// The genomes of a generation and where they came from.
@@ -121,7 +129,15 @@ impl Driver {
             prepared,
             learner,
             learner_record,
+            policy_failures: 0,
+            heartbeat_every: HEARTBEAT_EVERY,
         }
+    }
+
+    /// Writes the run's heartbeat every `every` instead of [`HEARTBEAT_EVERY`].
+    pub fn with_heartbeat_every(mut self, every: Duration) -> Self {
+        self.heartbeat_every = every;
+        self
     }
 
     /// The run id.
@@ -154,6 +170,7 @@ impl Driver {
             solved: metrics.solved,
             archive_digest: digest,
             evaluations: self.evaluations,
+            policy_failures: self.policy_failures,
             filled: metrics.filled as u64,
             cells: metrics.cells as u64,
             connected_workers: None,
@@ -250,7 +267,13 @@ impl Driver {
             .collect()
     }
 
-    /// Runs generations until the last one is committed or `shutdown` is cancelled.
+    /// Runs generations until the last one is committed or `shutdown` is cancelled, then
+    /// records the run `finished` or `interrupted` (an error interrupts it), which releases its
+    /// claim. This store must own the run (it created or claimed it).
+    ///
+    /// A timer task writes the heartbeat every [`HEARTBEAT_EVERY`] meanwhile. If another
+    /// process takes the run over, the run stops with [`StoreError::ClaimLost`] and nothing
+    /// more is written.
     pub async fn run(
         mut self,
         engine: &Engine,
@@ -261,10 +284,26 @@ impl Driver {
         engine.serve_run(self.run_id.clone(), Arc::clone(&self.prepared.spec));
         self.publish(engine, RunState::Running);
         let total = self.prepared.config.generations;
+        // The heartbeat is not tied to the generation's phases: a long set-up, insertion or
+        // learner step does not make the run look dead.
+        let stop = shutdown.child_token();
+        let heartbeat = Heartbeat::start(
+            store.clone(),
+            self.run_id.0.clone(),
+            self.heartbeat_every,
+            stop.clone(),
+        );
         let result = self
-            .generations(engine, store, shutdown, progress, total)
+            .generations(engine, store, &stop, progress, total)
             .await;
         engine.end_generation();
+        // A run taken over by another process is left as the new owner has it.
+        if let Some(lost) = heartbeat.stop().await {
+            return Err(lost.into());
+        }
+        if let Err(RunError::Store(StoreError::ClaimLost { .. })) = result {
+            return result.map(|o| (o, self));
+        }
         let outcome = match &result {
             Ok(RunOutcome::Finished) => RunState::Finished,
             _ => RunState::Interrupted,
@@ -282,8 +321,6 @@ impl Driver {
         progress: &mut (dyn FnMut(&GenerationReport) + Send),
         total: u64,
     ) -> Result<RunOutcome, RunError> {
-        let heartbeat_every = Duration::from_secs(2);
-        let mut last_heartbeat = Instant::now();
         while self.next_generation < total {
             if shutdown.is_cancelled() {
                 return Ok(RunOutcome::Interrupted);
@@ -315,10 +352,6 @@ impl Driver {
                     () = shutdown.cancelled() => return Ok(RunOutcome::Interrupted),
                 }
                 engine.tick();
-                if last_heartbeat.elapsed() >= heartbeat_every {
-                    store.heartbeat(&self.run_id.0, unix_ms()).await?;
-                    last_heartbeat = Instant::now();
-                }
             };
             engine.end_generation();
             let n = results.len();
@@ -336,7 +369,7 @@ impl Driver {
             if told.record.learner.is_some() {
                 self.learner_record = told.record.learner.clone();
             }
-            last_heartbeat = Instant::now();
+            self.policy_failures = told.record.policy_failures;
             self.next_generation = g + 1;
             let digest = told.record.archive_digest;
             engine.set_status(self.status(RunState::Running, &told.metrics, digest.clone()));
@@ -386,8 +419,7 @@ impl Driver {
             .collect();
         // A few milliseconds of CPU (the nearest-cell search is parallel inside).
         let archive = &mut self.prepared.archive;
-        let insertions = archive
-            .insert_batch(batch)
+        let insertions = cpu_bound(|| archive.insert_batch(batch))
             .map_err(|e| RunError::Internal(e.to_string()))?;
         self.evaluations += n;
         let metrics = archive.metrics(self.prepared.fitness_offset);
@@ -452,6 +484,8 @@ pub fn generation_record(
         rng_state,
         committed_at_ms: unix_ms(),
         duration_ms,
+        // Not counted yet.
+        policy_failures: 0,
         learner: None,
     }
 }

@@ -1,9 +1,11 @@
 //! The elites coordinator: run engine, lease handling, SQLite storage, gRPC services and CLI.
 
+pub mod blocking;
 pub mod cli;
 pub mod config;
 pub mod driver;
 pub mod engine;
+pub mod heartbeat;
 pub mod learner;
 pub mod local;
 pub mod rollout;

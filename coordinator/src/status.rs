@@ -38,6 +38,10 @@ pub struct StatusReport {
     pub archive_digest: String,
     /// Evaluations done.
     pub evaluations: u64,
+    /// Offspring of the run so far whose evaluation failed because of the policy (non-finite
+    /// or out-of-range results); they are not inserted. 0 before the first commit.
+    #[serde(default)]
+    pub policy_failures: u64,
     /// Filled cells.
     pub filled: u64,
     /// Archive cells.
@@ -159,6 +163,7 @@ impl StatusReport {
             archive_digest: latest
                 .map_or_else(|| EMPTY_DIGEST.to_string(), |g| g.archive_digest.clone()),
             evaluations: latest.map_or(0, |g| g.evaluations),
+            policy_failures: latest.map_or(0, |g| g.policy_failures),
             filled: latest.map_or(0, |g| g.filled),
             cells: summary.archive_cells,
             connected_workers: None,
@@ -197,8 +202,8 @@ impl StatusReport {
         format!(
             "run          {}\nstate        {}\nenvironment  {} (descriptor {}, seed {})\n\
              generations  {} of {} committed (last: {})\ncoverage     {:.2}% ({} of {} cells)\nqd score     {:.4}\n\
-             max fitness  {}\nmean fitness {}\nsolved       {}\nevaluations  {}\nworkers      {}\n\
-             {}digest       {}",
+             max fitness  {}\nmean fitness {}\nsolved       {}\nevaluations  {}\n\
+             policy fails {} offspring\nworkers      {}\n{}digest       {}",
             self.run_id,
             self.state,
             self.environment,
@@ -215,6 +220,7 @@ impl StatusReport {
             opt(self.mean_fitness),
             solved,
             self.evaluations,
+            self.policy_failures,
             workers,
             learner,
             self.archive_digest
@@ -234,6 +240,7 @@ impl From<StatusReport> for pb::RunStatus {
             max_fitness: s.max_fitness,
             mean_fitness: s.mean_fitness,
             evaluations: s.evaluations,
+            policy_failures: s.policy_failures,
             connected_workers: s.connected_workers.unwrap_or(0) as u32,
             archive_digest: s.archive_digest,
             solved: s.solved,
@@ -261,6 +268,7 @@ impl From<pb::RunStatus> for StatusReport {
             solved: s.solved,
             archive_digest: s.archive_digest,
             evaluations: s.evaluations,
+            policy_failures: s.policy_failures,
             filled: s.filled,
             cells: s.cells,
             connected_workers: Some(u64::from(s.connected_workers)),
@@ -289,6 +297,7 @@ mod tests {
             solved: Some(false),
             archive_digest: EMPTY_DIGEST.into(),
             evaluations: 500,
+            policy_failures: 6,
             filled: 125,
             cells: 1000,
             connected_workers: Some(2),
@@ -353,6 +362,59 @@ mod tests {
             serde_json::from_value::<StatusReport>(old).unwrap(),
             report(None)
         );
+    }
+
+    #[test]
+    fn policy_failures_in_json_and_rendering() {
+        let json = serde_json::to_value(report(None)).unwrap();
+        assert_eq!(json["policy_failures"], 6);
+        let rendered = report(None).render();
+        assert!(
+            rendered.contains("\nevaluations  500\npolicy fails 6 offspring\nworkers "),
+            "{rendered}"
+        );
+        // Reports written before the field existed read as 0.
+        let mut old = json;
+        old.as_object_mut().unwrap().remove("policy_failures");
+        let read = serde_json::from_value::<StatusReport>(old).unwrap();
+        assert_eq!(read.policy_failures, 0);
+    }
+
+    #[test]
+    fn stored_policy_failures_come_from_the_latest_generation() {
+        let mut summary = RunSummary {
+            run_id: "r".into(),
+            state: RunState::Running,
+            seed: 1,
+            generations_total: 10,
+            last_generation: None,
+            latest: None,
+            created_at_ms: 0,
+            heartbeat_at_ms: 0,
+            spec_hash: String::new(),
+            archive_cells: 4,
+            config_toml: String::new(),
+            learner: None,
+        };
+        assert_eq!(StatusReport::from_summary(&summary, 0).policy_failures, 0);
+        summary.last_generation = Some(3);
+        summary.latest = Some(crate::storage::GenerationRecord {
+            generation: 3,
+            filled: 1,
+            coverage: 0.25,
+            qd_score: 1.0,
+            max_fitness: Some(1.0),
+            mean_fitness: Some(1.0),
+            solved: None,
+            evaluations: 40,
+            archive_digest: EMPTY_DIGEST.into(),
+            rng_state: Vec::new(),
+            committed_at_ms: 0,
+            duration_ms: 0,
+            policy_failures: 9,
+            learner: None,
+        });
+        assert_eq!(StatusReport::from_summary(&summary, 0).policy_failures, 9);
     }
 
     #[test]

@@ -27,6 +27,7 @@
 //! keeps sqlx's bookkeeping (`_sqlx_migrations`) exactly, so databases of earlier builds open
 //! unchanged; see the `schema` module.
 
+mod claims;
 mod codec;
 mod error;
 mod records;
@@ -81,21 +82,23 @@ const SUMMARY_SELECT: &str = "SELECT r.run_id, r.state, r.seed, r.generations_to
      g.rng_state AS g_rng_state, g.committed_at_ms AS g_committed_at_ms, \
      g.duration_ms AS g_duration_ms, g.critic_loss AS g_critic_loss, g.mean_q AS g_mean_q, \
      g.greedy_fitness AS g_greedy_fitness, g.replay_size AS g_replay_size, \
-     g.critic_steps AS g_critic_steps \
+     g.critic_steps AS g_critic_steps, g.policy_failures AS g_policy_failures \
      FROM runs r LEFT JOIN generations g \
      ON g.run_id = r.run_id AND g.generation = r.last_generation";
 
 const GENERATION_COLUMNS: &str = "generation, filled, coverage, qd_score, max_fitness, \
      mean_fitness, solved, evaluations, archive_digest, rng_state, committed_at_ms, duration_ms, \
-     critic_loss, mean_q, greedy_fitness, replay_size, critic_steps";
+     critic_loss, mean_q, greedy_fitness, replay_size, critic_steps, policy_failures";
 
 const ELITE_COLUMNS: &str = "cell, fitness, descriptor, genome, reached_goal, generation";
 
-/// A handle on one run database. Cheap to clone; clones share one connection pool.
+/// A handle on one run database. Cheap to clone; clones share one connection pool and one
+/// owner token (see [`Store::owner`]).
 #[derive(Debug, Clone)]
 pub struct Store {
     pool: SqlitePool,
     path: Arc<PathBuf>,
+    owner: Arc<str>,
 }
 
 impl Store {
@@ -180,11 +183,13 @@ impl Store {
         Ok(Store {
             pool,
             path: Arc::new(path),
+            owner: claims::new_owner_token().into(),
         })
     }
 
-    /// Records a new run in state `running`, with no generation and its heartbeat at
-    /// `created_at_ms`. Fails with [`StoreError::DuplicateRun`] if the id is taken.
+    /// Records a new run in state `running`, owned by this store (see [`Self::claim_run`]),
+    /// with no generation and its heartbeat at `created_at_ms`. Fails with
+    /// [`StoreError::DuplicateRun`] if the id is taken.
     pub async fn create_run(&self, run: &NewRun) -> Result<(), StoreError> {
         if run.run_id.is_empty() {
             return Err(StoreError::Invalid {
@@ -212,8 +217,8 @@ impl Store {
         let inserted = sqlx::query(
             "INSERT INTO runs (run_id, state, config_toml, seed, generations_total, spec_hash, \
              created_at_ms, heartbeat_at_ms, last_generation, evaluations, archive_cells, \
-             archive_dim, archive_centroids, occupancy_dim, occupancy_centroids) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, NULL, 0, ?, ?, ?, ?, ?)",
+             archive_dim, archive_centroids, occupancy_dim, occupancy_centroids, owner) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, NULL, 0, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&run.run_id)
         .bind(RunState::Running.as_str())
@@ -228,6 +233,7 @@ impl Store {
         .bind(codec::f32s_to_bytes(&run.archive_centroids.data))
         .bind(occupancy.as_ref().map(|(dim, _)| *dim))
         .bind(occupancy.map(|(_, bytes)| bytes))
+        .bind(&*self.owner)
         .execute(&self.pool)
         .await;
         match inserted {
@@ -242,8 +248,9 @@ impl Store {
         }
     }
 
-    /// Commits one generation in a single transaction: checks that `record.generation` follows
-    /// the last committed one (0 for the first), upserts the `changed` elites into the current
+    /// Commits one generation in a single transaction: checks that this store owns the run
+    /// ([`StoreError::ClaimLost`] otherwise) and that `record.generation` follows the last
+    /// committed one (0 for the first), upserts the `changed` elites into the current
     /// archive, appends the generation row and updates the run (last generation, evaluations,
     /// state `running`, heartbeat at `record.committed_at_ms`). On any error nothing changes.
     ///
@@ -280,11 +287,15 @@ impl Store {
 
         // IMMEDIATE takes the write lock up front, so the order check cannot race another writer.
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let row = sqlx::query("SELECT last_generation, archive_cells FROM runs WHERE run_id = ?")
-            .bind(run_id)
-            .fetch_optional(&mut *tx)
-            .await?
-            .ok_or_else(|| self.unknown_run(run_id))?;
+        let row =
+            sqlx::query("SELECT last_generation, archive_cells, owner FROM runs WHERE run_id = ?")
+                .bind(run_id)
+                .fetch_optional(&mut *tx)
+                .await?
+                .ok_or_else(|| self.unknown_run(run_id))?;
+        if row.try_get::<Option<String>, _>("owner")?.as_deref() != Some(&*self.owner) {
+            return Err(self.claim_lost(run_id));
+        }
         let last = row
             .try_get::<Option<i64>, _>("last_generation")?
             .map(|g| codec::i64_to_u64(g, "last generation"))
@@ -341,7 +352,7 @@ impl Store {
 
         sqlx::query(&format!(
             "INSERT INTO generations (run_id, {GENERATION_COLUMNS}) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
         ))
         .bind(run_id)
         .bind(generation.generation)
@@ -361,6 +372,7 @@ impl Store {
         .bind(record.learner.as_ref().and_then(|l| l.greedy_fitness))
         .bind(generation.learner.as_ref().map(|l| l.replay_size))
         .bind(generation.learner.as_ref().map(|l| l.critic_steps))
+        .bind(generation.policy_failures)
         .execute(&mut *tx)
         .await?;
 
@@ -412,38 +424,6 @@ impl Store {
         .await?;
 
         tx.commit().await?;
-        Ok(())
-    }
-
-    /// Sets the run's state and its heartbeat to `now_ms`.
-    pub async fn set_state(
-        &self,
-        run_id: &str,
-        state: RunState,
-        now_ms: i64,
-    ) -> Result<(), StoreError> {
-        let done = sqlx::query("UPDATE runs SET state = ?, heartbeat_at_ms = ? WHERE run_id = ?")
-            .bind(state.as_str())
-            .bind(now_ms)
-            .bind(run_id)
-            .execute(&self.pool)
-            .await?;
-        if done.rows_affected() == 0 {
-            return Err(self.unknown_run(run_id));
-        }
-        Ok(())
-    }
-
-    /// Records that the run's coordinator is alive at `now_ms`.
-    pub async fn heartbeat(&self, run_id: &str, now_ms: i64) -> Result<(), StoreError> {
-        let done = sqlx::query("UPDATE runs SET heartbeat_at_ms = ? WHERE run_id = ?")
-            .bind(now_ms)
-            .bind(run_id)
-            .execute(&self.pool)
-            .await?;
-        if done.rows_affected() == 0 {
-            return Err(self.unknown_run(run_id));
-        }
         Ok(())
     }
 
@@ -822,6 +802,13 @@ impl Store {
         }
     }
 
+    fn claim_lost(&self, run_id: &str) -> StoreError {
+        StoreError::ClaimLost {
+            run: run_id.to_owned(),
+            path: self.path.to_path_buf(),
+        }
+    }
+
     fn corrupt(&self, corruption: Corruption) -> StoreError {
         StoreError::Corrupt {
             what: corruption.0,
@@ -835,6 +822,7 @@ struct EncodedGeneration {
     generation: i64,
     filled: i64,
     evaluations: i64,
+    policy_failures: i64,
     learner: Option<EncodedLearnerRecord>,
 }
 
@@ -872,6 +860,7 @@ impl EncodedGeneration {
             generation: codec::u64_to_i64(record.generation, "generation")?,
             filled: codec::u64_to_i64(record.filled, "filled cell count")?,
             evaluations: codec::u64_to_i64(record.evaluations, "evaluations")?,
+            policy_failures: codec::u64_to_i64(record.policy_failures, "policy failures")?,
             learner,
         })
     }
@@ -1007,6 +996,7 @@ fn decode_generation(row: &SqliteRow, prefix: &str) -> Result<GenerationRecord, 
         rng_state: row.try_get(col("rng_state").as_str()).map_err(get_err)?,
         committed_at_ms: int("committed_at_ms")?,
         duration_ms: int("duration_ms")?,
+        policy_failures: codec::i64_to_u64(int("policy_failures")?, "policy failures")?,
         learner: decode_learner(row, prefix, generation)?,
     })
 }

@@ -227,6 +227,12 @@ impl Proc {
         Ok(())
     }
 
+    /// The exit code if the process has exited (`Some(None)` when a signal ended it), `None`
+    /// while it runs.
+    pub fn exited(&mut self) -> anyhow::Result<Option<Option<i32>>> {
+        Ok(self.child.try_wait()?.map(|status| status.code()))
+    }
+
     /// Waits for the process to exit; returns its exit code.
     pub fn wait(&mut self, timeout: Duration) -> anyhow::Result<Option<i32>> {
         let start = Instant::now();

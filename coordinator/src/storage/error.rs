@@ -29,6 +29,32 @@ pub enum StoreError {
     #[error("run `{run}` already exists in {}", path.display())]
     DuplicateRun { run: String, path: PathBuf },
 
+    /// Another process advances the run: it is `running` and its heartbeat, `heartbeat_age_ms`
+    /// old, is fresh. The claim was refused and nothing was written.
+    #[error(
+        "run `{run}` in {} is being advanced by another process: its heartbeat is {:.1} s old",
+        path.display(),
+        *heartbeat_age_ms as f64 / 1e3
+    )]
+    RunBusy {
+        run: String,
+        heartbeat_age_ms: i64,
+        path: PathBuf,
+    },
+
+    /// The run is finished: there is nothing to claim it for.
+    #[error("run `{run}` in {} is finished", path.display())]
+    RunFinished { run: String, path: PathBuf },
+
+    /// This store no longer owns the run: another process took it over (or it was released).
+    /// Nothing was written.
+    #[error(
+        "run `{run}` in {} is no longer owned by this process (another process took it over); \
+         nothing was written",
+        path.display()
+    )]
+    ClaimLost { run: String, path: PathBuf },
+
     /// A generation was committed out of sequence; nothing was written.
     #[error(
         "run `{run}`: generation {got} is out of order (last committed: {}, expected {expected})",

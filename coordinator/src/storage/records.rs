@@ -137,6 +137,9 @@ pub struct GenerationRecord {
     pub committed_at_ms: i64,
     /// Wall time the generation took, in milliseconds.
     pub duration_ms: i64,
+    /// Offspring of the run so far whose evaluation failed because of the policy (non-finite
+    /// or out-of-range results); they are not inserted.
+    pub policy_failures: u64,
     /// Figures of the run's gradient learner after this generation; `None` for runs without a
     /// learner (and for every generation committed before schema 2).
     pub learner: Option<LearnerRecord>,
