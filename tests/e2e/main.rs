@@ -980,6 +980,36 @@ fn listed_runs(
         .collect()
 }
 
+/// Sets the archive digest recorded with the last committed generation of `run`, as a
+/// damaged database would have it; returns the digest it replaced.
+fn set_latest_digest(db: &std::path::Path, run: &str, digest: &str) -> anyhow::Result<String> {
+    use sqlx::Connection;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    rt.block_on(async {
+        let options = sqlx::sqlite::SqliteConnectOptions::new().filename(db);
+        let mut conn = sqlx::SqliteConnection::connect_with(&options).await?;
+        let latest = "run_id = ?1 AND generation = \
+                      (SELECT last_generation FROM runs WHERE run_id = ?1)";
+        let old: String = sqlx::query_scalar(&format!(
+            "SELECT archive_digest FROM generations WHERE {latest}"
+        ))
+        .bind(run)
+        .fetch_one(&mut conn)
+        .await?;
+        sqlx::query(&format!(
+            "UPDATE generations SET archive_digest = ?2 WHERE {latest}"
+        ))
+        .bind(run)
+        .bind(digest)
+        .execute(&mut conn)
+        .await?;
+        conn.close().await?;
+        Ok(old)
+    })
+}
+
 /// Several `elites run` started at the same moment on one new database file all succeed:
 /// one creates the schema, the others wait for it and use it.
 fn concurrent_runs_create_one_database() -> anyhow::Result<()> {
@@ -1181,7 +1211,25 @@ fn refused_starts_leave_no_running_run() -> anyhow::Result<()> {
         ensure!(after == before, "{args:?} left the runs {after:?}");
     }
     drop(taken);
-    // Nothing was claimed: a plain resume continues the run.
+
+    // A resume that fails after its claim (here: the stored archive no longer matches its
+    // recorded digest) releases the run again.
+    let recorded = set_latest_digest(&db, &run_id, "tampered")?;
+    let out = elites(
+        &["resume", "--db", &dbs, "--run", &run_id, "--workers", "1"],
+        &sb.path(""),
+    )?;
+    ensure!(
+        out.code == Some(1) && out.stderr.contains("inconsistent"),
+        "resume of an inconsistent run exited with {:?}:\n{}",
+        out.code,
+        out.stderr
+    );
+    let after = listed_runs(&db, &sb.path(""))?;
+    ensure!(after == before, "the failed resume left the runs {after:?}");
+    set_latest_digest(&db, &run_id, &recorded)?;
+
+    // Nothing is left claimed: a plain resume continues the run.
     let out = elites(
         &["resume", "--db", &dbs, "--run", &run_id, "--workers", "1"],
         &sb.path(""),
