@@ -469,11 +469,13 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
         bail!("no workers: give --workers N (at least 1), or --listen ADDR for remote workers");
     }
     let listener = match plan.listen {
-        Some(addr) => Some(
-            tokio::net::TcpListener::bind(addr)
+        Some(addr) => {
+            let listener = tokio::net::TcpListener::bind(addr)
                 .await
-                .with_context(|| format!("cannot listen on {addr}"))?,
-        ),
+                .with_context(|| format!("cannot listen on {addr}"))?;
+            let bound = listener.local_addr().unwrap_or(addr);
+            Some((listener, bound))
+        }
         None => None,
     };
     let (store, driver) = match plan.start {
@@ -543,8 +545,7 @@ async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
 
     let server_stop = CancellationToken::new();
     let server = match listener {
-        Some(listener) => {
-            let bound = listener.local_addr()?;
+        Some((listener, bound)) => {
             let stop = server_stop.clone();
             let fut = service::serve(listener, engine.clone(), store.clone(), async move {
                 stop.cancelled().await
