@@ -12,3 +12,23 @@ pub fn cpu_bound<R>(work: impl FnOnce() -> R) -> R {
         _ => work(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::cpu_bound;
+
+    #[test]
+    fn runs_on_every_kind_of_runtime_and_outside_one() {
+        assert_eq!(cpu_bound(|| 1), 1);
+        let current = tokio::runtime::Builder::new_current_thread()
+            .build()
+            .unwrap();
+        assert_eq!(current.block_on(async { cpu_bound(|| 2) }), 2);
+        let multi = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .build()
+            .unwrap();
+        let on_worker = multi.block_on(async { tokio::spawn(async { cpu_bound(|| 3) }).await });
+        assert_eq!(on_worker.unwrap(), 3);
+    }
+}

@@ -129,7 +129,8 @@ struct ResumeArgs {
     /// Serve gRPC on this address (status queries, remote workers).
     #[arg(long)]
     listen: Option<SocketAddr>,
-    /// Resume even if the run looks alive (its heartbeat is recent).
+    /// Take the run over even if its process looks alive (its heartbeat is recent); that
+    /// process stops at its next write.
     #[arg(long)]
     force: bool,
     /// No progress bar.
