@@ -29,6 +29,32 @@ pub enum StoreError {
     #[error("run `{run}` already exists in {}", path.display())]
     DuplicateRun { run: String, path: PathBuf },
 
+    /// Another process advances the run: it is `running` and its heartbeat, `heartbeat_age_ms`
+    /// old, is fresh. The claim was refused and nothing was written.
+    #[error(
+        "run `{run}` in {} is being advanced by another process: its heartbeat is {:.1} s old",
+        path.display(),
+        *heartbeat_age_ms as f64 / 1e3
+    )]
+    RunBusy {
+        run: String,
+        heartbeat_age_ms: i64,
+        path: PathBuf,
+    },
+
+    /// The run is finished: there is nothing to claim it for.
+    #[error("run `{run}` in {} is finished", path.display())]
+    RunFinished { run: String, path: PathBuf },
+
+    /// This store no longer owns the run: another process took it over (or it was released).
+    /// Nothing was written.
+    #[error(
+        "run `{run}` in {} is no longer owned by this process (another process took it over); \
+         nothing was written",
+        path.display()
+    )]
+    ClaimLost { run: String, path: PathBuf },
+
     /// A generation was committed out of sequence; nothing was written.
     #[error(
         "run `{run}`: generation {got} is out of order (last committed: {}, expected {expected})",
@@ -67,9 +93,42 @@ pub enum StoreError {
     #[error(transparent)]
     Sqlx(#[from] sqlx::Error),
 
-    /// Applying the embedded schema migrations failed.
-    #[error("schema migration failed: {0}")]
-    Migrate(#[from] sqlx::migrate::MigrateError),
+    /// The database records a schema migration as failed (`success` false in
+    /// `_sqlx_migrations`): it was left half-migrated, and is not touched.
+    #[error(
+        "`{}`: schema migration {version} is recorded as failed; the database needs repair \
+         (restore a backup) before elites can use it",
+        path.display()
+    )]
+    MigrationDirty { version: i64, path: PathBuf },
+
+    /// A schema migration was applied from other contents than this build's (its checksum
+    /// differs); the database is not touched.
+    #[error(
+        "`{}`: schema migration {version} was applied from other contents than this build of \
+         elites has (checksum mismatch)",
+        path.display()
+    )]
+    MigrationChanged { version: i64, path: PathBuf },
+
+    /// The database has a schema migration this build does not know (it was written by a
+    /// newer build); it is not touched.
+    #[error(
+        "`{}` has schema migration {version}, which this build of elites does not know: it was \
+         written by a newer version",
+        path.display()
+    )]
+    MigrationUnknown { version: i64, path: PathBuf },
+
+    /// Applying a schema migration failed; nothing of the open was kept.
+    #[error("`{}`: applying schema migration {version} ({description}) failed", path.display())]
+    MigrationFailed {
+        version: i64,
+        description: String,
+        path: PathBuf,
+        #[source]
+        source: sqlx::Error,
+    },
 
     /// Reading the file header failed.
     #[error("cannot read `{}`", path.display())]
