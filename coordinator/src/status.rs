@@ -203,7 +203,7 @@ impl StatusReport {
             "run          {}\nstate        {}\nenvironment  {} (descriptor {}, seed {})\n\
              generations  {} of {} committed (last: {})\ncoverage     {:.2}% ({} of {} cells)\nqd score     {:.4}\n\
              max fitness  {}\nmean fitness {}\nsolved       {}\nevaluations  {}\n\
-             policy fails {} offspring\nworkers      {}\n{}digest       {}",
+             not inserted {} (their policy failed)\nworkers      {}\n{}digest       {}",
             self.run_id,
             self.state,
             self.environment,
@@ -370,7 +370,7 @@ mod tests {
         assert_eq!(json["policy_failures"], 6);
         let rendered = report(None).render();
         assert!(
-            rendered.contains("\nevaluations  500\npolicy fails 6 offspring\nworkers "),
+            rendered.contains("\nevaluations  500\nnot inserted 6 (their policy failed)\nworkers "),
             "{rendered}"
         );
         // Reports written before the field existed read as 0.

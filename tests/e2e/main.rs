@@ -4,6 +4,8 @@
 //! Run with `cargo test -p elites-tests` (part of `cargo test --workspace`).
 
 mod harness;
+mod prober;
+mod reliability;
 
 use anyhow::{Context, bail, ensure};
 use harness::{
@@ -35,6 +37,38 @@ fn main() -> std::process::ExitCode {
         _ => {}
     }
     let tests = vec![
+        trial(
+            "policy_failures_keep_the_run_going_identically",
+            reliability::policy_failures_keep_the_run_going_identically,
+        ),
+        trial(
+            "exhausted_task_stops_the_run_with_an_error",
+            reliability::exhausted_task_stops_the_run_with_an_error,
+        ),
+        trial(
+            "a_bad_result_does_not_discard_the_good_ones",
+            reliability::a_bad_result_does_not_discard_the_good_ones,
+        ),
+        trial(
+            "large_genomes_reach_remote_workers",
+            reliability::large_genomes_reach_remote_workers,
+        ),
+        trial(
+            "ant_maze_reports_beyond_4_mib_arrive_whole",
+            reliability::ant_maze_reports_beyond_4_mib_arrive_whole,
+        ),
+        trial(
+            "hostile_text_stays_out_of_the_log",
+            reliability::hostile_text_stays_out_of_the_log,
+        ),
+        trial(
+            "leases_are_capped_per_worker",
+            reliability::leases_are_capped_per_worker,
+        ),
+        trial(
+            "out_of_range_integers_are_refused_by_key",
+            reliability::out_of_range_integers_are_refused_by_key,
+        ),
         trial(
             "embedded_and_remote_workers_agree",
             embedded_and_remote_workers_agree,
