@@ -182,6 +182,25 @@ fn run_embedded_config(
     workers: usize,
     extra: &[&str],
 ) -> anyhow::Result<String> {
+    let s = embedded_status(config, workers, extra)?;
+    ensure!(
+        s["generation"].as_u64() == Some(GENERATIONS - 1),
+        "generation {}",
+        s["generation"]
+    );
+    if algo == Algo::Pga {
+        check_learner_status(&s)?;
+    }
+    digest_of(&s)
+}
+
+/// Runs `config` to the end with `workers` embedded workers and `extra` arguments;
+/// returns its final status.
+fn embedded_status(
+    config: &str,
+    workers: usize,
+    extra: &[&str],
+) -> anyhow::Result<serde_json::Value> {
     let sb = Sandbox::new(config)?;
     let db = sb.path("run.sqlite");
     let config = sb.config().display().to_string();
@@ -200,21 +219,14 @@ fn run_embedded_config(
     let out = elites(&args, &sb.path(""))?;
     ensure!(
         out.code == Some(0),
-        "run failed: {}\n{}",
+        "run failed ({:?}): {}\n{}",
+        out.code,
         out.stdout,
         out.stderr
     );
     let s = status_db(&db, &sb.path(""))?;
     ensure!(s["state"] == "finished", "state {}", s["state"]);
-    ensure!(
-        s["generation"].as_u64() == Some(GENERATIONS - 1),
-        "generation {}",
-        s["generation"]
-    );
-    if algo == Algo::Pga {
-        check_learner_status(&s)?;
-    }
-    digest_of(&s)
+    Ok(s)
 }
 
 /// The status of a PGA run shows its learner's figures.

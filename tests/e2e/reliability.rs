@@ -5,7 +5,7 @@
 
 use crate::harness::{Proc, Sandbox, elites, small_config, status_db};
 use crate::prober::Prober;
-use crate::{GENERATIONS, LONG, Served, digest_of, reference_digest};
+use crate::{GENERATIONS, LONG, Served, digest_of, embedded_status, reference_digest};
 use anyhow::{Context, ensure};
 use elites_proto::v1::{self as pb, status_service_client::StatusServiceClient};
 use std::time::Duration;
@@ -14,40 +14,6 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
     Ok(tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?)
-}
-
-/// Runs `config` with `workers` embedded workers and `extra` arguments; returns its
-/// final status.
-fn embedded_status(
-    config: &str,
-    workers: usize,
-    extra: &[&str],
-) -> anyhow::Result<serde_json::Value> {
-    let sb = Sandbox::new(config)?;
-    let db = sb.path("run.sqlite").display().to_string();
-    let config = sb.config().display().to_string();
-    let workers = workers.to_string();
-    let mut args = vec![
-        "run",
-        "--config",
-        &config,
-        "--db",
-        &db,
-        "--workers",
-        &workers,
-    ];
-    args.extend_from_slice(extra);
-    let out = elites(&args, &sb.path(""))?;
-    ensure!(
-        out.code == Some(0),
-        "run failed ({:?}): {}\n{}",
-        out.code,
-        out.stdout,
-        out.stderr
-    );
-    let s = status_db(&sb.path("run.sqlite"), &sb.path(""))?;
-    ensure!(s["state"] == "finished", "state {}", s["state"]);
-    Ok(s)
 }
 
 /// The final status of a served run once its coordinator exited 0.
@@ -61,6 +27,26 @@ fn served_status(served: &mut Served) -> anyhow::Result<serde_json::Value> {
     let s = status_db(&served.db(), &served.sb.path(""))?;
     ensure!(s["state"] == "finished", "state {}", s["state"]);
     Ok(s)
+}
+
+/// Runs `config` with `extra` arguments embedded (2 workers) and served to one remote
+/// worker of `threads` threads; checks that both end with the same archive and returns
+/// the served run (still holding its database) and the worker's log.
+fn remote_matches_embedded(
+    config: &str,
+    extra: &[&str],
+    threads: usize,
+) -> anyhow::Result<(Served, String)> {
+    let embedded = embedded_status(config, 2, extra)?;
+    let mut served = Served::start_config(config, extra)?;
+    let worker = Proc::worker(&served.addr, threads)?;
+    let remote = served_status(&mut served)?;
+    ensure!(
+        digest_of(&remote)? == digest_of(&embedded)?,
+        "remote {remote}\nembedded {embedded}\nworker:\n{}",
+        worker.stderr()
+    );
+    Ok((served, worker.stderr()))
 }
 
 /// Offspring whose policy overflows (Iso+LineDD with σ_iso = 1e20 gives NaN returns) are
@@ -159,16 +145,7 @@ pub fn a_bad_result_does_not_discard_the_good_ones() -> anyhow::Result<()> {
 pub fn large_genomes_reach_remote_workers() -> anyhow::Result<()> {
     let config = small_config(3);
     let set = ["--set", "policy.hidden=[512, 512]"];
-    let embedded = embedded_status(&config, 2, &set)?;
-    let mut served = Served::start_config(&config, &set)?;
-    let worker = Proc::worker(&served.addr, 4)?;
-    let remote = served_status(&mut served)?;
-    ensure!(
-        digest_of(&remote)? == digest_of(&embedded)?,
-        "remote {remote}\nembedded {embedded}\nworker:\n{}",
-        worker.stderr()
-    );
-    let log = worker.stderr();
+    let (_, log) = remote_matches_embedded(&config, &set, 4)?;
     ensure!(
         !log.contains("too large") && !log.contains("exceeded"),
         "worker log:\n{log}"
@@ -206,16 +183,7 @@ pub fn ant_maze_reports_beyond_4_mib_arrive_whole() -> anyhow::Result<()> {
         "--set",
         "pga.batch_size=32",
     ];
-    let embedded = embedded_status(&config, 2, &set)?;
-    let mut served = Served::start_config(&config, &set)?;
-    let worker = Proc::worker(&served.addr, 8)?;
-    let remote = served_status(&mut served)?;
-    ensure!(
-        digest_of(&remote)? == digest_of(&embedded)?,
-        "remote {remote}\nembedded {embedded}\nworker:\n{}",
-        worker.stderr()
-    );
-    let log = worker.stderr();
+    let (served, log) = remote_matches_embedded(&config, &set, 8)?;
     ensure!(
         !log.contains("rejected") && !log.contains("report failed"),
         "worker log:\n{log}"
