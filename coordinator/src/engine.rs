@@ -863,6 +863,54 @@ mod tests {
     }
 
     #[tokio::test]
+    async fn results_no_honest_evaluation_gives_are_rejected() {
+        let e = engine();
+        let spec = EvaluationSpec {
+            descriptor: DescriptorConfig {
+                kind: elites_common::descriptor::DescriptorKind::OccupancySinkhorn,
+                occupancy_centroids: 8,
+                ..DescriptorConfig::default()
+            },
+            transitions: true,
+            ..EvaluationSpec::default()
+        };
+        let dim = spec.descriptor_dim().unwrap();
+        let bundle = Arc::new(SpecBundle::new(spec, None).unwrap());
+        let run = RunId("r".into());
+        e.serve_run(run.clone(), Arc::clone(&bundle));
+        e.begin_generation(GenerationTasks {
+            run_id: run.clone(),
+            generation: 0,
+            spec_hash: bundle.hash.clone(),
+            descriptor_dim: dim,
+            genomes: (0..3).map(|_| Arc::from(vec![0.0f32; 3])).collect(),
+            seeds: vec![0, 1, 2],
+        });
+        let w = e.register(LOCAL_PEER, "test").unwrap();
+        let tasks = e.poll(w, 3).await.unwrap();
+        let result = |t: &WorkTask, occupancy: Vec<f32>, rows: Vec<f32>| {
+            let mut r = with_transitions(&run, t, 2, rows);
+            if let Outcome::Evaluated(ev) = &mut r.outcome {
+                ev.descriptor = occupancy;
+            }
+            r
+        };
+        let mut one_bin = vec![0.0; dim];
+        one_bin[3] = 1.0;
+        // An all-zero histogram would stop the Sinkhorn insertion ("no mass").
+        let zero = result(&tasks[0], vec![0.0; dim], two_rows());
+        let reason = rejection(&e, w, zero);
+        assert!(reason.contains("occupancy"), "{reason}");
+        // A reward of 3e38 would blow up the critics.
+        let mut huge = two_rows();
+        huge[4] = 3e38;
+        let reason = rejection(&e, w, result(&tasks[1], one_bin.clone(), huge));
+        assert!(reason.contains("3"), "{reason}");
+        let good = result(&tasks[2], one_bin, two_rows());
+        assert_eq!(e.report(w, vec![good]).unwrap(), vec![Verdict::Accepted]);
+    }
+
+    #[tokio::test]
     async fn unknown_worker_must_register() {
         let e = engine();
         assert!(matches!(

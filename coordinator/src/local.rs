@@ -71,7 +71,7 @@ mod tests {
     use super::*;
     use crate::engine::{EngineOptions, GenerationState, GenerationTasks, TaskOutput};
     use crate::wire_limits::WireLimits;
-    use elites_common::evaluation::{Evaluation, EvaluationSpec};
+    use elites_common::evaluation::EvaluationSpec;
     use elites_common::ids::RunId;
     use elites_common::lease::LeaseConfig;
     use elites_worker::Outcome;
@@ -93,10 +93,23 @@ mod tests {
         });
         let spec = EvaluationSpec {
             transitions: true,
+            descriptor: elites_common::descriptor::DescriptorConfig {
+                kind: elites_common::descriptor::DescriptorKind::FinalXy,
+                ..Default::default()
+            },
             ..Default::default()
         };
         let descriptor_dim = spec.descriptor_dim().unwrap();
         let layout = spec.transition_layout().unwrap();
+        let genome = elites_common::policy::init_genome(
+            &spec.layout().unwrap(),
+            &spec.policy,
+            &mut elites_common::seed::rng(4),
+        );
+        let evaluation = elites_common::evaluation::Evaluator::new(&spec, None)
+            .unwrap()
+            .evaluate(&genome, 1)
+            .unwrap();
         let bundle = Arc::new(SpecBundle::new(spec, None).unwrap());
         let run = RunId("r".into());
         engine.serve_run(run.clone(), Arc::clone(&bundle));
@@ -105,25 +118,17 @@ mod tests {
             generation: 0,
             spec_hash: bundle.hash.clone(),
             descriptor_dim,
-            genomes: vec![Arc::from(vec![0.0f32; 3])],
+            genomes: vec![Arc::from(genome)],
             seeds: vec![1],
         });
         let source = LocalSource::new(engine.clone());
         assert_eq!(source.spec(&bundle.hash).await.unwrap().spec, bundle.spec);
         let w = source.register(1).await.unwrap().worker_id;
         let task = source.poll(w, 1).await.unwrap().tasks.remove(0);
-        let mut transitions = Vec::new();
-        for t in 0..3 {
-            transitions.extend_from_slice(&[t as f32, 1.0, 0.5, -0.5, -1.0, 2.0, 3.0, 0.0]);
-        }
-        layout.validate(&transitions, 3).unwrap();
-        let evaluation = Evaluation {
-            fitness: -1.5,
-            descriptor: vec![1.0 / descriptor_dim as f32; descriptor_dim],
-            reached_goal: Some(false),
-            steps: 3,
-            transitions,
-        };
+        assert_eq!(
+            layout.rows(&evaluation.transitions),
+            evaluation.steps as usize
+        );
         let result = WorkResult {
             run_id: run,
             task: task.task,
