@@ -311,38 +311,31 @@ impl EnvError {
     }
 }
 
-/// Names of all registered environments.
-pub fn names() -> &'static [&'static str] {
-    &[
-        point_maze::NAME,
-        cart_pole::NAME,
-        square_maze::NAME,
-        ant::NAME,
-        ant::UNI,
-        ant::OMNI,
-        ant::TRAP,
-        ant::MAZE,
-        walker2d::NAME,
-    ]
+/// One registered environment: its name, the configuration keys it takes besides
+/// `env.name` and `env.episode_length`, and how it is built from a configuration whose
+/// other keys are unset.
+struct Registered {
+    name: &'static str,
+    keys: &'static [&'static str],
+    build: fn(&EnvConfig) -> Result<Box<dyn Environment>, EnvError>,
 }
 
-/// Builds the environment described by `config`.
-pub fn make(config: &EnvConfig) -> Result<Box<dyn Environment>, EnvError> {
-    if config.episode_length == Some(0) {
-        return Err(EnvError::ZeroEpisodeLength {
-            name: config.name.clone(),
-        });
-    }
-    match config.name.as_str() {
-        point_maze::NAME => {
-            config.reject_unsupported(point_maze::NAME, &[])?;
+/// Every environment, in the order the documentation lists them.
+const REGISTRY: &[Registered] = &[
+    Registered {
+        name: point_maze::NAME,
+        keys: &[],
+        build: |config| {
             let length = config
                 .episode_length
                 .unwrap_or(point_maze::DEFAULT_EPISODE_LENGTH);
             Ok(Box::new(PointMaze::new(length)))
-        }
-        cart_pole::NAME => {
-            config.reject_unsupported(cart_pole::NAME, &["env.gravity", "env.pole_half_length"])?;
+        },
+    },
+    Registered {
+        name: cart_pole::NAME,
+        keys: &["env.gravity", "env.pole_half_length"],
+        build: |config| {
             let length = config
                 .episode_length
                 .unwrap_or(cart_pole::DEFAULT_EPISODE_LENGTH);
@@ -353,49 +346,91 @@ pub fn make(config: &EnvConfig) -> Result<Box<dyn Environment>, EnvError> {
                     .unwrap_or(cart_pole::DEFAULT_POLE_HALF_LENGTH),
             };
             Ok(Box::new(CartPole::new(length, physics)?))
-        }
-        square_maze::NAME => {
-            config.reject_unsupported(square_maze::NAME, &["env.maze_size", "env.maze_seed"])?;
+        },
+    },
+    Registered {
+        name: square_maze::NAME,
+        keys: &["env.maze_size", "env.maze_seed"],
+        build: |config| {
             let n = config.maze_size.unwrap_or(square_maze::DEFAULT_SIZE);
             let seed = config.maze_seed.unwrap_or(square_maze::DEFAULT_SEED);
             let length = config
                 .episode_length
                 .unwrap_or_else(|| square_maze::default_episode_length(n));
             Ok(Box::new(SquareMaze::new(length, n, seed)?))
-        }
-        name @ (ant::NAME | ant::UNI | ant::OMNI | ant::TRAP | ant::MAZE) => {
-            let (task, name) = ant_task(name);
-            config.reject_unsupported(name, RAPIER_KEYS)?;
-            let length = config
-                .episode_length
-                .unwrap_or_else(|| task.default_episode_length());
-            let physics = config.rapier_physics(ant::physics())?;
-            Ok(Box::new(Ant::new(task, name, length, physics)))
-        }
-        walker2d::NAME => {
-            config.reject_unsupported(walker2d::NAME, RAPIER_KEYS)?;
+        },
+    },
+    Registered {
+        name: ant::NAME,
+        keys: RAPIER_KEYS,
+        build: |config| build_ant(config, ant::Task::Uni, ant::NAME),
+    },
+    Registered {
+        name: ant::UNI,
+        keys: RAPIER_KEYS,
+        build: |config| build_ant(config, ant::Task::Uni, ant::UNI),
+    },
+    Registered {
+        name: ant::OMNI,
+        keys: RAPIER_KEYS,
+        build: |config| build_ant(config, ant::Task::Omni, ant::OMNI),
+    },
+    Registered {
+        name: ant::TRAP,
+        keys: RAPIER_KEYS,
+        build: |config| build_ant(config, ant::Task::Trap, ant::TRAP),
+    },
+    Registered {
+        name: ant::MAZE,
+        keys: RAPIER_KEYS,
+        build: |config| build_ant(config, ant::Task::Maze, ant::MAZE),
+    },
+    Registered {
+        name: walker2d::NAME,
+        keys: RAPIER_KEYS,
+        build: |config| {
             let length = config
                 .episode_length
                 .unwrap_or(walker2d::DEFAULT_EPISODE_LENGTH);
             let physics = config.rapier_physics(walker2d::physics())?;
             Ok(Box::new(Walker2d::new(length, physics)))
-        }
-        other => Err(EnvError::Unknown {
-            name: other.to_owned(),
-            known: names().to_vec(),
-        }),
-    }
+        },
+    },
+];
+
+/// Names of all registered environments.
+pub fn names() -> Vec<&'static str> {
+    REGISTRY.iter().map(|r| r.name).collect()
 }
 
-/// The ant task and the static registry name of `name`, one of the ant names.
-fn ant_task(name: &str) -> (ant::Task, &'static str) {
-    match name {
-        ant::OMNI => (ant::Task::Omni, ant::OMNI),
-        ant::TRAP => (ant::Task::Trap, ant::TRAP),
-        ant::MAZE => (ant::Task::Maze, ant::MAZE),
-        ant::UNI => (ant::Task::Uni, ant::UNI),
-        _ => (ant::Task::Uni, ant::NAME),
+/// Builds the environment described by `config`.
+pub fn make(config: &EnvConfig) -> Result<Box<dyn Environment>, EnvError> {
+    if config.episode_length == Some(0) {
+        return Err(EnvError::ZeroEpisodeLength {
+            name: config.name.clone(),
+        });
     }
+    let Some(registered) = REGISTRY.iter().find(|r| r.name == config.name) else {
+        return Err(EnvError::Unknown {
+            name: config.name.clone(),
+            known: names(),
+        });
+    };
+    config.reject_unsupported(registered.name, registered.keys)?;
+    (registered.build)(config)
+}
+
+/// The ant of `task`, registered as `name`.
+fn build_ant(
+    config: &EnvConfig,
+    task: ant::Task,
+    name: &'static str,
+) -> Result<Box<dyn Environment>, EnvError> {
+    let length = config
+        .episode_length
+        .unwrap_or_else(|| task.default_episode_length());
+    let physics = config.rapier_physics(ant::physics())?;
+    Ok(Box::new(Ant::new(task, name, length, physics)))
 }
 
 #[cfg(test)]
@@ -433,11 +468,11 @@ mod tests {
         );
         for name in names() {
             let env = make(&EnvConfig {
-                name: (*name).to_owned(),
+                name: name.to_owned(),
                 ..Default::default()
             })
             .unwrap();
-            assert_eq!(env.name(), *name);
+            assert_eq!(env.name(), name);
         }
     }
 
