@@ -33,9 +33,15 @@ pub enum RunError {
     /// A task failed on workers too many times.
     #[error("{0}")]
     TaskFailed(String),
-    /// An internal step failed.
-    #[error("{0}")]
-    Internal(String),
+    /// The evaluation spec does not give a policy layout.
+    #[error("evaluation spec: {0}")]
+    Spec(#[from] elites_common::evaluation::EvalError),
+    /// The emitter could not make offspring.
+    #[error("emitter: {0}")]
+    Emitter(#[from] elites_common::emitter::EmitterError),
+    /// The archive refused the generation's offspring.
+    #[error("archive: {0}")]
+    Archive(#[from] elites_common::archive::ArchiveError),
     /// The policy-gradient learner failed.
     #[error(transparent)]
     Learner(#[from] LearnerError),
@@ -241,10 +247,7 @@ impl Driver {
             genomes.extend(self.random_genomes(rest, |i| vec![g, i])?);
         } else {
             let mut rng = seed::rng(seed::derive(c.seed, Stream::Emitter, &[g]));
-            let offspring = self
-                .emitter
-                .ask(&self.prepared.archive, rest, &mut rng)
-                .map_err(|e| RunError::Internal(e.to_string()))?;
+            let offspring = self.emitter.ask(&self.prepared.archive, rest, &mut rng)?;
             genomes.extend(offspring.into_iter().map(Into::into));
         }
         Ok(Asked {
@@ -262,12 +265,7 @@ impl Driver {
         path: impl Fn(u64) -> Vec<u64>,
     ) -> Result<Vec<Arc<[f32]>>, RunError> {
         let c = &self.prepared.config;
-        let layout = self
-            .prepared
-            .spec
-            .spec
-            .layout()
-            .map_err(|e| RunError::Internal(e.to_string()))?;
+        let layout = self.prepared.spec.spec.layout()?;
         Ok((0..n as u64)
             .map(|i| {
                 let mut rng = seed::rng(seed::derive(c.seed, Stream::InitialPopulation, &path(i)));
@@ -465,8 +463,7 @@ impl Driver {
             .collect();
         // A few milliseconds of CPU (the nearest-cell search is parallel inside).
         let archive = &mut self.prepared.archive;
-        let insertions = cpu_bound(|| archive.insert_batch(batch))
-            .map_err(|e| RunError::Internal(e.to_string()))?;
+        let insertions = cpu_bound(|| archive.insert_batch(batch))?;
         self.evaluations += n;
         let metrics = archive.metrics(self.prepared.fitness_offset);
         let changed = changed_elites(archive, &insertions);

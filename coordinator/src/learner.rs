@@ -55,9 +55,18 @@ pub enum LearnerError {
     /// The stored learner does not match the run.
     #[error("stored learner of the run is unusable: {0}")]
     Stored(String),
-    /// The environment or policy could not be built.
+    /// The environment could not be built.
     #[error("learner setup: {0}")]
-    Setup(String),
+    Env(#[from] elites_common::env::EnvError),
+    /// The policy layout does not fit the environment.
+    #[error("learner setup: {0}")]
+    Spec(#[from] elites_common::evaluation::EvalError),
+    /// The learner's thread pool could not be started.
+    #[error("cannot start the learner threads: {0}")]
+    Pool(#[from] rayon::ThreadPoolBuildError),
+    /// The learner's thread could not be started.
+    #[error("cannot start the learner thread: {0}")]
+    Thread(#[source] std::io::Error),
     /// The learner thread is gone.
     #[error("the learner thread stopped unexpectedly")]
     Gone,
@@ -105,10 +114,8 @@ impl std::fmt::Debug for LearnerCore {
 
 fn shapes(config: &RunConfig) -> Result<(MlpLayout, ReplayBuffer), LearnerError> {
     let spec = config.evaluation_spec();
-    let layout = spec
-        .layout()
-        .map_err(|e| LearnerError::Setup(e.to_string()))?;
-    let environment = env::make(&config.env).map_err(|e| LearnerError::Setup(e.to_string()))?;
+    let layout = spec.layout()?;
+    let environment = env::make(&config.env)?;
     let transitions = TransitionLayout::new(environment.obs_dim(), environment.action_dim());
     let buffer = ReplayBuffer::new(
         transitions,
@@ -128,7 +135,7 @@ fn pool(config: &RunConfig) -> Result<rayon::ThreadPool, LearnerError> {
         .num_threads(threads)
         .thread_name(|i| format!("elites-learner-{i}"))
         .build()
-        .map_err(|e| LearnerError::Setup(format!("cannot start learner threads: {e}")))
+        .map_err(LearnerError::from)
 }
 
 impl LearnerCore {
@@ -335,7 +342,7 @@ impl Learner {
                     }
                 }
             })
-            .map_err(|e| LearnerError::Setup(format!("cannot start the learner thread: {e}")))?;
+            .map_err(LearnerError::Thread)?;
         Ok(Self {
             tx: Some(tx),
             thread: Some(thread),

@@ -345,8 +345,7 @@ pub fn serve(
     let reflection = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()
-        .map_err(|e| ServeError(e.to_string()))?;
+        .build_v1()?;
     let worker = WorkerServiceServer::new(WorkerApi {
         engine: engine.clone(),
     })
@@ -375,7 +374,7 @@ pub fn serve(
 /// The gRPC server could not be built.
 #[derive(Debug, thiserror::Error)]
 #[error("cannot build the gRPC server: {0}")]
-pub struct ServeError(String);
+pub struct ServeError(#[from] tonic_reflection::server::Error);
 
 #[cfg(test)]
 mod tests {

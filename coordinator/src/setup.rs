@@ -14,9 +14,18 @@ use std::sync::Arc;
 /// Errors of preparing a run.
 #[derive(Debug, thiserror::Error)]
 pub enum SetupError {
-    /// The configuration does not describe a run this build can execute.
+    /// The environment of the configuration cannot be built.
     #[error("invalid run configuration: {0}")]
-    Config(String),
+    Env(#[from] elites_common::env::EnvError),
+    /// The descriptor does not fit the environment.
+    #[error("invalid run configuration: {0}")]
+    Descriptor(#[from] elites_common::descriptor::DescriptorError),
+    /// The evaluation spec does not fit its environment.
+    #[error("invalid run configuration: {0}")]
+    Spec(#[from] elites_common::evaluation::EvalError),
+    /// The evaluation spec cannot be bundled for workers.
+    #[error("invalid run configuration: {0}")]
+    Bundle(#[from] elites_worker::task::SpecError),
     /// A tessellation could not be computed or loaded.
     #[error("tessellation: {0}")]
     Cvt(#[from] cvt::CvtError),
@@ -88,16 +97,12 @@ struct Dims {
 
 fn dims(config: &RunConfig) -> Result<Dims, SetupError> {
     let spec = config.evaluation_spec();
-    let bad = |e: &dyn std::fmt::Display| SetupError::Config(e.to_string());
-    let environment = env::make(&config.env).map_err(|e| bad(&e))?;
-    let space = config
-        .descriptor
-        .space(environment.as_ref())
-        .map_err(|e| bad(&e))?;
-    let min_fitness = spec.min_fitness().map_err(|e| bad(&e))?;
+    let environment = env::make(&config.env)?;
+    let space = config.descriptor.space(environment.as_ref())?;
+    let min_fitness = spec.min_fitness()?;
     Ok(Dims {
-        genome_len: spec.genome_len().map_err(|e| bad(&e))?,
-        descriptor_dim: spec.descriptor_dim().map_err(|e| bad(&e))?,
+        genome_len: spec.genome_len()?,
+        descriptor_dim: spec.descriptor_dim()?,
         fitness_offset: -f64::from(min_fitness),
         space,
     })
@@ -147,7 +152,7 @@ pub fn occupancy_centroids(
     if !config.descriptor.needs_occupancy_centroids() {
         return Ok(None);
     }
-    let environment = env::make(&config.env).map_err(|e| SetupError::Config(e.to_string()))?;
+    let environment = env::make(&config.env)?;
     let dim = DescriptorConfig::occupancy_dim(environment.as_ref());
     let low = vec![-1.0f32; dim];
     let high = vec![1.0f32; dim];
@@ -179,12 +184,8 @@ fn finish(
     centroids: Centroids,
     occupancy: Option<Centroids>,
 ) -> Result<PreparedRun, SetupError> {
-    let rule = config
-        .descriptor
-        .cell_rule(occupancy.as_ref())
-        .map_err(|e| SetupError::Config(e.to_string()))?;
-    let spec = SpecBundle::new(config.evaluation_spec(), occupancy)
-        .map_err(|e| SetupError::Config(e.to_string()))?;
+    let rule = config.descriptor.cell_rule(occupancy.as_ref())?;
+    let spec = SpecBundle::new(config.evaluation_spec(), occupancy)?;
     let archive = Archive::new(centroids, rule);
     Ok(PreparedRun {
         config,

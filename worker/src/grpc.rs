@@ -273,13 +273,13 @@ pub fn spec_from_proto(
     } else {
         let data = bytes_to_f32s(&spec.occupancy_centroids)
             .ok_or_else(|| SourceError::Rejected("occupancy centroids are not f32 bytes".into()))?;
-        Some(
-            Centroids::new(spec.occupancy_dim as usize, data)
-                .map_err(|e| SourceError::Rejected(e.to_string()))?,
-        )
+        Some(Centroids::new(spec.occupancy_dim as usize, data)?)
     };
-    SpecBundle::from_parts(expected_hash, &spec.spec_json, occupancy)
-        .map_err(|e| SourceError::Rejected(e.to_string()))
+    Ok(SpecBundle::from_parts(
+        expected_hash,
+        &spec.spec_json,
+        occupancy,
+    )?)
 }
 
 /// A limit from a registration reply: 0 (a coordinator that does not say) keeps the default.

@@ -6,7 +6,7 @@ use std::future::Future;
 use std::time::Duration;
 
 /// Errors of talking to a task source.
-#[derive(Debug, Clone, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum SourceError {
     /// The coordinator cannot be reached now; retry with backoff.
     #[error("coordinator unavailable: {0}")]
@@ -20,6 +20,12 @@ pub enum SourceError {
     /// The coordinator refused the request as invalid.
     #[error("the coordinator refused the request: {0}")]
     Rejected(String),
+    /// The evaluation spec received does not decode or does not match its hash.
+    #[error("the coordinator's evaluation spec is unusable: {0}")]
+    BadSpec(#[from] crate::task::SpecError),
+    /// The occupancy centroids received are malformed.
+    #[error("the coordinator's occupancy centroids are unusable: {0}")]
+    BadCentroids(#[from] elites_common::cvt::CvtError),
     /// A message exceeded a size limit; the text says whose.
     #[error("{0}")]
     TooLarge(String),
