@@ -1,0 +1,249 @@
+//! Tests of loading, overriding and validating configurations.
+
+#[test]
+fn oversized_descriptors_and_bad_sinkhorn_parameters_are_refused_by_key() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/ant_trap.toml");
+    let set = |kv: &[&str]| kv.iter().map(|s| (*s).to_owned()).collect::<Vec<_>>();
+    let err = super::RunConfig::load(&path, &set(&["descriptor.kind=signature"]))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("archive.cvt_samples") && err.contains("dimension 52059"),
+        "{err}"
+    );
+    // Fewer samples at depth 2 fit.
+    super::RunConfig::load(
+        &path,
+        &set(&["descriptor.kind=signature", "descriptor.signature_depth=2"]),
+    )
+    .unwrap();
+    let err = super::RunConfig::load(
+        &path,
+        &set(&[
+            "descriptor.kind=occupancy_sinkhorn",
+            "descriptor.sinkhorn_reg=-1",
+        ]),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("occupancy_sinkhorn"), "{err}");
+}
+
+#[test]
+fn every_shipped_config_loads_and_validates() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            if let Err(e) = super::RunConfig::load(&path, &[]) {
+                panic!("{}: {e}", path.display());
+            }
+            names.push(path.file_stem().unwrap().to_string_lossy().into_owned());
+        }
+    }
+    names.sort();
+    for expected in [
+        "ant_maze",
+        "ant_trap",
+        "cart_pole",
+        "square_maze",
+        "walker2d",
+    ] {
+        assert!(
+            names.iter().any(|n| n == expected),
+            "configs/{expected}.toml"
+        );
+    }
+}
+
+use super::*;
+
+const SMALL: &str = r#"
+seed = 3
+generations = 5
+[env]
+name = "point_maze"
+[archive]
+cells = 10
+cvt_samples = 100
+"#;
+
+#[test]
+fn defaults_follow_the_thesis() {
+    let c = RunConfig::parse("", "empty", &[]).unwrap();
+    assert_eq!(c.archive.cells, 1000);
+    assert_eq!(c.archive.cvt_samples, 50_000);
+    assert_eq!(c.descriptor.occupancy_centroids, 500);
+    assert_eq!(c.emitter.batch_size, 128);
+    assert_eq!(c.emitter.iso_sigma, 0.05);
+    assert_eq!(c.emitter.line_sigma, 0.1);
+    assert_eq!(c.policy.hidden, vec![16, 16]);
+}
+
+#[test]
+fn unknown_key_is_named() {
+    let err = RunConfig::parse("[emitter]\nisosigma = 0.1\n", "t", &[]).unwrap_err();
+    assert!(err.to_string().contains("emitter.isosigma"), "{err}");
+    let err = RunConfig::parse("colour = 1\n", "t", &[]).unwrap_err();
+    assert!(err.to_string().contains("`colour`"), "{err}");
+}
+
+#[test]
+fn wrong_type_is_named() {
+    let err = RunConfig::parse("[archive]\ncells = \"many\"\n", "t", &[]).unwrap_err();
+    assert!(err.to_string().contains("archive.cells"), "{err}");
+}
+
+#[test]
+fn bad_value_is_named() {
+    let err = RunConfig::parse("[emitter]\nbatch_size = 0\n", "t", &[]).unwrap_err();
+    assert!(err.to_string().contains("emitter.batch_size"), "{err}");
+    let err = RunConfig::parse("[env]\nname = \"moon\"\n", "t", &[]).unwrap_err();
+    assert!(
+        err.to_string().contains("env.name") && err.to_string().contains("moon"),
+        "{err}"
+    );
+    let err = RunConfig::parse("[emitter]\niso_sigma = -1.0\n", "t", &[]).unwrap_err();
+    assert!(err.to_string().contains("emitter.iso_sigma"), "{err}");
+}
+
+#[test]
+fn env_parameters_are_checked_against_the_environment() {
+    let c = RunConfig::parse(
+        "[env]\nname = \"cart_pole\"\ngravity = 17.5\npole_half_length = 1.25\n",
+        "t",
+        &[],
+    )
+    .unwrap();
+    assert_eq!(c.env.gravity, Some(17.5));
+    assert_eq!(c.env.pole_half_length, Some(1.25));
+    let c = RunConfig::parse("[env]\nname = \"cart_pole\"\ngravity = 10\n", "t", &[]).unwrap();
+    assert_eq!(c.env.gravity, Some(10.0));
+    for (text, key, what) in [
+        (
+            "[env]\ngravity = 9.8\n",
+            "env.gravity",
+            "not a parameter of point_maze",
+        ),
+        (
+            "[env]\nname = \"cart_pole\"\ngravity = -9.8\n",
+            "env.gravity",
+            "greater than 0",
+        ),
+        (
+            "[env]\nname = \"cart_pole\"\npole_half_length = 0.0\n",
+            "env.pole_half_length",
+            "greater than 0",
+        ),
+        (
+            "[env]\nname = \"cart_pole\"\npole_half_length = nan\n",
+            "env.pole_half_length",
+            "greater than 0",
+        ),
+    ] {
+        let err = RunConfig::parse(text, "t", &[]).unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains(&format!("`{key}`")) && msg.contains(what),
+            "{msg}"
+        );
+    }
+}
+
+#[test]
+fn bad_pga_values_are_named() {
+    for (text, key) in [
+        ("[pga]\ntau = 1.5\n", "pga.tau"),
+        ("[pga]\nbatch_size = 0\n", "pga.batch_size"),
+        ("[pga]\npg_ratio = 2.0\n", "pga.pg_ratio"),
+        ("[pga]\nreplay_capacity = 0\n", "pga.replay_capacity"),
+        ("[pga]\ncritic_hidden = [16, 0]\n", "pga.critic_hidden"),
+        ("[pga]\ncritic_lr = -1e-3\n", "pga.critic_lr"),
+        ("[pga]\nenable = true\n", "pga.enable"),
+    ] {
+        let err = RunConfig::parse(text, "t", &[]).unwrap_err();
+        assert!(err.to_string().contains(key), "{text}: {err}");
+    }
+    let c = RunConfig::parse("[pga]\nenabled = true\n", "t", &[]).unwrap();
+    assert!(c.evaluation_spec().transitions);
+    assert_eq!(c.pga.pg_offspring(128), 64);
+    let off = RunConfig::parse("", "t", &[]).unwrap();
+    assert!(!off.evaluation_spec().transitions);
+    assert_eq!(off.pga.pg_offspring(128), 0);
+}
+
+#[test]
+fn syntax_error_is_reported() {
+    let err = RunConfig::parse("[emitter\n", "bad.toml", &[]).unwrap_err();
+    assert!(matches!(err, ConfigError::Syntax { .. }), "{err}");
+    assert!(err.to_string().contains("bad.toml"));
+}
+
+#[test]
+fn overrides_apply_and_validate() {
+    let c = RunConfig::parse(
+        SMALL,
+        "t",
+        &[
+            "emitter.iso_sigma=0.01".into(),
+            "descriptor.kind=final_xy".into(),
+            "seed=9".into(),
+        ],
+    )
+    .unwrap();
+    assert_eq!(c.emitter.iso_sigma, 0.01);
+    assert_eq!(c.descriptor.kind, DescriptorKind::FinalXy);
+    assert_eq!(c.seed, 9);
+    // `feet_contact` is a known kind, refused for an environment without feet.
+    let err = RunConfig::parse(SMALL, "t", &["descriptor.kind=feet_contact".into()]).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("descriptor feet_contact needs an environment that reports foot contacts"),
+        "{err}"
+    );
+    let c = RunConfig::parse(SMALL, "t", &["policy.hidden=[8, 4]".into()]).unwrap();
+    assert_eq!(c.policy.hidden, vec![8, 4]);
+    let err = RunConfig::parse(SMALL, "t", &["emitter.nope=1".into()]).unwrap_err();
+    assert!(err.to_string().contains("emitter.nope"), "{err}");
+    let err = RunConfig::parse(SMALL, "t", &["archive.cells=0".into()]).unwrap_err();
+    assert!(err.to_string().contains("archive.cells"), "{err}");
+    let err = RunConfig::parse(SMALL, "t", &["seed".into()]).unwrap_err();
+    assert!(matches!(err, ConfigError::BadOverride(_)));
+    let err = RunConfig::parse(SMALL, "t", &["seed.x=1".into()]).unwrap_err();
+    assert!(err.to_string().contains("seed"), "{err}");
+}
+
+#[test]
+fn overrides_beyond_i64_name_the_key_and_the_range() {
+    for (arg, key) in [
+        ("seed=18446744073709551615", "seed"),
+        ("generations=9223372036854775808", "generations"),
+        (
+            "emitter.batch_size=-99999999999999999999",
+            "emitter.batch_size",
+        ),
+        ("seed=1_000_000_000_000_000_000_000", "seed"),
+    ] {
+        let err = RunConfig::parse(SMALL, "t", &[arg.into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(&format!("`{key}`")) && err.contains("out of range"),
+            "{arg}: {err}"
+        );
+        assert!(!err.contains("invalid type"), "{arg}: {err}");
+    }
+    // The largest seed still fits; words stay strings.
+    let c = RunConfig::parse(SMALL, "t", &["seed=9223372036854775807".into()]).unwrap();
+    assert_eq!(c.seed, i64::MAX as u64);
+    let c = RunConfig::parse(SMALL, "t", &["descriptor.kind=final_xy".into()]).unwrap();
+    assert_eq!(c.descriptor.kind, DescriptorKind::FinalXy);
+}
+
+#[test]
+fn round_trips_through_toml() {
+    let c = RunConfig::parse(SMALL, "t", &[]).unwrap();
+    let again = RunConfig::parse(&c.to_toml().unwrap(), "t", &[]).unwrap();
+    assert_eq!(c, again);
+}
