@@ -7,17 +7,17 @@
 //! centroids, the genome and the task seed.
 //!
 //! With [`EvaluationSpec::transitions`] set, the evaluation also carries every step of its
-//! episodes, packed as described in [`crate::transition`].
+//! episodes, packed as described in [`crate::rl::transition`].
 
 use serde::{Deserialize, Serialize};
 
-use crate::cvt::Centroids;
-use crate::descriptor::{DescriptorAccumulator, DescriptorConfig, DescriptorError};
 use crate::env::{self, EnvConfig, EnvError, Environment};
-use crate::policy::{MlpLayout, Policy, PolicyConfig, PolicyError};
+use crate::qd::cvt::Centroids;
+use crate::qd::descriptor::{DescriptorAccumulator, DescriptorConfig, DescriptorError};
+use crate::rl::policy::{MlpLayout, Policy, PolicyConfig, PolicyError};
+use crate::rl::transition::TransitionLayout;
 use crate::rollout::{Episode, rollout};
 use crate::seed::{self, Stream};
-use crate::transition::TransitionLayout;
 
 /// Everything that defines how a genome is evaluated.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -31,7 +31,7 @@ pub struct EvaluationSpec {
     pub descriptor: DescriptorConfig,
     /// Episodes per evaluation (at least 1).
     pub episodes: u32,
-    /// Return packed transitions with the evaluation (see [`crate::transition`]).
+    /// Return packed transitions with the evaluation (see [`crate::rl::transition`]).
     ///
     /// Left out of the JSON when false, so the spec (and its content hash) of runs that do
     /// not ask for transitions is what it was before the field existed.
@@ -298,8 +298,8 @@ impl Evaluator {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::descriptor::DescriptorKind;
-    use crate::policy::init_genome;
+    use crate::qd::descriptor::DescriptorKind;
+    use crate::rl::policy::init_genome;
     use rand::Rng;
 
     /// `k` random occupancy centroids in `[-1, 1]^4` (PointMaze's state-action space).

@@ -8,7 +8,7 @@
 //! [`Environment::return_bounds`], [`Environment::observation_bounds`],
 //! [`Environment::position_range`]), the policy's action range
 //! ([`Policy::action_range`]), the rollout (every episode takes 1 to `episode_length`
-//! steps) and the way each descriptor is computed ([`crate::descriptor`]). f32 rounding
+//! steps) and the way each descriptor is computed ([`crate::qd::descriptor`]). f32 rounding
 //! is accounted for exactly where the computation allows it (a bound is rounded outward
 //! to f32 once; sums and means of values inside f32 bounds stay inside them, rounding
 //! being monotone) and with proven slack elsewhere.
@@ -53,9 +53,9 @@ pub use invalid::InvalidEvaluation;
 
 use crate::env::{self, Environment};
 use crate::evaluation::{EvalError, Evaluation, EvaluationSpec};
-use crate::policy::{MlpLayout, Policy};
-use crate::rounding;
-use crate::transition::TransitionLayout;
+use crate::kernels::rounding;
+use crate::rl::policy::{MlpLayout, Policy};
+use crate::rl::transition::TransitionLayout;
 use descriptor::DescriptorBounds;
 use transitions::TransitionBounds;
 

@@ -2,29 +2,28 @@
 //!
 //! Everything that decides the results of a run is a pure function of
 //! (config, run seed, generation, task index) and lives here.
+//!
+//! Modules are grouped by role: [`kernels`] (SIMD dispatch, products, element-wise
+//! functions; the crate's intrinsics), [`distance`] (OT, Sinkhorn, DTW, signatures),
+//! [`qd`] (CVT, archive, metrics, emitters, descriptors), [`rl`] (policy, networks, TD3,
+//! replay), [`env`](mod@env) (environments); evaluation (rollouts, traces, result checks) and the
+//! shared vocabulary (ids, leases, seeds) stay at the root. Every module is also
+//! re-exported at the root under its old flat path (e.g. `elites_common::archive`).
 
-pub mod archive;
-pub mod cvt;
-pub mod descriptor;
-pub mod dtw;
-pub mod emitter;
+pub mod distance;
 pub mod env;
 pub mod evaluation;
 pub mod evaluation_bounds;
 pub mod ids;
+pub mod kernels;
 pub mod lease;
-pub mod linalg;
-pub mod metrics;
-pub mod nn;
-pub mod normal;
-pub mod ot;
-pub mod policy;
-pub mod replay;
+pub mod qd;
+pub mod rl;
 pub mod rollout;
-pub mod rounding;
 pub mod seed;
-pub mod signature;
-pub mod sinkhorn;
-pub mod td3;
 pub mod trace;
-pub mod transition;
+
+pub use distance::{dtw, ot, signature, sinkhorn};
+pub use kernels::{linalg, rounding};
+pub use qd::{archive, cvt, descriptor, emitter, metrics};
+pub use rl::{nn, normal, policy, replay, td3, transition};

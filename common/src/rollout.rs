@@ -1,7 +1,7 @@
 //! Rollout: one episode of a policy in an environment, recorded into reusable buffers.
 
 use crate::env::Environment;
-use crate::policy::{Policy, PolicyError};
+use crate::rl::policy::{Policy, PolicyError};
 
 /// A recorded episode of `len()` steps.
 ///
@@ -210,7 +210,7 @@ fn play<E>(
 pub(crate) mod tests {
     use super::*;
     use crate::env::{EnvConfig, make};
-    use crate::policy::{MlpLayout, PolicyConfig, init_genome};
+    use crate::rl::policy::{MlpLayout, PolicyConfig, init_genome};
     use crate::seed;
 
     fn setup() -> (Box<dyn Environment>, Policy, Vec<f32>) {

@@ -10,11 +10,11 @@
 
 use serde::Serialize;
 
-use crate::cvt::Centroids;
-use crate::descriptor::{DescriptorAccumulator, DescriptorError};
 use crate::env;
 use crate::evaluation::{EvalError, EvaluationSpec};
-use crate::policy::{MlpLayout, Policy, PolicyError};
+use crate::qd::cvt::Centroids;
+use crate::qd::descriptor::{DescriptorAccumulator, DescriptorError};
+use crate::rl::policy::{MlpLayout, Policy, PolicyError};
 use crate::rollout::{Episode, rollout, rollout_actions};
 
 /// What chooses the actions of a traced episode.
@@ -212,10 +212,10 @@ impl Trace {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::descriptor::{DescriptorConfig, DescriptorKind};
     use crate::env::EnvConfig;
     use crate::evaluation::Evaluator;
     use crate::evaluation::tests::{genome, occupancy};
+    use crate::qd::descriptor::{DescriptorConfig, DescriptorKind};
     use crate::seed::{self, Stream};
 
     fn with_kind(kind: DescriptorKind) -> EvaluationSpec {

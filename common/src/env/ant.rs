@@ -60,7 +60,7 @@ use rapier3d::prelude::{Pose, SharedShape, Vector};
 
 use super::articulation::{Articulation, Builder, HingeSpec, Part, Physics};
 use super::{Environment, Step};
-use crate::rounding;
+use crate::kernels::rounding;
 
 /// Registry name of the plain ant, the same task as [`UNI`].
 pub const NAME: &str = "ant";

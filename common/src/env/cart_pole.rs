@@ -56,7 +56,7 @@
 use rand::Rng;
 
 use super::{EnvError, Environment, ParameterProblem, Step};
-use crate::rounding;
+use crate::kernels::rounding;
 use crate::seed;
 
 /// Registry name.

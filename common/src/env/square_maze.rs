@@ -53,7 +53,7 @@ use rapier3d::prelude::{
 };
 
 use super::{EnvError, Environment, ParameterProblem, Step};
-use crate::rounding;
+use crate::kernels::rounding;
 use crate::seed;
 
 /// Registry name.

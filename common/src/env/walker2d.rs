@@ -43,7 +43,7 @@ use rapier3d::prelude::{Pose, SharedShape, Vector};
 
 use super::articulation::{Articulation, Builder, HingeSpec, Part, Physics};
 use super::{Environment, Step};
-use crate::rounding;
+use crate::kernels::rounding;
 
 /// Registry name.
 pub const NAME: &str = "walker2d_uni";

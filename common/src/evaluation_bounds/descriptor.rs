@@ -1,8 +1,8 @@
 //! The values each descriptor kind can take in an environment, and their check.
 
 use super::{InvalidEvaluation, mean_range};
-use crate::descriptor::{DescriptorConfig, DescriptorKind};
 use crate::env::Environment;
+use crate::qd::descriptor::{DescriptorConfig, DescriptorKind};
 
 /// Added to (subtracted from) `libm::tanhf` of a bound: `tanhf` is within a few ulp of
 /// `tanh` (at most `6e-8` each in `[-1, 1]`) but not proven monotone, so an input inside

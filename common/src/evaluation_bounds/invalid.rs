@@ -1,6 +1,6 @@
 //! Why a reported [`crate::evaluation::Evaluation`] cannot be an honest one.
 
-use crate::transition::{Column, TransitionError};
+use crate::rl::transition::{Column, TransitionError};
 
 /// A defect of a reported evaluation that no honest evaluation of its spec has; each
 /// message names the value, its position and the bound it breaks.

@@ -1,12 +1,12 @@
 use super::*;
-use crate::cvt::Centroids;
-use crate::descriptor::{DescriptorConfig, DescriptorKind};
 use crate::env::EnvConfig;
 use crate::evaluation::Evaluator;
-use crate::policy::{Init, PolicyConfig, init_genome};
+use crate::qd::cvt::Centroids;
+use crate::qd::descriptor::{DescriptorConfig, DescriptorKind};
+use crate::rl::policy::{Init, PolicyConfig, init_genome};
+use crate::rl::transition::Column;
 use crate::rollout::{Episode, rollout_actions};
 use crate::seed;
-use crate::transition::Column;
 use proptest::prelude::*;
 use rand::Rng;
 

@@ -1,7 +1,7 @@
 //! The packed transitions an honest evaluation can return, and their check.
 
 use super::InvalidEvaluation;
-use crate::transition::TransitionLayout;
+use crate::rl::transition::TransitionLayout;
 
 /// Bounds of every column of a transition row, and the episode structure of the rows.
 #[derive(Debug, Clone)]

@@ -239,7 +239,7 @@ impl TransitionLayout {
 mod tests {
     use super::*;
     use crate::env::{EnvConfig, make};
-    use crate::policy::{MlpLayout, Policy, PolicyConfig, init_genome};
+    use crate::rl::policy::{MlpLayout, Policy, PolicyConfig, init_genome};
     use crate::rollout::rollout;
     use crate::seed;
     use proptest::prelude::*;

@@ -1,104 +1,11 @@
 //! The MAP-Elites archive over a centroidal Voronoi tessellation (Definition 30).
 
-use crate::cvt::{Centroids, Metric};
 use crate::ids::CellIndex;
-use crate::metrics::ArchiveMetrics;
-use crate::sinkhorn::{self, CostMatrix, SinkhornConfig};
+pub use crate::qd::cell_rule::CellRule;
+use crate::qd::cvt::Centroids;
+pub use crate::qd::elite::{ArchiveError, Elite, EliteField, InvalidElite};
+use crate::qd::metrics::ArchiveMetrics;
 use sha2::{Digest, Sha256};
-use std::fmt;
-use std::sync::Arc;
-
-/// How the archive finds the cell of a descriptor.
-#[derive(Debug, Clone)]
-pub enum CellRule {
-    /// The nearest centroid under a metric ([`Centroids::nearest`]).
-    Metric(Metric),
-    /// The nearest centroid under the Sinkhorn distance between occupancy histograms
-    /// (thesis Section 6.1.4): the transport cost `<P, C>` of the entropic plan, with `C`
-    /// the distances between the occupancy centroids, found by [`sinkhorn::nearest_batch`]
-    /// (exact with respect to the computed costs, ties to the lowest index; in parallel,
-    /// the same on any number of threads).
-    Sinkhorn {
-        /// Ground cost between occupancy bins.
-        cost: Arc<CostMatrix>,
-        /// Iteration parameters.
-        config: SinkhornConfig,
-    },
-}
-
-impl PartialEq for CellRule {
-    fn eq(&self, other: &Self) -> bool {
-        match (self, other) {
-            (Self::Metric(a), Self::Metric(b)) => a == b,
-            (
-                Self::Sinkhorn { cost, config },
-                Self::Sinkhorn {
-                    cost: other_cost,
-                    config: other_config,
-                },
-            ) => {
-                config == other_config
-                    && cost.rows() == other_cost.rows()
-                    && cost.as_slice() == other_cost.as_slice()
-            }
-            _ => false,
-        }
-    }
-}
-
-impl From<Metric> for CellRule {
-    fn from(metric: Metric) -> Self {
-        Self::Metric(metric)
-    }
-}
-
-impl CellRule {
-    /// The cell of each row of `flat` (rows of `centroids.dim()` values).
-    pub fn nearest_batch(
-        &self,
-        centroids: &Centroids,
-        flat: &[f32],
-    ) -> Result<Vec<usize>, ArchiveError> {
-        match self {
-            Self::Metric(metric) => Ok(centroids.nearest_batch(flat, *metric)),
-            Self::Sinkhorn { cost, config } => {
-                let dim = centroids.dim();
-                let queries: Vec<&[f32]> = flat.chunks_exact(dim).collect();
-                let rows: Vec<&[f32]> = (0..centroids.len()).map(|i| centroids.row(i)).collect();
-                let found =
-                    sinkhorn::nearest_batch(&queries, &rows, cost, config).map_err(|e| {
-                        ArchiveError::CellSearch {
-                            reason: e.to_string(),
-                        }
-                    })?;
-                Ok(found.into_iter().map(|o| o.index).collect())
-            }
-        }
-    }
-
-    /// The cell of one descriptor.
-    pub fn nearest(&self, centroids: &Centroids, x: &[f32]) -> Result<usize, ArchiveError> {
-        match self {
-            Self::Metric(metric) => Ok(centroids.nearest(x, *metric)),
-            Self::Sinkhorn { .. } => Ok(self.nearest_batch(centroids, x)?[0]),
-        }
-    }
-}
-
-/// A solution stored in a cell.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Elite {
-    /// Policy parameters.
-    pub genome: Vec<f32>,
-    /// Episode return.
-    pub fitness: f32,
-    /// Behaviour descriptor; its length is the archive's dimension.
-    pub descriptor: Vec<f32>,
-    /// Whether the episode reached the goal; `None` for environments without a goal.
-    pub reached_goal: Option<bool>,
-    /// Generation that produced the elite (0 is the initial population).
-    pub generation: u64,
-}
 
 /// What an insertion did, ordered `NotAdded < Improved < New`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -120,58 +27,6 @@ pub struct Insertion {
     pub status: AddStatus,
 }
 
-/// The part of an elite that failed validation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum EliteField {
-    /// The fitness.
-    Fitness,
-    /// A descriptor value.
-    Descriptor,
-    /// A genome value.
-    Genome,
-}
-
-impl fmt::Display for EliteField {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Self::Fitness => "fitness",
-            Self::Descriptor => "descriptor",
-            Self::Genome => "genome",
-        })
-    }
-}
-
-/// Why an elite cannot enter the archive.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum InvalidElite {
-    /// The descriptor does not have the archive's dimension.
-    #[error("descriptor has {actual} values, the archive's dimension is {expected}")]
-    DescriptorLength { expected: usize, actual: usize },
-    /// A value is NaN or infinite.
-    #[error("{field} value {index} is not finite")]
-    NotFinite { field: EliteField, index: usize },
-}
-
-/// Errors of the archive; on error nothing was changed.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum ArchiveError {
-    /// A row of a batch is invalid.
-    #[error("batch row {row}: {reason}")]
-    InvalidRow { row: usize, reason: InvalidElite },
-    /// An elite to restore is invalid.
-    #[error("elite restored into cell {cell}: {reason}")]
-    InvalidRestore {
-        cell: CellIndex,
-        reason: InvalidElite,
-    },
-    /// The cell does not exist.
-    #[error("cell {cell} is out of range: the archive has {cells} cells")]
-    CellOutOfRange { cell: CellIndex, cells: usize },
-    /// The cell search failed (a Sinkhorn input it could not use).
-    #[error("cannot find the cells of the batch: {reason}")]
-    CellSearch { reason: String },
-}
-
 /// An archive of at most one elite per centroid of a CVT.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Archive {
@@ -182,7 +37,7 @@ pub struct Archive {
 }
 
 impl Archive {
-    /// An empty archive over `centroids`, finding cells with `rule` (a [`Metric`] or a
+    /// An empty archive over `centroids`, finding cells with `rule` (a [`Metric`](crate::qd::cvt::Metric) or a
     /// [`CellRule`]).
     pub fn new(centroids: Centroids, rule: impl Into<CellRule>) -> Self {
         let cells = vec![None; centroids.len()];
@@ -364,12 +219,15 @@ fn validate(e: &Elite, dim: usize) -> Result<(), InvalidElite> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::distance::sinkhorn::{CostMatrix, SinkhornConfig};
+    use crate::qd::cvt::Metric;
     use proptest::prelude::*;
+    use std::sync::Arc;
 
     #[test]
     fn sinkhorn_cells_are_the_argmin_of_the_sinkhorn_costs() {
-        use crate::cvt::sample_dirichlet_ones;
-        use crate::sinkhorn::{Sinkhorn, all_costs};
+        use crate::distance::sinkhorn::{Sinkhorn, all_costs};
+        use crate::qd::cvt::sample_dirichlet_ones;
         let mut rng = crate::seed::rng(5);
         let bins = 12;
         // Occupancy centroids on a circle; the ground cost is their distances.

@@ -15,7 +15,7 @@
 //! Transcendental functions come from `libm`, so that forward passes are bit-identical on
 //! every machine.
 
-use crate::normal::Gaussian;
+use crate::rl::normal::Gaussian;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 

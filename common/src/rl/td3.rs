@@ -21,11 +21,11 @@
 //! Actions inside the learner are in `[-1, 1]` (the `tanh` output of the actor); the
 //! replay buffer maps stored actions from the environment's box onto it.
 
-use crate::linalg;
-use crate::nn::{Adam, AdamState, Cache, Mlp, Output, soft_update};
-use crate::normal::Gaussian;
-use crate::policy::{Init, MlpLayout, PolicyConfig, PolicyError, init_genome};
-use crate::replay::{Batch, ReplayBuffer};
+use crate::kernels::linalg;
+use crate::rl::nn::{Adam, AdamState, Cache, Mlp, Output, soft_update};
+use crate::rl::normal::Gaussian;
+use crate::rl::policy::{Init, MlpLayout, PolicyConfig, PolicyError, init_genome};
+use crate::rl::replay::{Batch, ReplayBuffer};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 

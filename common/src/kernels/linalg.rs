@@ -217,7 +217,7 @@ macro_rules! multiversion {
         $(#[$attr:meta])*
         $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? { all => $body:expr $(,)? }
     ) => {
-        $crate::linalg::multiversion! {
+        $crate::kernels::linalg::multiversion! {
             $(#[$attr])*
             $vis fn $name($($arg: $ty),*) $(-> $ret)? {
                 avx512 => $body,
@@ -240,7 +240,7 @@ macro_rules! multiversion {
         // The only unsafe code: calling a `#[target_feature]` function, after checking
         // that the CPU has the feature.
         #[allow(unsafe_code, clippy::too_many_arguments)]
-        $vis fn $name(isa: $crate::linalg::Isa, $($arg: $ty),*) $(-> $ret)? {
+        $vis fn $name(isa: $crate::kernels::linalg::Isa, $($arg: $ty),*) $(-> $ret)? {
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx512f,fma")]
@@ -252,7 +252,7 @@ macro_rules! multiversion {
                 #[target_feature(enable = "avx")]
                 #[allow(clippy::too_many_arguments)]
                 fn avx($($arg: $ty),*) $(-> $ret)? { $avx }
-                if isa >= $crate::linalg::Isa::Avx512
+                if isa >= $crate::kernels::linalg::Isa::Avx512
                     && std::arch::is_x86_feature_detected!("avx512f")
                     && std::arch::is_x86_feature_detected!("fma")
                 {
@@ -261,14 +261,14 @@ macro_rules! multiversion {
                     // function requires; the function itself is safe code.
                     return unsafe { avx512($($arg),*) };
                 }
-                if isa >= $crate::linalg::Isa::Avx2
+                if isa >= $crate::kernels::linalg::Isa::Avx2
                     && std::arch::is_x86_feature_detected!("avx2")
                     && std::arch::is_x86_feature_detected!("fma")
                 {
                     // SAFETY: the CPU supports AVX2 and FMA (checked just above); see above.
                     return unsafe { avx2($($arg),*) };
                 }
-                if isa >= $crate::linalg::Isa::Avx && std::arch::is_x86_feature_detected!("avx") {
+                if isa >= $crate::kernels::linalg::Isa::Avx && std::arch::is_x86_feature_detected!("avx") {
                     // SAFETY: the CPU supports AVX (checked just above); see above.
                     return unsafe { avx($($arg),*) };
                 }

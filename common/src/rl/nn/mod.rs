@@ -1,12 +1,12 @@
 //! Neural-network kernels for the learner: batched MLP forward and backward passes,
 //! Adam, and soft target updates.
 //!
-//! Parameters are one flat `f32` vector in the genome layout of [`crate::policy`]: per
+//! Parameters are one flat `f32` vector in the genome layout of [`crate::rl::policy`]: per
 //! layer, the weights `[n_in][n_out]` row-major, then the `n_out` biases. A policy genome
 //! is therefore directly the parameter vector of the actor network, and an improved actor
 //! is directly an offspring genome.
 //!
-//! The passes are written on [`crate::linalg::product`]: a batch of `b` rows through a
+//! The passes are written on [`crate::kernels::linalg::product`]: a batch of `b` rows through a
 //! layer is one `b x n_in x n_out` product, its backward pass two more. Buffers live in a
 //! [`Cache`] that is sized once, so steady-state passes do not allocate. Every kernel
 //! (products, `tanh`, Adam, soft updates) computes each element with the same sequence
@@ -16,7 +16,7 @@
 mod adam;
 mod mlp;
 
-use crate::linalg::{Isa, multiversion};
+use crate::kernels::linalg::{Isa, multiversion};
 
 pub use adam::{Adam, AdamState};
 pub use mlp::{Cache, Mlp, Output};

@@ -18,7 +18,7 @@
 //! tolerance (the sums are the same in exact arithmetic, in another order).
 
 use super::{CHECK_EVERY, CostMatrix, LINEAR_RELAX, Overrelaxation, SAFE_EXPONENT, SinkhornConfig};
-use crate::linalg::{Isa, exp_in_place, multiversion};
+use crate::kernels::linalg::{Isa, exp_in_place, multiversion};
 
 /// Targets per register tile (the padded width of the scaling matrices).
 const NB: usize = 32;

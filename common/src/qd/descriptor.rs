@@ -9,7 +9,7 @@
 //! * [`DescriptorKind::OccupancySinkhorn`]: the same histogram, compared in the archive
 //!   with the Sinkhorn distance (thesis Section 6.1.4): the transport cost of the
 //!   entropic plan whose ground cost is the Euclidean distance between occupancy
-//!   centroids ([`crate::sinkhorn`]; `descriptor.sinkhorn_reg`, `sinkhorn_tol`,
+//!   centroids ([`crate::distance::sinkhorn`]; `descriptor.sinkhorn_reg`, `sinkhorn_tol`,
 //!   `sinkhorn_max_iter`, POT's defaults 0.05, 1e-9 and 1000).
 //! * [`DescriptorKind::FinalXy`]: the environment's position after the last step, averaged
 //!   over episodes.
@@ -33,7 +33,7 @@
 //! * [`DescriptorKind::Signature`]: the signature of depth `k` (`descriptor.signature_depth`,
 //!   thesis Section 4.1.4) of the piecewise-linear path through the `tanh`-squashed
 //!   state-action pairs `(tanh(s_t), tanh(a_t))`, `t = 0..|tau|`, in iisignature's layout
-//!   without the level-0 term ([`crate::signature`]); the mean over episodes (thesis Table
+//!   without the level-0 term ([`crate::distance::signature`]); the mean over episodes (thesis Table
 //!   4.1, "Mean of Signatures"). Its nominal box, where the archive's CVT samples, is
 //!   `[-2^j/j!, 2^j/j!]` for the entries of level `j`: the range of a path in `[-1, 1]^d`
 //!   monotone in every coordinate. Other paths can leave it, which only puts them in the
@@ -49,13 +49,13 @@ use serde::{Deserialize, Serialize};
 
 use std::sync::Arc;
 
-use crate::archive::CellRule;
-use crate::cvt::{Centroids, Metric};
+use crate::distance::signature::{SignatureError, SignatureWorkspace, signature_len};
+use crate::distance::sinkhorn::{CostMatrix, SinkhornConfig};
 use crate::env::Environment;
+use crate::qd::cell_rule::CellRule;
+use crate::qd::cvt::{Centroids, Metric};
 use crate::rollout::Episode;
 use crate::seed::{self, Stream};
-use crate::signature::{SignatureError, SignatureWorkspace, signature_len};
-use crate::sinkhorn::{CostMatrix, SinkhornConfig};
 
 /// Which behavioural descriptor to compute.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -119,19 +119,19 @@ pub struct DescriptorConfig {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub signature_depth: Option<usize>,
     /// Entropic regularisation of `occupancy_sinkhorn`; `None` is
-    /// [`crate::sinkhorn::DEFAULT_REG`] (left out of the JSON).
+    /// [`crate::distance::sinkhorn::DEFAULT_REG`] (left out of the JSON).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sinkhorn_reg: Option<f64>,
     /// Stopping threshold of `occupancy_sinkhorn` on the marginal violation; `None` is
-    /// [`crate::sinkhorn::DEFAULT_TOL`].
+    /// [`crate::distance::sinkhorn::DEFAULT_TOL`].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sinkhorn_tol: Option<f64>,
     /// Iteration cap of `occupancy_sinkhorn`; `None` is
-    /// [`crate::sinkhorn::DEFAULT_MAX_ITER`].
+    /// [`crate::distance::sinkhorn::DEFAULT_MAX_ITER`].
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sinkhorn_max_iter: Option<usize>,
     /// Whether `occupancy_sinkhorn` over-relaxes its scaling updates; `None` is `true`
-    /// (see [`crate::sinkhorn`]).
+    /// (see [`crate::distance::sinkhorn`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sinkhorn_overrelaxation: Option<bool>,
 }
@@ -482,7 +482,7 @@ const PAD: i32 = i32::MAX;
 ///
 /// The result is exactly that of the definition, `Centroids::nearest(x, Metric::L2)`:
 /// squared distances are summed over coordinates in increasing order from zero, like
-/// [`crate::cvt::distance`], and ties go to the lowest index. Skipping is exact too: the
+/// [`crate::qd::cvt::distance`], and ties go to the lowest index. Skipping is exact too: the
 /// box bound is the same sum over per-coordinate gaps that are, after rounding, no larger
 /// than any member's own differences, and rounding is monotone, so the bound never exceeds
 /// the computed distance of a centroid in the box; a block is skipped only when its bound
@@ -1432,7 +1432,7 @@ mod tests {
         first_seed: u64,
     ) -> (Box<dyn Environment>, [Episode; 2]) {
         use crate::env::{EnvConfig, make};
-        use crate::policy::{MlpLayout, Policy, PolicyConfig, init_genome};
+        use crate::rl::policy::{MlpLayout, Policy, PolicyConfig, init_genome};
         use crate::rollout::rollout;
         let mut env = make(&EnvConfig::default()).unwrap();
         let layout = MlpLayout::new(2, &[8], 2).unwrap();

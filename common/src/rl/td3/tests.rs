@@ -1,6 +1,6 @@
 use super::*;
+use crate::rl::transition::TransitionLayout;
 use crate::seed;
-use crate::transition::TransitionLayout;
 
 fn random(n: usize, rng: &mut impl Rng) -> Vec<f32> {
     (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect()

@@ -1,6 +1,6 @@
 //! A batched multi-layer perceptron: ReLU hidden layers, `tanh` or linear output.
 //!
-//! Every product runs on [`crate::linalg::product`] (machine-independent results):
+//! Every product runs on [`crate::kernels::linalg::product`] (machine-independent results):
 //!
 //! - forward, per layer: `Y = X W + b` (bias as the initial value, ReLU fused into the
 //!   stores);
@@ -17,8 +17,8 @@
 //! are copied into zero-padded scratch, and the outputs, input gradients and narrow
 //! weight gradients are compacted at the end.
 
-use crate::linalg::{self, NR, Op, Product, padded};
-use crate::policy::MlpLayout;
+use crate::kernels::linalg::{self, NR, Op, Product, padded};
+use crate::rl::policy::MlpLayout;
 
 /// The output layer's activation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -30,7 +30,7 @@ pub enum Output {
 }
 
 /// Shapes of an MLP and where each layer's weights and biases sit in the flat
-/// parameter vector (the genome layout of [`crate::policy`]).
+/// parameter vector (the genome layout of [`crate::rl::policy`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mlp {
     layout: MlpLayout,
@@ -559,7 +559,7 @@ fn layer_gradient(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::{Policy, PolicyConfig, init_genome};
+    use crate::rl::policy::{Policy, PolicyConfig, init_genome};
     use crate::seed;
     use rand::Rng;
 

@@ -6,8 +6,8 @@
 //! from the last `capacity` rows (with their insertion numbers) samples exactly like the
 //! original. Sampling draws slots uniformly from the filled ones.
 
-use crate::linalg;
-use crate::transition::TransitionLayout;
+use crate::kernels::linalg;
+use crate::rl::transition::TransitionLayout;
 use rand::Rng;
 
 /// Errors of the replay buffer.

@@ -1,8 +1,8 @@
 //! Emitters: how offspring genomes are made from the archive.
 
-use crate::archive::{Archive, Elite};
 use crate::ids::CellIndex;
-use crate::normal::Gaussian;
+use crate::qd::archive::{Archive, Elite};
+use crate::rl::normal::Gaussian;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -133,7 +133,7 @@ impl IsoLineEmitter {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cvt::{Centroids, Metric};
+    use crate::qd::cvt::{Centroids, Metric};
     use crate::seed;
 
     fn archive(genomes: &[Vec<f32>]) -> Archive {

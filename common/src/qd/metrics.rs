@@ -1,6 +1,6 @@
 //! Summary statistics of an archive.
 
-use crate::archive::Elite;
+use crate::qd::elite::Elite;
 use serde::{Deserialize, Serialize};
 
 /// Quality-diversity statistics of an archive at one moment.

@@ -63,7 +63,7 @@ use std::fmt;
 use rayon::prelude::*;
 use thiserror::Error;
 
-use crate::linalg::{Isa, exp_in_place, multiversion};
+use crate::kernels::linalg::{Isa, exp_in_place, multiversion};
 
 mod batch;
 
