@@ -18,7 +18,7 @@
 //! the band before it in the previous two steps (a skewed wavefront of at most `n + 15`
 //! steps). Each cell still does the textbook operations in the textbook order (cost summed
 //! over coordinates in order, then `c + min` of the same three neighbours), so the value
-//! is bit for bit that of the plain row loop, on every SIMD level ([`crate::kernels::linalg::Isa`]).
+//! is bit for bit that of the plain row loop, on every SIMD level ([`crate::kernels::dispatch::Isa`]).
 //! On the 2-core AVX-512 Xeon of `bench/README.md`, two 500 x 4 series take about 1.0 ns
 //! per cell with L2 (half of it the `sqrt` of every cell) and 0.45 ns with L1; the former
 //! two-row loop took 2.4 to 3.6 ns.
@@ -40,7 +40,7 @@
 //! Table 4.1 "Mean of Episodes": the mean of each time step over the episodes, which
 //! needs episodes of equal length): [`mean_episode`].
 
-use crate::kernels::linalg::{Isa, multiversion};
+use crate::kernels::dispatch::{Isa, multiversion};
 
 /// Errors of DTW and FastDTW.
 #[derive(Debug, Clone, thiserror::Error, PartialEq, Eq)]
@@ -1029,7 +1029,7 @@ mod tests {
             let want = naive_dtw(x, y, metric);
             let mut ws = DtwWorkspace::new();
             for isa in Isa::available() {
-                let got = crate::kernels::linalg::with_isa_cap(isa, || ws.dtw(x, y, metric))?;
+                let got = crate::kernels::dispatch::with_isa_cap(isa, || ws.dtw(x, y, metric))?;
                 prop_assert_eq!(got.to_bits(), want.to_bits(), "{:?} {} x {}", isa, x.len(), y.len());
             }
             let mut path = Vec::new();

@@ -63,7 +63,8 @@ use std::fmt;
 use rayon::prelude::*;
 use thiserror::Error;
 
-use crate::kernels::linalg::{Isa, exp_in_place, multiversion};
+use crate::kernels::dispatch::{Isa, multiversion};
+use crate::kernels::elementwise::exp_in_place;
 
 mod batch;
 

@@ -5,5 +5,7 @@
 //! operations whatever SIMD level the CPU has, so results are bit-identical across
 //! machines. The crate's `unsafe` (intrinsics) belongs here.
 
+pub mod dispatch;
+pub mod elementwise;
 pub mod linalg;
 pub mod rounding;

@@ -18,7 +18,8 @@
 //! tolerance (the sums are the same in exact arithmetic, in another order).
 
 use super::{CHECK_EVERY, CostMatrix, LINEAR_RELAX, Overrelaxation, SAFE_EXPONENT, SinkhornConfig};
-use crate::kernels::linalg::{Isa, exp_in_place, multiversion};
+use crate::kernels::dispatch::{Isa, multiversion};
+use crate::kernels::elementwise::exp_in_place;
 
 /// Targets per register tile (the padded width of the scaling matrices).
 const NB: usize = 32;

@@ -1,6 +1,6 @@
 //! The Adam optimiser (Kingma & Ba), as optax and PyTorch implement it.
 
-use crate::kernels::linalg::{Isa, multiversion};
+use crate::kernels::dispatch::{Isa, multiversion};
 use serde::{Deserialize, Serialize};
 
 /// First-moment decay.

@@ -17,6 +17,7 @@
 //! are copied into zero-padded scratch, and the outputs, input gradients and narrow
 //! weight gradients are compacted at the end.
 
+use crate::kernels::elementwise;
 use crate::kernels::linalg::{self, NR, Op, Product, padded};
 use crate::rl::policy::MlpLayout;
 
@@ -336,7 +337,7 @@ impl Mlp {
             &mut out[..batch * n_out]
         };
         if self.output == Output::Tanh {
-            linalg::tanh_in_place(y);
+            elementwise::tanh_in_place(y);
         }
         y
     }
@@ -678,10 +679,11 @@ mod tests {
                 mlp.backward(&params, &mut cache, &w, Some(&mut grad), Some(&mut dx));
                 [out, grad, dx].map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
             };
-            let want = linalg::with_isa_cap(linalg::Isa::Base, run);
-            for isa in linalg::Isa::available() {
+            let want =
+                crate::kernels::dispatch::with_isa_cap(crate::kernels::dispatch::Isa::Base, run);
+            for isa in crate::kernels::dispatch::Isa::available() {
                 assert!(
-                    linalg::with_isa_cap(isa, run) == want,
+                    crate::kernels::dispatch::with_isa_cap(isa, run) == want,
                     "{isa:?} {input} {hidden:?} {output}"
                 );
             }

@@ -16,7 +16,7 @@
 mod adam;
 mod mlp;
 
-use crate::kernels::linalg::{Isa, multiversion};
+use crate::kernels::dispatch::{Isa, multiversion};
 
 pub use adam::{Adam, AdamState};
 pub use mlp::{Cache, Mlp, Output};
