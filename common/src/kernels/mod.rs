@@ -7,5 +7,6 @@
 
 pub mod dispatch;
 pub mod elementwise;
+pub mod gemm;
 pub mod linalg;
 pub mod rounding;

@@ -8,7 +8,7 @@
 //!
 //! - the blocked kernel lays centroids out in groups of 16 and sums each lane in
 //!   the same order as [`distance`], so its values are bit-identical;
-//! - the GEMM kernel (L2, `||x||^2 - 2 x.c + ||c||^2` through [`crate::kernels::linalg::gemm`])
+//! - the GEMM kernel (L2, `||x||^2 - 2 x.c + ||c||^2` through [`crate::kernels::gemm::gemm`])
 //!   and the sparse kernel (only the non-zero coordinates of `x`, with precomputed norms)
 //!   are used as filters: every centroid whose filtered value is within a rigorous
 //!   floating-point error bound of the smallest one is re-measured with [`distance`],
@@ -20,7 +20,7 @@
 //! in a fixed order. So all results are pure functions of the inputs (and seed),
 //! independent of the thread count, the scheduling and the machine.
 
-use crate::kernels::linalg::Op;
+use crate::kernels::gemm::Op;
 use rand::Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -624,7 +624,7 @@ fn min_fast(v: &[f32]) -> f32 {
 
 /// `out (m x n) = a (m x k) * b^T` where `b` is `n x k`, all row-major.
 fn gemm_abt(a: &[f32], m: usize, k: usize, b: &[f32], n: usize, out: &mut [f32]) {
-    crate::kernels::linalg::gemm(m, k, n, 1.0, a, Op::N, b, Op::T, 0.0, out);
+    crate::kernels::gemm::gemm(m, k, n, 1.0, a, Op::N, b, Op::T, 0.0, out);
 }
 
 // ---------------------------------------------------------------------------------------

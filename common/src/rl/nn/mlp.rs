@@ -18,7 +18,8 @@
 //! weight gradients are compacted at the end.
 
 use crate::kernels::elementwise;
-use crate::kernels::linalg::{self, NR, Op, Product, padded};
+use crate::kernels::gemm::Op;
+use crate::kernels::linalg::{self, NR, Product, padded};
 use crate::rl::policy::MlpLayout;
 
 /// The output layer's activation.
