@@ -1,6 +1,6 @@
 //! A batched multi-layer perceptron: ReLU hidden layers, `tanh` or linear output.
 //!
-//! Every product runs on [`crate::linalg::product`] (machine-independent results):
+//! Every product runs on [`crate::kernels::linalg::product`] (machine-independent results):
 //!
 //! - forward, per layer: `Y = X W + b` (bias as the initial value, ReLU fused into the
 //!   stores);
@@ -17,8 +17,10 @@
 //! are copied into zero-padded scratch, and the outputs, input gradients and narrow
 //! weight gradients are compacted at the end.
 
-use crate::linalg::{self, NR, Op, Product, padded};
-use crate::policy::MlpLayout;
+use crate::kernels::elementwise;
+use crate::kernels::gemm::Op;
+use crate::kernels::linalg::{self, NR, Product, padded};
+use crate::rl::policy::MlpLayout;
 
 /// The output layer's activation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -30,7 +32,7 @@ pub enum Output {
 }
 
 /// Shapes of an MLP and where each layer's weights and biases sit in the flat
-/// parameter vector (the genome layout of [`crate::policy`]).
+/// parameter vector (the genome layout of [`crate::rl::policy`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mlp {
     layout: MlpLayout,
@@ -336,7 +338,7 @@ impl Mlp {
             &mut out[..batch * n_out]
         };
         if self.output == Output::Tanh {
-            linalg::tanh_in_place(y);
+            elementwise::tanh_in_place(y);
         }
         y
     }
@@ -559,7 +561,7 @@ fn layer_gradient(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::{Policy, PolicyConfig, init_genome};
+    use crate::rl::policy::{Policy, PolicyConfig, init_genome};
     use crate::seed;
     use rand::Rng;
 
@@ -678,10 +680,11 @@ mod tests {
                 mlp.backward(&params, &mut cache, &w, Some(&mut grad), Some(&mut dx));
                 [out, grad, dx].map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
             };
-            let want = linalg::with_isa_cap(linalg::Isa::Base, run);
-            for isa in linalg::Isa::available() {
+            let want =
+                crate::kernels::dispatch::with_isa_cap(crate::kernels::dispatch::Isa::Base, run);
+            for isa in crate::kernels::dispatch::Isa::available() {
                 assert!(
-                    linalg::with_isa_cap(isa, run) == want,
+                    crate::kernels::dispatch::with_isa_cap(isa, run) == want,
                     "{isa:?} {input} {hidden:?} {output}"
                 );
             }
