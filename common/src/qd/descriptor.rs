@@ -194,7 +194,7 @@ impl DescriptorSpace {
 }
 
 /// Errors of descriptor configuration and computation.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DescriptorError {
     /// The occupancy descriptor needs at least one centroid.
     #[error("occupancy_centroids must be at least 1")]
@@ -209,7 +209,7 @@ pub enum DescriptorError {
     },
     /// A Sinkhorn parameter or the ground cost is invalid.
     #[error("occupancy_sinkhorn: {0}")]
-    Sinkhorn(String),
+    Sinkhorn(#[from] crate::distance::sinkhorn::SinkhornError),
     /// The signature descriptor's shape is invalid.
     #[error("signature descriptor: {0}")]
     Signature(#[from] SignatureError),
@@ -393,9 +393,7 @@ impl DescriptorConfig {
     /// [`DescriptorConfig::sinkhorn_config`], checked.
     fn validated_sinkhorn_config(&self) -> Result<SinkhornConfig, DescriptorError> {
         let config = self.sinkhorn_config();
-        config
-            .validate()
-            .map_err(|e| DescriptorError::Sinkhorn(e.to_string()))?;
+        config.validate()?;
         Ok(config)
     }
 
@@ -408,8 +406,7 @@ impl DescriptorConfig {
         }
         let centroids = occupancy.ok_or(DescriptorError::MissingOccupancy)?;
         let points: Vec<f64> = centroids.as_slice().iter().map(|&v| f64::from(v)).collect();
-        let cost = CostMatrix::euclidean(&points, &points, centroids.dim())
-            .map_err(|e| DescriptorError::Sinkhorn(e.to_string()))?;
+        let cost = CostMatrix::euclidean(&points, &points, centroids.dim())?;
         let config = self.validated_sinkhorn_config()?;
         Ok(CellRule::Sinkhorn {
             cost: Arc::new(cost),
