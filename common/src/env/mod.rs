@@ -317,15 +317,19 @@ impl EnvError {
 struct Registered {
     name: &'static str,
     keys: &'static [&'static str],
-    build: fn(&EnvConfig) -> Result<Box<dyn Environment>, EnvError>,
+    /// Builds it from the configuration and its registered name.
+    build: Builder,
 }
+
+/// How a registered environment is built from a configuration and its registered name.
+type Builder = fn(&EnvConfig, &'static str) -> Result<Box<dyn Environment>, EnvError>;
 
 /// Every environment, in the order the documentation lists them.
 const REGISTRY: &[Registered] = &[
     Registered {
         name: point_maze::NAME,
         keys: &[],
-        build: |config| {
+        build: |config, _| {
             let length = config
                 .episode_length
                 .unwrap_or(point_maze::DEFAULT_EPISODE_LENGTH);
@@ -335,7 +339,7 @@ const REGISTRY: &[Registered] = &[
     Registered {
         name: cart_pole::NAME,
         keys: &["env.gravity", "env.pole_half_length"],
-        build: |config| {
+        build: |config, _| {
             let length = config
                 .episode_length
                 .unwrap_or(cart_pole::DEFAULT_EPISODE_LENGTH);
@@ -351,7 +355,7 @@ const REGISTRY: &[Registered] = &[
     Registered {
         name: square_maze::NAME,
         keys: &["env.maze_size", "env.maze_seed"],
-        build: |config| {
+        build: |config, _| {
             let n = config.maze_size.unwrap_or(square_maze::DEFAULT_SIZE);
             let seed = config.maze_seed.unwrap_or(square_maze::DEFAULT_SEED);
             let length = config
@@ -360,35 +364,15 @@ const REGISTRY: &[Registered] = &[
             Ok(Box::new(SquareMaze::new(length, n, seed)?))
         },
     },
-    Registered {
-        name: ant::NAME,
-        keys: RAPIER_KEYS,
-        build: |config| build_ant(config, ant::Task::Uni, ant::NAME),
-    },
-    Registered {
-        name: ant::UNI,
-        keys: RAPIER_KEYS,
-        build: |config| build_ant(config, ant::Task::Uni, ant::UNI),
-    },
-    Registered {
-        name: ant::OMNI,
-        keys: RAPIER_KEYS,
-        build: |config| build_ant(config, ant::Task::Omni, ant::OMNI),
-    },
-    Registered {
-        name: ant::TRAP,
-        keys: RAPIER_KEYS,
-        build: |config| build_ant(config, ant::Task::Trap, ant::TRAP),
-    },
-    Registered {
-        name: ant::MAZE,
-        keys: RAPIER_KEYS,
-        build: |config| build_ant(config, ant::Task::Maze, ant::MAZE),
-    },
+    ant(ant::NAME),
+    ant(ant::UNI),
+    ant(ant::OMNI),
+    ant(ant::TRAP),
+    ant(ant::MAZE),
     Registered {
         name: walker2d::NAME,
         keys: RAPIER_KEYS,
-        build: |config| {
+        build: |config, _| {
             let length = config
                 .episode_length
                 .unwrap_or(walker2d::DEFAULT_EPISODE_LENGTH);
@@ -417,15 +401,26 @@ pub fn make(config: &EnvConfig) -> Result<Box<dyn Environment>, EnvError> {
         });
     };
     config.reject_unsupported(registered.name, registered.keys)?;
-    (registered.build)(config)
+    (registered.build)(config, registered.name)
 }
 
-/// The ant of `task`, registered as `name`.
-fn build_ant(
-    config: &EnvConfig,
-    task: ant::Task,
-    name: &'static str,
-) -> Result<Box<dyn Environment>, EnvError> {
+/// The registry entry of the ant task registered as `name`.
+const fn ant(name: &'static str) -> Registered {
+    Registered {
+        name,
+        keys: RAPIER_KEYS,
+        build: build_ant,
+    }
+}
+
+/// The ant registered as `name` (one of the ant names).
+fn build_ant(config: &EnvConfig, name: &'static str) -> Result<Box<dyn Environment>, EnvError> {
+    let task = match name {
+        ant::OMNI => ant::Task::Omni,
+        ant::TRAP => ant::Task::Trap,
+        ant::MAZE => ant::Task::Maze,
+        _ => ant::Task::Uni,
+    };
     let length = config
         .episode_length
         .unwrap_or_else(|| task.default_episode_length());
