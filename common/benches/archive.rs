@@ -1,4 +1,5 @@
-//! Archive benchmarks (peer: `bench/archive_pyribs.py`).
+//! Archive benchmarks (peer: `bench/archive/archive_pyribs.py`; side by side:
+//! `bench/archive/run.sh`).
 //!
 //! `cargo bench -p elites-common --bench archive` times, for 1000 cells in 500 dimensions:
 //! - `insert_batch/l1_sparse`: 128 offspring with occupancy-like descriptors (200 visits

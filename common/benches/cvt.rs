@@ -1,4 +1,5 @@
-//! k-means benchmarks (peer: `bench/kmeans_sklearn.py`).
+//! k-means benchmarks (peer: `bench/cvt/kmeans_sklearn.py`; side by side:
+//! `bench/cvt/run.sh`).
 //!
 //! `cargo bench -p elites-common --bench cvt` runs the criterion benchmarks:
 //! - `kmeans/dirichlet_10000x500_k1000`: 10,000 Dirichlet(1) samples in 500 dimensions

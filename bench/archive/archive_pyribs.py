@@ -13,7 +13,7 @@ was pre-filled with 1000 random elites. Two input kinds, as on the Rust side:
 Prints `RESULT <case> key=value ...`; times are seconds per `add` call (median and
 minimum over the timed calls).
 
-Usage: bench/.venv/bin/python bench/archive_pyribs.py [--calls N]
+Usage: bench/.venv/bin/python bench/archive/archive_pyribs.py [--calls N]
 """
 
 import argparse

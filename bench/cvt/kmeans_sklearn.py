@@ -8,7 +8,7 @@ float32 samples match the Rust side; float64 is also timed because scikit-learn'
 k-means++ upcasts float32 distance blocks to float64 and is slower on float32 input.
 `seeding_seconds` is a separate `kmeans_plusplus` call (not part of `seconds`).
 
-Usage: bench/.venv/bin/python bench/kmeans_sklearn.py [--repeats N] [--cases a,b]
+Usage: bench/.venv/bin/python bench/cvt/kmeans_sklearn.py [--repeats N] [--cases a,b]
        [--dtype float32,float64] [--max-iter N] [--tol X] [--no-seeding]
 """
 
