@@ -1,5 +1,5 @@
-//! Environment steps per second on one thread, the elites side of `bench/env_steps.sh`
-//! (its peer is `bench/gymnasium_steps.py`, Gymnasium with MuJoCo).
+//! Environment steps per second on one thread, the elites side of `bench/env_steps/run.sh`
+//! (its peer is `bench/env_steps/gymnasium_steps.py`, Gymnasium with MuJoCo).
 //!
 //! For each environment named in `ELITES_BENCH_ENVS` (comma-separated; default
 //! `ant,walker2d_uni`; a name the registry does not know is skipped with a `SKIP` line),

@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Environment steps per second side by side, one thread on one core: elites-common's
-# `env_steps` bench against bench/gymnasium_steps.py (Gymnasium with MuJoCo), in ROUNDS
-# rounds that alternate the two (so that a drifting machine slows both alike), then a
-# table of steps/s per side and the ratio elites/gymnasium per pair and round.
-# Usage: bench/env_steps.sh
+# `env_steps` bench against bench/env_steps/gymnasium_steps.py (Gymnasium with MuJoCo), in
+# ROUNDS rounds that alternate the two (so that a drifting machine slows both alike), then
+# a table of steps/s per side and the ratio elites/gymnasium per pair and round.
+# Usage: bench/env_steps/run.sh
 #   ROUNDS=N                 rounds (default 2)
 #   ELITES_BENCH_SECONDS=S   wall-time budget per environment (and Gymnasium variant),
 #                            default 10
@@ -12,13 +12,8 @@
 #   GYM_ARGS="..."           more arguments for gymnasium_steps.py (e.g. --reseed)
 #   CPU=N                    the core both sides are pinned to (default 0)
 set -euo pipefail
-cd "$(dirname "$0")/.."
-venv=bench/.venv-gym
-if [ ! -x "$venv/bin/python" ]; then
-    python3 -m venv "$venv"
-    "$venv/bin/pip" install --quiet -r bench/requirements-gym.txt
-fi
-py="$venv/bin/python"
+. "$(dirname "$0")/../common.sh"
+bench_venv bench/.venv-gym bench/env_steps/requirements.txt
 rounds="${ROUNDS:-2}"
 seconds="${ELITES_BENCH_SECONDS:-10}"
 elites_envs="${ELITES_BENCH_ENVS:-ant,walker2d_uni}"
@@ -47,7 +42,7 @@ for r in $(seq 1 "$rounds"); do
         taskset -c "$cpu" cargo bench -p elites-common --bench env_steps | tee "$tmp/elites.$r.txt"
     echo "# round $r: gymnasium $gym_envs (taskset -c $cpu)"
     # shellcheck disable=SC2086
-    taskset -c "$cpu" "$py" bench/gymnasium_steps.py --envs "$gym_envs" --seconds "$seconds" ${GYM_ARGS:-} \
+    taskset -c "$cpu" "$py" bench/env_steps/gymnasium_steps.py --envs "$gym_envs" --seconds "$seconds" ${GYM_ARGS:-} \
         | tee "$tmp/gym.$r.txt"
     echo "# $(uptime)"
     round_args+=(--round "$tmp/elites.$r.txt" "$tmp/gym.$r.txt")

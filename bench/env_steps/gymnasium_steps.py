@@ -22,7 +22,7 @@ plus `RESULT action_sample env=<name> us_per_sample=<x>` (the cost of one
 `action_space.sample()` alone) and an `INFO` line with the versions, the physics
 timestep, frame_skip and episode length. The thread pools of numpy's BLAS and OpenMP are
 limited to one thread before numpy is imported; pin the process to one core with
-`taskset -c 0` as bench/env_steps.sh does.
+`taskset -c 0` as bench/env_steps/run.sh does.
 """
 
 import os
