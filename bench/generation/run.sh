@@ -1,23 +1,19 @@
 #!/usr/bin/env bash
 # PGA-MAP-Elites on PointMaze, one core, side by side: `elites run` with the final-xy
 # descriptor (the same task as QDax's pointmaze) and with the occupancy descriptor
-# (configs/point_maze_pga.toml), then bench/qdax_pga.py, in ROUNDS rounds that alternate
-# the two programs (so that a drifting machine slows both alike); prints ms per generation
-# per run, the ratio qdax/elites for final-xy per round and over all rounds' generations.
-# Usage: bench/pga_qdax.sh [GENERATIONS]   (default 20; generation 0 and QDax's compile
-#                                          generation are not counted)
+# (configs/point_maze_pga.toml), then bench/generation/qdax_pga.py, in ROUNDS rounds that
+# alternate the two programs (so that a drifting machine slows both alike); prints ms per
+# generation per run, the ratio qdax/elites for final-xy per round and over all rounds'
+# generations.
+# Usage: bench/generation/run.sh [GENERATIONS]   (default 20; generation 0 and QDax's
+#                                                compile generation are not counted)
 #   ROUNDS=N                                      rounds (default 2)
 #   ELITES_DB_FINAL_XY=DB ELITES_DB_OCCUPANCY=DB  re-use existing run databases instead of
 #                                                 running elites (one round)
 set -euo pipefail
-cd "$(dirname "$0")/.."
+. "$(dirname "$0")/../common.sh"
 gens="${1:-20}"
-venv=bench/.venv-qdax
-if [ ! -x "$venv/bin/python" ]; then
-    python3 -m venv "$venv"
-    "$venv/bin/pip" install --quiet -r bench/requirements-qdax.txt
-fi
-py="$venv/bin/python"
+bench_venv bench/.venv-qdax bench/generation/requirements.txt
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
 echo "# $(uptime)"
@@ -44,10 +40,10 @@ for ((r = 1; r <= rounds; r++)); do
     db_xy="${ELITES_DB_FINAL_XY:-$tmp/final_xy_$r.sqlite}"
     db_occ="${ELITES_DB_OCCUPANCY:-$tmp/occupancy_$r.sqlite}"
     if [ -z "${ELITES_DB_FINAL_XY:-}" ]; then
-        run_elites bench/configs/pga_point_maze_final_xy.toml "$db_xy"
+        run_elites bench/generation/pga_point_maze_final_xy.toml "$db_xy"
     fi
     echo "# qdax_pga.py --generations $gens (taskset -c 0)"
-    taskset -c 0 "$py" bench/qdax_pga.py --threads 1 --generations "$gens" 2> "$tmp/qdax.err" \
+    taskset -c 0 "$py" bench/generation/qdax_pga.py --threads 1 --generations "$gens" 2> "$tmp/qdax.err" \
         | tee "$tmp/qdax_$r.jsonl" || { cat "$tmp/qdax.err" >&2; exit 1; }
     if [ -z "${ELITES_DB_OCCUPANCY:-}" ]; then
         run_elites configs/point_maze_pga.toml "$db_occ"

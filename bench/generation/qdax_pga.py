@@ -1,6 +1,6 @@
-"""QDax peer of the PGA-MAP-Elites benchmark (bench/pga_qdax.sh): seconds per
+"""QDax peer of the PGA-MAP-Elites benchmark (bench/generation/run.sh): seconds per
 generation of QDax's PGA-ME on its `pointmaze` environment with the settings of
-bench/configs/pga_point_maze_final_xy.toml.
+bench/generation/pga_point_maze_final_xy.toml.
 
 Set up as in QDax's examples/pgame.ipynb (v0.5.0): MLP policy (16, 16) with tanh
 output, lecun_uniform kernels; PGAMEEmitter (QualityPGEmitter + isoline MixingEmitter);
