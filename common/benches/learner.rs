@@ -1,4 +1,5 @@
-//! Learner benchmarks (peer: `bench/td3_torch.py`; side by side: `bench/learner.sh`).
+//! Learner benchmarks (peer: `bench/learner/td3_torch.py`; side by side:
+//! `bench/learner/run.sh`).
 //!
 //! `cargo bench -p elites-common --bench learner` times, at batch 256 on one thread:
 //! - `critic_step/<case>`: one TD3 critic update of both critics on a pre-sampled
