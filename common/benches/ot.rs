@@ -1,4 +1,4 @@
-//! Exact optimal transport, the elites side of `bench/ot.sh` (peer: `bench/ot_pot.py`,
+//! Exact optimal transport, the elites side of `bench/ot/run.sh` (peer: `bench/ot/ot_pot.py`,
 //! POT's `ot.emd2`).
 //!
 //! Cases (inputs drawn from the same distributions as the peer's, not identical arrays):

@@ -1,18 +1,13 @@
 #!/usr/bin/env bash
 # Exact optimal transport side by side: elites-common's `ot` bench (network simplex)
-# against bench/ot_pot.py (POT's ot.emd2), both pinned to CPU 0, in alternating rounds,
+# against bench/ot/ot_pot.py (POT's ot.emd2), both pinned to CPU 0, in alternating rounds,
 # then the ratio POT/elites of the median seconds per call for each case.
-# Usage: bench/ot.sh [ROUNDS]   (default 3)
+# Usage: bench/ot/run.sh [ROUNDS]   (default 3)
 #   ELITES_BENCH_CASES=a,b   substrings selecting cases (both sides)
 set -euo pipefail
-cd "$(dirname "$0")/.."
+. "$(dirname "$0")/../common.sh"
 rounds="${1:-3}"
-venv=bench/.venv-ot
-if [ ! -x "$venv/bin/python" ]; then
-    python3 -m venv "$venv"
-    "$venv/bin/pip" install --quiet -r bench/requirements-ot.txt
-fi
-py="$venv/bin/python"
+bench_venv bench/.venv-ot bench/ot/requirements.txt
 # Build once; cargo prints the bench executable as a compiler-artifact message.
 bin="$(cargo bench -p elites-common --bench ot --no-run --message-format=json 2>/dev/null |
     "$py" -c 'import json, sys
@@ -26,7 +21,7 @@ echo "# $(uptime)"
 for r in $(seq 1 "$rounds"); do
     echo "# round $r"
     taskset -c 0 "$bin" --bench | tee -a "$tmp/elites.txt"
-    taskset -c 0 "$py" bench/ot_pot.py --cases "${ELITES_BENCH_CASES:-}" | tee -a "$tmp/pot.txt"
+    taskset -c 0 "$py" bench/ot/ot_pot.py --cases "${ELITES_BENCH_CASES:-}" | tee -a "$tmp/pot.txt"
 done
 echo "# $(uptime)"
 echo
