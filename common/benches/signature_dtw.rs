@@ -1,5 +1,5 @@
-//! Signature and DTW kernels (peer: `bench/signature_dtw_py.py`, side by side in
-//! `bench/signature_dtw.sh`).
+//! Signature and DTW kernels (peer: `bench/signature_dtw/signature_dtw_py.py`, side by side
+//! in `bench/signature_dtw/run.sh`).
 //!
 //! `cargo bench -p elites-common --bench signature_dtw` prints one line per kernel,
 //! `RESULT <kernel> case=<case> seconds_per_call=<median> calls=<n> ...`:

@@ -1,21 +1,16 @@
 #!/usr/bin/env bash
 # Signatures and DTW side by side: elites-common's `signature_dtw` bench against
-# bench/signature_dtw_py.py (iisignature 0.24, PyPI fastdtw 0.3.4, a numpy DTW), both pinned
-# to core 0 and alternated in rounds so that the machine's drift reaches both sides alike;
+# bench/signature_dtw/signature_dtw_py.py (iisignature 0.24, PyPI fastdtw 0.3.4, a numpy
+# DTW), both pinned to core 0 and alternated in rounds so that the machine's drift reaches
+# both sides alike;
 # then a table of the median seconds per call and the ratios Python/elites.
-# Usage: bench/signature_dtw.sh
+# Usage: bench/signature_dtw/run.sh
 #   ROUNDS=N     rounds of (elites, Python) (default 2)
 #   PY_ARGS=".." arguments for signature_dtw_py.py (default "--rounds 5 --budget 0.5")
 set -euo pipefail
-cd "$(dirname "$0")/.."
-venv=bench/.venv-sigdtw
-if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c "import iisignature, fastdtw" 2>/dev/null; then
-    python3 -m venv "$venv"
-    # iisignature's setup.py imports numpy: install numpy first, then build without isolation.
-    "$venv/bin/pip" install --quiet "$(grep '^numpy==' bench/requirements-sigdtw.txt)" setuptools wheel
-    "$venv/bin/pip" install --quiet --no-build-isolation -r bench/requirements-sigdtw.txt
-fi
-py="$venv/bin/python"
+. "$(dirname "$0")/../common.sh"
+# iisignature's setup.py imports numpy: install numpy first, then build without isolation.
+bench_venv --no-build-isolation bench/.venv-sigdtw bench/signature_dtw/requirements.txt iisignature fastdtw
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
 cargo bench -p elites-common --bench signature_dtw --no-run 2>&1 | tail -1
@@ -24,7 +19,7 @@ for round in $(seq 1 "${ROUNDS:-2}"); do
     taskset -c 0 cargo bench -q -p elites-common --bench signature_dtw 2>/dev/null \
         | grep '^RESULT' | sed "s/^RESULT /elites $round /" | tee -a "$tmp/all.txt"
     # shellcheck disable=SC2086
-    taskset -c 0 "$py" bench/signature_dtw_py.py ${PY_ARGS:---rounds 5 --budget 0.5} \
+    taskset -c 0 "$py" bench/signature_dtw/signature_dtw_py.py ${PY_ARGS:---rounds 5 --budget 0.5} \
         | tee "$tmp/py.txt" | grep '^RESULT' | sed "s/^RESULT /python $round /" | tee -a "$tmp/all.txt"
     grep '^INFO' "$tmp/py.txt" >&2
 done
