@@ -1,5 +1,5 @@
-//! Sinkhorn distance benchmarks (peer: `bench/sinkhorn_pot.py`, POT `ot.sinkhorn2`;
-//! both run by `bench/sinkhorn.sh`).
+//! Sinkhorn distance benchmarks (peer: `bench/sinkhorn/sinkhorn_pot.py`, POT `ot.sinkhorn2`;
+//! both run by `bench/sinkhorn/run.sh`).
 //!
 //! `cargo bench -p elites-common --bench sinkhorn` times, with reg 0.05, tol 1e-9,
 //! max_iter 1000 (POT's defaults but reg) on 500 occupancy bins whose centroids are

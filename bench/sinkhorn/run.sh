@@ -1,16 +1,12 @@
 #!/usr/bin/env bash
 # Sinkhorn distance: elites (common/benches/sinkhorn.rs) vs POT ot.sinkhorn2
-# (bench/sinkhorn_pot.py), alternating rounds, each pinned to CPU 0 (one thread).
-# Usage: bench/sinkhorn.sh [rounds] (default 3). ELITES_SINKHORN_QUERIES (default 128)
+# (bench/sinkhorn/sinkhorn_pot.py), alternating rounds, each pinned to CPU 0 (one thread).
+# Usage: bench/sinkhorn/run.sh [rounds] (default 3). ELITES_SINKHORN_QUERIES (default 128)
 # sets the Rust batch size; POT's batch time is extrapolated from a few evaluations.
 set -euo pipefail
-cd "$(dirname "$0")/.."
+. "$(dirname "$0")/../common.sh"
 rounds="${1:-3}"
-venv=bench/.venv-sinkhorn
-if [ ! -x "$venv/bin/python" ]; then
-    python3 -m venv "$venv"
-    "$venv/bin/pip" install --quiet -r bench/requirements-sinkhorn.txt
-fi
+bench_venv bench/.venv-sinkhorn bench/sinkhorn/requirements.txt
 cargo bench -p elites-common --bench sinkhorn --no-run 2>/dev/null
 bin=$(cargo bench -p elites-common --bench sinkhorn --no-run --message-format=json 2>/dev/null |
     sed -n 's/.*"executable":"\([^"]*sinkhorn[^"]*\)".*/\1/p' | tail -1)
@@ -18,7 +14,7 @@ out=$(mktemp)
 echo "# $(uptime)"
 for r in $(seq "$rounds"); do
     taskset -c 0 "$bin" --bench | tee -a "$out"
-    taskset -c 0 env OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 "$venv/bin/python" bench/sinkhorn_pot.py \
+    taskset -c 0 env OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 "$py" bench/sinkhorn/sinkhorn_pot.py \
         --seed $((20240615 + r)) | tee -a "$out"
 done
 echo "# $(uptime)"
