@@ -4,19 +4,20 @@
       RUST_BENCHER_OUTPUT: `cargo bench -p elites-common --bench learner --
       --output-format bencher` output, lines like
         test learner/critic_step/point_maze ... bench:       12,345 ns/iter (+/- 67)
-      TORCH_JSONL: bench/td3_torch.py output.
+      TORCH_JSONL: bench/learner/td3_torch.py output.
       Prints case, step, elites us, torch us, torch/elites.
 
   compare.py pga --final-xy DB --occupancy DB --qdax QDAX_JSONL
       DB: elites run databases (SQLite); per-generation wall times from
       `SELECT generation, duration_ms FROM generations ORDER BY generation`, generation 0
-      (the initial population, no training) skipped. QDAX_JSONL: bench/qdax_pga.py output.
+      (the initial population, no training) skipped. QDAX_JSONL:
+      bench/generation/qdax_pga.py output.
       Prints median/mean ms per generation and qdax/elites for final-xy.
 
   compare.py env_steps --pairs ant=Ant-v5,walker2d_uni=Walker2d-v5 \
           --round ELITES_OUTPUT GYM_OUTPUT [--round ELITES_OUTPUT GYM_OUTPUT ...]
       ELITES_OUTPUT: `cargo bench -p elites-common --bench env_steps` output, GYM_OUTPUT:
-      bench/gymnasium_steps.py output, both with lines like
+      bench/env_steps/gymnasium_steps.py output, both with lines like
         RESULT env_steps env=Ant-v5 variant=sample steps=... steps_per_second=... resets=...
       (the elites lines have no variant). Prints steps/s per side and elites/gymnasium
       per pair, variant and round, then the same over all rounds (total steps / total
