@@ -10,6 +10,7 @@
 //! shared vocabulary (ids, leases, seeds) stay at the root. Every module is also
 //! re-exported at the root under its old flat path (e.g. `elites_common::archive`).
 
+pub mod codec;
 pub mod distance;
 pub mod env;
 pub mod evaluation;
@@ -21,6 +22,7 @@ pub mod qd;
 pub mod rl;
 pub mod rollout;
 pub mod seed;
+pub mod task;
 pub mod trace;
 
 pub use distance::{dtw, ot, signature, sinkhorn};

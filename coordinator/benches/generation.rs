@@ -21,12 +21,11 @@ use elites_common::seed;
 use elites_common::transition::TransitionLayout;
 use elites_coordinator::config::RunConfig;
 use elites_coordinator::driver::{Driver, changed_elites, generation_record, unix_ms};
+use elites_coordinator::embedded::EmbeddedWorkers;
 use elites_coordinator::engine::{Engine, EngineOptions};
 use elites_coordinator::learner::{Learner, LearnerCore};
-use elites_coordinator::local::LocalSource;
 use elites_coordinator::setup;
 use elites_coordinator::storage::{NewRun, Store};
-use elites_worker::{WorkerOptions, run_worker};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio_util::sync::CancellationToken;
@@ -327,21 +326,8 @@ fn whole(pga: bool, workers: usize, generations: u64) {
             long_poll: Duration::from_millis(500),
             wire: elites_coordinator::wire_limits::WireLimits::default(),
         });
-        let stop = CancellationToken::new();
         let elapsed = rt.block_on(async {
-            let handles: Vec<_> = (0..workers)
-                .map(|_| {
-                    tokio::spawn(run_worker(
-                        LocalSource::new(engine.clone()),
-                        WorkerOptions {
-                            threads: 1,
-                            tasks_per_thread: 8,
-                            ..WorkerOptions::default()
-                        },
-                        stop.clone(),
-                    ))
-                })
-                .collect();
+            let embedded = EmbeddedWorkers::start(&engine, workers).expect("workers");
             let driver = Driver::new(
                 elites_common::ids::RunId("engine".into()),
                 prepared,
@@ -357,10 +343,7 @@ fn whole(pga: bool, workers: usize, generations: u64) {
                 .await
                 .expect("run");
             let elapsed = t.elapsed();
-            stop.cancel();
-            for h in handles {
-                let _ = h.await;
-            }
+            embedded.stop().await;
             elapsed
         });
         println!(

@@ -169,7 +169,7 @@ impl Driver {
     }
 
     /// The evaluation spec workers receive.
-    pub fn spec(&self) -> &elites_worker::SpecBundle {
+    pub fn spec(&self) -> &elites_common::task::SpecBundle {
         &self.prepared.spec
     }
 

@@ -25,7 +25,7 @@ use elites_common::evaluation::Evaluation;
 use elites_common::evaluation_bounds::EvaluationBounds;
 use elites_common::ids::{RunId, TaskId, WorkerId};
 use elites_common::lease::{Completion, FailureOutcome, LeaseConfig, LeaseTable};
-use elites_worker::{Outcome, SpecBundle, Verdict, WorkResult, WorkTask};
+use elites_common::task::{Outcome, SpecBundle, Verdict, WorkResult, WorkTask};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -153,6 +153,9 @@ pub enum GenerationState {
 
 /// The peer name of embedded workers.
 pub const LOCAL_PEER: &str = "local";
+
+/// Longest wait between two expiry checks of leases and workers while a generation runs.
+pub const EXPIRY_CHECK: Duration = Duration::from_millis(200);
 
 impl State {
     /// Logs a warning about `worker`, rate-limited per peer.
@@ -549,6 +552,21 @@ impl Engine {
                 "generation {} ended with a task that has no result",
                 g.tasks.generation
             )),
+        }
+    }
+
+    /// Waits for the generation in progress: its results in task order once every task
+    /// has one, or the reason it failed. Leases and lost workers expire meanwhile (every
+    /// [`EXPIRY_CHECK`] at the latest).
+    pub async fn generation_results(&self) -> Result<Vec<TaskOutput>, String> {
+        loop {
+            match self.check_generation() {
+                GenerationState::Complete(results) => return Ok(results),
+                GenerationState::Failed(why) => return Err(why),
+                GenerationState::Waiting => {}
+            }
+            self.wait_progress(EXPIRY_CHECK).await;
+            self.tick();
         }
     }
 

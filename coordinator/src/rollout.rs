@@ -172,20 +172,14 @@ pub fn read_genome(path: &Path) -> Result<Vec<f32>, FileError> {
             problem: format!("is not a JSON array of numbers: {e}"),
         });
     }
-    if !bytes.len().is_multiple_of(4) {
-        return Err(FileError::Format {
-            path: path.to_owned(),
-            problem: format!(
-                "is neither a JSON array nor raw little-endian f32: its {} bytes are not a \
-                 multiple of 4",
-                bytes.len()
-            ),
-        });
-    }
-    Ok(bytes
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-        .collect())
+    elites_common::codec::bytes_to_f32s(&bytes).ok_or_else(|| FileError::Format {
+        path: path.to_owned(),
+        problem: format!(
+            "is neither a JSON array nor raw little-endian f32: its {} bytes are not a \
+             multiple of 4",
+            bytes.len()
+        ),
+    })
 }
 
 /// Reads an action sequence: a JSON array of arrays of numbers, one per step.

@@ -7,13 +7,13 @@ use crate::status::StatusReport;
 use crate::storage::{EliteRecord, Store, StoreError};
 use crate::untrusted::quoted_id;
 use crate::wire_limits::WireLimits;
-use elites_common::evaluation::Evaluation;
-use elites_common::ids::{RunId, TaskId, WorkerId};
+use elites_common::ids::WorkerId;
+use elites_common::task::WorkResult;
+use elites_proto::convert::{task_to_proto, verdicts_to_proto};
+use elites_proto::v1 as pb;
 use elites_proto::v1::status_service_server::{StatusService, StatusServiceServer};
 use elites_proto::v1::worker_service_server::{WorkerService, WorkerServiceServer};
-use elites_proto::v1::{self as pb, task_result::Outcome as WireOutcome};
-use elites_proto::{PROTOCOL_VERSION, bytes_to_f32s, f32s_to_bytes};
-use elites_worker::{Outcome, Verdict, WorkResult, bounded_message};
+use elites_proto::{PROTOCOL_VERSION, f32s_to_bytes};
 use std::future::Future;
 use std::pin::Pin;
 use tokio_stream::Stream;
@@ -54,51 +54,6 @@ fn check_version(v: u32) -> Result<(), Status> {
 #[derive(Debug, Clone)]
 pub struct WorkerApi {
     engine: Engine,
-}
-
-/// A reported result from its wire form. Only the wire format is checked here (float
-/// arrays must be whole f32s); the engine checks the content against the run.
-fn result_from_proto(r: pb::TaskResult) -> Result<WorkResult, Status> {
-    let task = TaskId {
-        generation: r.generation,
-        index: r.index,
-    };
-    let outcome = match r.outcome {
-        Some(WireOutcome::Evaluation(e)) => {
-            let descriptor = bytes_to_f32s(&e.descriptor).ok_or_else(|| {
-                Status::invalid_argument(format!(
-                    "invalid result for task {task}: descriptor of {} bytes is not a whole number of f32",
-                    e.descriptor.len()
-                ))
-            })?;
-            let transitions = bytes_to_f32s(&e.transitions).ok_or_else(|| {
-                Status::invalid_argument(format!(
-                    "invalid result for task {task}: transitions of {} bytes are not a whole number of f32",
-                    e.transitions.len()
-                ))
-            })?;
-            Outcome::Evaluated(Evaluation {
-                fitness: e.fitness,
-                descriptor,
-                reached_goal: e.reached_goal,
-                steps: e.steps,
-                transitions,
-            })
-        }
-        Some(WireOutcome::Error(message)) => Outcome::Failed(bounded_message(message)),
-        Some(WireOutcome::PolicyFailure(reason)) => Outcome::PolicyFailed(bounded_message(reason)),
-        None => {
-            return Err(Status::invalid_argument(format!(
-                "invalid result for task {task}: neither an evaluation nor an error"
-            )));
-        }
-    };
-    Ok(WorkResult {
-        run_id: RunId(r.run_id),
-        task,
-        attempt: r.attempt,
-        outcome,
-    })
 }
 
 #[tonic::async_trait]
@@ -143,16 +98,7 @@ impl WorkerService for WorkerApi {
             retry_after_ms: if tasks.is_empty() { 50 } else { 0 },
             tasks: tasks
                 .into_iter()
-                .map(|t| pb::Task {
-                    run_id: t.run_id.0,
-                    generation: t.task.generation,
-                    index: t.task.index,
-                    attempt: t.attempt,
-                    spec_hash: t.spec_hash,
-                    genome: f32s_to_bytes(&t.genome),
-                    seed: t.seed,
-                    lease_ms,
-                })
+                .map(|t| task_to_proto(t, lease_ms))
                 .collect(),
         }))
     }
@@ -166,28 +112,14 @@ impl WorkerService for WorkerApi {
         let results = r
             .results
             .into_iter()
-            .map(result_from_proto)
-            .collect::<Result<Vec<_>, _>>()?;
+            .map(WorkResult::try_from)
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| Status::invalid_argument(e.to_string()))?;
         let verdicts = self
             .engine
             .report(WorkerId(r.worker_id), results)
             .map_err(engine_status)?;
-        let mut rejections = Vec::new();
-        let verdicts = verdicts
-            .into_iter()
-            .map(|v| match v {
-                Verdict::Accepted => pb::ResultVerdict::Accepted as i32,
-                Verdict::Stale => pb::ResultVerdict::Stale as i32,
-                Verdict::Rejected(why) => {
-                    rejections.push(why);
-                    pb::ResultVerdict::Rejected as i32
-                }
-            })
-            .collect();
-        Ok(Response::new(pb::ReportReply {
-            verdicts,
-            rejections,
-        }))
+        Ok(Response::new(verdicts_to_proto(verdicts)))
     }
 
     async fn get_evaluation_spec(
@@ -198,15 +130,7 @@ impl WorkerService for WorkerApi {
         let spec = self.engine.spec(&hash).ok_or_else(|| {
             Status::not_found(format!("unknown evaluation spec {}", quoted_id(&hash)))
         })?;
-        Ok(Response::new(pb::EvaluationSpec {
-            spec_hash: spec.hash.clone(),
-            spec_json: spec.spec_json.clone(),
-            occupancy_centroids: spec
-                .occupancy
-                .as_ref()
-                .map_or_else(Vec::new, |c| f32s_to_bytes(c.as_slice())),
-            occupancy_dim: spec.occupancy.as_ref().map_or(0, |c| c.dim() as u32),
-        }))
+        Ok(Response::new(pb::EvaluationSpec::from(spec.as_ref())))
     }
 
     async fn goodbye(
@@ -375,187 +299,3 @@ pub fn serve(
 #[derive(Debug, thiserror::Error)]
 #[error("cannot build the gRPC server: {0}")]
 pub struct ServeError(#[from] tonic_reflection::server::Error);
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use elites_common::evaluation::{EvaluationSpec, Evaluator};
-    use elites_common::policy::init_genome;
-    use elites_common::rollout::Episode;
-    use elites_common::seed::{self, mix64};
-    use elites_common::transition::TransitionLayout;
-    use prost::Message;
-
-    /// Uniform in `[-scale, scale)`, from a SplitMix64 stream.
-    fn uniform(state: &mut u64, scale: f32) -> f32 {
-        *state = mix64(*state);
-        ((*state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * scale
-    }
-
-    /// Uniform in `0..n`, from a SplitMix64 stream.
-    fn below(state: &mut u64, n: u64) -> usize {
-        *state = mix64(*state);
-        (*state % n) as usize
-    }
-
-    /// A random episode of the given shapes: random length and values, its last step
-    /// terminal or not at random.
-    fn random_episode(state: &mut u64, obs_dim: usize, action_dim: usize) -> Episode {
-        let len = below(state, 40);
-        let done = below(state, 2) == 1;
-        let mut v = |n: usize, scale: f32| (0..n).map(|_| uniform(state, scale)).collect();
-        Episode {
-            obs_dim,
-            action_dim,
-            feet: 0,
-            observations: v(len * obs_dim, 1e3),
-            actions: v(len * action_dim, 1.0),
-            rewards: v(len, 10.0),
-            dones: (0..len).map(|t| done && t + 1 == len).collect(),
-            feet_contact: Vec::new(),
-            final_observation: v(obs_dim, 1e3),
-            final_position: None,
-            reached_goal: None,
-        }
-    }
-
-    fn result(evaluation: Evaluation) -> WorkResult {
-        WorkResult {
-            run_id: RunId("r".into()),
-            task: TaskId {
-                generation: 3,
-                index: 7,
-            },
-            attempt: 1,
-            outcome: Outcome::Evaluated(evaluation),
-        }
-    }
-
-    /// Worker encoding -> protobuf bytes -> coordinator decoding.
-    fn over_the_wire(r: WorkResult) -> Result<WorkResult, Status> {
-        let bytes = elites_worker::grpc::result_to_proto(r).encode_to_vec();
-        result_from_proto(pb::TaskResult::decode(bytes.as_slice()).unwrap())
-    }
-
-    fn bits(v: &[f32]) -> Vec<u32> {
-        v.iter().map(|x| x.to_bits()).collect()
-    }
-
-    #[test]
-    fn random_episodes_round_trip_through_the_wire() {
-        let mut state = 0x5eed;
-        for case in 0..200 {
-            let (obs_dim, action_dim) = (1 + below(&mut state, 6), 1 + below(&mut state, 4));
-            let n = 1 + below(&mut state, 3);
-            let episodes: Vec<Episode> = (0..n)
-                .map(|_| random_episode(&mut state, obs_dim, action_dim))
-                .collect();
-            let layout = TransitionLayout::new(obs_dim, action_dim);
-            let mut data = Vec::new();
-            for ep in &episodes {
-                layout.pack_episode(ep, &mut data);
-            }
-            let steps: usize = episodes.iter().map(Episode::len).sum();
-            let sent = Evaluation {
-                fitness: uniform(&mut state, 100.0),
-                descriptor: vec![0.25, -0.5],
-                reached_goal: Some(case % 2 == 0),
-                steps: steps as u32,
-                transitions: data,
-            };
-            let back = over_the_wire(result(sent.clone())).unwrap();
-            let Outcome::Evaluated(got) = back.outcome else {
-                panic!("expected an evaluation");
-            };
-            assert_eq!(
-                bits(&got.transitions),
-                bits(&sent.transitions),
-                "case {case}"
-            );
-            assert_eq!(got, sent);
-            layout
-                .validate(&got.transitions, got.steps as usize)
-                .unwrap();
-            let mut rows = layout.iter_rows(&got.transitions);
-            for ep in &episodes {
-                for t in 0..ep.len() {
-                    let row = rows.next().unwrap();
-                    assert_eq!(layout.obs(row), ep.observation(t));
-                    assert_eq!(layout.action(row), ep.action(t));
-                    assert_eq!(layout.reward(row), ep.rewards[t]);
-                    assert_eq!(layout.next_obs(row), ep.next_observation(t));
-                    assert_eq!(layout.terminal(row), ep.dones[t]);
-                }
-            }
-            assert!(rows.next().is_none());
-        }
-    }
-
-    #[test]
-    fn real_evaluations_round_trip_through_the_wire() {
-        let spec = EvaluationSpec {
-            episodes: 2,
-            transitions: true,
-            descriptor: elites_common::descriptor::DescriptorConfig {
-                kind: elites_common::descriptor::DescriptorKind::FinalXy,
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        let layout = spec.transition_layout().unwrap();
-        let mut evaluator = Evaluator::new(&spec, None).unwrap();
-        for s in 0..4 {
-            let genome = init_genome(&spec.layout().unwrap(), &spec.policy, &mut seed::rng(s));
-            let sent = evaluator.evaluate(&genome, s).unwrap();
-            let Outcome::Evaluated(got) = over_the_wire(result(sent.clone())).unwrap().outcome
-            else {
-                panic!("expected an evaluation");
-            };
-            assert_eq!(got, sent);
-            layout
-                .validate(&got.transitions, got.steps as usize)
-                .unwrap();
-        }
-    }
-
-    #[test]
-    fn evaluations_without_transitions_send_none() {
-        let sent = Evaluation {
-            fitness: 1.0,
-            descriptor: vec![0.5],
-            reached_goal: None,
-            steps: 10,
-            transitions: Vec::new(),
-        };
-        let proto = elites_worker::grpc::result_to_proto(result(sent.clone()));
-        let Some(WireOutcome::Evaluation(e)) = &proto.outcome else {
-            panic!("expected an evaluation");
-        };
-        assert!(e.transitions.is_empty());
-        assert_eq!(
-            over_the_wire(result(sent.clone())).unwrap().outcome,
-            Outcome::Evaluated(sent)
-        );
-    }
-
-    #[test]
-    fn transitions_of_partial_floats_are_refused() {
-        let mut proto = elites_worker::grpc::result_to_proto(result(Evaluation {
-            fitness: 1.0,
-            descriptor: vec![0.5],
-            reached_goal: None,
-            steps: 1,
-            transitions: vec![0.0; 8],
-        }));
-        if let Some(WireOutcome::Evaluation(e)) = proto.outcome.as_mut() {
-            e.transitions.pop();
-        }
-        let err = result_from_proto(proto).unwrap_err();
-        assert_eq!(err.code(), tonic::Code::InvalidArgument);
-        assert!(
-            err.message().contains("transitions of 31 bytes"),
-            "{}",
-            err.message()
-        );
-    }
-}

@@ -8,7 +8,7 @@ use elites_common::descriptor::{DescriptorConfig, DescriptorSpace};
 use elites_common::env;
 use elites_common::ids::CellIndex;
 use elites_common::seed::{self, Stream};
-use elites_worker::SpecBundle;
+use elites_common::task::SpecBundle;
 use std::sync::Arc;
 
 /// Errors of preparing a run.
@@ -25,7 +25,7 @@ pub enum SetupError {
     Spec(#[from] elites_common::evaluation::EvalError),
     /// The evaluation spec cannot be bundled for workers.
     #[error("invalid run configuration: {0}")]
-    Bundle(#[from] elites_worker::task::SpecError),
+    Bundle(#[from] elites_common::task::SpecError),
     /// A tessellation could not be computed or loaded.
     #[error("tessellation: {0}")]
     Cvt(#[from] cvt::CvtError),

@@ -10,7 +10,7 @@
 
 use elites_common::env;
 use elites_common::evaluation::EvalError;
-use elites_worker::{MAX_MESSAGE_BYTES, SpecBundle};
+use elites_common::task::{MAX_MESSAGE_BYTES, SpecBundle};
 
 /// Bytes a message may take whatever the spec (32 MiB).
 pub const MESSAGE_BUDGET: usize = 32 << 20;

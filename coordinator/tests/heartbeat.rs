@@ -6,14 +6,13 @@
 use elites_common::ids::RunId;
 use elites_coordinator::config::RunConfig;
 use elites_coordinator::driver::{Driver, RunError, unix_ms};
+use elites_coordinator::embedded::EmbeddedWorkers;
 use elites_coordinator::engine::{Engine, EngineOptions};
 use elites_coordinator::learner::{Learner, LearnerCore};
-use elites_coordinator::local::LocalSource;
 use elites_coordinator::setup;
 use elites_coordinator::setup::PreparedRun;
 use elites_coordinator::status::STALE_AFTER_MS;
 use elites_coordinator::storage::{NewRun, RunState, Store, StoreError};
-use elites_worker::{WorkerOptions, run_worker};
 use std::time::Duration;
 use tokio_util::sync::CancellationToken;
 
@@ -107,16 +106,7 @@ fn heartbeat_stays_fresh_through_a_long_generation_set_up() {
         let store = Store::open(&dir.path().join("beat.sqlite")).await.unwrap();
         create(&store, &prepared).await;
         let engine = engine(&config);
-        let stop = CancellationToken::new();
-        let worker = tokio::spawn(run_worker(
-            LocalSource::new(engine.clone()),
-            WorkerOptions {
-                threads: 1,
-                tasks_per_thread: 8,
-                ..WorkerOptions::default()
-            },
-            stop.clone(),
-        ));
+        let workers = EmbeddedWorkers::start(&engine, 1).unwrap();
 
         // Watch the stored heartbeat while the run goes on; keep the oldest age seen.
         let watching = CancellationToken::new();
@@ -144,8 +134,7 @@ fn heartbeat_stays_fresh_through_a_long_generation_set_up() {
             .unwrap();
         watching.cancel();
         let oldest = watcher.await.unwrap();
-        stop.cancel();
-        worker.await.unwrap().unwrap();
+        workers.stop().await;
 
         let history = store.generations(RUN).await.unwrap();
         let set_up = history[1].duration_ms;

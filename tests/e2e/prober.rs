@@ -5,10 +5,10 @@
 use anyhow::Context;
 use elites_common::evaluation::Evaluator;
 use elites_common::ids::{RunId, TaskId};
+use elites_common::task::{Outcome, WorkResult};
+use elites_proto::convert::spec_from_proto;
 use elites_proto::v1::{self as pb, worker_service_client::WorkerServiceClient};
 use elites_proto::{PROTOCOL_VERSION, bytes_to_f32s, f32s_to_bytes};
-use elites_worker::grpc::{result_to_proto, spec_from_proto};
-use elites_worker::{Outcome, WorkResult};
 use tonic::transport::Channel;
 
 /// Messages up to this size are accepted from the coordinator.
@@ -85,7 +85,7 @@ impl Prober {
     pub fn honest(evaluator: &mut Evaluator, task: &pb::Task) -> anyhow::Result<pb::TaskResult> {
         let genome = bytes_to_f32s(&task.genome).context("genome bytes")?;
         let evaluation = evaluator.evaluate(&genome, task.seed)?;
-        Ok(result_to_proto(WorkResult {
+        Ok(pb::TaskResult::from(WorkResult {
             run_id: RunId(task.run_id.clone()),
             task: TaskId {
                 generation: task.generation,

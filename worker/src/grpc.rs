@@ -8,12 +8,12 @@
 //! retrying forever.
 
 use crate::source::{PollOutcome, Registration, SourceError, TaskSource};
-use crate::task::{Outcome, SpecBundle, Verdict, WorkResult, WorkTask, bounded_message};
-use elites_common::cvt::Centroids;
-use elites_common::ids::{RunId, TaskId, WorkerId};
+use elites_common::ids::WorkerId;
+use elites_common::task::{SpecBundle, Verdict, WorkResult, WorkTask};
+use elites_proto::PROTOCOL_VERSION;
+use elites_proto::convert::{spec_from_proto, verdicts_from_proto};
 use elites_proto::v1::worker_service_client::WorkerServiceClient;
 use elites_proto::v1::{self as pb, task_result::Outcome as WireOutcome};
-use elites_proto::{PROTOCOL_VERSION, bytes_to_f32s, f32s_to_bytes};
 use prost::Message;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -120,20 +120,7 @@ impl GrpcSource {
                 ));
             }
         };
-        let mut reasons = reply.rejections.into_iter();
-        Ok(reply
-            .verdicts
-            .into_iter()
-            .map(|v| match pb::ResultVerdict::try_from(v) {
-                Ok(pb::ResultVerdict::Accepted) => Verdict::Accepted,
-                Ok(pb::ResultVerdict::Rejected) => Verdict::Rejected(
-                    reasons
-                        .next()
-                        .unwrap_or_else(|| "rejected (no reason given)".into()),
-                ),
-                _ => Verdict::Stale,
-            })
-            .collect())
+        Ok(verdicts_from_proto(reply))
     }
 }
 
@@ -181,49 +168,6 @@ fn map_status(status: &Status, worker: Option<WorkerId>, direction: Direction) -
     }
 }
 
-fn task_from_proto(t: pb::Task) -> Result<WorkTask, SourceError> {
-    let genome = bytes_to_f32s(&t.genome).ok_or_else(|| {
-        SourceError::Rejected(format!(
-            "task g{}/t{} has a malformed genome",
-            t.generation, t.index
-        ))
-    })?;
-    Ok(WorkTask {
-        run_id: RunId(t.run_id),
-        task: TaskId {
-            generation: t.generation,
-            index: t.index,
-        },
-        attempt: t.attempt,
-        spec_hash: t.spec_hash,
-        genome: genome.into(),
-        seed: t.seed,
-    })
-}
-
-/// The wire form of a result: float arrays (descriptor, transitions) as little-endian
-/// bytes, messages cut to [`crate::MAX_MESSAGE_BYTES`].
-pub fn result_to_proto(r: WorkResult) -> pb::TaskResult {
-    let outcome = match r.outcome {
-        Outcome::Evaluated(e) => WireOutcome::Evaluation(pb::Evaluation {
-            fitness: e.fitness,
-            descriptor: f32s_to_bytes(&e.descriptor),
-            reached_goal: e.reached_goal,
-            steps: e.steps,
-            transitions: f32s_to_bytes(&e.transitions),
-        }),
-        Outcome::PolicyFailed(reason) => WireOutcome::PolicyFailure(bounded_message(reason)),
-        Outcome::Failed(message) => WireOutcome::Error(bounded_message(message)),
-    };
-    pb::TaskResult {
-        run_id: r.run_id.0,
-        generation: r.task.generation,
-        index: r.task.index,
-        attempt: r.attempt,
-        outcome: Some(outcome),
-    }
-}
-
 /// Bytes `result` adds to a report request (the field's tag and length included).
 fn wire_len(result: &pb::TaskResult) -> usize {
     let len = result.encoded_len();
@@ -239,7 +183,7 @@ fn split_report(results: Vec<WorkResult>, limit: usize) -> Vec<Vec<pb::TaskResul
     let mut size = 0;
     for r in results {
         let task = r.task;
-        let mut wire = result_to_proto(r);
+        let mut wire = pb::TaskResult::from(r);
         let mut len = wire_len(&wire);
         if len > budget {
             let message = format!(
@@ -261,25 +205,6 @@ fn split_report(results: Vec<WorkResult>, limit: usize) -> Vec<Vec<pb::TaskResul
         requests.push(current);
     }
     requests
-}
-
-/// Rebuilds a spec bundle from its wire form, checking its content hash.
-pub fn spec_from_proto(
-    expected_hash: &str,
-    spec: pb::EvaluationSpec,
-) -> Result<SpecBundle, SourceError> {
-    let occupancy = if spec.occupancy_centroids.is_empty() {
-        None
-    } else {
-        let data = bytes_to_f32s(&spec.occupancy_centroids)
-            .ok_or_else(|| SourceError::Rejected("occupancy centroids are not f32 bytes".into()))?;
-        Some(Centroids::new(spec.occupancy_dim as usize, data)?)
-    };
-    Ok(SpecBundle::from_parts(
-        expected_hash,
-        &spec.spec_json,
-        occupancy,
-    )?)
 }
 
 /// A limit from a registration reply: 0 (a coordinator that does not say) keeps the default.
@@ -329,7 +254,7 @@ impl TaskSource for GrpcSource {
         let tasks = reply
             .tasks
             .into_iter()
-            .map(task_from_proto)
+            .map(WorkTask::try_from)
             .collect::<Result<Vec<_>, _>>()?;
         Ok(PollOutcome {
             tasks,
@@ -358,7 +283,7 @@ impl TaskSource for GrpcSource {
             .await
             .map_err(|s| map_status(&s, None, Direction::Reply(self.limits())))?
             .into_inner();
-        spec_from_proto(hash, reply)
+        Ok(spec_from_proto(hash, reply)?)
     }
 
     async fn goodbye(&self, worker: WorkerId) -> Result<(), SourceError> {
@@ -375,9 +300,9 @@ impl TaskSource for GrpcSource {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use elites_common::evaluation::{Evaluation, EvaluationSpec, Evaluator};
-    use elites_common::policy::init_genome;
-    use elites_common::seed;
+    use elites_common::evaluation::Evaluation;
+    use elites_common::ids::{RunId, TaskId};
+    use elites_common::task::Outcome;
 
     fn work_result(outcome: Outcome) -> WorkResult {
         WorkResult {
@@ -389,65 +314,6 @@ mod tests {
             attempt: 3,
             outcome,
         }
-    }
-
-    #[test]
-    fn results_carry_transitions_as_little_endian_f32() {
-        let spec = EvaluationSpec {
-            transitions: true,
-            episodes: 2,
-            descriptor: elites_common::descriptor::DescriptorConfig {
-                kind: elites_common::descriptor::DescriptorKind::FinalXy,
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        let layout = spec.transition_layout().unwrap();
-        let genome = init_genome(&spec.layout().unwrap(), &spec.policy, &mut seed::rng(1));
-        let evaluation = Evaluator::new(&spec, None)
-            .unwrap()
-            .evaluate(&genome, 9)
-            .unwrap();
-        let p = result_to_proto(work_result(Outcome::Evaluated(evaluation.clone())));
-        assert_eq!((p.generation, p.index, p.attempt), (2, 5, 3));
-        let Some(WireOutcome::Evaluation(e)) = p.outcome else {
-            panic!("expected an evaluation");
-        };
-        assert_eq!(e.steps, evaluation.steps);
-        assert_eq!(e.transitions.len(), 4 * evaluation.transitions.len());
-        assert_eq!(
-            &e.transitions[..4],
-            &evaluation.transitions[0].to_le_bytes()
-        );
-        let back = bytes_to_f32s(&e.transitions).unwrap();
-        layout.validate(&back, e.steps as usize).unwrap();
-        assert_eq!(back, evaluation.transitions);
-        assert_eq!(bytes_to_f32s(&e.descriptor).unwrap(), evaluation.descriptor);
-    }
-
-    #[test]
-    fn results_without_transitions_send_empty_bytes() {
-        let p = result_to_proto(work_result(Outcome::Evaluated(Evaluation {
-            fitness: 1.0,
-            descriptor: vec![0.5, 0.25],
-            reached_goal: Some(true),
-            steps: 4,
-            transitions: Vec::new(),
-        })));
-        let Some(WireOutcome::Evaluation(e)) = p.outcome else {
-            panic!("expected an evaluation");
-        };
-        assert!(e.transitions.is_empty());
-        let p = result_to_proto(work_result(Outcome::Failed("boom".into())));
-        assert_eq!(p.outcome, Some(WireOutcome::Error("boom".into())));
-        let p = result_to_proto(work_result(Outcome::PolicyFailed("nan".into())));
-        assert_eq!(p.outcome, Some(WireOutcome::PolicyFailure("nan".into())));
-        // Messages are bounded on the wire.
-        let p = result_to_proto(work_result(Outcome::Failed("x".repeat(1 << 20))));
-        let Some(WireOutcome::Error(m)) = p.outcome else {
-            panic!("expected an error");
-        };
-        assert!(m.len() <= crate::MAX_MESSAGE_BYTES);
     }
 
     fn big_result(index: u32, floats: usize) -> WorkResult {

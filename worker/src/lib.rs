@@ -1,17 +1,13 @@
 //! The stateless elites worker: pulls rollout tasks, evaluates policies, reports results.
 //!
-//! [`run_worker`] drives any [`TaskSource`]: a remote coordinator over gRPC
-//! ([`grpc::GrpcSource`]) or the coordinator's own in-process source in embedded mode.
+//! [`run_worker`] drives any [`TaskSource`], today a coordinator over gRPC
+//! ([`grpc::GrpcSource`]). Tasks are evaluated by
+//! [`elites_common::task::TaskEvaluator`], as by the coordinator's embedded workers.
 
 pub mod cli;
 pub mod grpc;
 pub mod runner;
 pub mod source;
-pub mod task;
 
 pub use runner::{WorkerOptions, WorkerStats, run_worker};
 pub use source::{PollOutcome, Registration, SourceError, TaskSource};
-pub use task::{
-    MAX_MESSAGE_BYTES, Outcome, SpecBundle, Verdict, WorkResult, WorkTask, bounded_message,
-    spec_hash,
-};

@@ -7,10 +7,8 @@
 //! out again.
 
 use crate::source::{SourceError, TaskSource};
-use crate::task::{Outcome, SpecBundle, Verdict, WorkResult, WorkTask, bounded_message};
-use elites_common::evaluation::{EvalError, Evaluation, Evaluator};
-use elites_common::evaluation_bounds::EvaluationBounds;
 use elites_common::ids::WorkerId;
+use elites_common::task::{Outcome, SpecBundle, TaskEvaluator, Verdict, WorkResult, WorkTask};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
@@ -172,7 +170,7 @@ fn rollout_thread(
     shared: &Shared,
     delay: Duration,
 ) {
-    let mut evaluators: HashMap<String, (Evaluator, EvaluationBounds)> = HashMap::new();
+    let mut evaluator = TaskEvaluator::new();
     loop {
         let job = {
             let guard = rx.lock().unwrap_or_else(|e| e.into_inner());
@@ -181,68 +179,18 @@ fn rollout_thread(
         let Ok(Job { task, spec }) = job else {
             return;
         };
-        if !evaluators.contains_key(&spec.hash) {
-            if evaluators.len() >= 4 {
-                evaluators.clear();
-            }
-            let built = Evaluator::new(&spec.spec, spec.occupancy.clone())
-                .and_then(|e| Ok((e, EvaluationBounds::new(&spec.spec)?)));
-            match built {
-                Ok(e) => {
-                    evaluators.insert(spec.hash.clone(), e);
-                }
-                Err(e) => {
-                    shared.failed.fetch_add(1, Ordering::Relaxed);
-                    let message = format!("cannot build evaluator: {e}");
-                    let _ = tx.send(result(&task, Outcome::Failed(message)));
-                    continue;
-                }
-            }
-        }
-        let outcome = match evaluators.get_mut(&spec.hash) {
-            Some((evaluator, bounds)) => {
-                classify(evaluator.evaluate(&task.genome, task.seed), bounds)
-            }
-            None => Outcome::Failed("evaluator missing".to_string()),
-        };
+        let result = evaluator.evaluate(&task, &spec);
         if !delay.is_zero() {
             std::thread::sleep(delay);
         }
-        match &outcome {
+        match &result.outcome {
             Outcome::Evaluated(_) => shared.evaluated.fetch_add(1, Ordering::Relaxed),
             Outcome::PolicyFailed(_) => shared.policy_failures.fetch_add(1, Ordering::Relaxed),
             Outcome::Failed(_) => shared.failed.fetch_add(1, Ordering::Relaxed),
         };
-        if tx.send(result(&task, outcome)).is_err() {
+        if tx.send(result).is_err() {
             return;
         }
-    }
-}
-
-/// What an honest evaluation is to report: a valid evaluation; a policy failure when
-/// the genome is not finite or the result it gave fails the spec's bounds (the check
-/// the coordinator applies: an honest evaluation only fails it when the policy made it
-/// degenerate, with NaN or infinite values); a failure otherwise.
-///
-/// The decision is a pure function of the evaluation, which is a pure function of the
-/// task, so every worker reports the same outcome for the same task.
-fn classify(evaluation: Result<Evaluation, EvalError>, bounds: &EvaluationBounds) -> Outcome {
-    match evaluation {
-        Ok(e) => match bounds.check(&e) {
-            Ok(()) => Outcome::Evaluated(e),
-            Err(why) => Outcome::PolicyFailed(bounded_message(why.to_string())),
-        },
-        Err(e @ EvalError::NonFiniteGenome { .. }) => Outcome::PolicyFailed(e.to_string()),
-        Err(e) => Outcome::Failed(bounded_message(e.to_string())),
-    }
-}
-
-fn result(task: &WorkTask, outcome: Outcome) -> WorkResult {
-    WorkResult {
-        run_id: task.run_id.clone(),
-        task: task.task,
-        attempt: task.attempt,
-        outcome,
     }
 }
 

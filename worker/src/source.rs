@@ -1,7 +1,7 @@
 //! Where a worker gets its tasks: the coordinator over gRPC, or in-process.
 
-use crate::task::{SpecBundle, Verdict, WorkResult, WorkTask};
 use elites_common::ids::WorkerId;
+use elites_common::task::{SpecBundle, Verdict, WorkResult, WorkTask};
 use std::future::Future;
 use std::time::Duration;
 
@@ -22,10 +22,10 @@ pub enum SourceError {
     Rejected(String),
     /// The evaluation spec received does not decode or does not match its hash.
     #[error("the coordinator's evaluation spec is unusable: {0}")]
-    BadSpec(#[from] crate::task::SpecError),
-    /// The occupancy centroids received are malformed.
-    #[error("the coordinator's occupancy centroids are unusable: {0}")]
-    BadCentroids(#[from] elites_common::cvt::CvtError),
+    BadSpec(#[from] elites_proto::convert::WireError),
+    /// A leased task does not decode.
+    #[error("the coordinator sent an unusable task: {0}")]
+    BadTask(#[from] elites_proto::convert::MessageError),
     /// A message exceeded a size limit; the text says whose.
     #[error("{0}")]
     TooLarge(String),

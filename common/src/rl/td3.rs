@@ -840,9 +840,7 @@ impl Writer {
     }
     fn floats(&mut self, v: &[f32]) {
         self.u64(v.len() as u64);
-        for x in v {
-            self.0.extend_from_slice(&x.to_le_bytes());
-        }
+        crate::codec::extend_with_f32s(&mut self.0, v);
     }
 }
 
@@ -871,10 +869,8 @@ impl<'a> Reader<'a> {
             .filter(|n| n.checked_mul(4).is_some_and(|b| b <= self.0.len()))
             .ok_or_else(|| Td3Error::Checkpoint("vector longer than the checkpoint".into()))?;
         let raw = self.take(n * 4)?;
-        Ok(raw
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect())
+        crate::codec::bytes_to_f32s(raw)
+            .ok_or_else(|| Td3Error::Checkpoint("vector of partial floats".into()))
     }
 }
 

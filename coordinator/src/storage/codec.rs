@@ -67,25 +67,16 @@ pub(crate) fn i64_to_bool(value: i64, what: &str) -> Result<bool, Corruption> {
     }
 }
 
-/// Little-endian `f32` bytes.
-pub(crate) fn f32s_to_bytes(values: &[f32]) -> Vec<u8> {
-    let mut bytes = Vec::with_capacity(values.len() * 4);
-    for value in values {
-        bytes.extend_from_slice(&value.to_le_bytes());
-    }
-    bytes
-}
+pub(crate) use elites_common::codec::f32s_to_bytes;
 
-/// Inverse of [`f32s_to_bytes`]; the length must be a multiple of 4.
+/// Stored little-endian `f32` bytes; the length must be a multiple of 4.
 pub(crate) fn bytes_to_f32s(bytes: &[u8], what: &str) -> Result<Vec<f32>, Corruption> {
-    let (chunks, rest) = bytes.as_chunks::<4>();
-    if !rest.is_empty() {
-        return Err(Corruption(format!(
+    elites_common::codec::bytes_to_f32s(bytes).ok_or_else(|| {
+        Corruption(format!(
             "{what} has {} bytes, not a multiple of 4",
             bytes.len()
-        )));
-    }
-    Ok(chunks.iter().map(|c| f32::from_le_bytes(*c)).collect())
+        ))
+    })
 }
 
 /// Validates a matrix before it is written; returns its row count.

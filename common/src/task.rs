@@ -1,8 +1,11 @@
-//! Tasks and results as the worker sees them, independent of the transport.
+//! The task vocabulary shared by coordinator and worker, independent of the transport:
+//! what a task is, what its evaluation gave, what the coordinator made of it, the
+//! evaluation spec it refers to, and [`TaskEvaluator`], the one way a task is evaluated.
 
-use elites_common::cvt::Centroids;
-use elites_common::evaluation::{Evaluation, EvaluationSpec};
-use elites_common::ids::{RunId, TaskId};
+use crate::cvt::Centroids;
+use crate::evaluation::{EvalError, Evaluation, EvaluationSpec, Evaluator};
+use crate::evaluation_bounds::EvaluationBounds;
+use crate::ids::{RunId, TaskId};
 use sha2::{Digest, Sha256};
 use std::sync::Arc;
 
@@ -97,7 +100,7 @@ pub enum SpecError {
     Json(#[from] serde_json::Error),
     /// The centroids are malformed.
     #[error("occupancy centroids are malformed: {0}")]
-    Centroids(#[from] elites_common::cvt::CvtError),
+    Centroids(#[from] crate::cvt::CvtError),
     /// The content does not match the announced hash.
     #[error("evaluation spec content hashes to {actual}, not to the announced {expected}")]
     HashMismatch { expected: String, actual: String },
@@ -155,6 +158,88 @@ pub fn spec_hash(spec_json: &str, occupancy: Option<&Centroids>) -> String {
         None => h.update(0u32.to_le_bytes()),
     }
     hex::encode(h.finalize())
+}
+
+/// Evaluates tasks, keeping the evaluators of the last few specs it met (building one
+/// tessellates nothing, but allocates the environment and the descriptor buffers).
+///
+/// Every worker, remote or embedded, evaluates through this type, so the same task gives
+/// the same outcome everywhere.
+#[derive(Default)]
+pub struct TaskEvaluator {
+    /// (spec hash, its evaluator and bounds), at most [`Self::CACHED_SPECS`].
+    cached: Vec<(String, (Evaluator, EvaluationBounds))>,
+}
+
+impl TaskEvaluator {
+    /// Evaluators kept at once; past it the cache starts afresh.
+    const CACHED_SPECS: usize = 4;
+
+    /// An evaluator with an empty cache.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Evaluates `task` under `spec` (the bundle its `spec_hash` names).
+    pub fn evaluate(&mut self, task: &WorkTask, spec: &SpecBundle) -> WorkResult {
+        let outcome = match self.evaluator(spec) {
+            Ok((evaluator, bounds)) => {
+                classify(evaluator.evaluate(&task.genome, task.seed), bounds)
+            }
+            Err(e) => Outcome::Failed(bounded_message(format!("cannot build evaluator: {e}"))),
+        };
+        WorkResult {
+            run_id: task.run_id.clone(),
+            task: task.task,
+            attempt: task.attempt,
+            outcome,
+        }
+    }
+
+    fn evaluator(
+        &mut self,
+        spec: &SpecBundle,
+    ) -> Result<&mut (Evaluator, EvaluationBounds), EvalError> {
+        let index = match self.cached.iter().position(|(hash, _)| *hash == spec.hash) {
+            Some(i) => i,
+            None => {
+                if self.cached.len() >= Self::CACHED_SPECS {
+                    self.cached.clear();
+                }
+                let evaluator = Evaluator::new(&spec.spec, spec.occupancy.clone())?;
+                let bounds = EvaluationBounds::new(&spec.spec)?;
+                self.cached.push((spec.hash.clone(), (evaluator, bounds)));
+                self.cached.len() - 1
+            }
+        };
+        Ok(&mut self.cached[index].1)
+    }
+}
+
+impl std::fmt::Debug for TaskEvaluator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TaskEvaluator")
+            .field("cached_specs", &self.cached.len())
+            .finish()
+    }
+}
+
+/// What an honest evaluation is to report: a valid evaluation; a policy failure when
+/// the genome is not finite or the result it gave fails the spec's bounds (the check
+/// the coordinator applies: an honest evaluation only fails it when the policy made it
+/// degenerate, with NaN or infinite values); a failure otherwise.
+///
+/// The decision is a pure function of the evaluation, which is a pure function of the
+/// task, so every worker reports the same outcome for the same task.
+fn classify(evaluation: Result<Evaluation, EvalError>, bounds: &EvaluationBounds) -> Outcome {
+    match evaluation {
+        Ok(e) => match bounds.check(&e) {
+            Ok(()) => Outcome::Evaluated(e),
+            Err(why) => Outcome::PolicyFailed(bounded_message(why.to_string())),
+        },
+        Err(e @ EvalError::NonFiniteGenome { .. }) => Outcome::PolicyFailed(e.to_string()),
+        Err(e) => Outcome::Failed(bounded_message(e.to_string())),
+    }
 }
 
 #[cfg(test)]

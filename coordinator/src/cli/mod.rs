@@ -1,0 +1,263 @@
+//! The `elites` command line: run, serve, resume, status, runs, rollout. Clap definitions
+//! and printing only; the work is the library's (a [`crate::session::Session`] for run,
+//! serve and resume).
+
+mod query;
+mod rollout;
+mod run;
+
+use crate::config::RunConfig;
+use crate::session::Start;
+use clap::{Args, Parser, Subcommand};
+use rollout::RolloutArgs;
+use std::ffi::OsString;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Quality-diversity reinforcement learning: distributed CVT-MAP-Elites.
+#[derive(Debug, Parser)]
+#[command(name = "elites", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Runs a config to completion with embedded workers (coordinator and workers in one process).
+    Run(RunArgs),
+    /// Runs a config as a coordinator serving remote workers over gRPC.
+    Serve(ServeArgs),
+    /// Continues a run from its last committed generation.
+    Resume(ResumeArgs),
+    /// Shows one run's status, live over gRPC or from the database.
+    Status(StatusArgs),
+    /// Lists the runs in a database.
+    Runs(RunsArgs),
+    /// Plays one episode of a stored elite, a genome or an action sequence and writes it as JSON.
+    Rollout(RolloutArgs),
+}
+
+#[derive(Debug, Args)]
+struct ConfigArgs {
+    /// Run configuration (TOML).
+    #[arg(long)]
+    config: PathBuf,
+    /// Overrides the config's seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Overrides the config's number of generations.
+    #[arg(long)]
+    generations: Option<u64>,
+    /// Overrides any config key by its dotted path, e.g. `--set emitter.iso_sigma=0.01`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+}
+
+impl ConfigArgs {
+    fn load(&self) -> anyhow::Result<RunConfig> {
+        let mut overrides = self.set.clone();
+        if let Some(s) = self.seed {
+            overrides.push(format!("seed={s}"));
+        }
+        if let Some(g) = self.generations {
+            overrides.push(format!("generations={g}"));
+        }
+        Ok(RunConfig::load(&self.config, &overrides)?)
+    }
+}
+
+#[derive(Debug, Args)]
+struct RunArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// SQLite database holding the run (created if missing).
+    #[arg(long, default_value = "elites.sqlite")]
+    db: PathBuf,
+    /// Embedded workers (default: the number of cores).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Also serve gRPC (status queries, extra remote workers) on this address.
+    #[arg(long)]
+    listen: Option<SocketAddr>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, Args)]
+struct ServeArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// SQLite database holding the run (created if missing).
+    #[arg(long, default_value = "elites.sqlite")]
+    db: PathBuf,
+    /// Address to serve gRPC on.
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    listen: SocketAddr,
+    /// Embedded workers besides the remote ones.
+    #[arg(long, default_value_t = 0)]
+    workers: usize,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, Args)]
+struct ResumeArgs {
+    /// SQLite database holding the run.
+    #[arg(long, default_value = "elites.sqlite")]
+    db: PathBuf,
+    /// Run to continue (see `elites runs`).
+    #[arg(long)]
+    run: String,
+    /// Embedded workers (default: the number of cores; 0 with --listen for remote workers only).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Serve gRPC on this address (status queries, remote workers).
+    #[arg(long)]
+    listen: Option<SocketAddr>,
+    /// Take the run over even if its process looks alive (its heartbeat is recent); that
+    /// process stops at its next write.
+    #[arg(long)]
+    force: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, Args)]
+#[group(required = true, multiple = false, id = "source")]
+struct StatusSource {
+    /// Coordinator address for a live status, e.g. http://127.0.0.1:50051.
+    #[arg(long, group = "source")]
+    addr: Option<String>,
+    /// SQLite database to read the status from (no server needed).
+    #[arg(long, group = "source")]
+    db: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct StatusArgs {
+    #[command(flatten)]
+    source: StatusSource,
+    /// Run to show (default: the served run with --addr, the newest run with --db).
+    #[arg(long)]
+    run: Option<String>,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
+struct RunsArgs {
+    /// SQLite database.
+    #[arg(long, default_value = "elites.sqlite")]
+    db: PathBuf,
+    /// Print a JSON array of statuses.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs the CLI with `args` (including the program name) and returns the exit code.
+pub fn main_with_args(args: impl IntoIterator<Item = OsString>) -> ExitCode {
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            };
+        }
+    };
+    init_logging(&cli.command);
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(dispatch(cli.command)) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn init_logging(command: &Command) {
+    let default = match command {
+        Command::Run(_) | Command::Status(_) | Command::Runs(_) | Command::Rollout(_) => "warn",
+        _ => "info",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .try_init();
+}
+
+async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
+    match command {
+        Command::Run(a) => {
+            let config = a.config.load()?;
+            let workers = a.workers.unwrap_or_else(default_workers);
+            run::execute(run::Plan {
+                db: a.db,
+                start: Start::New(Box::new(config)),
+                workers,
+                listen: a.listen,
+                quiet: a.quiet,
+            })
+            .await
+        }
+        Command::Serve(a) => {
+            let config = a.config.load()?;
+            run::execute(run::Plan {
+                db: a.db,
+                start: Start::New(Box::new(config)),
+                workers: a.workers,
+                listen: Some(a.listen),
+                quiet: a.quiet,
+            })
+            .await
+        }
+        Command::Resume(a) => {
+            let workers = a.workers.unwrap_or_else(|| {
+                if a.listen.is_some() {
+                    0
+                } else {
+                    default_workers()
+                }
+            });
+            run::execute(run::Plan {
+                db: a.db,
+                start: Start::Resume {
+                    run: a.run,
+                    force: a.force,
+                },
+                workers,
+                listen: a.listen,
+                quiet: a.quiet,
+            })
+            .await
+        }
+        Command::Status(a) => query::status(a).await,
+        Command::Runs(a) => query::runs(a).await,
+        Command::Rollout(a) => rollout::rollout(a).await,
+    }
+}
+
+fn default_workers() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}

@@ -1,0 +1,90 @@
+//! `elites status` and `elites runs`: a run's status, live over gRPC or from the
+//! database, and the list of a database's runs.
+
+use super::{RunsArgs, StatusArgs};
+use crate::driver::unix_ms;
+use crate::status::StatusReport;
+use crate::storage::Store;
+use anyhow::{Context, bail};
+use elites_proto::v1 as pb;
+use elites_proto::v1::status_service_client::StatusServiceClient;
+use std::process::ExitCode;
+
+pub(super) async fn status(a: StatusArgs) -> anyhow::Result<ExitCode> {
+    let report = if let Some(addr) = a.source.addr {
+        let mut client = StatusServiceClient::connect(addr.clone())
+            .await
+            .with_context(|| format!("cannot reach the coordinator at {addr}"))?;
+        let reply = client
+            .get_run_status(pb::GetRunStatusRequest {
+                run_id: a.run.clone().unwrap_or_default(),
+            })
+            .await
+            .map_err(|s| anyhow::anyhow!("{}", s.message()))?;
+        StatusReport::from(reply.into_inner())
+    } else if let Some(db) = a.source.db {
+        let store = Store::open_existing(&db).await?;
+        let summary = match a.run {
+            Some(run) => store.run_summary(&run).await?,
+            None => match store.list_runs().await?.pop() {
+                Some(s) => s,
+                None => bail!("{} holds no run yet", db.display()),
+            },
+        };
+        store.close().await;
+        StatusReport::from_summary(&summary, unix_ms())
+    } else {
+        bail!("give --addr URL or --db FILE");
+    };
+    if a.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("{}", report.render());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+pub(super) async fn runs(a: RunsArgs) -> anyhow::Result<ExitCode> {
+    let store = Store::open_existing(&a.db).await?;
+    let summaries = store.list_runs().await?;
+    store.close().await;
+    let now = unix_ms();
+    let reports: Vec<StatusReport> = summaries
+        .iter()
+        .map(|s| StatusReport::from_summary(s, now))
+        .collect();
+    if a.json {
+        println!("{}", serde_json::to_string(&reports)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    if reports.is_empty() {
+        println!("no runs in {}", a.db.display());
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!(
+        "{:<14} {:<12} {:<14} {:>12} {:>9} {:>12} {:>12}  environment/descriptor",
+        "run", "state", "generation", "evaluations", "coverage", "qd score", "max fitness"
+    );
+    for r in reports {
+        let generation = format!(
+            "{}/{}",
+            r.generation
+                .map_or_else(|| "-".into(), |g| (g + 1).to_string()),
+            r.generations_total
+        );
+        println!(
+            "{:<14} {:<12} {:<14} {:>12} {:>8.2}% {:>12.2} {:>12}  {}/{}",
+            r.run_id,
+            r.state,
+            generation,
+            r.evaluations,
+            r.coverage,
+            r.qd_score,
+            r.max_fitness
+                .map_or_else(|| "-".into(), |m| format!("{m:.4}")),
+            r.environment,
+            r.descriptor
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
