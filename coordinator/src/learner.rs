@@ -143,7 +143,7 @@ impl LearnerCore {
     pub fn new(config: &RunConfig) -> Result<Self, LearnerError> {
         let (layout, buffer) = shapes(config)?;
         let mut rng = seed::rng(seed::derive(config.seed, Stream::Learner, &[INIT]));
-        let td3 = Td3::new(&layout, config.pga.td3(), &config.policy, &mut rng)?;
+        let td3 = Td3::new(&layout, config.pga.td3.clone(), &config.policy, &mut rng)?;
         Ok(Self {
             seed: config.seed,
             td3,
@@ -161,7 +161,7 @@ impl LearnerCore {
     ) -> Result<Self, LearnerError> {
         let (layout, mut buffer) = shapes(config)?;
         let state = Td3::state_from_bytes(state)?;
-        let td3 = Td3::from_state(&layout, config.pga.td3(), state)?;
+        let td3 = Td3::from_state(&layout, config.pga.td3.clone(), state)?;
         let width = buffer.layout().width();
         for chunk in chunks {
             let data = elites_proto::bytes_to_f32s(&chunk.data).ok_or_else(|| {

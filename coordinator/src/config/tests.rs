@@ -58,6 +58,8 @@ fn every_shipped_config_loads_and_validates() {
 }
 
 use super::*;
+use elites_common::policy::Init;
+use elites_common::td3::Td3Config;
 
 const SMALL: &str = r#"
 seed = 3
@@ -246,4 +248,145 @@ fn round_trips_through_toml() {
     let c = RunConfig::parse(SMALL, "t", &[]).unwrap();
     let again = RunConfig::parse(&c.to_toml().unwrap(), "t", &[]).unwrap();
     assert_eq!(c, again);
+}
+
+/// Every `[pga]` key, PGA's own and the learner's, written flat as in run configs stored
+/// before the learner's hyperparameters became one `Td3Config`; none is a default.
+const FLAT_PGA: &str = r#"
+[pga]
+enabled = true
+pg_ratio = 0.25
+replay_capacity = 5000
+critic_hidden = [32, 8]
+critic_steps = 7
+pg_steps = 3
+batch_size = 64
+discount = 0.9
+critic_lr = 1e-3
+greedy_lr = 2e-3
+policy_lr = 5e-4
+policy_noise = 0.1
+noise_clip = 0.3
+tau = 0.01
+policy_delay = 3
+critic_init = "normal"
+critic_init_std = 0.5
+threads = 2
+"#;
+
+#[test]
+fn flat_pga_keys_read_into_the_learner_config_and_round_trip() {
+    let c = RunConfig::parse(FLAT_PGA, "t", &[]).unwrap();
+    let expected = PgaConfig {
+        enabled: true,
+        pg_ratio: 0.25,
+        replay_capacity: 5000,
+        td3: Td3Config {
+            critic_hidden: vec![32, 8],
+            critic_steps: 7,
+            pg_steps: 3,
+            batch_size: 64,
+            discount: 0.9,
+            critic_lr: 1e-3,
+            greedy_lr: 2e-3,
+            policy_lr: 5e-4,
+            policy_noise: 0.1,
+            noise_clip: 0.3,
+            tau: 0.01,
+            policy_delay: 3,
+            critic_init: Init::Normal,
+            critic_init_std: 0.5,
+        },
+        threads: 2,
+    };
+    assert_eq!(c.pga, expected);
+    let defaults = Td3Config::default();
+    let differs = [
+        c.pga.td3.critic_hidden != defaults.critic_hidden,
+        c.pga.td3.critic_steps != defaults.critic_steps,
+        c.pga.td3.pg_steps != defaults.pg_steps,
+        c.pga.td3.batch_size != defaults.batch_size,
+        c.pga.td3.discount != defaults.discount,
+        c.pga.td3.critic_lr != defaults.critic_lr,
+        c.pga.td3.greedy_lr != defaults.greedy_lr,
+        c.pga.td3.policy_lr != defaults.policy_lr,
+        c.pga.td3.policy_noise != defaults.policy_noise,
+        c.pga.td3.noise_clip != defaults.noise_clip,
+        c.pga.td3.tau != defaults.tau,
+        c.pga.td3.policy_delay != defaults.policy_delay,
+        c.pga.td3.critic_init != defaults.critic_init,
+        c.pga.td3.critic_init_std != defaults.critic_init_std,
+    ];
+    assert!(differs.iter().all(|d| *d), "{differs:?}");
+    // Written back flat, every key in its old place, and read back identically.
+    let text = c.to_toml().unwrap();
+    let section = text.split("[pga]\n").nth(1).unwrap();
+    let keys: Vec<&str> = section
+        .lines()
+        .take_while(|l| !l.starts_with('['))
+        .filter_map(|l| l.split_once(" = ").map(|(k, _)| k))
+        .collect();
+    let written: Vec<&str> = FLAT_PGA
+        .lines()
+        .filter_map(|l| l.split_once(" = ").map(|(k, _)| k))
+        .collect();
+    assert_eq!(keys, written, "{text}");
+    assert_eq!(RunConfig::parse(&text, "t", &[]).unwrap(), c);
+    // The defaults are the learner's own.
+    assert_eq!(RunConfig::parse("", "t", &[]).unwrap().pga.td3, defaults);
+}
+
+#[test]
+fn flat_pga_keys_are_overridden_and_checked_by_key() {
+    let c = RunConfig::parse(
+        FLAT_PGA,
+        "t",
+        &[
+            "pga.critic_lr=0.5".into(),
+            "pga.critic_hidden=[4]".into(),
+            "pga.critic_init=lecun_uniform".into(),
+            "pga.threads=0".into(),
+        ],
+    )
+    .unwrap();
+    assert_eq!(c.pga.td3.critic_lr, 0.5);
+    assert_eq!(c.pga.td3.critic_hidden, vec![4]);
+    assert_eq!(c.pga.td3.critic_init, Init::LecunUniform);
+    assert_eq!(c.pga.threads, 0);
+    for (set, key, what) in [
+        ("pga.critic_lr=fast", "pga.critic_lr", "invalid type"),
+        (
+            "pga.critic_hidden=[16, -1]",
+            "pga.critic_hidden",
+            "invalid value",
+        ),
+        (
+            "pga.critic_init=uniform",
+            "pga.critic_init",
+            "unknown variant",
+        ),
+        ("pga.enabled=1", "pga.enabled", "invalid type"),
+        (
+            "pga.critic_lrr=1",
+            "pga.critic_lrr",
+            "expected one of `enabled`",
+        ),
+        ("pga.td3.critic_lr=1", "pga.td3", "unknown field `td3`"),
+        ("pga=1", "pga", "invalid type"),
+    ] {
+        let err = RunConfig::parse(SMALL, "t", &[set.into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with(&format!("config key `{key}`: ")) && err.contains(what),
+            "{set}: {err}"
+        );
+    }
+    let err = RunConfig::parse("[pga]\ncritic_lrr = 1\n", "t", &[])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("critic_init_std") && err.contains("threads"),
+        "{err}"
+    );
 }
