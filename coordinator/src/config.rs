@@ -36,6 +36,14 @@ pub enum ConfigError {
     /// A key is unknown or has a value of the wrong type.
     #[error("config key `{key}`: {message}")]
     Key { key: String, message: String },
+    /// A key's value is refused by the part it configures, whose error is the source;
+    /// a report of the chain, as the command line prints, names the key and then says why.
+    #[error("config key `{key}`")]
+    Invalid {
+        key: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// A `--set` argument is not of the form KEY=VALUE.
     #[error(
         "`--set {0}` is not of the form KEY=VALUE (for example `--set emitter.iso_sigma=0.01`)"
@@ -48,6 +56,13 @@ impl ConfigError {
         Self::Key {
             key: key.to_string(),
             message: message.into(),
+        }
+    }
+
+    fn invalid(key: &str, source: impl std::error::Error + Send + Sync + 'static) -> Self {
+        Self::Invalid {
+            key: key.to_string(),
+            source: Box::new(source),
         }
     }
 }
@@ -263,7 +278,7 @@ impl RunConfig {
 
     /// The resolved configuration as TOML, as stored with the run.
     pub fn to_toml(&self) -> Result<String, ConfigError> {
-        toml::to_string(self).map_err(|e| ConfigError::key("seed", e.to_string()))
+        toml::to_string(self).map_err(|e| ConfigError::invalid("seed", e))
     }
 
     /// Checks every value's range; errors name the key.
@@ -298,10 +313,8 @@ impl RunConfig {
         }
         if let Err(e) = env::make(&self.env) {
             return Err(match e {
-                env::EnvError::Parameter { key, problem } => {
-                    ConfigError::key(key, problem.to_string())
-                }
-                other => ConfigError::key("env", other.to_string()),
+                env::EnvError::Parameter { key, problem } => ConfigError::invalid(key, problem),
+                other => ConfigError::invalid("env", other),
             });
         }
         if self.policy.hidden.contains(&0) {
@@ -377,7 +390,7 @@ impl RunConfig {
         self.pga.validate()?;
         let spec = self.evaluation_spec();
         spec.validate()
-            .map_err(|e| ConfigError::key("evaluation", e.to_string()))?;
+            .map_err(|e| ConfigError::invalid("evaluation", e))?;
         let memory = self.descriptor_memory()?;
         if memory.total() > MAX_DESCRIPTOR_BYTES {
             return Err(ConfigError::key(

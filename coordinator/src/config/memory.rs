@@ -8,7 +8,7 @@ impl RunConfig {
         let dim = self
             .evaluation_spec()
             .descriptor_dim()
-            .map_err(|e| ConfigError::key("evaluation", e.to_string()))?;
+            .map_err(|e| ConfigError::invalid("evaluation", e))?;
         let of = |rows: usize| rows as u128 * dim as u128 * 4;
         Ok(DescriptorMemory {
             dim,

@@ -180,10 +180,8 @@ impl PgaConfig {
             ));
         }
         self.td3.validate().map_err(|e| match e {
-            Td3Error::Invalid { name, .. } => {
-                ConfigError::key(&format!("pga.{name}"), e.to_string())
-            }
-            other => ConfigError::key("pga", other.to_string()),
+            Td3Error::Invalid { name, .. } => ConfigError::invalid(&format!("pga.{name}"), e),
+            other => ConfigError::invalid("pga", other),
         })
     }
 }

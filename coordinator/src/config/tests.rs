@@ -24,8 +24,8 @@ fn oversized_descriptors_and_bad_sinkhorn_parameters_are_refused_by_key() {
             "descriptor.sinkhorn_reg=-1",
         ]),
     )
-    .unwrap_err()
-    .to_string();
+    .unwrap_err();
+    let err = report(err);
     assert!(err.contains("occupancy_sinkhorn"), "{err}");
 }
 
@@ -60,6 +60,11 @@ fn every_shipped_config_loads_and_validates() {
 use super::*;
 use elites_common::policy::Init;
 use elites_common::td3::Td3Config;
+
+/// An error as the command line reports it: its message, then its sources'.
+fn report(err: ConfigError) -> String {
+    format!("{:#}", anyhow::Error::from(err))
+}
 
 const SMALL: &str = r#"
 seed = 3
@@ -145,7 +150,7 @@ fn env_parameters_are_checked_against_the_environment() {
         ),
     ] {
         let err = RunConfig::parse(text, "t", &[]).unwrap_err();
-        let msg = err.to_string();
+        let msg = report(err);
         assert!(
             msg.contains(&format!("`{key}`")) && msg.contains(what),
             "{msg}"
@@ -199,9 +204,9 @@ fn overrides_apply_and_validate() {
     assert_eq!(c.seed, 9);
     // `feet_contact` is a known kind, refused for an environment without feet.
     let err = RunConfig::parse(SMALL, "t", &["descriptor.kind=feet_contact".into()]).unwrap_err();
+    let err = report(err);
     assert!(
-        err.to_string()
-            .contains("descriptor feet_contact needs an environment that reports foot contacts"),
+        err.contains("descriptor feet_contact needs an environment that reports foot contacts"),
         "{err}"
     );
     let c = RunConfig::parse(SMALL, "t", &["policy.hidden=[8, 4]".into()]).unwrap();
@@ -389,4 +394,17 @@ fn flat_pga_keys_are_overridden_and_checked_by_key() {
         err.contains("critic_init_std") && err.contains("threads"),
         "{err}"
     );
+}
+
+#[test]
+fn refused_values_keep_their_source() {
+    let err = RunConfig::parse("[pga]\ntau = 1.5\n", "t", &[]).unwrap_err();
+    assert!(std::error::Error::source(&err).is_some(), "{err:?}");
+    assert_eq!(
+        report(err),
+        "config key `pga.tau`: tau must be in [0, 1], got 1.5"
+    );
+    let err = RunConfig::parse(SMALL, "t", &["descriptor.kind=feet_contact".into()]).unwrap_err();
+    assert!(std::error::Error::source(&err).is_some(), "{err:?}");
+    assert!(report(err).starts_with("config key `evaluation`: descriptor"));
 }
