@@ -1,6 +1,7 @@
 //! Time split of one generation at the PointMaze thesis setup (Table A.2: 128 offspring,
 //! 1000 cells, 500 occupancy centroids, [16, 16] policy and critics, 200 steps), phase by
-//! phase on one core, for CVT-MAP-Elites and for PGA-MAP-Elites (300 critic steps, 63
+//! phase on one core, through the driver's own ask/tell step
+//! ([`elites_coordinator::generation::GenerationStep`]), for CVT-MAP-Elites and for PGA-MAP-Elites (300 critic steps, 63
 //! policy-gradient offspring of 100 steps, the greedy actor, 64 Iso+LineDD offspring),
 //! then the wall time of whole generations through the engine with embedded workers,
 //! the learner thread and SQLite persistence.
@@ -10,23 +11,22 @@
 //! The tessellations use as many k-means samples as centroids here (their quality does
 //! not change the cost of a generation, only their sizes do).
 
-use elites_common::archive::{Archive, Elite};
 use elites_common::descriptor::DescriptorAccumulator;
-use elites_common::emitter::IsoLineEmitter;
 use elites_common::env;
 use elites_common::evaluation::Evaluation;
+use elites_common::ids::RunId;
 use elites_common::policy::Policy;
 use elites_common::rollout::{Episode, rollout};
 use elites_common::seed;
 use elites_common::transition::TransitionLayout;
 use elites_coordinator::config::RunConfig;
-use elites_coordinator::driver::{Driver, changed_elites, generation_record, unix_ms};
+use elites_coordinator::driver::{Driver, unix_ms};
 use elites_coordinator::embedded::EmbeddedWorkers;
-use elites_coordinator::engine::{Engine, EngineOptions};
-use elites_coordinator::learner::{Learner, LearnerCore};
+use elites_coordinator::engine::{Engine, EngineOptions, TaskOutput};
+use elites_coordinator::generation::GenerationStep;
+use elites_coordinator::learner::{Emitted, Learner, LearnerCore};
 use elites_coordinator::setup;
 use elites_coordinator::storage::{NewRun, Store};
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio_util::sync::CancellationToken;
 
@@ -50,8 +50,7 @@ struct Split {
     rollout: Duration,
     descriptor: Duration,
     transitions: Duration,
-    insert: Duration,
-    digest: Duration,
+    tell: Duration,
     replay: Duration,
     persist: Duration,
 }
@@ -73,7 +72,7 @@ fn split(pga: bool, warm: u64, measured: u64) {
     let prepared = setup::prepare_new(config.clone(), &mut |_, _| {}).expect("prepare");
     let spec = prepared.spec.spec.clone();
     let occupancy = prepared.spec.occupancy.clone();
-    let mut archive: Archive = prepared.archive;
+    let run_id = RunId("bench".into());
     let mut environment = env::make(&spec.env).expect("env");
     let layout = spec.layout().expect("layout");
     let mut policy = Policy::new(
@@ -85,7 +84,6 @@ fn split(pga: bool, warm: u64, measured: u64) {
     let mut acc =
         DescriptorAccumulator::new(&spec.descriptor, environment.as_ref(), occupancy.as_ref())
             .expect("acc");
-    let emitter = IsoLineEmitter::new(config.emitter.iso_line());
     let mut episode = Episode::default();
     let mut descriptor = Vec::new();
 
@@ -97,91 +95,54 @@ fn split(pga: bool, warm: u64, measured: u64) {
     let store = rt
         .block_on(Store::open(&dir.path().join("bench.sqlite")))
         .expect("store");
-    rt.block_on(
-        store.create_run(&NewRun {
-            run_id: "bench".into(),
-            config_toml: config.to_toml().expect("toml"),
-            seed: 0,
-            generations_total: warm + measured,
-            spec_hash: prepared.spec.hash.clone(),
-            created_at_ms: unix_ms(),
-            archive_centroids: elites_coordinator::storage::Blob2d {
-                dim: archive.centroids().dim(),
-                data: archive.centroids().as_slice().to_vec(),
-            },
-            occupancy_centroids: occupancy
-                .as_ref()
-                .map(|c| elites_coordinator::storage::Blob2d {
-                    dim: c.dim(),
-                    data: c.as_slice().to_vec(),
-                }),
-        }),
-    )
+    rt.block_on(store.create_run(&NewRun {
+        run_id: "bench".into(),
+        config_toml: config.to_toml().expect("toml"),
+        seed: 0,
+        generations_total: warm + measured,
+        spec_hash: prepared.spec.hash.clone(),
+        created_at_ms: unix_ms(),
+        archive_centroids: prepared.archive_blob(),
+        occupancy_centroids: prepared.occupancy_blob(),
+    }))
     .expect("create run");
 
     let mut learner = pga.then(|| LearnerCore::new(&config).expect("learner"));
     let transition_layout = TransitionLayout::new(environment.obs_dim(), environment.action_dim());
-    let mut rows = Vec::new();
+    let mut step = GenerationStep::new(prepared, 0, 0);
     let mut split = Split::default();
     let mut steps = 0u64;
     for g in 0..warm + measured {
         let measure = g >= warm;
         let (mut critic, mut pg) = (Duration::ZERO, Duration::ZERO);
-        let mut learned: Vec<Vec<f32>> = Vec::new();
+        let mut learned = None;
         if let Some(core) = learner.as_mut().filter(|_| g > 0) {
             let t = Instant::now();
-            core.train(g);
+            let stats = core.train(g);
             critic = t.elapsed();
             let t = Instant::now();
-            let n_pg = config.pga.pg_offspring(config.emitter.batch_size);
-            let filled: Vec<Arc<[f32]>> = archive
-                .iter()
-                .map(|(_, e)| e.genome.as_slice().into())
-                .collect();
-            let parents: Vec<Arc<[f32]>> = (0..n_pg - 1)
-                .map(|i| Arc::clone(&filled[(i * 7919) % filled.len()]))
-                .collect();
-            learned = core
-                .improve(g, &parents)
-                .expect("improve")
-                .into_iter()
-                .map(|x| x.to_vec())
-                .collect();
-            learned.push(core.td3().greedy().to_vec());
+            let offspring = core.improve(g, &step.pg_parents(g)).expect("improve");
+            learned = Some(Emitted {
+                offspring,
+                greedy: core.td3().greedy().into(),
+                stats,
+            });
             pg = t.elapsed();
         }
         let t = Instant::now();
-        let mut genomes: Vec<Vec<f32>> = if g == 0 {
-            (0..config.emitter.initial_batch as u64)
-                .map(|i| {
-                    let mut rng = seed::rng(i);
-                    elites_common::policy::init_genome(&layout, &config.policy, &mut rng)
-                })
-                .collect()
-        } else {
-            let mut rng = seed::rng(g);
-            emitter
-                .ask(
-                    &archive,
-                    config.emitter.batch_size - learned.len(),
-                    &mut rng,
-                )
-                .expect("ask")
-        };
+        let asked = step.ask(g, learned).expect("ask");
         let ask = t.elapsed();
-        learned.append(&mut genomes);
-        let genomes = learned;
-        rows.clear();
+        let started = Instant::now();
+        let tasks = step.tasks(&run_id, g, &asked);
         let mut transitions_time = Duration::ZERO;
-        let mut batch = Vec::with_capacity(genomes.len());
+        let mut results = Vec::with_capacity(tasks.genomes.len());
         let (mut rollout_time, mut descriptor_time) = (Duration::ZERO, Duration::ZERO);
-        for (i, genome) in genomes.into_iter().enumerate() {
-            let task_seed = seed::task_seed(0, g, i as u32);
+        for (genome, &task_seed) in tasks.genomes.iter().zip(&tasks.seeds) {
             let t = Instant::now();
             rollout(
                 environment.as_mut(),
                 &mut policy,
-                &genome,
+                genome,
                 seed::derive(task_seed, seed::Stream::Episode, &[0]),
                 &mut episode,
             )
@@ -193,44 +154,31 @@ fn split(pga: bool, warm: u64, measured: u64) {
             acc.add_episode(&episode).expect("descriptor");
             acc.finish(task_seed, &mut descriptor).expect("descriptor");
             descriptor_time += t.elapsed();
+            let mut rows = Vec::new();
             if pga {
                 let t = Instant::now();
                 transition_layout.pack_episode(&episode, &mut rows);
                 transitions_time += t.elapsed();
             }
-            let e = Evaluation {
+            results.push(TaskOutput::Evaluated(Evaluation {
                 fitness: episode.total_reward() as f32,
                 descriptor: descriptor.clone(),
                 reached_goal: None,
                 steps: episode.len() as u32,
-                transitions: Vec::new(),
-            };
-            batch.push(Elite {
-                genome,
-                fitness: e.fitness,
-                descriptor: e.descriptor,
-                reached_goal: e.reached_goal,
-                generation: g,
-            });
+                transitions: rows,
+            }));
         }
         let t = Instant::now();
-        let insertions = archive.insert_batch(batch).expect("insert");
-        let insert = t.elapsed();
+        let mut told = step.tell(g, asked, results, pga, started).expect("tell");
+        let tell = t.elapsed();
         let t = Instant::now();
-        std::hint::black_box(archive.digest());
-        let digest_time = t.elapsed();
-        let metrics = archive.metrics(2.3431 * 200.0);
-        let changed = changed_elites(&archive, &insertions);
-        let record = generation_record(&archive, &metrics, g, 0, Vec::new(), 0);
-        let t = Instant::now();
-        let commit = learner.as_mut().map(|core| {
-            core.tell(g, std::mem::take(&mut rows))
-                .expect("tell")
-                .commit
-        });
+        let commit = match (learner.as_mut(), told.transitions.take()) {
+            (Some(core), Some(rows)) => Some(core.tell(g, rows).expect("tell").commit),
+            _ => None,
+        };
         let replay = t.elapsed();
         let t = Instant::now();
-        rt.block_on(store.commit_generation("bench", &record, &changed, commit.as_ref()))
+        rt.block_on(store.commit_generation("bench", &told.record, &told.changed, commit.as_ref()))
             .expect("commit");
         let persist = t.elapsed();
         if measure {
@@ -240,8 +188,7 @@ fn split(pga: bool, warm: u64, measured: u64) {
             split.rollout += rollout_time;
             split.descriptor += descriptor_time;
             split.transitions += transitions_time;
-            split.insert += insert;
-            split.digest += digest_time;
+            split.tell += tell;
             split.replay += replay;
             split.persist += persist;
         }
@@ -261,8 +208,10 @@ fn split(pga: bool, warm: u64, measured: u64) {
     if pga {
         rows.push(("transition packing (worker side)", split.transitions));
     }
-    rows.push(("archive insertion (128 into 1000 cells)", split.insert));
-    rows.push(("archive digest", split.digest));
+    rows.push((
+        "tell: insertion (128 into 1000 cells), metrics, digest",
+        split.tell,
+    ));
     if pga {
         rows.push(("replay append + learner checkpoint", split.replay));
     }

@@ -6,6 +6,7 @@ pub mod config;
 pub mod driver;
 pub mod embedded;
 pub mod engine;
+pub mod generation;
 pub mod heartbeat;
 pub mod learner;
 pub mod log_limit;
