@@ -1,4 +1,5 @@
-//! Run-time SIMD dispatch: the [`Isa`] levels the kernels are compiled for, and the
+//! Run-time SIMD dispatch: the [`Isa`] levels the kernels are compiled for, the
+//! `Avx512` detection token that the intrinsics kernels require, and the
 //! `multiversion!` macro that compiles one body per level and calls the widest the CPU
 //! has.
 
@@ -32,12 +33,12 @@ impl Isa {
 
     /// The widest level this CPU supports.
     fn cpu() -> Self {
+        if Avx512::detect().is_some() {
+            return Isa::Avx512;
+        }
         #[cfg(target_arch = "x86_64")]
         {
             let fma = std::arch::is_x86_feature_detected!("fma");
-            if fma && std::arch::is_x86_feature_detected!("avx512f") {
-                return Isa::Avx512;
-            }
             if fma && std::arch::is_x86_feature_detected!("avx2") {
                 return Isa::Avx2;
             }
@@ -55,6 +56,28 @@ impl Isa {
             .into_iter()
             .filter(|&l| l <= top)
             .collect()
+    }
+}
+
+/// Proof that the CPU has AVX-512F and FMA: the only way to get one is a successful
+/// run-time detection, [`Avx512::detect`]. The kernels written with AVX-512 intrinsics
+/// take one, so safe code cannot reach them on a CPU without these instructions.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Avx512 {
+    _detected: (),
+}
+
+impl Avx512 {
+    /// A token if the CPU has AVX-512F and FMA (never off x86-64).
+    #[inline(always)]
+    pub(crate) fn detect() -> Option<Self> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("fma")
+        {
+            return Some(Avx512 { _detected: () });
+        }
+        None
     }
 }
 
@@ -79,9 +102,11 @@ pub(crate) fn with_isa_cap<R>(isa: Isa, f: impl FnOnce() -> R) -> R {
 ///
 /// `$body` (usually a call of an `#[inline(always)]` generic function) is compiled once
 /// per level inside a `#[target_feature]` function, so LLVM vectorises the same source
-/// with 512-, 256- or 128-bit lanes. Per-level bodies may differ (`avx512 => .., avx2 =>
-/// .., avx => .., base => ..`), e.g. to pick a register tile that fits the level's
-/// register file; they must compute the same thing.
+/// with 512-, 256- or 128-bit lanes. Per-level bodies may differ (`avx512(cpu) => ..,
+/// avx2 => .., avx => .., base => ..`), e.g. to pick a register tile that fits the
+/// level's register file; they must compute the same thing. The AVX-512 body binds the
+/// pattern in parentheses to the [`Avx512`] token of the detection that selected it, for
+/// the intrinsics kernels.
 macro_rules! multiversion {
     (
         $(#[$attr:meta])*
@@ -90,7 +115,7 @@ macro_rules! multiversion {
         $crate::kernels::dispatch::multiversion! {
             $(#[$attr])*
             $vis fn $name($($arg: $ty),*) $(-> $ret)? {
-                avx512 => $body,
+                avx512(_) => $body,
                 avx2 => $body,
                 avx => $body,
                 base => $body,
@@ -100,22 +125,25 @@ macro_rules! multiversion {
     (
         $(#[$attr:meta])*
         $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)? {
-            avx512 => $avx512:expr,
+            avx512($cpu:pat_param) => $avx512:expr,
             avx2 => $avx2:expr,
             avx => $avx:expr,
             base => $base:expr $(,)?
         }
     ) => {
         $(#[$attr])*
-        // The only unsafe code: calling a `#[target_feature]` function, after checking
-        // that the CPU has the feature.
+        // Unsafe only to call the `#[target_feature]` variants, each after run-time
+        // detection of its features.
         #[allow(unsafe_code, clippy::too_many_arguments)]
         $vis fn $name(isa: $crate::kernels::dispatch::Isa, $($arg: $ty),*) $(-> $ret)? {
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx512f,fma")]
                 #[allow(clippy::too_many_arguments)]
-                fn avx512($($arg: $ty),*) $(-> $ret)? { $avx512 }
+                fn avx512(
+                    $cpu: $crate::kernels::dispatch::Avx512,
+                    $($arg: $ty),*
+                ) $(-> $ret)? { $avx512 }
                 #[target_feature(enable = "avx2,fma")]
                 #[allow(clippy::too_many_arguments)]
                 fn avx2($($arg: $ty),*) $(-> $ret)? { $avx2 }
@@ -123,13 +151,12 @@ macro_rules! multiversion {
                 #[allow(clippy::too_many_arguments)]
                 fn avx($($arg: $ty),*) $(-> $ret)? { $avx }
                 if isa >= $crate::kernels::dispatch::Isa::Avx512
-                    && std::arch::is_x86_feature_detected!("avx512f")
-                    && std::arch::is_x86_feature_detected!("fma")
+                    && let Some(cpu) = $crate::kernels::dispatch::Avx512::detect()
                 {
-                    // SAFETY: the CPU supports AVX-512F and FMA (checked just above),
-                    // which is all that calling a `target_feature(enable = "avx512f,fma")`
-                    // function requires; the function itself is safe code.
-                    return unsafe { avx512($($arg),*) };
+                    // SAFETY: `cpu` exists, so the CPU supports AVX-512F and FMA (run-time
+                    // detection), which is all that calling a `target_feature(enable =
+                    // "avx512f,fma")` function requires; the function itself is safe code.
+                    return unsafe { avx512(cpu, $($arg),*) };
                 }
                 if isa >= $crate::kernels::dispatch::Isa::Avx2
                     && std::arch::is_x86_feature_detected!("avx2")

@@ -33,7 +33,7 @@
 //! [`copy_rows`] ([`tanh`](crate::kernels::elementwise::tanh) and `exp` are in
 //! [`elementwise`](crate::kernels::elementwise)).
 
-use crate::kernels::dispatch::{Isa, multiversion};
+use crate::kernels::dispatch::{Avx512, Isa, multiversion};
 use crate::kernels::gemm::Op;
 
 // ---------------------------------------------------------------------------------------
@@ -114,16 +114,16 @@ impl Product<'_> {
             "product: sums need a transposed a"
         );
         let rows = if self.sums { m + 1 } else { m };
-        assert!(c.len() >= (rows - 1) * ldc + n, "product: c too short");
+        assert!(c.len() >= extent(rows - 1, ldc, n), "product: c too short");
         if let Some(bias) = self.bias {
             assert!(bias.len() >= np, "product: bias shorter than padded(n)");
         }
         if let Some(init) = self.init {
             assert!(self.bias.is_none(), "product: both bias and init");
-            assert!(init.len() >= (m - 1) * ldc + n, "product: init too short");
+            assert!(init.len() >= extent(m - 1, ldc, n), "product: init too short");
         }
         if let Some(mask) = self.mask {
-            assert!(mask.len() >= (m - 1) * ldc + n, "product: mask too short");
+            assert!(mask.len() >= extent(m - 1, ldc, n), "product: mask too short");
         }
         if k == 0 {
             return;
@@ -132,18 +132,30 @@ impl Product<'_> {
             Op::N => {
                 assert!(self.lda >= k, "product: lda < k");
                 assert!(
-                    self.a.len() >= (m - 1) * self.lda + k,
+                    self.a.len() >= extent(m - 1, self.lda, k),
                     "product: a too short"
                 );
             }
             Op::T => {
                 assert!(self.lda >= m, "product: lda < m");
-                assert!(self.a.len() >= k * self.lda, "product: a too short");
+                assert!(self.a.len() >= extent(k, self.lda, 0), "product: a too short");
             }
         }
         assert!(self.ldb >= np, "product: ldb < padded(n)");
-        assert!(self.b.len() >= k * self.ldb, "product: b too short");
+        assert!(self.b.len() >= extent(k, self.ldb, 0), "product: b too short");
     }
+}
+
+/// `rows * ld + cols`: the values that `rows` rows of stride `ld`, then `cols` more,
+/// take up.
+///
+/// # Panics
+/// If that overflows `usize` (no slice is so long).
+#[inline(always)]
+fn extent(rows: usize, ld: usize, cols: usize) -> usize {
+    rows.checked_mul(ld)
+        .and_then(|v| v.checked_add(cols))
+        .expect("product: extent overflows usize")
 }
 
 /// Computes `p` into `c` (row stride `ldc`; only the `m x n` output is written), on the
@@ -176,35 +188,27 @@ multiversion! {
     // and the broadcasts; short products (few rows) trade rows for column blocks.
     fn product_kernel(p: &Product<'_>, c: &mut [f32], ldc: usize) {
         // One column block: 16 rows per tile (16 accumulators), half the tiles.
-        avx512 => if p.op_a == Op::N && p.n <= zmm::NARROW {
-            #[allow(unsafe_code)]
-            // SAFETY: this is the AVX-512 variant (the CPU has AVX-512F and FMA), and
-            // `product_on` checked `p` against `c` and `ldc`.
-            unsafe {
-                zmm::narrow(p, c, ldc)
-            }
+        avx512(cpu) => if p.op_a == Op::N && p.n <= zmm::NARROW {
+            zmm::narrow(cpu, p, c, ldc)
         } else if p.op_a == Op::N && p.k >= 1 && p.n.is_multiple_of(NR) {
-            #[allow(unsafe_code)]
-            // SAFETY: as above, and the shape is one `zmm::stream` takes.
-            unsafe {
-                zmm::stream(p, c, ldc)
-            }
+            zmm::stream(cpu, p, c, ldc)
         } else if p.n <= NR {
-            rows_of_tiles::<16, 16, true>(p, c, ldc)
+            rows_of_tiles::<16, 16>(Some(cpu), p, c, ldc)
         } else {
-            rows_of_tiles::<8, 16, true>(p, c, ldc)
+            rows_of_tiles::<8, 16>(Some(cpu), p, c, ldc)
         },
-        avx2 => rows_of_tiles::<4, 4, false>(p, c, ldc),
-        avx => rows_of_tiles::<4, 4, false>(p, c, ldc),
-        base => rows_of_tiles::<2, 2, false>(p, c, ldc),
+        avx2 => rows_of_tiles::<4, 4>(None, p, c, ldc),
+        avx => rows_of_tiles::<4, 4>(None, p, c, ldc),
+        base => rows_of_tiles::<2, 2>(None, p, c, ldc),
     }
 }
 
 /// All output rows in tiles of `MR` rows, then the leftover rows in tiles of 4, 2, 1;
-/// `BUDGET` is the number of `NR`-wide accumulator rows a tile may hold; `ZMM` selects the
-/// AVX-512 inner loops (only in code that runs after the CPU was found to have them).
+/// `BUDGET` is the number of `NR`-wide accumulator rows a tile may hold; with an
+/// [`Avx512`] token, whole tiles run on the AVX-512 intrinsics kernel.
 #[inline(always)]
-fn rows_of_tiles<const MR: usize, const BUDGET: usize, const ZMM: bool>(
+fn rows_of_tiles<const MR: usize, const BUDGET: usize>(
+    avx512: Option<Avx512>,
     p: &Product<'_>,
     c: &mut [f32],
     ldc: usize,
@@ -212,7 +216,7 @@ fn rows_of_tiles<const MR: usize, const BUDGET: usize, const ZMM: bool>(
     let m = p.m;
     let mut i0 = 0;
     while i0 + MR <= m {
-        tile_row_sums::<MR, BUDGET, ZMM>(p, i0, MR, c, ldc);
+        tile_row_sums::<MR, BUDGET>(avx512, p, i0, MR, c, ldc);
         i0 += MR;
     }
     if i0 == m {
@@ -221,36 +225,36 @@ fn rows_of_tiles<const MR: usize, const BUDGET: usize, const ZMM: bool>(
     // A transposed `a` padded to at least `i0 + MR` columns: one full tile whose extra
     // rows read padding and are not stored (unless most of it would be padding).
     if p.op_a == Op::T && i0 + MR <= p.lda && (MR <= 8 || 2 * (m - i0) > MR) {
-        tile_row_sums::<MR, BUDGET, ZMM>(p, i0, m - i0, c, ldc);
+        tile_row_sums::<MR, BUDGET>(avx512, p, i0, m - i0, c, ldc);
         return;
     }
     if MR > 8 {
         while i0 + 8 <= m {
-            tile_row_sums::<8, BUDGET, ZMM>(p, i0, 8, c, ldc);
+            tile_row_sums::<8, BUDGET>(avx512, p, i0, 8, c, ldc);
             i0 += 8;
         }
         if i0 == m {
             return;
         }
         if p.op_a == Op::T && i0 + 8 <= p.lda {
-            tile_row_sums::<8, BUDGET, ZMM>(p, i0, m - i0, c, ldc);
+            tile_row_sums::<8, BUDGET>(avx512, p, i0, m - i0, c, ldc);
             return;
         }
     }
     if MR > 4 {
         while i0 + 4 <= m {
-            tile_row_sums::<4, BUDGET, ZMM>(p, i0, 4, c, ldc);
+            tile_row_sums::<4, BUDGET>(avx512, p, i0, 4, c, ldc);
             i0 += 4;
         }
     }
     if MR > 2 {
         while i0 + 2 <= m {
-            tile_row_sums::<2, BUDGET, ZMM>(p, i0, 2, c, ldc);
+            tile_row_sums::<2, BUDGET>(avx512, p, i0, 2, c, ldc);
             i0 += 2;
         }
     }
     while i0 < m {
-        tile_row_sums::<1, BUDGET, ZMM>(p, i0, 1, c, ldc);
+        tile_row_sums::<1, BUDGET>(avx512, p, i0, 1, c, ldc);
         i0 += 1;
     }
 }
@@ -258,7 +262,8 @@ fn rows_of_tiles<const MR: usize, const BUDGET: usize, const ZMM: bool>(
 /// [`tile_row`], with the column sums (`S = 1`) if asked for and this is the first row
 /// of tiles.
 #[inline(always)]
-fn tile_row_sums<const MR: usize, const BUDGET: usize, const ZMM: bool>(
+fn tile_row_sums<const MR: usize, const BUDGET: usize>(
+    avx512: Option<Avx512>,
     p: &Product<'_>,
     i0: usize,
     rows: usize,
@@ -266,9 +271,9 @@ fn tile_row_sums<const MR: usize, const BUDGET: usize, const ZMM: bool>(
     ldc: usize,
 ) {
     if p.sums && i0 == 0 {
-        tile_row::<MR, BUDGET, 1, ZMM>(p, i0, rows, c, ldc);
+        tile_row::<MR, BUDGET, 1>(avx512, p, i0, rows, c, ldc);
     } else {
-        tile_row::<MR, BUDGET, 0, ZMM>(p, i0, rows, c, ldc);
+        tile_row::<MR, BUDGET, 0>(avx512, p, i0, rows, c, ldc);
     }
 }
 
@@ -276,7 +281,8 @@ fn tile_row_sums<const MR: usize, const BUDGET: usize, const ZMM: bool>(
 /// MR` (at most 4) column blocks, then single blocks; with `S = 1`, also the column sums
 /// of `b` into row `m`.
 #[inline(always)]
-fn tile_row<const MR: usize, const BUDGET: usize, const S: usize, const ZMM: bool>(
+fn tile_row<const MR: usize, const BUDGET: usize, const S: usize>(
+    avx512: Option<Avx512>,
     p: &Product<'_>,
     i0: usize,
     rows: usize,
@@ -287,18 +293,18 @@ fn tile_row<const MR: usize, const BUDGET: usize, const S: usize, const ZMM: boo
     let mut j = 0;
     if BUDGET / MR >= 4 {
         while j + 4 <= blocks {
-            tile::<MR, 4, S, ZMM>(p, i0, rows, j * NR, c, ldc);
+            tile::<MR, 4, S>(avx512, p, i0, rows, j * NR, c, ldc);
             j += 4;
         }
     }
     if BUDGET / MR >= 2 {
         while j + 2 <= blocks {
-            tile::<MR, 2, S, ZMM>(p, i0, rows, j * NR, c, ldc);
+            tile::<MR, 2, S>(avx512, p, i0, rows, j * NR, c, ldc);
             j += 2;
         }
     }
     while j < blocks {
-        tile::<MR, 1, S, ZMM>(p, i0, rows, j * NR, c, ldc);
+        tile::<MR, 1, S>(avx512, p, i0, rows, j * NR, c, ldc);
         j += 1;
     }
 }
@@ -313,7 +319,8 @@ type Tile<const MR: usize, const NB: usize> = [[[f32; NR]; NB]; MR];
 /// `j0 .. j0 + NB * NR` (those below `n` are stored); with `S = 1`, also the column sums
 /// of `b` over these columns, into row `m`.
 #[inline(always)]
-fn tile<const MR: usize, const NB: usize, const S: usize, const ZMM: bool>(
+fn tile<const MR: usize, const NB: usize, const S: usize>(
+    avx512: Option<Avx512>,
     p: &Product<'_>,
     i0: usize,
     rows: usize,
@@ -322,15 +329,15 @@ fn tile<const MR: usize, const NB: usize, const S: usize, const ZMM: bool>(
     ldc: usize,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if ZMM && rows == MR && j0 + NB * NR <= p.n {
-        #[allow(unsafe_code)]
-        // SAFETY: `ZMM` is only set in the AVX-512 variant of `product_kernel`, which runs
-        // only on CPUs with AVX-512F and FMA.
-        unsafe {
-            zmm::tile::<MR, NB, S>(p, i0, j0, c, ldc);
-        }
+    if let Some(cpu) = avx512
+        && rows == MR
+        && j0 + NB * NR <= p.n
+    {
+        zmm::tile::<MR, NB, S>(cpu, p, i0, j0, c, ldc);
         return;
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = avx512;
     let mut acc: Tile<MR, NB> = match (p.bias, p.init) {
         (Some(bias), _) => [blocks::<NB>(&bias[j0..j0 + NB * NR]); MR],
         (None, Some(init)) => init_part(init, i0, rows, j0, p.n, ldc),

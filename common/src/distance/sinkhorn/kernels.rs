@@ -181,7 +181,7 @@ multiversion! {
         w: &mut [f64],
     ) -> bool {
         // SAFETY: the AVX-512 variant runs only on CPUs with AVX-512F and FMA.
-        avx512 => scale_pass_body(kernel, m, v, a, omega, u, w, |k, y| {
+        avx512(_) => scale_pass_body(kernel, m, v, a, omega, u, w, |k, y| {
             #[allow(unsafe_code)]
             unsafe { zmm::dot(k, y) }
         }),

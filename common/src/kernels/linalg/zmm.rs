@@ -1,4 +1,9 @@
-use super::{NR, Op, Product};
+//! The AVX-512 kernels of [`super::product`]. Each takes an [`Avx512`] token, which only
+//! a successful run-time detection creates, and checks the bounds of the accesses it
+//! makes, so all of them are safe to call.
+
+use super::{NR, Op, Product, extent};
+use crate::kernels::dispatch::Avx512;
 use std::arch::x86_64::{
     __m512, __mmask16, _CMP_GT_OQ, _mm512_add_ps, _mm512_cmp_ps_mask, _mm512_fmadd_ps,
     _mm512_loadu_ps, _mm512_maskz_loadu_ps, _mm512_maskz_mov_ps, _mm512_max_ps, _mm512_set1_ps,
@@ -11,12 +16,9 @@ pub(super) const NARROW: usize = 8;
 
 /// The transpose of the 16 x 16 block whose rows are `r` (lane `j` of `r[i]` is
 /// element `(i, j)`): lane `i` of result `j` is element `(i, j)`.
-///
-/// # Safety
-/// As [`tile`].
 #[inline(always)]
-unsafe fn transpose(r: &[__m512; 16]) -> [__m512; 16] {
-    // SAFETY: register-only intrinsics of AVX-512F (the caller's guarantee).
+fn transpose(_cpu: Avx512, r: &[__m512; 16]) -> [__m512; 16] {
+    // SAFETY: register-only intrinsics of AVX-512F, which the CPU has (the token).
     unsafe {
         let zero = _mm512_setzero_ps();
         // Per 128-bit lane `l`: `u[4g + c]` holds column `4l + c` of rows `4g .. 4g + 4`.
@@ -51,23 +53,28 @@ unsafe fn transpose(r: &[__m512; 16]) -> [__m512; 16] {
 /// would compute for nothing), `a` is read 16 x 16 values at a time and transposed
 /// in registers. Each element sees the operations of [`tile`] in the same order.
 ///
-/// # Safety
-/// As [`tile`]: AVX-512F and FMA, and `p` checked for `c` and `ldc`; `p.op_a` is
-/// `Op::N` and `1 <= p.n <= NARROW`.
+/// # Panics
+/// If `p` does not pass `Product::check` for `c` and `ldc`, `p.op_a` is not `Op::N` or
+/// `p.n` is not in `1..=NARROW`.
 #[inline(always)]
-pub(super) unsafe fn narrow(p: &Product<'_>, c: &mut [f32], ldc: usize) {
-    debug_assert!(p.op_a == Op::N && (1..=NARROW).contains(&p.n));
-    // SAFETY: the caller's guarantee; `N == p.n`.
+pub(super) fn narrow(cpu: Avx512, p: &Product<'_>, c: &mut [f32], ldc: usize) {
+    p.check(c, ldc);
+    assert!(p.op_a == Op::N && (1..=NARROW).contains(&p.n), "zmm: not narrow");
+    if p.m == 0 {
+        return;
+    }
+    // SAFETY: `p` was checked just above (with `m >= 1`, so all of it), `p.op_a` is
+    // `Op::N` and `N == p.n`.
     unsafe {
         match p.n {
-            1 => narrow_n::<1>(p, c, ldc),
-            2 => narrow_n::<2>(p, c, ldc),
-            3 => narrow_n::<3>(p, c, ldc),
-            4 => narrow_n::<4>(p, c, ldc),
-            5 => narrow_n::<5>(p, c, ldc),
-            6 => narrow_n::<6>(p, c, ldc),
-            7 => narrow_n::<7>(p, c, ldc),
-            _ => narrow_n::<NARROW>(p, c, ldc),
+            1 => narrow_n::<1>(cpu, p, c, ldc),
+            2 => narrow_n::<2>(cpu, p, c, ldc),
+            3 => narrow_n::<3>(cpu, p, c, ldc),
+            4 => narrow_n::<4>(cpu, p, c, ldc),
+            5 => narrow_n::<5>(cpu, p, c, ldc),
+            6 => narrow_n::<6>(cpu, p, c, ldc),
+            7 => narrow_n::<7>(cpu, p, c, ldc),
+            _ => narrow_n::<NARROW>(cpu, p, c, ldc),
         }
     }
 }
@@ -75,14 +82,16 @@ pub(super) unsafe fn narrow(p: &Product<'_>, c: &mut [f32], ldc: usize) {
 /// [`narrow`] for `N == p.n` output columns (accumulators in registers).
 ///
 /// # Safety
-/// As [`narrow`], with `N == p.n`.
+/// `p` passed `Product::check` for `c` and `ldc`, `p.m >= 1`, `p.op_a` is `Op::N` and
+/// `N == p.n`.
 #[inline(always)]
-unsafe fn narrow_n<const N: usize>(p: &Product<'_>, c: &mut [f32], ldc: usize) {
+unsafe fn narrow_n<const N: usize>(cpu: Avx512, p: &Product<'_>, c: &mut [f32], ldc: usize) {
     let (m, k, lda, ldb) = (p.m, p.k, p.lda, p.ldb);
     debug_assert!(p.n == N);
-    // SAFETY: loads of `a` are masked to rows `< m` and columns `< k` (inside the
-    // checked `(m - 1) * lda + k`); `b` and `bias` are read in columns `< n`; `c`,
-    // `init` and the mask are accessed at `(i, j)` with `i < m`, `j < n` only.
+    // SAFETY: the CPU has AVX-512F and FMA (the token). Loads of `a` are masked to rows
+    // `< m` and columns `< k` (inside the checked `(m - 1) * lda + k`); `b` and `bias`
+    // are read in columns `< n`; `c`, `init` and the mask are accessed at `(i, j)` with
+    // `i < m`, `j < n` only.
     unsafe {
         let zero = _mm512_setzero_ps();
         let mut start = [zero; N];
@@ -122,7 +131,7 @@ unsafe fn narrow_n<const N: usize>(p: &Product<'_>, c: &mut [f32], ldc: usize) {
                         *r = _mm512_maskz_loadu_ps(lanes, a.add((i0 + i) * lda + q0));
                     }
                 }
-                let at = transpose(&r);
+                let at = transpose(cpu, &r);
                 let b = p.b.as_ptr().add(q0 * ldb);
                 for (q, &x) in at.iter().enumerate().take(cols) {
                     let b = b.add(q * ldb);
@@ -177,35 +186,43 @@ pub(super) const STREAM_K: usize = 16;
 /// continues from the partial sums stored in `c`, the last one applies the ReLU and
 /// the mask. Each element sees the operations of [`tile`] in the same order.
 ///
-/// # Safety
-/// As [`tile`]: AVX-512F and FMA, and `p` checked for `c` and `ldc`; `p.op_a` is
-/// `Op::N`, `p.k >= 1` and `p.n` is a multiple of [`NR`].
+/// # Panics
+/// If `p` does not pass `Product::check` for `c` and `ldc`, `p.op_a` is not `Op::N`,
+/// `p.k` is 0 or `p.n` is not a multiple of [`NR`].
 #[inline(always)]
-pub(super) unsafe fn stream(p: &Product<'_>, c: &mut [f32], ldc: usize) {
-    debug_assert!(p.op_a == Op::N && p.k >= 1 && p.n.is_multiple_of(NR));
+pub(super) fn stream(cpu: Avx512, p: &Product<'_>, c: &mut [f32], ldc: usize) {
+    p.check(c, ldc);
+    assert!(
+        p.op_a == Op::N && p.k >= 1 && p.n.is_multiple_of(NR),
+        "zmm: not a stream shape"
+    );
+    if p.m == 0 {
+        return;
+    }
     for j0 in (0..p.n).step_by(NR) {
         let mut q0 = 0;
         while q0 < p.k {
             let kc = (p.k - q0).min(STREAM_K);
-            // SAFETY: the caller's guarantee, and `q0 + kc <= k`, `j0 + NR <= n`.
+            // SAFETY: `p` was checked above (with `m, k >= 1`, so all of it) and has the
+            // shape `stream_chunk` takes; `q0 + kc <= k`, `j0 + NR <= n`.
             unsafe {
                 match kc {
-                    1 => stream_chunk::<1>(p, c, ldc, j0, q0),
-                    2 => stream_chunk::<2>(p, c, ldc, j0, q0),
-                    3 => stream_chunk::<3>(p, c, ldc, j0, q0),
-                    4 => stream_chunk::<4>(p, c, ldc, j0, q0),
-                    5 => stream_chunk::<5>(p, c, ldc, j0, q0),
-                    6 => stream_chunk::<6>(p, c, ldc, j0, q0),
-                    7 => stream_chunk::<7>(p, c, ldc, j0, q0),
-                    8 => stream_chunk::<8>(p, c, ldc, j0, q0),
-                    9 => stream_chunk::<9>(p, c, ldc, j0, q0),
-                    10 => stream_chunk::<10>(p, c, ldc, j0, q0),
-                    11 => stream_chunk::<11>(p, c, ldc, j0, q0),
-                    12 => stream_chunk::<12>(p, c, ldc, j0, q0),
-                    13 => stream_chunk::<13>(p, c, ldc, j0, q0),
-                    14 => stream_chunk::<14>(p, c, ldc, j0, q0),
-                    15 => stream_chunk::<15>(p, c, ldc, j0, q0),
-                    _ => stream_chunk::<STREAM_K>(p, c, ldc, j0, q0),
+                    1 => stream_chunk::<1>(cpu, p, c, ldc, j0, q0),
+                    2 => stream_chunk::<2>(cpu, p, c, ldc, j0, q0),
+                    3 => stream_chunk::<3>(cpu, p, c, ldc, j0, q0),
+                    4 => stream_chunk::<4>(cpu, p, c, ldc, j0, q0),
+                    5 => stream_chunk::<5>(cpu, p, c, ldc, j0, q0),
+                    6 => stream_chunk::<6>(cpu, p, c, ldc, j0, q0),
+                    7 => stream_chunk::<7>(cpu, p, c, ldc, j0, q0),
+                    8 => stream_chunk::<8>(cpu, p, c, ldc, j0, q0),
+                    9 => stream_chunk::<9>(cpu, p, c, ldc, j0, q0),
+                    10 => stream_chunk::<10>(cpu, p, c, ldc, j0, q0),
+                    11 => stream_chunk::<11>(cpu, p, c, ldc, j0, q0),
+                    12 => stream_chunk::<12>(cpu, p, c, ldc, j0, q0),
+                    13 => stream_chunk::<13>(cpu, p, c, ldc, j0, q0),
+                    14 => stream_chunk::<14>(cpu, p, c, ldc, j0, q0),
+                    15 => stream_chunk::<15>(cpu, p, c, ldc, j0, q0),
+                    _ => stream_chunk::<STREAM_K>(cpu, p, c, ldc, j0, q0),
                 }
             }
             q0 += kc;
@@ -217,9 +234,11 @@ pub(super) unsafe fn stream(p: &Product<'_>, c: &mut [f32], ldc: usize) {
 /// [`stream`]).
 ///
 /// # Safety
-/// As [`stream`], with `q0 + K <= p.k` and `j0 + NR <= p.n`.
+/// `p` passed `Product::check` for `c` and `ldc`, `p.m >= 1`, `p.op_a` is `Op::N`,
+/// `p.n` is a multiple of [`NR`], `q0 + K <= p.k` and `j0 + NR <= p.n`.
 #[inline(always)]
 unsafe fn stream_chunk<const K: usize>(
+    _cpu: Avx512,
     p: &Product<'_>,
     c: &mut [f32],
     ldc: usize,
@@ -230,10 +249,11 @@ unsafe fn stream_chunk<const K: usize>(
     debug_assert!(q0 + K <= p.k && j0 + NR <= p.n);
     let first = q0 == 0;
     let last = q0 + K == p.k;
-    // SAFETY: with `Product::check`: `a` is read at `(i, q)` with `i < m`, `q < k`;
-    // `b` at rows `< k`, columns `j0 .. j0 + 16 <= n <= ldb`; `bias` at columns below
-    // `padded(n)`; `c`, `init` and `mask` at `(i, j)`, `i < m`, `j < n`. `c` is read
-    // (partial sums) and written through one raw pointer.
+    // SAFETY: the CPU has AVX-512F and FMA (the token). With `Product::check`: `a` is
+    // read at `(i, q)` with `i < m`, `q < k`; `b` at rows `< k`, columns `j0 .. j0 + 16
+    // <= n <= ldb`; `bias` at columns below `padded(n)`; `c`, `init` and `mask` at
+    // `(i, j)`, `i < m`, `j < n`. `c` is read (partial sums) and written through one raw
+    // pointer.
     unsafe {
         let zero = _mm512_setzero_ps();
         let mut w = [zero; K];
@@ -277,53 +297,62 @@ unsafe fn stream_chunk<const K: usize>(
 /// The whole tile at rows `i0 .. i0 + MR`, columns `j0 .. j0 + NB * NR` (all below
 /// `p.n`), and with `S = 1` the column sums of `b` into row `p.m`.
 ///
-/// # Safety
-/// The CPU must support AVX-512F and FMA; call only from code compiled for them
-/// (inlined into the AVX-512 variant of `product_kernel`). `p` must have passed
-/// `Product::check` for `c` and `ldc`, and the tile must be whole.
+/// Fast only inlined into code compiled for AVX-512 (the AVX-512 variant of
+/// `product_kernel`, which holds the token).
+///
+/// # Panics
+/// If an access would leave its operand (`p` must have passed `Product::check` for `c`
+/// and `ldc`, and the tile must be whole).
 #[inline(always)]
-pub(super) unsafe fn tile<const MR: usize, const NB: usize, const S: usize>(
+pub(super) fn tile<const MR: usize, const NB: usize, const S: usize>(
+    _cpu: Avx512,
     p: &Product<'_>,
     i0: usize,
     j0: usize,
     c: &mut [f32],
     ldc: usize,
 ) {
+    const { assert!(MR >= 1 && NB >= 1) };
     let (k, lda, ldb) = (p.k, p.lda, p.ldb);
     let width = NB * NR;
     // Every access below is inside these bounds, which follow from `Product::check`
     // (run by `product_on` before any kernel) for a whole tile: `i0 + MR <= m` and
-    // `j0 + NB * NR <= n`, so also `i0 + MR <= lda` when `a` is transposed.
-    debug_assert!(i0 + MR <= p.m && j0 + width <= p.n, "zmm: not a whole tile");
-    let c_end = (i0 + MR - 1) * ldc + j0 + width;
-    debug_assert!(c_end <= c.len(), "zmm: c out of bounds");
-    debug_assert!(
-        S == 0 || p.m * ldc + j0 + width <= c.len(),
+    // `j0 + NB * NR <= n`, so also `i0 + MR <= lda` when `a` is transposed. They are
+    // checked here all the same (a few comparisons per tile, no overflow), so that no
+    // caller can make the loads and stores below leave their slices.
+    assert!(
+        MR <= p.m && i0 <= p.m - MR && width <= p.n && j0 <= p.n - width,
+        "zmm: not a whole tile"
+    );
+    let c_end = extent(i0 + MR - 1, ldc, j0 + width);
+    assert!(c_end <= c.len(), "zmm: c out of bounds");
+    assert!(
+        S == 0 || extent(p.m, ldc, j0 + width) <= c.len(),
         "zmm: sums out of bounds"
     );
-    debug_assert!(
+    assert!(
         p.mask.is_none_or(|mask| c_end <= mask.len()),
         "zmm: mask out of bounds"
     );
-    debug_assert!(
+    assert!(
         p.bias.is_none_or(|bias| j0 + width <= bias.len())
             && p.init.is_none_or(|init| c_end <= init.len()),
         "zmm: bias or init out of bounds"
     );
-    debug_assert!(
-        k == 0 || (k - 1) * ldb + j0 + width <= p.b.len(),
+    assert!(
+        k == 0 || extent(k - 1, ldb, j0 + width) <= p.b.len(),
         "zmm: b out of bounds"
     );
-    debug_assert!(
+    assert!(
         k == 0
             || match p.op_a {
-                Op::N => (i0 + MR - 1) * lda + k <= p.a.len(),
-                Op::T => (k - 1) * lda + i0 + MR <= p.a.len(),
+                Op::N => extent(i0 + MR - 1, lda, k) <= p.a.len(),
+                Op::T => extent(k - 1, lda, i0 + MR) <= p.a.len(),
             },
         "zmm: a out of bounds"
     );
-    // SAFETY (all loads and stores): inside the bounds above (`p` was checked); the
-    // intrinsics need AVX-512F and FMA, which the caller guarantees.
+    // SAFETY (all loads and stores): inside the bounds asserted above; the intrinsics
+    // need AVX-512F and FMA, which the CPU has (the token).
     unsafe {
         let zero = _mm512_setzero_ps();
         let mut init = [zero; NB];
