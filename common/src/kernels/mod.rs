@@ -6,6 +6,7 @@
 //! machines. The crate's `unsafe` (intrinsics) belongs here.
 
 pub mod dispatch;
+pub(crate) mod dot;
 pub mod elementwise;
 pub mod gemm;
 pub mod linalg;
