@@ -1,5 +1,10 @@
 //! Large general products: [`gemm`] over `matrixmultiply::sgemm` (the CVT distance
 //! filter), and [`Op`], how an operand of a product is read.
+//!
+//! `sgemm` picks AVX-512/AVX2 FMA or SSE kernels at run time and accumulates each output
+//! element in the same order for a given CPU whatever the number of threads, so results
+//! are reproducible on one machine; machines with different SIMD features (FMA or not)
+//! may differ in the last bits (unlike [`crate::kernels::linalg::product`]).
 
 /// How an operand is read: as stored, or transposed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,6 +1,10 @@
+use super::column_sums::column_sums_kernel;
+use super::copy::copy_rows_kernel;
 use super::*;
+use crate::kernels::dispatch::Isa;
 use crate::kernels::dispatch::with_isa_cap;
 use crate::kernels::elementwise::{TANH_TINY, exp_in_place, tanh, tanh_kernel};
+use crate::kernels::gemm::Op;
 use crate::kernels::gemm::gemm;
 use rand::Rng;
 

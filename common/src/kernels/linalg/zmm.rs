@@ -1,9 +1,17 @@
-//! The AVX-512 kernels of [`super::product`]. Each takes an [`Avx512`] token, which only
-//! a successful run-time detection creates, and checks the bounds of the accesses it
-//! makes, so all of them are safe to call.
+//! The AVX-512 intrinsics kernels of [`super::product`]: [`tile`] (a whole register
+//! tile), [`narrow`] (outputs of at most [`NARROW`] columns) and [`stream`] (whole
+//! column blocks, short inner dimension). Each does the same operations in the same
+//! order as the portable tile (initial value, one fused multiply-add per element and
+//! step, then the fused ReLU and mask), without the bounds checks and index registers
+//! that make the portable loops issue-bound at 16 lanes.
+//!
+//! Each takes an [`Avx512`] token, which only a successful run-time detection creates,
+//! and asserts the bounds of the accesses it makes, so all of them are safe to call.
 
-use super::{NR, Op, Product, extent};
+use super::NR;
+use super::product::{Product, extent};
 use crate::kernels::dispatch::Avx512;
+use crate::kernels::gemm::Op;
 use std::arch::x86_64::{
     __m512, __mmask16, _CMP_GT_OQ, _mm512_add_ps, _mm512_cmp_ps_mask, _mm512_fmadd_ps,
     _mm512_loadu_ps, _mm512_maskz_loadu_ps, _mm512_maskz_mov_ps, _mm512_max_ps, _mm512_set1_ps,
@@ -59,7 +67,10 @@ fn transpose(_cpu: Avx512, r: &[__m512; 16]) -> [__m512; 16] {
 #[inline(always)]
 pub(super) fn narrow(cpu: Avx512, p: &Product<'_>, c: &mut [f32], ldc: usize) {
     p.check(c, ldc);
-    assert!(p.op_a == Op::N && (1..=NARROW).contains(&p.n), "zmm: not narrow");
+    assert!(
+        p.op_a == Op::N && (1..=NARROW).contains(&p.n),
+        "zmm: not narrow"
+    );
     if p.m == 0 {
         return;
     }
