@@ -21,6 +21,7 @@ pub mod lease;
 pub mod qd;
 pub mod rl;
 pub mod rollout;
+pub mod run_status;
 pub mod seed;
 pub mod task;
 pub mod trace;

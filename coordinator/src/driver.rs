@@ -8,7 +8,7 @@ use crate::generation::{Asked, GenerationStep, Told};
 use crate::heartbeat::Heartbeat;
 use crate::learner::{self, Learner, LearnerError};
 use crate::setup::PreparedRun;
-use crate::status::{LearnerReport, StatusReport, descriptor_name};
+use crate::status::{LearnerReport, StatusReport, descriptor_name, learner_report};
 use crate::storage::{LearnerCommit, LearnerRecord, RunState, Store, StoreError};
 use elites_common::archive::Archive;
 use elites_common::ids::RunId;
@@ -171,7 +171,7 @@ impl Driver {
         let capacity = self.learner.as_ref()?.capacity();
         self.learner_record
             .as_ref()
-            .map(|r| LearnerReport::from_record(r, capacity))
+            .map(|r| learner_report(r, capacity))
     }
 
     fn publish(&self, engine: &Engine, state: RunState) {

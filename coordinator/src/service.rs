@@ -3,7 +3,7 @@
 
 use crate::driver::unix_ms;
 use crate::engine::{Engine, EngineError};
-use crate::status::StatusReport;
+use crate::status::{StatusReport, report_from_summary};
 use crate::storage::{EliteRecord, Store, StoreError};
 use crate::untrusted::quoted_id;
 use crate::wire_limits::WireLimits;
@@ -182,7 +182,7 @@ impl StatusApi {
             return Ok(live);
         }
         let summary = self.store.run_summary(run_id).await.map_err(store_status)?;
-        Ok(StatusReport::from_summary(&summary, unix_ms()))
+        Ok(report_from_summary(&summary, unix_ms()))
     }
 }
 

@@ -13,7 +13,7 @@ use crate::engine::{Engine, EngineOptions};
 use crate::learner::{Learner, LearnerCore, LearnerError};
 use crate::service::{self, ServeError};
 use crate::setup::{self, SetupError, Tessellation};
-use crate::status::{STALE_AFTER_MS, StatusReport, descriptor_name};
+use crate::status::{STALE_AFTER_MS, StatusReport, descriptor_name, report_from_summary};
 use crate::storage::{NewRun, ReplayChunk, RunState, Store, StoreError};
 use crate::wire_limits::WireLimits;
 use elites_common::cvt::KMeansProgress;
@@ -305,7 +305,7 @@ impl Session {
                 server.abort();
             }
         }
-        let status = StatusReport::from_summary(&store.run_summary(&run_id.0).await?, unix_ms());
+        let status = report_from_summary(&store.run_summary(&run_id.0).await?, unix_ms());
         store.close().await;
         let (outcome, _) = result.map_err(|source| SessionError::Run {
             run: run_id.clone(),

@@ -1,10 +1,10 @@
-//! The status of a run as users see it: one shape for `status --addr` (live, over
-//! gRPC) and `status --db` (from the database, no server needed).
+//! The status of a run as users see it, filled in from the coordinator's records: one
+//! shape ([`StatusReport`], in `elites_common::run_status`) for `status --addr` (live,
+//! over gRPC) and `status --db` (from the database, no server needed).
 
 use crate::config::RunConfig;
 use crate::storage::{LearnerRecord, RunState, RunSummary};
-use elites_proto::v1 as pb;
-use serde::{Deserialize, Serialize};
+pub use elites_common::run_status::{LearnerReport, StatusReport};
 
 /// A run whose recorded state is `running` but that gave no sign of life for this
 /// long is reported as `interrupted` (its process died without saying so).
@@ -13,121 +13,15 @@ pub const STALE_AFTER_MS: i64 = 30_000;
 /// SHA-256 of nothing: the digest of an empty archive.
 pub const EMPTY_DIGEST: &str = "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855";
 
-/// One run's status.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StatusReport {
-    /// Run id.
-    pub run_id: String,
-    /// `running`, `interrupted` or `finished`.
-    pub state: String,
-    /// Last committed generation (null before generation 0 is committed).
-    pub generation: Option<u64>,
-    /// Generations the run is configured for.
-    pub generations_total: u64,
-    /// Percent of archive cells filled.
-    pub coverage: f64,
-    /// Sum over elites of fitness minus the environment's lowest fitness.
-    pub qd_score: f64,
-    /// Best fitness in the archive.
-    pub max_fitness: Option<f64>,
-    /// Mean fitness of the elites.
-    pub mean_fitness: Option<f64>,
-    /// Whether the best elite's episode reached the goal; null without a goal.
-    pub solved: Option<bool>,
-    /// Lowercase hex SHA-256 of the archive's canonical encoding.
-    pub archive_digest: String,
-    /// Evaluations done.
-    pub evaluations: u64,
-    /// Offspring of the run so far whose evaluation failed because of the policy (non-finite
-    /// or out-of-range results); they are not inserted. 0 before the first commit.
-    #[serde(default)]
-    pub policy_failures: u64,
-    /// Filled cells.
-    pub filled: u64,
-    /// Archive cells.
-    pub cells: u64,
-    /// Workers connected now (null when read from the database).
-    pub connected_workers: Option<u64>,
-    /// Environment name.
-    pub environment: String,
-    /// Descriptor kind.
-    pub descriptor: String,
-    /// Run seed.
-    pub seed: u64,
-    /// The policy-gradient learner's figures; null when the run has no learner.
-    pub learner: Option<LearnerReport>,
-}
-
-/// Figures of a run's policy-gradient (TD3) learner.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LearnerReport {
-    /// Mean TD3 critic loss over the last generation's critic steps.
-    pub critic_loss: f64,
-    /// Mean Q1 over the last generation's actor-step batches.
-    pub mean_q: f64,
-    /// Fitness of the greedy actor's evaluation in the last generation.
-    pub greedy_fitness: Option<f64>,
-    /// Rows (transitions) in the replay buffer.
-    pub replay_size: u64,
-    /// Rows the replay buffer holds at most.
-    pub replay_capacity: u64,
-    /// Critic steps taken so far in the run.
-    pub critic_steps: u64,
-}
-
-impl LearnerReport {
-    /// The report of a stored generation's learner figures, for a buffer of `capacity`.
-    pub fn from_record(r: &LearnerRecord, capacity: u64) -> Self {
-        Self {
-            critic_loss: r.critic_loss,
-            mean_q: r.mean_q,
-            greedy_fitness: r.greedy_fitness,
-            replay_size: r.replay_size,
-            replay_capacity: capacity,
-            critic_steps: r.critic_steps,
-        }
-    }
-
-    /// The one-line human rendering (without label).
-    pub fn render(&self) -> String {
-        let greedy = self
-            .greedy_fitness
-            .map_or_else(|| "-".to_string(), |x| format!("{x:.4}"));
-        format!(
-            "critic loss {:.4}, mean q {:.4}, greedy fitness {}, replay {} of {}, {} critic steps",
-            self.critic_loss,
-            self.mean_q,
-            greedy,
-            self.replay_size,
-            self.replay_capacity,
-            self.critic_steps
-        )
-    }
-}
-
-impl From<LearnerReport> for pb::LearnerStatus {
-    fn from(l: LearnerReport) -> Self {
-        pb::LearnerStatus {
-            critic_loss: l.critic_loss,
-            mean_q: l.mean_q,
-            greedy_fitness: l.greedy_fitness,
-            replay_size: l.replay_size,
-            replay_capacity: l.replay_capacity,
-            critic_steps: l.critic_steps,
-        }
-    }
-}
-
-impl From<pb::LearnerStatus> for LearnerReport {
-    fn from(l: pb::LearnerStatus) -> Self {
-        LearnerReport {
-            critic_loss: l.critic_loss,
-            mean_q: l.mean_q,
-            greedy_fitness: l.greedy_fitness,
-            replay_size: l.replay_size,
-            replay_capacity: l.replay_capacity,
-            critic_steps: l.critic_steps,
-        }
+/// The report of a stored generation's learner figures, for a buffer of `capacity`.
+pub fn learner_report(r: &LearnerRecord, capacity: u64) -> LearnerReport {
+    LearnerReport {
+        critic_loss: r.critic_loss,
+        mean_q: r.mean_q,
+        greedy_fitness: r.greedy_fitness,
+        replay_size: r.replay_size,
+        replay_capacity: capacity,
+        critic_steps: r.critic_steps,
     }
 }
 
@@ -139,246 +33,49 @@ pub fn descriptor_name(config: &RunConfig) -> String {
         .unwrap_or_default()
 }
 
-impl StatusReport {
-    /// The status recorded in the database; `now_ms` decides whether a `running` run is stale.
-    pub fn from_summary(summary: &RunSummary, now_ms: i64) -> Self {
-        let config = RunConfig::parse(&summary.config_toml, "stored config", &[]).ok();
-        let state = match summary.state {
-            RunState::Running if now_ms - summary.heartbeat_at_ms > STALE_AFTER_MS => {
-                RunState::Interrupted
-            }
-            s => s,
-        };
-        let latest = summary.latest.as_ref();
-        Self {
-            run_id: summary.run_id.clone(),
-            state: state.as_str().to_string(),
-            generation: summary.last_generation,
-            generations_total: summary.generations_total,
-            coverage: latest.map_or(0.0, |g| g.coverage),
-            qd_score: latest.map_or(0.0, |g| g.qd_score),
-            max_fitness: latest.and_then(|g| g.max_fitness),
-            mean_fitness: latest.and_then(|g| g.mean_fitness),
-            solved: latest.and_then(|g| g.solved),
-            archive_digest: latest
-                .map_or_else(|| EMPTY_DIGEST.to_string(), |g| g.archive_digest.clone()),
-            evaluations: latest.map_or(0, |g| g.evaluations),
-            policy_failures: latest.map_or(0, |g| g.policy_failures),
-            filled: latest.map_or(0, |g| g.filled),
-            cells: summary.archive_cells,
-            connected_workers: None,
-            environment: config
-                .as_ref()
-                .map(|c| c.env.name.clone())
-                .unwrap_or_default(),
-            descriptor: config.as_ref().map(descriptor_name).unwrap_or_default(),
-            seed: summary.seed,
-            learner: summary.learner.as_ref().map(|l| {
-                let capacity = config.as_ref().map_or(0, |c| c.pga.replay_capacity as u64);
-                LearnerReport::from_record(l, capacity)
-            }),
+/// The status recorded in the database; `now_ms` decides whether a `running` run is stale.
+pub fn report_from_summary(summary: &RunSummary, now_ms: i64) -> StatusReport {
+    let config = RunConfig::parse(&summary.config_toml, "stored config", &[]).ok();
+    let state = match summary.state {
+        RunState::Running if now_ms - summary.heartbeat_at_ms > STALE_AFTER_MS => {
+            RunState::Interrupted
         }
-    }
-
-    /// A human-readable multi-line rendering; the `learner:` line only for runs with a
-    /// learner.
-    pub fn render(&self) -> String {
-        let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |x| format!("{x:.4}"));
-        let generation = self
-            .generation
-            .map_or_else(|| "none".to_string(), |g| g.to_string());
-        let solved = match self.solved {
-            Some(true) => "yes",
-            Some(false) => "no",
-            None => "n/a",
-        };
-        let workers = self
-            .connected_workers
-            .map_or_else(|| "-".to_string(), |w| w.to_string());
-        let learner = self
-            .learner
+        s => s,
+    };
+    let latest = summary.latest.as_ref();
+    StatusReport {
+        run_id: summary.run_id.clone(),
+        state: state.as_str().to_string(),
+        generation: summary.last_generation,
+        generations_total: summary.generations_total,
+        coverage: latest.map_or(0.0, |g| g.coverage),
+        qd_score: latest.map_or(0.0, |g| g.qd_score),
+        max_fitness: latest.and_then(|g| g.max_fitness),
+        mean_fitness: latest.and_then(|g| g.mean_fitness),
+        solved: latest.and_then(|g| g.solved),
+        archive_digest: latest
+            .map_or_else(|| EMPTY_DIGEST.to_string(), |g| g.archive_digest.clone()),
+        evaluations: latest.map_or(0, |g| g.evaluations),
+        policy_failures: latest.map_or(0, |g| g.policy_failures),
+        filled: latest.map_or(0, |g| g.filled),
+        cells: summary.archive_cells,
+        connected_workers: None,
+        environment: config
             .as_ref()
-            .map_or_else(String::new, |l| format!("learner:     {}\n", l.render()));
-        format!(
-            "run          {}\nstate        {}\nenvironment  {} (descriptor {}, seed {})\n\
-             generations  {} of {} committed (last: {})\ncoverage     {:.2}% ({} of {} cells)\nqd score     {:.4}\n\
-             max fitness  {}\nmean fitness {}\nsolved       {}\nevaluations  {}\n\
-             not inserted {} (their policy failed)\nworkers      {}\n{}digest       {}",
-            self.run_id,
-            self.state,
-            self.environment,
-            self.descriptor,
-            self.seed,
-            self.generation.map_or(0, |g| g + 1),
-            self.generations_total,
-            generation,
-            self.coverage,
-            self.filled,
-            self.cells,
-            self.qd_score,
-            opt(self.max_fitness),
-            opt(self.mean_fitness),
-            solved,
-            self.evaluations,
-            self.policy_failures,
-            workers,
-            learner,
-            self.archive_digest
-        )
-    }
-}
-
-impl From<StatusReport> for pb::RunStatus {
-    fn from(s: StatusReport) -> Self {
-        pb::RunStatus {
-            run_id: s.run_id,
-            state: s.state,
-            generation: s.generation,
-            generations_total: s.generations_total,
-            coverage: s.coverage,
-            qd_score: s.qd_score,
-            max_fitness: s.max_fitness,
-            mean_fitness: s.mean_fitness,
-            evaluations: s.evaluations,
-            policy_failures: s.policy_failures,
-            connected_workers: s.connected_workers.unwrap_or(0) as u32,
-            archive_digest: s.archive_digest,
-            solved: s.solved,
-            filled: s.filled,
-            cells: s.cells,
-            seed: s.seed,
-            environment: s.environment,
-            descriptor: s.descriptor,
-            learner: s.learner.map(Into::into),
-        }
-    }
-}
-
-impl From<pb::RunStatus> for StatusReport {
-    fn from(s: pb::RunStatus) -> Self {
-        StatusReport {
-            run_id: s.run_id,
-            state: s.state,
-            generation: s.generation,
-            generations_total: s.generations_total,
-            coverage: s.coverage,
-            qd_score: s.qd_score,
-            max_fitness: s.max_fitness,
-            mean_fitness: s.mean_fitness,
-            solved: s.solved,
-            archive_digest: s.archive_digest,
-            evaluations: s.evaluations,
-            policy_failures: s.policy_failures,
-            filled: s.filled,
-            cells: s.cells,
-            connected_workers: Some(u64::from(s.connected_workers)),
-            environment: s.environment,
-            descriptor: s.descriptor,
-            seed: s.seed,
-            learner: s.learner.map(Into::into),
-        }
+            .map(|c| c.env.name.clone())
+            .unwrap_or_default(),
+        descriptor: config.as_ref().map(descriptor_name).unwrap_or_default(),
+        seed: summary.seed,
+        learner: summary.learner.as_ref().map(|l| {
+            let capacity = config.as_ref().map_or(0, |c| c.pga.replay_capacity as u64);
+            learner_report(l, capacity)
+        }),
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn report(learner: Option<LearnerReport>) -> StatusReport {
-        StatusReport {
-            run_id: "run-1".into(),
-            state: "running".into(),
-            generation: Some(4),
-            generations_total: 10,
-            coverage: 12.5,
-            qd_score: 100.0,
-            max_fitness: Some(-3.0),
-            mean_fitness: Some(-7.5),
-            solved: Some(false),
-            archive_digest: EMPTY_DIGEST.into(),
-            evaluations: 500,
-            policy_failures: 6,
-            filled: 125,
-            cells: 1000,
-            connected_workers: Some(2),
-            environment: "point_maze".into(),
-            descriptor: "final_xy".into(),
-            seed: 7,
-            learner,
-        }
-    }
-
-    fn learner() -> LearnerReport {
-        LearnerReport {
-            critic_loss: 0.125,
-            mean_q: -4.5,
-            greedy_fitness: Some(-12.25),
-            replay_size: 4000,
-            replay_capacity: 1_000_000,
-            critic_steps: 300,
-        }
-    }
-
-    #[test]
-    fn learner_line_only_when_present() {
-        let without = report(None).render();
-        assert!(!without.contains("learner"), "{without}");
-        let with = report(Some(learner())).render();
-        assert!(
-            with.contains(
-                "learner:     critic loss 0.1250, mean q -4.5000, greedy fitness -12.2500, \
-                 replay 4000 of 1000000, 300 critic steps\n"
-            ),
-            "{with}"
-        );
-        assert_eq!(with.lines().count(), without.lines().count() + 1);
-        assert!(with.lines().last().unwrap().starts_with("digest"));
-        let no_greedy = LearnerReport {
-            greedy_fitness: None,
-            ..learner()
-        };
-        assert!(
-            report(Some(no_greedy))
-                .render()
-                .contains("greedy fitness -,")
-        );
-    }
-
-    #[test]
-    fn learner_in_json() {
-        let json = serde_json::to_value(report(Some(learner()))).unwrap();
-        assert_eq!(json["learner"]["critic_loss"], 0.125);
-        assert_eq!(json["learner"]["mean_q"], -4.5);
-        assert_eq!(json["learner"]["greedy_fitness"], -12.25);
-        assert_eq!(json["learner"]["replay_size"], 4000);
-        assert_eq!(json["learner"]["replay_capacity"], 1_000_000);
-        assert_eq!(json["learner"]["critic_steps"], 300);
-        let json = serde_json::to_value(report(None)).unwrap();
-        assert!(json["learner"].is_null());
-        // Reports written before the field existed still read.
-        let mut old = json.clone();
-        old.as_object_mut().unwrap().remove("learner");
-        assert_eq!(
-            serde_json::from_value::<StatusReport>(old).unwrap(),
-            report(None)
-        );
-    }
-
-    #[test]
-    fn policy_failures_in_json_and_rendering() {
-        let json = serde_json::to_value(report(None)).unwrap();
-        assert_eq!(json["policy_failures"], 6);
-        let rendered = report(None).render();
-        assert!(
-            rendered.contains("\nevaluations  500\nnot inserted 6 (their policy failed)\nworkers "),
-            "{rendered}"
-        );
-        // Reports written before the field existed read as 0.
-        let mut old = json;
-        old.as_object_mut().unwrap().remove("policy_failures");
-        let read = serde_json::from_value::<StatusReport>(old).unwrap();
-        assert_eq!(read.policy_failures, 0);
-    }
 
     #[test]
     fn stored_policy_failures_come_from_the_latest_generation() {
@@ -396,7 +93,7 @@ mod tests {
             config_toml: String::new(),
             learner: None,
         };
-        assert_eq!(StatusReport::from_summary(&summary, 0).policy_failures, 0);
+        assert_eq!(report_from_summary(&summary, 0).policy_failures, 0);
         summary.last_generation = Some(3);
         summary.latest = Some(crate::storage::GenerationRecord {
             generation: 3,
@@ -414,16 +111,6 @@ mod tests {
             policy_failures: 9,
             learner: None,
         });
-        assert_eq!(StatusReport::from_summary(&summary, 0).policy_failures, 9);
-    }
-
-    #[test]
-    fn proto_round_trip() {
-        for l in [None, Some(learner())] {
-            let r = report(l);
-            let proto = pb::RunStatus::from(r.clone());
-            assert_eq!(proto.learner.is_some(), r.learner.is_some());
-            assert_eq!(StatusReport::from(proto), r);
-        }
+        assert_eq!(report_from_summary(&summary, 0).policy_failures, 9);
     }
 }

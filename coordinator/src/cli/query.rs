@@ -3,7 +3,7 @@
 
 use super::{RunsArgs, StatusArgs};
 use crate::driver::unix_ms;
-use crate::status::StatusReport;
+use crate::status::{StatusReport, report_from_summary};
 use crate::storage::Store;
 use anyhow::{Context, bail};
 use elites_proto::v1 as pb;
@@ -32,7 +32,7 @@ pub(super) async fn status(a: StatusArgs) -> anyhow::Result<ExitCode> {
             },
         };
         store.close().await;
-        StatusReport::from_summary(&summary, unix_ms())
+        report_from_summary(&summary, unix_ms())
     } else {
         bail!("give --addr URL or --db FILE");
     };
@@ -51,7 +51,7 @@ pub(super) async fn runs(a: RunsArgs) -> anyhow::Result<ExitCode> {
     let now = unix_ms();
     let reports: Vec<StatusReport> = summaries
         .iter()
-        .map(|s| StatusReport::from_summary(s, now))
+        .map(|s| report_from_summary(s, now))
         .collect();
     if a.json {
         println!("{}", serde_json::to_string(&reports)?);

@@ -1,7 +1,7 @@
 //! Conversions between the `elites.v1` messages and the domain types of
-//! `elites_common::task`, both directions, one file per message family. Float arrays
-//! travel as little-endian bytes ([`elites_common::codec`]); free text is cut to
-//! [`elites_common::task::MAX_MESSAGE_BYTES`].
+//! `elites_common` (`task`, `run_status`), both directions, one file per message family.
+//! Float arrays travel as little-endian bytes ([`elites_common::codec`]); free text is cut
+//! to [`elites_common::task::MAX_MESSAGE_BYTES`].
 //!
 //! Only the wire format is checked here (whole f32s, a present outcome, a spec matching
 //! its hash); the coordinator's engine checks the content against the run.
@@ -9,6 +9,7 @@
 mod error;
 mod result;
 mod spec;
+mod status;
 mod task;
 mod verdict;
 
