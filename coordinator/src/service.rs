@@ -7,13 +7,14 @@ use crate::status::{StatusReport, report_from_summary};
 use crate::storage::{EliteRecord, Store, StoreError};
 use crate::untrusted::quoted_id;
 use crate::wire_limits::WireLimits;
-use elites_common::ids::WorkerId;
+use elites_common::archive::Elite;
+use elites_common::ids::{CellIndex, WorkerId};
 use elites_common::task::WorkResult;
-use elites_proto::convert::{task_to_proto, verdicts_to_proto};
+use elites_proto::PROTOCOL_VERSION;
+use elites_proto::convert::{elite_to_proto, task_to_proto, verdicts_to_proto};
 use elites_proto::v1 as pb;
 use elites_proto::v1::status_service_server::{StatusService, StatusServiceServer};
 use elites_proto::v1::worker_service_server::{WorkerService, WorkerServiceServer};
-use elites_proto::{PROTOCOL_VERSION, f32s_to_bytes};
 use std::future::Future;
 use std::pin::Pin;
 use tokio_stream::Stream;
@@ -150,19 +151,17 @@ pub struct StatusApi {
     store: Store,
 }
 
-fn elite_to_proto(e: EliteRecord, include_genome: bool) -> pb::Elite {
-    pb::Elite {
-        cell: e.cell,
+/// The wire form of a stored elite, with its genome only when `include_genome`; the
+/// record's vectors move into the archive's [`Elite`], they are not copied.
+fn stored_elite_to_proto(e: EliteRecord, include_genome: bool) -> pb::Elite {
+    let elite = Elite {
+        genome: e.genome,
         fitness: e.fitness,
-        descriptor: f32s_to_bytes(&e.descriptor),
-        genome: if include_genome {
-            f32s_to_bytes(&e.genome)
-        } else {
-            Vec::new()
-        },
+        descriptor: e.descriptor,
         reached_goal: e.reached_goal,
         generation: e.generation,
-    }
+    };
+    elite_to_proto(CellIndex(e.cell), elite, include_genome)
 }
 
 impl StatusApi {
@@ -223,7 +222,7 @@ impl StatusService for StatusApi {
         let stream = tokio_stream::iter(
             elites
                 .into_iter()
-                .map(move |e| Ok(elite_to_proto(e, include))),
+                .map(move |e| Ok(stored_elite_to_proto(e, include))),
         );
         Ok(Response::new(Box::pin(stream)))
     }
@@ -240,7 +239,7 @@ impl StatusService for StatusApi {
             .await
             .map_err(store_status)?;
         elite
-            .map(|e| Response::new(elite_to_proto(e, true)))
+            .map(|e| Response::new(stored_elite_to_proto(e, true)))
             .ok_or_else(|| {
                 Status::not_found(format!(
                     "cell {} of run {} holds no elite",
