@@ -75,10 +75,13 @@ impl Prepared {
         let first = order[0].1;
         let single = ws.transport_cost(&p, self.centroid(first), cost)?;
         let margin = 2.0 * slack * cost.max_abs + 1e-12 * cost.max_abs;
+        // The best-bound centroid is always a candidate: a run that stopped at `max_iter`
+        // can come out below its own bound, and the search must still name a centroid.
         let candidates: Vec<usize> = order
             .iter()
-            .take_while(|(lb, _)| *lb <= single.cost + margin)
-            .map(|&(_, k)| k)
+            .enumerate()
+            .take_while(|(rank, (lb, _))| *rank == 0 || *lb <= single.cost + margin)
+            .map(|(_, &(_, k))| k)
             .collect();
         let costs = self.costs_of(&p, &candidates, cost, ws)?;
         let mut best = NearestOutcome {

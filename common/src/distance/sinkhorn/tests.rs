@@ -243,29 +243,7 @@ proptest! {
         count in 1usize..25,
         reg in prop_oneof![Just(0.05), Just(0.2), Just(1.0)],
     ) {
-        use rand::{Rng, SeedableRng};
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let x: Vec<f64> = (0..2 * n).map(|_| rng.random_range(-1.0..1.0)).collect();
-        let cost = CostMatrix::euclidean(&x, &x, 2).unwrap();
-        let hist = |rng: &mut rand_chacha::ChaCha8Rng, sparse: bool| -> Vec<f32> {
-            let mut h: Vec<f32> = (0..n).map(|_| rng.random_range(0.0f32..1.0)).collect();
-            if sparse {
-                h.iter_mut().filter(|_| rng.random_bool(0.6)).for_each(|w| *w = 0.0);
-            }
-            h[rng.random_range(0..n)] += 0.1;
-            h
-        };
-        let centroids: Vec<Vec<f32>> = (0..count)
-            .map(|_| {
-                let sparse = rng.random_bool(0.3);
-                hist(&mut rng, sparse)
-            })
-            .collect();
-        let mut centroids = centroids;
-        if count > 2 {
-            centroids[2] = centroids[0].clone(); // an exact tie
-        }
-        let query = hist(&mut rng, true);
+        let (cost, centroids, query) = nearest_case(seed, n, count);
         let cfg = SinkhornConfig { reg, tol: 1e-9, max_iter: 5000, overrelaxation: true };
         let mut ws = Sinkhorn::new(cfg).unwrap();
         let all = all_costs(&query, &centroids, &cost, &mut ws).unwrap();
@@ -364,4 +342,52 @@ fn batch_is_independent_of_thread_count() {
             .install(|| nearest_batch(&queries, &centroids, &cost, &cfg).unwrap())
     };
     assert_eq!(run(1), run(3));
+}
+
+/// A nearest-centroid problem of `n` random bins in the plane: `count` centroids (some
+/// sparse; centroid 2 a copy of centroid 0 when there are more than 2) and a sparse query.
+fn nearest_case(seed: u64, n: usize, count: usize) -> (CostMatrix, Vec<Vec<f32>>, Vec<f32>) {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let x: Vec<f64> = (0..2 * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let cost = CostMatrix::euclidean(&x, &x, 2).unwrap();
+    let hist = |rng: &mut rand_chacha::ChaCha8Rng, sparse: bool| -> Vec<f32> {
+        let mut h: Vec<f32> = (0..n).map(|_| rng.random_range(0.0f32..1.0)).collect();
+        if sparse {
+            h.iter_mut()
+                .filter(|_| rng.random_bool(0.6))
+                .for_each(|w| *w = 0.0);
+        }
+        h[rng.random_range(0..n)] += 0.1;
+        h
+    };
+    let mut centroids: Vec<Vec<f32>> = (0..count)
+        .map(|_| {
+            let sparse = rng.random_bool(0.3);
+            hist(&mut rng, sparse)
+        })
+        .collect();
+    if count > 2 {
+        centroids[2] = centroids[0].clone(); // an exact tie
+    }
+    let query = hist(&mut rng, true);
+    (cost, centroids, query)
+}
+
+/// A search whose best-bound run stops at `max_iter` below its own lower bound still
+/// names that centroid (it once named none: index `usize::MAX`, cost infinite).
+#[test]
+fn a_best_bound_run_below_its_bound_is_still_the_answer() {
+    let (cost, centroids, query) = nearest_case(140176, 5, 18);
+    let cfg = SinkhornConfig {
+        reg: 0.05,
+        tol: 1e-9,
+        max_iter: 5000,
+        overrelaxation: true,
+    };
+    let mut ws = Sinkhorn::new(cfg).unwrap();
+    let all = all_costs(&query, &centroids, &cost, &mut ws).unwrap();
+    let got = nearest_with_stats(&query, &centroids, &cost, &mut ws).unwrap();
+    assert!(!got.all_converged);
+    assert_eq!((got.index, got.cost), (7, all[7]));
 }
