@@ -209,7 +209,7 @@ fn play<E>(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::env::{EnvConfig, make};
+    use crate::env::{EnvConfig, Interface, make};
     use crate::rl::policy::{MlpLayout, PolicyConfig, init_genome};
     use crate::seed;
 
@@ -255,23 +255,8 @@ pub(crate) mod tests {
     }
 
     impl Environment for Line {
-        fn name(&self) -> &'static str {
-            "line"
-        }
-        fn obs_dim(&self) -> usize {
-            1
-        }
-        fn action_dim(&self) -> usize {
-            1
-        }
-        fn action_low(&self) -> &[f32] {
-            &[-1.0]
-        }
-        fn action_high(&self) -> &[f32] {
-            &[1.0]
-        }
-        fn episode_length(&self) -> u32 {
-            10
+        fn interface(&self) -> Interface<'_> {
+            Interface::new("line", 1, &[-1.0], &[1.0], 10)
         }
         fn reset(&mut self, _seed: u64, obs: &mut [f32]) {
             self.x = 0.0;
@@ -287,12 +272,6 @@ pub(crate) mod tests {
         }
         fn min_reward_per_step(&self) -> f32 {
             1.0
-        }
-        fn position(&self) -> Option<[f32; 2]> {
-            None
-        }
-        fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
-            None
         }
         fn reached_goal(&self) -> Option<bool> {
             Some(self.x >= 3.0)
@@ -331,23 +310,8 @@ pub(crate) mod tests {
     }
 
     impl Environment for Feet {
-        fn name(&self) -> &'static str {
-            "feet"
-        }
-        fn obs_dim(&self) -> usize {
-            1
-        }
-        fn action_dim(&self) -> usize {
-            2
-        }
-        fn action_low(&self) -> &[f32] {
-            &[-1.0, -1.0]
-        }
-        fn action_high(&self) -> &[f32] {
-            &[1.0, 1.0]
-        }
-        fn episode_length(&self) -> u32 {
-            10
+        fn interface(&self) -> Interface<'_> {
+            Interface::new("feet", 1, &[-1.0, -1.0], &[1.0, 1.0], 10)
         }
         fn reset(&mut self, _seed: u64, obs: &mut [f32]) {
             self.steps = 0;
@@ -367,15 +331,6 @@ pub(crate) mod tests {
         }
         fn min_reward_per_step(&self) -> f32 {
             0.0
-        }
-        fn position(&self) -> Option<[f32; 2]> {
-            None
-        }
-        fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
-            None
-        }
-        fn reached_goal(&self) -> Option<bool> {
-            None
         }
         fn feet(&self) -> usize {
             2

@@ -59,7 +59,7 @@
 use rapier3d::prelude::{Pose, SharedShape, Vector};
 
 use super::articulation::{Articulation, Builder, HingeSpec, Part, Physics};
-use super::{Environment, Step};
+use super::{Environment, Interface, Step};
 use crate::kernels::rounding;
 
 /// Registry name of the plain ant, the same task as [`UNI`].
@@ -422,28 +422,8 @@ impl Ant {
 }
 
 impl Environment for Ant {
-    fn name(&self) -> &'static str {
-        self.name
-    }
-
-    fn obs_dim(&self) -> usize {
-        self.obs_dim
-    }
-
-    fn action_dim(&self) -> usize {
-        ACTIONS
-    }
-
-    fn action_low(&self) -> &[f32] {
-        &LOW
-    }
-
-    fn action_high(&self) -> &[f32] {
-        &HIGH
-    }
-
-    fn episode_length(&self) -> u32 {
-        self.episode_length
+    fn interface(&self) -> Interface<'_> {
+        Interface::new(self.name, self.obs_dim, &LOW, &HIGH, self.episode_length)
     }
 
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
@@ -579,10 +559,6 @@ impl Environment for Ant {
     fn position_range(&self) -> Option<([f32; 2], [f32; 2])> {
         let reach = rounding::at_least(self.motion().0);
         Some(([-reach; 2], [reach; 2]))
-    }
-
-    fn reached_goal(&self) -> Option<bool> {
-        None
     }
 
     fn feet(&self) -> usize {

@@ -55,7 +55,7 @@
 
 use rand::Rng;
 
-use super::{EnvError, Environment, ParameterProblem, Step};
+use super::{EnvError, Environment, Interface, ParameterProblem, Step};
 use crate::kernels::rounding;
 use crate::seed;
 
@@ -301,28 +301,8 @@ impl CartPole {
 }
 
 impl Environment for CartPole {
-    fn name(&self) -> &'static str {
-        NAME
-    }
-
-    fn obs_dim(&self) -> usize {
-        4
-    }
-
-    fn action_dim(&self) -> usize {
-        1
-    }
-
-    fn action_low(&self) -> &[f32] {
-        &ACTION_LOW
-    }
-
-    fn action_high(&self) -> &[f32] {
-        &ACTION_HIGH
-    }
-
-    fn episode_length(&self) -> u32 {
-        self.episode_length
+    fn interface(&self) -> Interface<'_> {
+        Interface::new(NAME, 4, &ACTION_LOW, &ACTION_HIGH, self.episode_length)
     }
 
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
@@ -359,18 +339,6 @@ impl Environment for CartPole {
             *l = -b;
             *h = b;
         }
-    }
-
-    fn position(&self) -> Option<[f32; 2]> {
-        None
-    }
-
-    fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
-        None
-    }
-
-    fn reached_goal(&self) -> Option<bool> {
-        None
     }
 }
 

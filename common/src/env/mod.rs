@@ -29,20 +29,72 @@ pub struct Step {
     pub done: bool,
 }
 
+/// What an environment is, apart from its dynamics: its name, the sizes of its
+/// observations and actions, the bounds of its actions and the length of its episodes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Interface<'a> {
+    /// Registry name of the environment.
+    pub name: &'static str,
+    /// Length of an observation.
+    pub obs_dim: usize,
+    /// Lower bounds of the policy output, one per action coordinate.
+    pub action_low: &'a [f32],
+    /// Upper bounds of the policy output, one per action coordinate; as long as
+    /// `action_low`.
+    pub action_high: &'a [f32],
+    /// Maximum number of steps of an episode.
+    pub episode_length: u32,
+}
+
+impl<'a> Interface<'a> {
+    /// The interface with these fields; `action_low` and `action_high` must be equally long.
+    pub fn new(
+        name: &'static str,
+        obs_dim: usize,
+        action_low: &'a [f32],
+        action_high: &'a [f32],
+        episode_length: u32,
+    ) -> Self {
+        debug_assert_eq!(action_low.len(), action_high.len());
+        Self {
+            name,
+            obs_dim,
+            action_low,
+            action_high,
+            episode_length,
+        }
+    }
+}
+
 /// A reinforcement-learning environment with continuous observations and actions.
 pub trait Environment: Send {
+    /// Name, observation and action sizes, action bounds and episode length, from which
+    /// the methods [`Environment::name`] to [`Environment::episode_length`] read.
+    fn interface(&self) -> Interface<'_>;
     /// Registry name of the environment.
-    fn name(&self) -> &'static str;
+    fn name(&self) -> &'static str {
+        self.interface().name
+    }
     /// Length of an observation.
-    fn obs_dim(&self) -> usize;
+    fn obs_dim(&self) -> usize {
+        self.interface().obs_dim
+    }
     /// Length of an action.
-    fn action_dim(&self) -> usize;
+    fn action_dim(&self) -> usize {
+        self.interface().action_low.len()
+    }
     /// Lower bounds of the policy output, one per action coordinate.
-    fn action_low(&self) -> &[f32];
+    fn action_low(&self) -> &[f32] {
+        self.interface().action_low
+    }
     /// Upper bounds of the policy output, one per action coordinate.
-    fn action_high(&self) -> &[f32];
+    fn action_high(&self) -> &[f32] {
+        self.interface().action_high
+    }
     /// Maximum number of steps of an episode.
-    fn episode_length(&self) -> u32;
+    fn episode_length(&self) -> u32 {
+        self.interface().episode_length
+    }
     /// Starts a new episode from `seed` and writes the first observation into `obs`.
     ///
     /// `obs.len()` must equal [`Environment::obs_dim`].
@@ -84,11 +136,15 @@ pub trait Environment: Send {
         high.fill(f32::INFINITY);
     }
     /// Current position in the plane, for environments that have one.
-    fn position(&self) -> Option<[f32; 2]>;
+    fn position(&self) -> Option<[f32; 2]> {
+        None
+    }
     /// Bounds `(low, high)` of [`Environment::position`], for environments that have one:
     /// the nominal box of the `final_xy` descriptor, which the positions of some
     /// environments can leave (see [`Environment::position_range`]).
-    fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])>;
+    fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
+        None
+    }
     /// The box `(low, high)` that [`Environment::position`] never leaves during a played
     /// episode (see [`Environment::reward_bounds`]), for environments that have a
     /// position; infinite where the position is unbounded.
@@ -97,7 +153,9 @@ pub trait Environment: Send {
             .map(|_| ([f32::NEG_INFINITY; 2], [f32::INFINITY; 2]))
     }
     /// Whether the last step ended in the goal; `None` for environments without a goal.
-    fn reached_goal(&self) -> Option<bool>;
+    fn reached_goal(&self) -> Option<bool> {
+        None
+    }
     /// Number of feet whose ground contact [`Environment::feet_contact`] reports; 0 for
     /// environments without feet.
     fn feet(&self) -> usize {

@@ -40,7 +40,7 @@
 
 use rand::Rng;
 
-use super::{Environment, Step};
+use super::{Environment, Interface, Step};
 use crate::seed;
 
 /// Registry name.
@@ -187,28 +187,8 @@ fn in_zone(x: f32, y: f32) -> bool {
 }
 
 impl Environment for PointMaze {
-    fn name(&self) -> &'static str {
-        NAME
-    }
-
-    fn obs_dim(&self) -> usize {
-        2
-    }
-
-    fn action_dim(&self) -> usize {
-        2
-    }
-
-    fn action_low(&self) -> &[f32] {
-        &ACTION_LOW
-    }
-
-    fn action_high(&self) -> &[f32] {
-        &ACTION_HIGH
-    }
-
-    fn episode_length(&self) -> u32 {
-        self.episode_length
+    fn interface(&self) -> Interface<'_> {
+        Interface::new(NAME, 2, &ACTION_LOW, &ACTION_HIGH, self.episode_length)
     }
 
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {

@@ -52,7 +52,7 @@ use rapier3d::prelude::{
     Ray, RigidBodySet, Vector,
 };
 
-use super::{EnvError, Environment, ParameterProblem, Step};
+use super::{EnvError, Environment, Interface, ParameterProblem, Step};
 use crate::kernels::rounding;
 use crate::seed;
 
@@ -365,28 +365,8 @@ impl SquareMaze {
 }
 
 impl Environment for SquareMaze {
-    fn name(&self) -> &'static str {
-        NAME
-    }
-
-    fn obs_dim(&self) -> usize {
-        2
-    }
-
-    fn action_dim(&self) -> usize {
-        2
-    }
-
-    fn action_low(&self) -> &[f32] {
-        &ACTION_LOW
-    }
-
-    fn action_high(&self) -> &[f32] {
-        &ACTION_HIGH
-    }
-
-    fn episode_length(&self) -> u32 {
-        self.episode_length
+    fn interface(&self) -> Interface<'_> {
+        Interface::new(NAME, 2, &ACTION_LOW, &ACTION_HIGH, self.episode_length)
     }
 
     fn reset(&mut self, _seed: u64, obs: &mut [f32]) {

@@ -42,7 +42,7 @@
 use rapier3d::prelude::{Pose, SharedShape, Vector};
 
 use super::articulation::{Articulation, Builder, HingeSpec, Part, Physics};
-use super::{Environment, Step};
+use super::{Environment, Interface, Step};
 use crate::kernels::rounding;
 
 /// Registry name.
@@ -189,28 +189,8 @@ impl Walker2d {
 }
 
 impl Environment for Walker2d {
-    fn name(&self) -> &'static str {
-        NAME
-    }
-
-    fn obs_dim(&self) -> usize {
-        OBS
-    }
-
-    fn action_dim(&self) -> usize {
-        ACTIONS
-    }
-
-    fn action_low(&self) -> &[f32] {
-        &LOW
-    }
-
-    fn action_high(&self) -> &[f32] {
-        &HIGH
-    }
-
-    fn episode_length(&self) -> u32 {
-        self.episode_length
+    fn interface(&self) -> Interface<'_> {
+        Interface::new(NAME, OBS, &LOW, &HIGH, self.episode_length)
     }
 
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
@@ -272,18 +252,6 @@ impl Environment for Walker2d {
         high[1] = FRAC_PI_2;
         low[2..2 + ACTIONS].fill(-TAU);
         high[2..2 + ACTIONS].fill(TAU);
-    }
-
-    fn position(&self) -> Option<[f32; 2]> {
-        None
-    }
-
-    fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
-        None
-    }
-
-    fn reached_goal(&self) -> Option<bool> {
-        None
     }
 
     fn feet(&self) -> usize {
