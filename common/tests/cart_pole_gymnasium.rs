@@ -6,6 +6,8 @@
 //! episodes of a linear controller, and both kinds with modified gravity and pole length.
 //! States must agree within an absolute `1e-12` in every coordinate after every step.
 
+mod support;
+
 use elites_common::env::cart_pole::{
     self, CartPole, Physics, Push, THETA_THRESHOLD_RADIANS, X_THRESHOLD,
 };
@@ -66,12 +68,6 @@ struct Params {
 
 /// Absolute tolerance on every state coordinate.
 const TOLERANCE: f64 = 1e-12;
-
-fn fixture() -> Fixture {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/cartpole.json");
-    let text = std::fs::read_to_string(path).unwrap();
-    serde_json::from_str(&text).unwrap()
-}
 
 #[derive(Default)]
 struct Summary {
@@ -177,7 +173,7 @@ fn assert_controller_actions(label: &str, episode: &Episode) {
 
 #[test]
 fn replays_every_gymnasium_episode() {
-    let fixture = fixture();
+    let fixture: Fixture = support::fixture("cartpole.json");
     assert_eq!(fixture.versions.gymnasium, "1.4.0", "{}", fixture.about);
     assert!(!fixture.random_actions.is_empty());
     assert!(!fixture.long_controller.is_empty());

@@ -1,9 +1,12 @@
 //! Checks DTW and FastDTW against the reference fixture `tests/fixtures/dtw.json` (exact DTW
 //! with its warping path, and fastdtw 0.3.4's `fastdtw` with a large radius and radius 1).
 
+mod support;
+
 use elites_common::dtw::{DtwWorkspace, PointMetric, Series};
 use serde::Deserialize;
 use std::collections::BTreeMap;
+use support::Clouds;
 
 #[derive(Deserialize)]
 struct Fixture {
@@ -14,11 +17,8 @@ struct Fixture {
 
 #[derive(Deserialize)]
 struct Case {
-    n: usize,
-    m: usize,
-    d: usize,
-    x: Vec<Vec<f64>>,
-    y: Vec<Vec<f64>>,
+    #[serde(flatten)]
+    clouds: Clouds,
     l1: Expected,
     l2: Expected,
 }
@@ -32,44 +32,35 @@ struct Expected {
 }
 
 fn fixture() -> Fixture {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/dtw.json");
-    let text = std::fs::read_to_string(path).unwrap();
-    serde_json::from_str(&text).unwrap()
+    support::fixture("dtw.json")
 }
 
-/// One case and metric of the fixture: (case index, x, y, dim, metric, expected).
-type Check<'a> = (usize, Vec<f64>, Vec<f64>, usize, PointMetric, &'a Expected);
-
-/// Every case and metric of the fixture.
-fn cases(fixture: &Fixture) -> Vec<Check<'_>> {
-    let mut out = Vec::new();
+/// Calls `check(case index, x, y, metric, expected)` for every case and metric of the
+/// fixture.
+fn for_each_case(mut check: impl FnMut(usize, Series<'_>, Series<'_>, PointMetric, &Expected)) {
+    let fixture = fixture();
     for (c, case) in fixture.cases.iter().enumerate() {
-        assert_eq!((case.x.len(), case.y.len()), (case.n, case.m));
-        let x: Vec<f64> = case.x.iter().flatten().copied().collect();
-        let y: Vec<f64> = case.y.iter().flatten().copied().collect();
-        assert_eq!((x.len(), y.len()), (case.n * case.d, case.m * case.d));
-        out.push((c, x.clone(), y.clone(), case.d, PointMetric::L1, &case.l1));
-        out.push((c, x, y, case.d, PointMetric::L2, &case.l2));
+        let (x, y) = case.clouds.flat();
+        let d = case.clouds.d;
+        let (x, y) = (Series::new(&x, d).unwrap(), Series::new(&y, d).unwrap());
+        check(c, x, y, PointMetric::L1, &case.l1);
+        check(c, x, y, PointMetric::L2, &case.l2);
     }
-    out
 }
 
 #[test]
 fn fixture_is_the_expected_one() {
     let fixture = fixture();
-    assert!(fixture.about.contains("D[0][0]=0"));
-    assert!(fixture.about.contains("fastdtw_radius1"));
+    support::assert_about(&fixture.about, &["D[0][0]=0", "fastdtw_radius1"]);
     assert_eq!(fixture.versions["fastdtw"], "0.3.4 (pure-python build)");
     assert_eq!(fixture.cases.len(), 3);
 }
 
 #[test]
 fn dtw_equals_reference_exactly() {
-    let fixture = fixture();
     let mut ws = DtwWorkspace::new();
     let mut path = Vec::new();
-    for (c, x, y, d, metric, expected) in cases(&fixture) {
-        let (x, y) = (Series::new(&x, d).unwrap(), Series::new(&y, d).unwrap());
+    for_each_case(|c, x, y, metric, expected| {
         assert_eq!(
             ws.dtw(x, y, metric).unwrap(),
             expected.dtw,
@@ -78,16 +69,14 @@ fn dtw_equals_reference_exactly() {
         let value = ws.dtw_with_path(x, y, metric, &mut path).unwrap();
         assert_eq!(value, expected.dtw, "case {c} {metric:?}");
         assert_eq!(path, expected.path, "case {c} {metric:?}");
-    }
+    });
 }
 
 #[test]
 fn fastdtw_large_radius_equals_dtw() {
-    let fixture = fixture();
     let mut ws = DtwWorkspace::new();
     let mut path = Vec::new();
-    for (c, x, y, d, metric, expected) in cases(&fixture) {
-        let (x, y) = (Series::new(&x, d).unwrap(), Series::new(&y, d).unwrap());
+    for_each_case(|c, x, y, metric, expected| {
         let radius = x.len().max(y.len()) + 2;
         assert_eq!(
             ws.fastdtw(x, y, metric, radius).unwrap(),
@@ -99,26 +88,24 @@ fn fastdtw_large_radius_equals_dtw() {
             .fastdtw_with_path(x, y, metric, radius, &mut path)
             .unwrap();
         assert_eq!(value, expected.dtw, "case {c} {metric:?}");
-    }
+    });
 }
 
 #[test]
 fn fastdtw_radius1_equals_fastdtw_package() {
-    let fixture = fixture();
     let mut ws = DtwWorkspace::new();
     let mut compared = 0;
     let mut approximate = 0;
-    for (c, x, y, d, metric, expected) in cases(&fixture) {
+    for_each_case(|c, x, y, metric, expected| {
         let Some(reference) = expected.fastdtw_radius1 else {
-            continue;
+            return;
         };
-        let (x, y) = (Series::new(&x, d).unwrap(), Series::new(&y, d).unwrap());
         let value = ws.fastdtw(x, y, metric, 1).unwrap();
         assert_eq!(value, reference, "case {c} {metric:?}");
         assert!(value >= expected.dtw);
         compared += 1;
         approximate += usize::from(value > expected.dtw);
-    }
+    });
     assert_eq!(compared, 6);
     // The fixture has one case where radius 1 misses the optimum (case 1, L2).
     assert!(approximate >= 1);

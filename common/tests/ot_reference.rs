@@ -12,6 +12,9 @@ use elites_common::ot::{
     emd_with_plan,
 };
 use serde::Deserialize;
+use support::Clouds;
+
+mod support;
 
 #[derive(Deserialize)]
 struct Fixture {
@@ -28,11 +31,8 @@ struct Versions {
 
 #[derive(Deserialize)]
 struct PointCloudCase {
-    n: usize,
-    m: usize,
-    d: usize,
-    x: Vec<Vec<f64>>,
-    y: Vec<Vec<f64>>,
+    #[serde(flatten)]
+    clouds: Clouds,
     emd2_euclidean: f64,
     emd2_sqeuclidean: f64,
 }
@@ -51,9 +51,7 @@ struct HistogramCase {
 const RELATIVE_TOLERANCE: f64 = 1e-9;
 
 fn fixture() -> Fixture {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/ot_emd.json");
-    let text = std::fs::read_to_string(path).expect("read the OT fixture");
-    let fixture: Fixture = serde_json::from_str(&text).expect("parse the OT fixture");
+    let fixture: Fixture = support::fixture("ot_emd.json");
     assert!(fixture.about.contains("ot.emd2"), "{}", fixture.about);
     assert_eq!(fixture.versions.pot, "0.9.7.post1");
     fixture
@@ -92,19 +90,14 @@ fn point_clouds_match_pot() {
     assert_eq!(fixture.point_clouds.len(), 5);
     let mut ws = EmdWorkspace::new();
     for case in &fixture.point_clouds {
-        assert_eq!((case.x.len(), case.y.len()), (case.n, case.m));
-        let x: Vec<f64> = case.x.concat();
-        let y: Vec<f64> = case.y.concat();
+        let (x, y) = case.clouds.flat();
+        let Clouds { n, m, d, .. } = case.clouds;
         for (ground, want) in [
             (Ground::Euclidean, case.emd2_euclidean),
             (Ground::SquaredEuclidean, case.emd2_sqeuclidean),
         ] {
-            let got = emd_point_clouds(&x, &y, case.d, ground, &mut ws).expect("solve");
-            assert_close(
-                got,
-                want,
-                &format!("{}x{} d={} {ground:?}", case.n, case.m, case.d),
-            );
+            let got = emd_point_clouds(&x, &y, d, ground, &mut ws).expect("solve");
+            assert_close(got, want, &format!("{n}x{m} d={d} {ground:?}"));
         }
     }
 }
@@ -114,9 +107,8 @@ fn point_cloud_plans_are_couplings() {
     let fixture = fixture();
     let mut ws = EmdWorkspace::new();
     let mut plan = Vec::new();
-    for case in &fixture.point_clouds {
-        let x: Vec<f64> = case.x.concat();
-        let y: Vec<f64> = case.y.concat();
+    for case in fixture.point_clouds.iter().map(|case| &case.clouds) {
+        let (x, y) = case.flat();
         let got = emd_point_clouds_with_plan(&x, &y, case.d, Ground::Euclidean, &mut ws, &mut plan)
             .expect("solve");
         assert!(plan.len() < case.n + case.m);

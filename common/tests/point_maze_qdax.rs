@@ -1,6 +1,8 @@
 //! Replays trajectories recorded from QDax 0.5.0's PointMaze (jax, float32) and checks that
 //! our PointMaze reproduces every position, reward and done flag.
 
+mod support;
+
 use elites_common::env::{Environment, PointMaze};
 use serde::Deserialize;
 
@@ -29,12 +31,7 @@ struct Case {
 const TOLERANCE: f32 = 1e-5;
 
 fn fixture() -> Fixture {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/fixtures/pointmaze_qdax.json"
-    );
-    let text = std::fs::read_to_string(path).unwrap();
-    serde_json::from_str(&text).unwrap()
+    support::fixture("pointmaze_qdax.json")
 }
 
 #[test]

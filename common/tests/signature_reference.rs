@@ -1,6 +1,8 @@
 //! Checks the signature transform against iisignature 0.24's `sig(path, depth)` for depths
 //! 1 to 4 (fixture `tests/fixtures/signature.json`, copied from the shared reference data).
 
+mod support;
+
 use elites_common::signature::{SignatureWorkspace, signature_len};
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -28,15 +30,9 @@ const RELATIVE: f64 = 1e-10;
 /// 10 in magnitude; `1e-14` is some 50 ulps of 1.
 const ABSOLUTE: f64 = 1e-14;
 
-fn fixture() -> Fixture {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/signature.json");
-    let text = std::fs::read_to_string(path).unwrap();
-    serde_json::from_str(&text).unwrap()
-}
-
 #[test]
 fn matches_iisignature() {
-    let fixture = fixture();
+    let fixture: Fixture = support::fixture("signature.json");
     assert!(fixture.about.contains("iisignature.sig"));
     assert!(fixture.layout.contains("first letter most significant"));
     assert_eq!(fixture.versions["iisignature"], "0.24");

@@ -12,6 +12,9 @@ use std::collections::BTreeMap;
 
 use elites_common::sinkhorn::{CostMatrix, Sinkhorn, SinkhornConfig, SinkhornOutcome};
 use serde::Deserialize;
+use support::Clouds;
+
+mod support;
 
 #[derive(Deserialize)]
 struct Fixture {
@@ -32,11 +35,8 @@ struct Run {
 
 #[derive(Deserialize)]
 struct PointCloud {
-    n: usize,
-    m: usize,
-    d: usize,
-    x: Vec<Vec<f64>>,
-    y: Vec<Vec<f64>>,
+    #[serde(flatten)]
+    clouds: Clouds,
     results: BTreeMap<String, BTreeMap<String, Record>>,
 }
 
@@ -58,12 +58,7 @@ struct Record {
 }
 
 fn fixture() -> Fixture {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/fixtures/ot_sinkhorn.json"
-    );
-    let text = std::fs::read_to_string(path).expect("read fixture");
-    let f: Fixture = serde_json::from_str(&text).expect("parse fixture");
+    let f: Fixture = support::fixture("ot_sinkhorn.json");
     assert!(
         f.about.contains("sinkhorn2"),
         "unexpected fixture: {}",
@@ -89,13 +84,13 @@ struct Case {
 fn cases(f: Fixture) -> Vec<Case> {
     let mut out = Vec::new();
     for pc in f.point_clouds {
-        let x: Vec<f64> = pc.x.concat();
-        let y: Vec<f64> = pc.y.concat();
+        let (x, y) = pc.clouds.flat();
+        let Clouds { n, m, d, .. } = pc.clouds;
         out.push(Case {
-            name: format!("point_cloud {}x{} d={}", pc.n, pc.m, pc.d),
-            a: vec![1.0 / pc.n as f64; pc.n],
-            b: vec![1.0 / pc.m as f64; pc.m],
-            cost: CostMatrix::euclidean(&x, &y, pc.d).expect("cost"),
+            name: format!("point_cloud {n}x{m} d={d}"),
+            a: vec![1.0 / n as f64; n],
+            b: vec![1.0 / m as f64; m],
+            cost: CostMatrix::euclidean(&x, &y, d).expect("cost"),
             results: pc.results,
             has_zero_bins: false,
         });
