@@ -3,6 +3,8 @@
 //! learner's critic training, which the driver awaits before it hands out any task), and it
 //! stops a run that another process took over.
 
+mod support;
+
 use elites_common::ids::RunId;
 use elites_coordinator::config::RunConfig;
 use elites_coordinator::driver::{Driver, RunError, unix_ms};
@@ -17,29 +19,11 @@ use std::time::Duration;
 use tokio_util::sync::CancellationToken;
 
 /// A small PointMaze run.
-const CONFIG: &str = r#"
-seed = 3
-generations = 2
-[env]
-name = "point_maze"
-episode_length = 50
-[policy]
-hidden = [8, 8]
-[descriptor]
-kind = "occupancy_l1"
-occupancy_centroids = 16
-occupancy_cvt_samples = 500
-[archive]
-cells = 24
-cvt_samples = 500
-[cvt]
-max_iter = 30
-[emitter]
-batch_size = 16
-initial_batch = 16
-"#;
+fn maze_config() -> String {
+    support::small_point_maze(3, 2, 50, 16)
+}
 
-/// With [`CONFIG`]: generation 1 trains the critics for many steps before it emits its
+/// With [`maze_config`]: generation 1 trains the critics for many steps before it emits its
 /// offspring.
 const LONG_SET_UP: &str = r#"
 [pga]
@@ -99,7 +83,12 @@ fn engine(config: &RunConfig) -> Engine {
 fn heartbeat_stays_fresh_through_a_long_generation_set_up() {
     let rt = runtime();
     let dir = tempfile::tempdir().unwrap();
-    let config = RunConfig::parse(&format!("{CONFIG}{LONG_SET_UP}"), "test config", &[]).unwrap();
+    let config = RunConfig::parse(
+        &format!("{}{LONG_SET_UP}", maze_config()),
+        "test config",
+        &[],
+    )
+    .unwrap();
     let prepared = setup::prepare_new(config.clone(), &mut |_, _| {}).unwrap();
     let learner = Learner::start(LearnerCore::new(&config).unwrap()).unwrap();
     rt.block_on(async {
@@ -156,7 +145,7 @@ fn a_run_taken_over_stops_and_writes_nothing_more() {
     let rt = runtime();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("taken.sqlite");
-    let config = RunConfig::parse(CONFIG, "test config", &[]).unwrap();
+    let config = RunConfig::parse(&maze_config(), "test config", &[]).unwrap();
     let prepared = setup::prepare_new(config.clone(), &mut |_, _| {}).unwrap();
     rt.block_on(async {
         let first = Store::open(&path).await.unwrap();

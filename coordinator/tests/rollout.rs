@@ -1,32 +1,17 @@
 //! `elites rollout` end to end: a short run into a temporary database, then episodes of its
 //! elites, of action sequences and of genome files, through the real binary.
 
+mod support;
+
 use elites_coordinator::storage::{EliteRecord, Store};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-const CONFIG: &str = r#"
-seed = 5
-generations = 3
-[env]
-name = "point_maze"
-episode_length = 60
-[policy]
-hidden = [8, 8]
-[descriptor]
-kind = "occupancy_l1"
-occupancy_centroids = 16
-occupancy_cvt_samples = 500
-[archive]
-cells = 24
-cvt_samples = 500
-[cvt]
-max_iter = 30
-[emitter]
-batch_size = 12
-initial_batch = 12
-"#;
+/// A small PointMaze run.
+fn maze_config() -> String {
+    support::small_point_maze(5, 3, 60, 12)
+}
 
 fn elites(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_elites"))
@@ -108,7 +93,7 @@ fn fixture() -> Fixture {
     let tmp = tempfile::tempdir().expect("temp dir");
     let dir = tmp.path().to_owned();
     let config = dir.join("maze.toml");
-    std::fs::write(&config, CONFIG).expect("config written");
+    std::fs::write(&config, maze_config()).expect("config written");
     let db = dir.join("runs.sqlite");
     let (c, d) = (config.to_str().unwrap(), db.to_str().unwrap());
     let run = ["run", "--config", c, "--db", d, "--workers", "1", "--quiet"];
@@ -324,7 +309,7 @@ fn elites_replay_their_stored_evaluation_and_errors_are_clear() {
 fn action_sequences_replay_open_loop() {
     let tmp = tempfile::tempdir().unwrap();
     let config = tmp.path().join("maze.toml");
-    std::fs::write(&config, CONFIG).unwrap();
+    std::fs::write(&config, maze_config()).unwrap();
     let c = config.to_str().unwrap();
     let actions = tmp.path().join("actions.json");
     let a = actions.to_str().unwrap();
@@ -408,21 +393,18 @@ fn action_sequences_replay_open_loop() {
     assert_eq!(std::fs::read(&out).unwrap(), first);
 
     // Malformed sequences.
-    std::fs::write(&actions, "[[0, 0], [1]]").unwrap();
-    let msg = fails(&["rollout", "--config", c, "--actions", a, "--out", o]);
-    assert!(
-        msg.contains("action 1 has 1 values, but point_maze takes 2"),
-        "{msg}"
-    );
-    std::fs::write(&actions, "[]").unwrap();
-    let msg = fails(&["rollout", "--config", c, "--actions", a, "--out", o]);
-    assert!(msg.contains("the action sequence is empty"), "{msg}");
-    std::fs::write(&actions, "{\"steps\": 3}").unwrap();
-    let msg = fails(&["rollout", "--config", c, "--actions", a, "--out", o]);
-    assert!(
-        msg.contains("is not a JSON array of arrays of numbers"),
-        "{msg}"
-    );
+    for (sequence, error) in [
+        (
+            "[[0, 0], [1]]",
+            "action 1 has 1 values, but point_maze takes 2",
+        ),
+        ("[]", "the action sequence is empty"),
+        ("{\"steps\": 3}", "is not a JSON array of arrays of numbers"),
+    ] {
+        std::fs::write(&actions, sequence).unwrap();
+        let msg = fails(&["rollout", "--config", c, "--actions", a, "--out", o]);
+        assert!(msg.contains(error), "{msg}");
+    }
     // An unwritable output is an error naming it.
     std::fs::write(&actions, "[[0, 0]]").unwrap();
     let bad_out = tmp.path().join("no-such-dir").join("e.json");
