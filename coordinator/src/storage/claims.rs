@@ -13,6 +13,8 @@
 //! fresh heartbeat counts as alive too.
 
 use sqlx::Row;
+use sqlx::query::Query;
+use sqlx::sqlite::{Sqlite, SqliteArguments};
 
 use super::Store;
 use super::error::StoreError;
@@ -100,33 +102,38 @@ impl Store {
     ) -> Result<(), StoreError> {
         let owner = (state == RunState::Running).then(|| self.owner());
         // One statement: the owner check and the write are one transaction.
-        let done = sqlx::query(
+        let update = sqlx::query(
             "UPDATE runs SET state = ?, heartbeat_at_ms = ?, owner = ? \
              WHERE run_id = ? AND owner = ?",
         )
         .bind(state.as_str())
         .bind(now_ms)
-        .bind(owner)
-        .bind(run_id)
-        .bind(self.owner())
-        .execute(&self.pool)
-        .await?;
-        if done.rows_affected() == 0 {
-            return Err(self.missed_write(run_id).await);
-        }
-        Ok(())
+        .bind(owner);
+        self.owner_checked(run_id, update).await
     }
 
     /// Records that the run's coordinator, this store's process, is alive at `now_ms`.
     /// [`StoreError::ClaimLost`] (and no change) when the store does not own the run.
     pub async fn heartbeat(&self, run_id: &str, now_ms: i64) -> Result<(), StoreError> {
-        let done =
+        let update =
             sqlx::query("UPDATE runs SET heartbeat_at_ms = ? WHERE run_id = ? AND owner = ?")
-                .bind(now_ms)
-                .bind(run_id)
-                .bind(self.owner())
-                .execute(&self.pool)
-                .await?;
+                .bind(now_ms);
+        self.owner_checked(run_id, update).await
+    }
+
+    /// Runs `update`, a statement ending in `WHERE run_id = ? AND owner = ?` with all its
+    /// parameters but those two bound, for `run_id` and this store's owner token.
+    /// [`StoreError::ClaimLost`] (or unknown run) when it changes no row.
+    async fn owner_checked<'q>(
+        &'q self,
+        run_id: &'q str,
+        update: Query<'q, Sqlite, SqliteArguments<'q>>,
+    ) -> Result<(), StoreError> {
+        let done = update
+            .bind(run_id)
+            .bind(self.owner())
+            .execute(&self.pool)
+            .await?;
         if done.rows_affected() == 0 {
             return Err(self.missed_write(run_id).await);
         }
