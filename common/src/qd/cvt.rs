@@ -317,15 +317,7 @@ impl Centroids {
                 best_i[l] = if less { base + l as u32 } else { best_i[l] };
             }
         }
-        let mut best = 0usize;
-        let mut min = f32::INFINITY;
-        for l in 0..LANES {
-            let i = best_i[l] as usize;
-            if best_d[l] < min || (best_d[l] == min && min < f32::INFINITY && i < best) {
-                min = best_d[l];
-                best = i;
-            }
-        }
+        let (best, min, _) = lowest_lane(&best_d, &best_i);
         (best, min)
     }
 
@@ -350,17 +342,7 @@ impl Centroids {
                 best_i[l] = if less { base + l as u32 } else { best_i[l] };
             }
         }
-        let mut best = 0usize;
-        let mut lane = 0usize;
-        let mut min = f32::INFINITY;
-        for l in 0..LANES {
-            let i = best_i[l] as usize;
-            if best_d[l] < min || (best_d[l] == min && min < f32::INFINITY && i < best) {
-                min = best_d[l];
-                best = i;
-                lane = l;
-            }
-        }
+        let (best, min, lane) = lowest_lane(&best_d, &best_i);
         let mut next = f32::INFINITY;
         for l in 0..LANES {
             next = next.min(second[l]);
@@ -522,6 +504,26 @@ fn combine(mut acc: [f32; LANES], tail: f32) -> f32 {
         }
     }
     acc[0] + tail
+}
+
+/// The overall minimum of per-lane minima `best_d` at centroid indices `best_i`:
+/// `(index, distance, lane)`, the lowest index among the lanes holding the minimum (so
+/// the first minimum overall when each lane kept its first); `(0, inf, 0)` when every lane
+/// is infinite.
+#[inline]
+fn lowest_lane(best_d: &[f32; LANES], best_i: &[u32; LANES]) -> (usize, f32, usize) {
+    let mut best = 0usize;
+    let mut lane = 0usize;
+    let mut min = f32::INFINITY;
+    for l in 0..LANES {
+        let i = best_i[l] as usize;
+        if best_d[l] < min || (best_d[l] == min && min < f32::INFINITY && i < best) {
+            min = best_d[l];
+            best = i;
+            lane = l;
+        }
+    }
+    (best, min, lane)
 }
 
 /// Distances of `x` to the [`LANES`] centroids of one block of the blocked layout
