@@ -107,6 +107,11 @@ impl AdamState {
     /// # Panics
     /// If `params` or `grad` do not have the state's length.
     pub fn step(&mut self, lr: f32, params: &mut [f32], grad: &[f32]) {
+        self.step_with(Isa::detect(), lr, params, grad);
+    }
+
+    /// [`AdamState::step`] with the kernel of `isa`.
+    fn step_with(&mut self, isa: Isa, lr: f32, params: &mut [f32], grad: &[f32]) {
         let s = self;
         assert_eq!(params.len(), s.m.len(), "adam: parameter count changed");
         assert_eq!(grad.len(), s.m.len(), "adam: gradient of another shape");
@@ -114,11 +119,13 @@ impl AdamState {
         s.beta1_pow *= BETA1;
         s.beta2_pow *= BETA2;
         let (c1, c2) = ((1.0 - s.beta1_pow) as f32, (1.0 - s.beta2_pow) as f32);
-        adam_kernel(Isa::detect(), lr, c1, c2, params, grad, &mut s.m, &mut s.v);
+        adam_kernel(isa, lr, c1, c2, params, grad, &mut s.m, &mut s.v);
     }
 }
 
 multiversion! {
+    /// The element-wise update; every element runs the same separately rounded `f32`
+    /// operations in the same order, so SIMD width does not change the bits.
     fn adam_kernel(
         lr: f32,
         c1: f32,
@@ -128,37 +135,24 @@ multiversion! {
         m: &mut [f32],
         v: &mut [f32],
     ) {
-        all => adam_update(lr, c1, c2, params, grad, m, v)
-    }
-}
-
-/// The element-wise update; every element runs the same separately rounded `f32`
-/// operations in the same order, so SIMD width does not change the bits.
-#[inline(always)]
-fn adam_update(
-    lr: f32,
-    c1: f32,
-    c2: f32,
-    params: &mut [f32],
-    grad: &[f32],
-    m: &mut [f32],
-    v: &mut [f32],
-) {
-    let (b1, b2) = (BETA1 as f32, BETA2 as f32);
-    let n = params.len();
-    let (grad, m, v) = (&grad[..n], &mut m[..n], &mut v[..n]);
-    for i in 0..n {
-        let g = grad[i];
-        let g = if g.abs() < TINY_GRAD { 0.0 } else { g };
-        let mi = b1 * m[i] + (1.0 - b1) * g;
-        let vi = b2 * v[i] + (1.0 - b2) * g * g;
-        let mi = if mi.abs() < TINY_MOMENT { 0.0 } else { mi };
-        let vi = if vi < TINY_MOMENT { 0.0 } else { vi };
-        m[i] = mi;
-        v[i] = vi;
-        let m_hat = mi / c1;
-        let v_hat = vi / c2;
-        params[i] -= lr * m_hat / (v_hat.sqrt() + EPS);
+        all => {
+            let (b1, b2) = (BETA1 as f32, BETA2 as f32);
+            let n = params.len();
+            let (grad, m, v) = (&grad[..n], &mut m[..n], &mut v[..n]);
+            for i in 0..n {
+                let g = grad[i];
+                let g = if g.abs() < TINY_GRAD { 0.0 } else { g };
+                let mi = b1 * m[i] + (1.0 - b1) * g;
+                let vi = b2 * v[i] + (1.0 - b2) * g * g;
+                let mi = if mi.abs() < TINY_MOMENT { 0.0 } else { mi };
+                let vi = if vi < TINY_MOMENT { 0.0 } else { vi };
+                m[i] = mi;
+                v[i] = vi;
+                let m_hat = mi / c1;
+                let v_hat = vi / c2;
+                params[i] -= lr * m_hat / (v_hat.sqrt() + EPS);
+            }
+        }
     }
 }
 
@@ -168,15 +162,10 @@ mod tests {
     use rand::Rng;
 
     /// The update rule as documented, one element at a time, without any flushing.
-    fn plain_step(
-        lr: f32,
-        c1: f32,
-        c2: f32,
-        p: &mut [f32],
-        g: &[f32],
-        m: &mut [f32],
-        v: &mut [f32],
-    ) {
+    /// `want` holds the parameters and the two moments; `t` is the step number.
+    fn plain_step(lr: f32, t: i32, g: &[f32], want: &mut (Vec<f32>, Vec<f32>, Vec<f32>)) {
+        let (p, m, v) = want;
+        let (c1, c2) = ((1.0 - BETA1.powi(t)) as f32, (1.0 - BETA2.powi(t)) as f32);
         let (b1, b2) = (BETA1 as f32, BETA2 as f32);
         for i in 0..p.len() {
             m[i] = b1 * m[i] + (1.0 - b1) * g[i];
@@ -205,14 +194,9 @@ mod tests {
                     sign * rng.random_range(0.5f32..1.0) * 10f32.powi(rng.random_range(-12..2))
                 })
                 .collect();
-            let (c1, c2) = ((1.0 - BETA1.powi(t)) as f32, (1.0 - BETA2.powi(t)) as f32);
-            plain_step(1e-3, c1, c2, &mut want.0, &g, &mut want.1, &mut want.2);
+            plain_step(1e-3, t, &g, &mut want);
             for (isa, p, s) in &mut adams {
-                s.t += 1;
-                s.beta1_pow *= BETA1;
-                s.beta2_pow *= BETA2;
-                let (c1, c2) = ((1.0 - s.beta1_pow) as f32, (1.0 - s.beta2_pow) as f32);
-                adam_kernel(*isa, 1e-3, c1, c2, p, &g, &mut s.m, &mut s.v);
+                s.step_with(*isa, 1e-3, p, &g);
             }
         }
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
