@@ -128,66 +128,81 @@ fn init_strategy() -> impl Strategy<Value = (Init, f32)> {
     prop::sample::select(INITS.to_vec())
 }
 
+/// The draws every honest-evaluation property shares.
+#[derive(Debug, Clone)]
+struct Draws {
+    /// Index, modulo their number, into the descriptor kinds the environment supports.
+    kind: usize,
+    episodes: u32,
+    transitions: bool,
+    init: (Init, f32),
+    genome_seed: u64,
+    task_seed: u64,
+}
+
+prop_compose! {
+    fn draws()(
+        kind in 0usize..8,
+        episodes in 1u32..=3,
+        transitions in any::<bool>(),
+        init in init_strategy(),
+        genome_seed in any::<u64>(),
+        task_seed in any::<u64>(),
+    ) -> Draws {
+        Draws { kind, episodes, transitions, init, genome_seed, task_seed }
+    }
+}
+
+impl Draws {
+    /// The spec of `env` with these draws.
+    fn spec(&self, env: EnvConfig) -> EvaluationSpec {
+        let kinds = kinds_of(&env);
+        let kind = kinds[self.kind % kinds.len()];
+        spec(env, kind, self.episodes, self.transitions, self.init)
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]
 
     #[test]
     fn honest_point_maze_evaluations_pass(
-        kind in 0usize..8,
         length in prop::sample::select(vec![None, Some(1), Some(3), Some(40)]),
-        episodes in 1u32..=3,
-        transitions in any::<bool>(),
-        init in init_strategy(),
-        genome_seed in any::<u64>(),
-        task_seed in any::<u64>(),
+        d in draws(),
     ) {
-        let env = env_config("point_maze", length);
-        let kinds = kinds_of(&env);
-        let spec = spec(env, kinds[kind % kinds.len()], episodes, transitions, init);
-        assert_honest_passes(&spec, genome_seed, task_seed);
+        let spec = d.spec(env_config("point_maze", length));
+        assert_honest_passes(&spec, d.genome_seed, d.task_seed);
     }
 
     #[test]
     fn honest_cart_pole_evaluations_pass(
-        kind in 0usize..8,
         length in prop::sample::select(vec![None, Some(1), Some(30)]),
         gravity in prop::option::of(0.5f64..30.0),
         pole_half_length in prop::option::of(0.02f64..3.0),
-        episodes in 1u32..=3,
-        transitions in any::<bool>(),
-        init in init_strategy(),
-        genome_seed in any::<u64>(),
-        task_seed in any::<u64>(),
+        d in draws(),
     ) {
-        let env = EnvConfig {
+        let spec = d.spec(EnvConfig {
             gravity,
             pole_half_length,
             ..env_config("cart_pole", length)
-        };
-        let kinds = kinds_of(&env);
-        let spec = spec(env, kinds[kind % kinds.len()], episodes, transitions, init);
-        assert_honest_passes(&spec, genome_seed, task_seed);
+        });
+        assert_honest_passes(&spec, d.genome_seed, d.task_seed);
     }
 
+    /// SquareMaze ignores the task seed; task 0 stands for all.
     #[test]
     fn honest_square_maze_evaluations_pass(
-        kind in 0usize..8,
         n in prop::sample::select(vec![2u32, 3, 6, 10]),
         maze_seed in any::<u64>(),
         length in prop::sample::select(vec![None, Some(1), Some(20)]),
-        episodes in 1u32..=3,
-        transitions in any::<bool>(),
-        init in init_strategy(),
-        genome_seed in any::<u64>(),
+        d in draws(),
     ) {
-        let env = EnvConfig {
+        let spec = d.spec(EnvConfig {
             maze_size: Some(n),
             maze_seed: Some(maze_seed),
             ..env_config("square_maze", length)
-        };
-        let kinds = kinds_of(&env);
-        let spec = spec(env, kinds[kind % kinds.len()], episodes, transitions, init);
-        assert_honest_passes(&spec, genome_seed, 0);
+        });
+        assert_honest_passes(&spec, d.genome_seed, 0);
     }
 }
 
@@ -199,26 +214,19 @@ proptest! {
         name in prop::sample::select(vec![
             "ant", "ant_uni", "ant_omni", "ant_trap", "ant_maze", "walker2d_uni",
         ]),
-        kind in 0usize..8,
         length in 1u32..=25,
         substeps in prop::option::of(1u32..=3),
         solver_iterations in prop::option::of(1u32..=8),
-        episodes in 1u32..=3,
-        transitions in any::<bool>(),
-        init in init_strategy(),
-        genome_seed in any::<u64>(),
-        task_seed in any::<u64>(),
+        d in draws(),
     ) {
-        let env = EnvConfig {
+        let mut spec = d.spec(EnvConfig {
             substeps,
             solver_iterations,
             ..env_config(name, Some(length))
-        };
-        let kinds = kinds_of(&env);
-        let mut spec = spec(env, kinds[kind % kinds.len()], episodes, transitions, init);
+        });
         // Depth 2 keeps the ants' signatures (d = 35 or 37) small.
         spec.descriptor.signature_depth = Some(2);
-        assert_honest_passes(&spec, genome_seed, task_seed);
+        assert_honest_passes(&spec, d.genome_seed, d.task_seed);
     }
 
     /// The environments' own bounds hold for random and saturated actions.
@@ -302,14 +310,37 @@ fn fixture(spec: &EvaluationSpec) -> (EvaluationBounds, Evaluation) {
     (bounds, e)
 }
 
+/// A spec of the environment `name` with episodes of `episode_length` (`None`: its
+/// default) and the first of [`INITS`].
+fn env_spec(
+    name: &str,
+    episode_length: Option<u32>,
+    kind: DescriptorKind,
+    episodes: u32,
+    transitions: bool,
+) -> EvaluationSpec {
+    let env = env_config(name, episode_length);
+    spec(env, kind, episodes, transitions, INITS[0])
+}
+
 fn point_maze(kind: DescriptorKind, episodes: u32, transitions: bool) -> EvaluationSpec {
-    spec(
-        env_config("point_maze", None),
-        kind,
-        episodes,
-        transitions,
-        INITS[0],
-    )
+    env_spec("point_maze", None, kind, episodes, transitions)
+}
+
+/// Asserts that `e` with descriptor value `index` set to `value` is rejected as outside
+/// the descriptor's range.
+fn assert_out_of_range(bounds: &EvaluationBounds, e: &Evaluation, index: usize, value: f32) {
+    let (err, _) = forged(bounds, e, |e| e.descriptor[index] = value);
+    assert!(
+        matches!(err, InvalidEvaluation::DescriptorRange { index: i, .. } if i == index),
+        "{err:?}"
+    );
+}
+
+/// Asserts that `e` with fitness `value` is rejected as outside the return bounds.
+fn assert_fitness_rejected(bounds: &EvaluationBounds, e: &Evaluation, value: f32) {
+    let (err, _) = forged(bounds, e, |e| e.fitness = value);
+    assert!(matches!(err, InvalidEvaluation::Fitness { .. }), "{err:?}");
 }
 
 /// The error of checking `e` changed by `forge`, and its message.
@@ -426,13 +457,7 @@ fn final_xy_outside_the_position_range_is_rejected() {
         }
     );
     assert_eq!(msg, "descriptor final_xy value 1 is 1.5, outside [-1, 1]");
-    let maze = spec(
-        env_config("square_maze", None),
-        DescriptorKind::FinalXy,
-        1,
-        false,
-        INITS[0],
-    );
+    let maze = env_spec("square_maze", None, DescriptorKind::FinalXy, 1, false);
     let (bounds, e) = fixture(&maze);
     let (err, _) = forged(&bounds, &e, |e| e.descriptor[0] = 6.01);
     assert!(
@@ -441,13 +466,7 @@ fn final_xy_outside_the_position_range_is_rejected() {
     );
     // The ants' torso positions are not confined to the nominal box [-30, 30]², only to
     // what Rapier's 400 m/s speed cap lets the torso reach: 5 steps of 0.05 s, 100 m.
-    let ant = spec(
-        env_config("ant_omni", Some(5)),
-        DescriptorKind::FinalXy,
-        1,
-        false,
-        INITS[0],
-    );
+    let ant = env_spec("ant_omni", Some(5), DescriptorKind::FinalXy, 1, false);
     let (bounds, mut e) = fixture(&ant);
     e.descriptor = vec![99.0, -99.0];
     bounds.check(&e).unwrap();
@@ -469,12 +488,12 @@ fn final_xy_outside_the_position_range_is_rejected() {
 #[test]
 fn feet_contact_outside_the_unit_interval_or_not_counting_steps_is_rejected() {
     let walker = |episodes| {
-        spec(
-            env_config("walker2d_uni", Some(20)),
+        env_spec(
+            "walker2d_uni",
+            Some(20),
             DescriptorKind::FeetContact,
             episodes,
             false,
-            INITS[0],
         )
     };
     let (bounds, e) = fixture(&walker(2));
@@ -523,18 +542,14 @@ fn squashed_descriptors_outside_tanh_of_the_bounds_are_rejected() {
         "{msg}"
     );
     let (bounds, e) = fixture(&point_maze(DescriptorKind::Snapshots, 1, false));
-    let (err, _) = forged(&bounds, &e, |e| e.descriptor[7] = -1.5);
-    assert!(
-        matches!(err, InvalidEvaluation::DescriptorRange { index: 7, .. }),
-        "{err:?}"
-    );
+    assert_out_of_range(&bounds, &e, 7, -1.5);
     // The ant's velocities are unbounded: their tanh can be anywhere in [-1, 1].
-    let ant = spec(
-        env_config("ant_uni", Some(5)),
+    let ant = env_spec(
+        "ant_uni",
+        Some(5),
         DescriptorKind::LastStateAction,
         1,
         false,
-        INITS[0],
     );
     let (bounds, mut e) = fixture(&ant);
     e.descriptor[13] = -1.0;
@@ -552,11 +567,7 @@ fn squashed_descriptors_outside_tanh_of_the_bounds_are_rejected() {
         "{err:?}"
     );
     // Its joint angles are within ±2π, so their tanh within ±tanh(2π).
-    let (err, _) = forged(&bounds, &e, |e| e.descriptor[5] = 1.0);
-    assert!(
-        matches!(err, InvalidEvaluation::DescriptorRange { index: 5, .. }),
-        "{err:?}"
-    );
+    assert_out_of_range(&bounds, &e, 5, 1.0);
 }
 
 #[test]
@@ -584,30 +595,18 @@ fn signature_levels_outside_their_bounds_are_rejected() {
         "{msg}"
     );
     // A diagonal level-2 entry is D²/2 >= 0.
-    let (err, _) = forged(&bounds, &e, |e| e.descriptor[4 + 5] = -0.01);
-    assert!(
-        matches!(err, InvalidEvaluation::DescriptorRange { index: 9, .. }),
-        "{err:?}"
-    );
+    assert_out_of_range(&bounds, &e, 4 + 5, -0.01);
     // Off the diagonal only the variation bounds it, still far below 1e30.
     let mut area = e.clone();
     area.descriptor[5] = 10.0;
     bounds.check(&area).unwrap();
-    let (err, _) = forged(&bounds, &e, |e| e.descriptor[30] = 1e30);
-    assert!(
-        matches!(err, InvalidEvaluation::DescriptorRange { index: 30, .. }),
-        "{err:?}"
-    );
+    assert_out_of_range(&bounds, &e, 30, 1e30);
 }
 
 #[test]
 fn random_descriptors_must_be_draws() {
     let (bounds, e) = fixture(&point_maze(DescriptorKind::Random, 1, false));
-    let (err, _) = forged(&bounds, &e, |e| e.descriptor[0] = 1.0);
-    assert!(
-        matches!(err, InvalidEvaluation::DescriptorRange { index: 0, .. }),
-        "{err:?}"
-    );
+    assert_out_of_range(&bounds, &e, 0, 1.0);
     let (err, msg) = forged(&bounds, &e, |e| e.descriptor[2] = 0.1);
     assert_eq!(
         err,
@@ -652,16 +651,13 @@ fn steps_outside_one_to_the_episode_length_per_episode_are_rejected() {
         msg,
         "steps is 0, but 2 episodes of 1 to 200 steps take from 2 to 400"
     );
-    let (err, _) = forged(&bounds, &e, |e| e.steps = 401);
-    assert!(
-        matches!(err, InvalidEvaluation::Steps { steps: 401, .. }),
-        "{err:?}"
-    );
-    let (err, _) = forged(&bounds, &e, |e| e.steps = 1);
-    assert!(
-        matches!(err, InvalidEvaluation::Steps { steps: 1, .. }),
-        "{err:?}"
-    );
+    for steps in [401, 1] {
+        let (err, _) = forged(&bounds, &e, |e| e.steps = steps);
+        assert!(
+            matches!(err, InvalidEvaluation::Steps { steps: s, .. } if s == steps),
+            "{err:?}"
+        );
+    }
 }
 
 #[test]
@@ -682,8 +678,7 @@ fn fitness_beyond_the_return_bounds_is_rejected() {
         "{err:?}"
     );
     assert!(msg.starts_with("fitness 0.5 is outside [-468.62"), "{msg}");
-    let (err, _) = forged(&bounds, &e, |e| e.fitness = -500.0);
-    assert!(matches!(err, InvalidEvaluation::Fitness { .. }), "{err:?}");
+    assert_fitness_rejected(&bounds, &e, -500.0);
     let (err, msg) = forged(&bounds, &e, |e| e.fitness = f32::NAN);
     assert!(
         matches!(err, InvalidEvaluation::FitnessNotFinite { .. }),
@@ -700,29 +695,14 @@ fn fitness_beyond_the_return_bounds_is_rejected() {
     );
     let (bounds, e) = fixture(&cart);
     assert_eq!(e.fitness, (f64::from(e.steps) / 3.0) as f32);
-    let (err, _) = forged(&bounds, &e, |e| e.fitness = e.fitness.next_up());
-    assert!(matches!(err, InvalidEvaluation::Fitness { .. }), "{err:?}");
+    assert_fitness_rejected(&bounds, &e, e.fitness.next_up());
     // SquareMaze: returns telescope to at most 1, whatever the length.
-    let maze = spec(
-        env_config("square_maze", None),
-        DescriptorKind::Random,
-        1,
-        false,
-        INITS[0],
-    );
+    let maze = env_spec("square_maze", None, DescriptorKind::Random, 1, false);
     let (bounds, e) = fixture(&maze);
-    let (err, _) = forged(&bounds, &e, |e| e.fitness = 1.01);
-    assert!(matches!(err, InvalidEvaluation::Fitness { .. }), "{err:?}");
-    let (err, _) = forged(&bounds, &e, |e| e.fitness = -0.25);
-    assert!(matches!(err, InvalidEvaluation::Fitness { .. }), "{err:?}");
+    assert_fitness_rejected(&bounds, &e, 1.01);
+    assert_fitness_rejected(&bounds, &e, -0.25);
     // The walker: at most (400 m/s + 1) per step.
-    let walker = spec(
-        env_config("walker2d_uni", Some(10)),
-        DescriptorKind::Random,
-        1,
-        false,
-        INITS[0],
-    );
+    let walker = env_spec("walker2d_uni", Some(10), DescriptorKind::Random, 1, false);
     let (bounds, e) = fixture(&walker);
     let (err, _) = forged(&bounds, &e, |e| e.fitness = 4020.0);
     match err {
@@ -738,13 +718,7 @@ fn fitness_beyond_the_return_bounds_is_rejected() {
 
 #[test]
 fn reached_goal_must_match_whether_the_environment_has_a_goal() {
-    let cart = spec(
-        env_config("cart_pole", Some(20)),
-        DescriptorKind::Random,
-        1,
-        false,
-        INITS[0],
-    );
+    let cart = env_spec("cart_pole", Some(20), DescriptorKind::Random, 1, false);
     let (bounds, e) = fixture(&cart);
     assert_eq!(e.reached_goal, None);
     let (err, msg) = forged(&bounds, &e, |e| e.reached_goal = Some(true));
@@ -830,13 +804,7 @@ fn transitions_outside_the_environment_bounds_are_rejected() {
         "{err:?}"
     );
     // Ant velocities are unbounded: a large finite one passes, an angle beyond 2π does not.
-    let ant = spec(
-        env_config("ant_trap", Some(6)),
-        DescriptorKind::Random,
-        1,
-        true,
-        INITS[0],
-    );
+    let ant = env_spec("ant_trap", Some(6), DescriptorKind::Random, 1, true);
     let (bounds, mut e) = fixture(&ant);
     // ant_trap: position 0..2, height 2, quaternion 3..7, angles 7..15, velocities 15..29.
     *cell(&ant, &mut e, 0, 15) = 1e30;
@@ -1025,13 +993,7 @@ fn bounds_need_a_valid_spec() {
         EvaluationBounds::new(&s).unwrap_err(),
         EvalError::ZeroEpisodes
     );
-    let s = spec(
-        env_config("cart_pole", None),
-        DescriptorKind::FinalXy,
-        1,
-        false,
-        INITS[0],
-    );
+    let s = env_spec("cart_pole", None, DescriptorKind::FinalXy, 1, false);
     assert!(matches!(
         EvaluationBounds::new(&s),
         Err(EvalError::Descriptor(_))
@@ -1041,12 +1003,12 @@ fn bounds_need_a_valid_spec() {
 #[test]
 fn a_long_pga_result_checks_in_one_pass() {
     // 18,000 rows of 68 values (ant_trap: 29 observations, 8 actions), one episode.
-    let s = spec(
-        env_config("ant_trap", Some(18_000)),
+    let s = env_spec(
+        "ant_trap",
+        Some(18_000),
         DescriptorKind::FeetContact,
         1,
         true,
-        INITS[0],
     );
     let bounds = EvaluationBounds::new(&s).unwrap();
     let layout = s.transition_layout().unwrap();
