@@ -418,22 +418,9 @@ impl Engine {
                     first_rejection.get_or_insert(e);
                     verdict
                 }
-                Ok(()) => match r.outcome {
-                    Outcome::Evaluated(evaluation) => complete(
-                        state,
-                        worker,
-                        (task, attempt),
-                        now,
-                        TaskOutput::Evaluated(evaluation),
-                    ),
-                    Outcome::PolicyFailed(reason) => complete(
-                        state,
-                        worker,
-                        (task, attempt),
-                        now,
-                        TaskOutput::PolicyFailed(reason),
-                    ),
-                    Outcome::Failed(message) => {
+                Ok(()) => match task_output(r.outcome) {
+                    Ok(output) => complete(state, worker, (task, attempt), now, output),
+                    Err(message) => {
                         match state.fail_attempt(worker, task, attempt, now, &message) {
                             FailureOutcome::Retried { .. } => {
                                 requeued = true;
@@ -587,6 +574,15 @@ impl Engine {
             st.connected_workers = Some(s.lease.connected_workers() as u64);
             st
         })
+    }
+}
+
+/// The output of a task a worker reports, or the message of its failed attempt.
+fn task_output(outcome: Outcome) -> Result<TaskOutput, String> {
+    match outcome {
+        Outcome::Evaluated(evaluation) => Ok(TaskOutput::Evaluated(evaluation)),
+        Outcome::PolicyFailed(reason) => Ok(TaskOutput::PolicyFailed(reason)),
+        Outcome::Failed(message) => Err(message),
     }
 }
 
