@@ -355,12 +355,18 @@ impl Learner {
         self.capacity
     }
 
-    fn send(&self, command: Command) -> Result<(), LearnerError> {
+    /// Sends the command `command(reply)` to the learner thread and awaits the reply.
+    async fn request<T>(
+        &self,
+        command: impl FnOnce(oneshot::Sender<Result<T, LearnerError>>) -> Command,
+    ) -> Result<T, LearnerError> {
+        let (reply, rx) = oneshot::channel();
         self.tx
             .as_ref()
             .ok_or(LearnerError::Gone)?
-            .send(command)
-            .map_err(|_| LearnerError::Gone)
+            .send(command(reply))
+            .map_err(|_| LearnerError::Gone)?;
+        rx.await.map_err(|_| LearnerError::Gone)?
     }
 
     /// See [`LearnerCore::emit`].
@@ -369,24 +375,22 @@ impl Learner {
         generation: u64,
         parents: Vec<Arc<[f32]>>,
     ) -> Result<Emitted, LearnerError> {
-        let (reply, rx) = oneshot::channel();
-        self.send(Command::Emit {
+        self.request(|reply| Command::Emit {
             generation,
             parents,
             reply,
-        })?;
-        rx.await.map_err(|_| LearnerError::Gone)?
+        })
+        .await
     }
 
     /// See [`LearnerCore::tell`].
     pub async fn tell(&self, generation: u64, transitions: Vec<f32>) -> Result<Told, LearnerError> {
-        let (reply, rx) = oneshot::channel();
-        self.send(Command::Tell {
+        self.request(|reply| Command::Tell {
             generation,
             transitions,
             reply,
-        })?;
-        rx.await.map_err(|_| LearnerError::Gone)?
+        })
+        .await
     }
 }
 
