@@ -290,6 +290,17 @@ impl RunConfig {
                 Ok(())
             }
         };
+        // `samples` (at key `key`) must be at least `clusters` (at key `of`).
+        let enough_samples = |key: &str, samples: usize, of: &str, clusters: usize| {
+            if samples < clusters {
+                Err(ConfigError::key(
+                    key,
+                    format!("must be at least {of} ({clusters}), got {samples}"),
+                ))
+            } else {
+                Ok(())
+            }
+        };
         positive("generations", self.generations)?;
         if i64::try_from(self.seed).is_err() {
             return Err(ConfigError::key(
@@ -330,29 +341,23 @@ impl RunConfig {
             ));
         }
         positive("archive.cells", self.archive.cells as u64)?;
-        if self.archive.cvt_samples < self.archive.cells {
-            return Err(ConfigError::key(
-                "archive.cvt_samples",
-                format!(
-                    "must be at least archive.cells ({}), got {}",
-                    self.archive.cells, self.archive.cvt_samples
-                ),
-            ));
-        }
+        enough_samples(
+            "archive.cvt_samples",
+            self.archive.cvt_samples,
+            "archive.cells",
+            self.archive.cells,
+        )?;
         if self.descriptor.needs_occupancy_centroids() {
             positive(
                 "descriptor.occupancy_centroids",
                 self.descriptor.occupancy_centroids as u64,
             )?;
-            if self.descriptor.occupancy_cvt_samples < self.descriptor.occupancy_centroids {
-                return Err(ConfigError::key(
-                    "descriptor.occupancy_cvt_samples",
-                    format!(
-                        "must be at least descriptor.occupancy_centroids ({}), got {}",
-                        self.descriptor.occupancy_centroids, self.descriptor.occupancy_cvt_samples
-                    ),
-                ));
-            }
+            enough_samples(
+                "descriptor.occupancy_cvt_samples",
+                self.descriptor.occupancy_cvt_samples,
+                "descriptor.occupancy_centroids",
+                self.descriptor.occupancy_centroids,
+            )?;
         }
         if self.descriptor.kind == DescriptorKind::Random {
             positive("descriptor.random_dim", self.descriptor.random_dim as u64)?;
