@@ -508,39 +508,27 @@ fn kmeans_rejects_bad_input() {
     let xs = vec![0.0f32; 20];
     let p = |k| KMeansParams::new(k);
     let none = &mut |_| {};
-    assert_eq!(
-        kmeans(&xs, 2, &p(0), 0, none).unwrap_err(),
-        CvtError::NothingToCluster { k: 0, dim: 2 }
-    );
-    assert_eq!(
-        kmeans(&xs, 0, &p(1), 0, none).unwrap_err(),
-        CvtError::NothingToCluster { k: 1, dim: 0 }
-    );
-    assert_eq!(
-        kmeans(&xs, 3, &p(1), 0, none).unwrap_err(),
-        CvtError::SampleShape { len: 20, dim: 3 }
-    );
-    assert_eq!(
-        kmeans(&xs, 2, &p(11), 0, none).unwrap_err(),
-        CvtError::TooFewSamples { samples: 10, k: 11 }
-    );
-    let bad_tol = KMeansParams { tol: -1.0, ..p(2) };
-    assert_eq!(
-        kmeans(&xs, 2, &bad_tol, 0, none).unwrap_err(),
-        CvtError::InvalidTolerance { tol: -1.0 }
-    );
     let mut nan = xs.clone();
     nan[7] = f32::NAN;
-    assert_eq!(
-        kmeans(&nan, 2, &p(2), 0, none).unwrap_err(),
-        CvtError::SampleNotFinite { index: 7 }
-    );
     let mut big = xs.clone();
     big[4] = 1e30;
-    assert_eq!(
-        kmeans(&big, 2, &p(2), 0, none).unwrap_err(),
-        CvtError::SampleTooLarge { row: 2 }
-    );
+    let bad_tol = KMeansParams { tol: -1.0, ..p(2) };
+    for (samples, dim, params, want) in [
+        (&xs, 2, p(0), CvtError::NothingToCluster { k: 0, dim: 2 }),
+        (&xs, 0, p(1), CvtError::NothingToCluster { k: 1, dim: 0 }),
+        (&xs, 3, p(1), CvtError::SampleShape { len: 20, dim: 3 }),
+        (
+            &xs,
+            2,
+            p(11),
+            CvtError::TooFewSamples { samples: 10, k: 11 },
+        ),
+        (&xs, 2, bad_tol, CvtError::InvalidTolerance { tol: -1.0 }),
+        (&nan, 2, p(2), CvtError::SampleNotFinite { index: 7 }),
+        (&big, 2, p(2), CvtError::SampleTooLarge { row: 2 }),
+    ] {
+        assert_eq!(kmeans(samples, dim, &params, 0, none).unwrap_err(), want);
+    }
     assert!(KMeansParams::default().k == 0 && KMeansParams::default().max_iter == 300);
 }
 
