@@ -461,6 +461,29 @@ fn point_maze_episodes(genome_seed: u64, first_seed: u64) -> (Box<dyn Environmen
     (env, episodes)
 }
 
+/// Asserts that the descriptor `config` of `episodes` is the mean over them of
+/// `of_episode`, summed in `f64` in episode order.
+fn assert_mean_descriptor(
+    config: &DescriptorConfig,
+    env: &dyn Environment,
+    episodes: &[Episode],
+    mut of_episode: impl FnMut(&Episode) -> Vec<f64>,
+) {
+    let mut acc = DescriptorAccumulator::new(config, env, None).unwrap();
+    let mut sum = vec![0.0f64; config.dim(env)];
+    for ep in episodes {
+        acc.add_episode(ep).unwrap();
+        for (s, v) in sum.iter_mut().zip(of_episode(ep)) {
+            *s += v;
+        }
+    }
+    let mut out = Vec::new();
+    acc.finish(0, &mut out).unwrap();
+    let n = episodes.len() as f64;
+    let expected: Vec<f32> = sum.iter().map(|&v| (v / n) as f32).collect();
+    assert_eq!(out, expected, "{config:?}");
+}
+
 #[test]
 fn snapshots_pick_the_states_of_definition_19() {
     let (env, episodes) = point_maze_episodes(1, 10);
@@ -471,11 +494,9 @@ fn snapshots_pick_the_states_of_definition_19() {
             ..Default::default()
         };
         assert_eq!(config.dim(env.as_ref()), 2 * k);
-        let mut acc = DescriptorAccumulator::new(&config, env.as_ref(), None).unwrap();
-        let mut expected = vec![0.0f64; 2 * k];
-        for ep in &episodes {
-            acc.add_episode(ep).unwrap();
+        let snapshots = |ep: &Episode| {
             let len = ep.len();
+            let mut squashed = vec![0.0f64; 2 * k];
             for j in 0..k {
                 // The literal index formula, on s_0..s_len (s_len the final observation).
                 let t = ((j * len + 1) / (k - 1)).min(len);
@@ -485,14 +506,12 @@ fn snapshots_pick_the_states_of_definition_19() {
                     ep.observation(t).to_vec()
                 };
                 for d in 0..2 {
-                    expected[2 * j + d] += f64::from(libm::tanhf(state[d]));
+                    squashed[2 * j + d] = f64::from(libm::tanhf(state[d]));
                 }
             }
-        }
-        let mut out = Vec::new();
-        acc.finish(0, &mut out).unwrap();
-        let expected: Vec<f32> = expected.iter().map(|&v| (v / 2.0) as f32).collect();
-        assert_eq!(out, expected, "K = {k}");
+            squashed
+        };
+        assert_mean_descriptor(&config, env.as_ref(), &episodes, snapshots);
     }
     let bad = DescriptorConfig {
         kind: DescriptorKind::Snapshots,
@@ -527,25 +546,17 @@ fn signature_is_the_mean_signature_of_the_squashed_state_action_paths() {
         // The top level's bound is 2^k / k!: 2, 2, 4/3.
         let top = [2.0f32, 2.0, (8.0f64 / 6.0) as f32][depth - 1];
         assert_eq!((low[len - 1], high[len - 1]), (-top, top));
-        let mut acc = DescriptorAccumulator::new(&config, env.as_ref(), None).unwrap();
         let mut ws = SignatureWorkspace::new(4, depth).unwrap();
-        let mut expected = vec![0.0f64; len];
-        for ep in &episodes {
-            acc.add_episode(ep).unwrap();
+        let signature = |ep: &Episode| {
             let mut path = Vec::new();
             let mut point = [0.0f32; 4];
             for t in 0..ep.len() {
                 squash_pair(ep.observation(t), ep.action(t), &mut point);
                 path.extend_from_slice(&point);
             }
-            for (e, v) in expected.iter_mut().zip(ws.compute(&path).unwrap()) {
-                *e += v;
-            }
-        }
-        let mut out = Vec::new();
-        acc.finish(0, &mut out).unwrap();
-        let expected: Vec<f32> = expected.iter().map(|&v| (v / 2.0) as f32).collect();
-        assert_eq!(out, expected, "depth {depth}");
+            ws.compute(&path).unwrap().to_vec()
+        };
+        assert_mean_descriptor(&config, env.as_ref(), &episodes, signature);
     }
     let bad = DescriptorConfig {
         kind: DescriptorKind::Signature,
