@@ -157,12 +157,35 @@ mod tests {
         a
     }
 
+    fn emitter(iso_sigma: f32, line_sigma: f32) -> IsoLineEmitter {
+        IsoLineEmitter::new(IsoLineConfig {
+            iso_sigma,
+            line_sigma,
+        })
+    }
+
     fn parents() -> Archive {
         archive(&[
             vec![0.0, 1.0, 2.0],
             vec![10.0, -10.0, 5.0],
             vec![-3.0, 3.0, 0.5],
         ])
+    }
+
+    /// The genomes of [`parents`], and `n` offspring of them from the emitter with these
+    /// sigmas and the seed `seed`.
+    fn offspring_of_parents(
+        iso_sigma: f32,
+        line_sigma: f32,
+        n: usize,
+        seed: u64,
+    ) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
+        let a = parents();
+        let genomes = a.iter().map(|(_, e)| e.genome.clone()).collect();
+        let children = emitter(iso_sigma, line_sigma)
+            .ask(&a, n, &mut seed::rng(seed))
+            .unwrap();
+        (genomes, children)
     }
 
     #[test]
@@ -230,19 +253,14 @@ mod tests {
 
     #[test]
     fn line_only_offspring_lie_on_the_parent_line() {
-        let a = parents();
-        let genomes: Vec<&Vec<f32>> = a.iter().map(|(_, e)| &e.genome).collect();
-        let e = IsoLineEmitter::new(IsoLineConfig {
-            iso_sigma: 0.0,
-            line_sigma: 0.5,
-        });
-        for child in e.ask(&a, 64, &mut seed::rng(11)).unwrap() {
+        let (genomes, children) = offspring_of_parents(0.0, 0.5, 64, 11);
+        for child in children {
             // child = x1 + s (x2 - x1) for some parents x1, x2 and a scalar s.
             let on_a_line = genomes.iter().any(|x1| {
                 genomes.iter().any(|x2| {
                     let d: Vec<f32> = x2.iter().zip(x1.iter()).map(|(b, a)| b - a).collect();
                     if d.iter().all(|v| *v == 0.0) {
-                        return child == **x1;
+                        return child == *x1;
                     }
                     let j = d.iter().position(|v| v.abs() > 1.0).unwrap_or(0);
                     let s = (child[j] - x1[j]) / d[j];
@@ -256,10 +274,7 @@ mod tests {
     #[test]
     fn iso_only_noise_has_the_configured_scale() {
         let a = archive(&[vec![1.0; 500]]);
-        let e = IsoLineEmitter::new(IsoLineConfig {
-            iso_sigma: 0.05,
-            line_sigma: 0.0,
-        });
+        let e = emitter(0.05, 0.0);
         let kids = e.ask(&a, 40, &mut seed::rng(5)).unwrap();
         let diffs: Vec<f64> = kids.iter().flatten().map(|&v| f64::from(v) - 1.0).collect();
         let mean = diffs.iter().sum::<f64>() / diffs.len() as f64;
@@ -271,24 +286,16 @@ mod tests {
 
     #[test]
     fn zero_sigmas_copy_a_parent() {
-        let a = parents();
-        let genomes: Vec<&Vec<f32>> = a.iter().map(|(_, e)| &e.genome).collect();
-        let e = IsoLineEmitter::new(IsoLineConfig {
-            iso_sigma: 0.0,
-            line_sigma: 0.0,
-        });
-        for child in e.ask(&a, 20, &mut seed::rng(2)).unwrap() {
-            assert!(genomes.iter().any(|g| **g == child));
+        let (genomes, children) = offspring_of_parents(0.0, 0.0, 20, 2);
+        for child in children {
+            assert!(genomes.contains(&child));
         }
     }
 
     #[test]
     fn rejects_bad_config_and_mismatched_parents() {
         let a = parents();
-        let e = IsoLineEmitter::new(IsoLineConfig {
-            iso_sigma: -1.0,
-            line_sigma: 0.1,
-        });
+        let e = emitter(-1.0, 0.1);
         assert_eq!(
             e.ask(&a, 1, &mut seed::rng(0)),
             Err(EmitterError::InvalidSigma {
