@@ -139,6 +139,41 @@ async fn commit_three(store: &Store, run: &str) -> Vec<EliteRecord> {
     ]
 }
 
+/// Creates at `path` a database that is not ours, with `statements` run on it; returns
+/// the file's contents.
+async fn foreign_database(path: &Path, statements: &[&str]) -> Vec<u8> {
+    let mut conn = SqliteConnection::connect_with(
+        &SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true),
+    )
+    .await
+    .unwrap();
+    for statement in statements {
+        sqlx::query(statement).execute(&mut conn).await.unwrap();
+    }
+    conn.close().await.unwrap();
+    std::fs::read(path).unwrap()
+}
+
+/// A connection to a new database at `path` in WAL mode with our application id and no
+/// tables yet.
+async fn ours_in_wal_mode(path: &Path) -> SqliteConnection {
+    let mut conn = SqliteConnection::connect_with(
+        &SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true)
+            .journal_mode(sqlx::sqlite::SqliteJournalMode::Wal),
+    )
+    .await
+    .unwrap();
+    sqlx::query(&format!("PRAGMA application_id = {APPLICATION_ID}"))
+        .execute(&mut conn)
+        .await
+        .unwrap();
+    conn
+}
+
 async fn raw_connection(path: &Path) -> SqliteConnection {
     SqliteConnection::connect_with(&SqliteConnectOptions::new().filename(path))
         .await
@@ -580,23 +615,14 @@ async fn short_file_with_sqlite_magic_is_not_ours() {
 async fn foreign_sqlite_database_is_not_ours_and_left_unchanged() {
     let dir = TempDir::new().unwrap();
     let path = db_path(&dir);
-    let mut conn = SqliteConnection::connect_with(
-        &SqliteConnectOptions::new()
-            .filename(&path)
-            .create_if_missing(true),
+    let contents = foreign_database(
+        &path,
+        &[
+            "CREATE TABLE customers (id INTEGER PRIMARY KEY, name TEXT)",
+            "INSERT INTO customers (name) VALUES ('ada')",
+        ],
     )
-    .await
-    .unwrap();
-    sqlx::query("CREATE TABLE customers (id INTEGER PRIMARY KEY, name TEXT)")
-        .execute(&mut conn)
-        .await
-        .unwrap();
-    sqlx::query("INSERT INTO customers (name) VALUES ('ada')")
-        .execute(&mut conn)
-        .await
-        .unwrap();
-    conn.close().await.unwrap();
-    let contents = std::fs::read(&path).unwrap();
+    .await;
 
     for err in [
         Store::open(&path).await.unwrap_err(),
@@ -612,19 +638,7 @@ async fn foreign_sqlite_database_is_not_ours_and_left_unchanged() {
 async fn database_with_another_application_id_is_not_ours() {
     let dir = TempDir::new().unwrap();
     let path = db_path(&dir);
-    let mut conn = SqliteConnection::connect_with(
-        &SqliteConnectOptions::new()
-            .filename(&path)
-            .create_if_missing(true),
-    )
-    .await
-    .unwrap();
-    sqlx::query("PRAGMA application_id = 1234")
-        .execute(&mut conn)
-        .await
-        .unwrap();
-    conn.close().await.unwrap();
-    let contents = std::fs::read(&path).unwrap();
+    let contents = foreign_database(&path, &["PRAGMA application_id = 1234"]).await;
 
     let err = Store::open(&path).await.unwrap_err();
     assert!(matches!(err, StoreError::NotOurs { .. }), "{err:?}");
@@ -1293,18 +1307,7 @@ async fn create_schema1_database(path: &Path) {
         .unwrap();
     assert_eq!(schema1.iter().count(), 1);
 
-    let mut conn = SqliteConnection::connect_with(
-        &SqliteConnectOptions::new()
-            .filename(path)
-            .create_if_missing(true)
-            .journal_mode(sqlx::sqlite::SqliteJournalMode::Wal),
-    )
-    .await
-    .unwrap();
-    sqlx::query(&format!("PRAGMA application_id = {APPLICATION_ID}"))
-        .execute(&mut conn)
-        .await
-        .unwrap();
+    let mut conn = ours_in_wal_mode(path).await;
     schema1.run(&mut conn).await.unwrap();
     let statements = [
         "INSERT INTO runs (run_id, state, config_toml, seed, generations_total, spec_hash, \
@@ -1396,19 +1399,7 @@ async fn learner_tables_are_not_foreign_objects() {
     // A foreign database that happens to have tables named like ours is still not ours.
     let dir = TempDir::new().unwrap();
     let path = db_path(&dir);
-    let mut conn = SqliteConnection::connect_with(
-        &SqliteConnectOptions::new()
-            .filename(&path)
-            .create_if_missing(true),
-    )
-    .await
-    .unwrap();
-    sqlx::query("CREATE TABLE replay_chunks (x)")
-        .execute(&mut conn)
-        .await
-        .unwrap();
-    conn.close().await.unwrap();
-    let contents = std::fs::read(&path).unwrap();
+    let contents = foreign_database(&path, &["CREATE TABLE replay_chunks (x)"]).await;
     let err = Store::open(&path).await.unwrap_err();
     assert!(matches!(err, StoreError::NotOurs { .. }), "{err:?}");
     assert_eq!(std::fs::read(&path).unwrap(), contents);
@@ -1612,18 +1603,7 @@ async fn migration_rows(path: &Path) -> Vec<MigrationRow> {
 /// Creates at `path` a database as builds before the locked runner did: the application id,
 /// then sqlx's `Migrator::run` in WAL mode.
 async fn create_with_sqlx_migrator(path: &Path) {
-    let mut conn = SqliteConnection::connect_with(
-        &SqliteConnectOptions::new()
-            .filename(path)
-            .create_if_missing(true)
-            .journal_mode(sqlx::sqlite::SqliteJournalMode::Wal),
-    )
-    .await
-    .unwrap();
-    sqlx::query(&format!("PRAGMA application_id = {APPLICATION_ID}"))
-        .execute(&mut conn)
-        .await
-        .unwrap();
+    let mut conn = ours_in_wal_mode(path).await;
     MIGRATOR.run(&mut conn).await.unwrap();
     conn.close().await.unwrap();
 }
