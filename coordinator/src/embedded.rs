@@ -133,28 +133,15 @@ fn pause(runtime: &Handle, stop: &CancellationToken) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::{EngineOptions, GenerationTasks, TaskOutput};
-    use crate::wire_limits::WireLimits;
+    use crate::engine::{GenerationTasks, TaskOutput};
     use elites_common::evaluation::EvaluationSpec;
     use elites_common::ids::RunId;
-    use elites_common::lease::LeaseConfig;
     use elites_common::task::SpecBundle;
     use std::sync::Arc;
-    use std::time::Duration;
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn embedded_workers_evaluate_as_an_evaluator_does() {
-        let engine = Engine::new(EngineOptions {
-            lease: LeaseConfig {
-                lease_timeout_ms: 10_000,
-                worker_timeout_ms: 10_000,
-                max_failures: 2,
-                ..LeaseConfig::default()
-            },
-            heartbeat: Duration::from_millis(100),
-            long_poll: Duration::from_millis(100),
-            wire: WireLimits::default(),
-        });
+        let engine = crate::engine::tests::engine();
         let spec = EvaluationSpec {
             transitions: true,
             descriptor: elites_common::descriptor::DescriptorConfig {

@@ -656,4 +656,4 @@ fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

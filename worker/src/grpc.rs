@@ -304,31 +304,24 @@ mod tests {
     use elites_common::ids::{RunId, TaskId};
     use elites_common::task::Outcome;
 
-    fn work_result(outcome: Outcome) -> WorkResult {
+    /// Task `index` of generation 0 evaluated with `floats` transition values.
+    fn big_result(index: u32, floats: usize) -> WorkResult {
+        let evaluation = Evaluation {
+            fitness: 1.0,
+            descriptor: vec![0.5; 2],
+            reached_goal: None,
+            steps: 1,
+            transitions: vec![0.25; floats],
+        };
+        let task = TaskId {
+            generation: 0,
+            index,
+        };
         WorkResult {
             run_id: RunId("r".into()),
-            task: TaskId {
-                generation: 2,
-                index: 5,
-            },
-            attempt: 3,
-            outcome,
-        }
-    }
-
-    fn big_result(index: u32, floats: usize) -> WorkResult {
-        WorkResult {
-            task: TaskId {
-                generation: 0,
-                index,
-            },
-            ..work_result(Outcome::Evaluated(Evaluation {
-                fitness: 1.0,
-                descriptor: vec![0.5; 2],
-                reached_goal: None,
-                steps: 1,
-                transitions: vec![0.25; floats],
-            }))
+            task,
+            attempt: 1,
+            outcome: Outcome::Evaluated(evaluation),
         }
     }
 

@@ -7,7 +7,8 @@ use elites_common::env::EnvConfig;
 use elites_common::evaluation::EvaluationSpec;
 use elites_common::policy::PolicyConfig;
 
-fn engine() -> Engine {
+/// An engine with 10 s leases and worker timeouts, two failures allowed per task.
+pub(crate) fn engine() -> Engine {
     Engine::new(EngineOptions {
         lease: LeaseConfig {
             lease_timeout_ms: 10_000,

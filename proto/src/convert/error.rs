@@ -36,6 +36,17 @@ pub struct MessageError {
     pub fault: WireError,
 }
 
+impl WireError {
+    /// This fault as the fault of `message` (`task` or `result`) about `task`.
+    pub(crate) fn about(self, message: &'static str, task: TaskId) -> MessageError {
+        MessageError {
+            message,
+            task,
+            fault: self,
+        }
+    }
+}
+
 /// `bytes` as floats, or the field's [`WireError::PartialFloats`].
 pub(crate) fn floats(field: &'static str, bytes: &[u8]) -> Result<Vec<f32>, WireError> {
     elites_common::codec::bytes_to_f32s(bytes).ok_or(WireError::PartialFloats {

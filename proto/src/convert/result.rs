@@ -42,11 +42,7 @@ impl TryFrom<pb::TaskResult> for WorkResult {
             generation: r.generation,
             index: r.index,
         };
-        let outcome = outcome(r.outcome).map_err(|fault| MessageError {
-            message: "result",
-            task,
-            fault,
-        })?;
+        let outcome = outcome(r.outcome).map_err(|fault| fault.about("result", task))?;
         Ok(WorkResult {
             run_id: RunId(r.run_id),
             task,
@@ -115,7 +111,8 @@ mod tests {
         }
     }
 
-    fn result(evaluation: Evaluation) -> WorkResult {
+    /// The result of task g3/t7, attempt 1, with `outcome`.
+    fn work_result(outcome: Outcome) -> WorkResult {
         WorkResult {
             run_id: RunId("r".into()),
             task: TaskId {
@@ -123,8 +120,12 @@ mod tests {
                 index: 7,
             },
             attempt: 1,
-            outcome: Outcome::Evaluated(evaluation),
+            outcome,
         }
+    }
+
+    fn result(evaluation: Evaluation) -> WorkResult {
+        work_result(Outcome::Evaluated(evaluation))
     }
 
     /// Worker encoding -> protobuf bytes -> coordinator decoding.
@@ -253,18 +254,6 @@ mod tests {
         );
     }
 
-    fn work_result(outcome: Outcome) -> WorkResult {
-        WorkResult {
-            run_id: RunId("r".into()),
-            task: TaskId {
-                generation: 2,
-                index: 5,
-            },
-            attempt: 3,
-            outcome,
-        }
-    }
-
     #[test]
     fn results_carry_transitions_as_little_endian_f32() {
         let spec = EvaluationSpec {
@@ -283,7 +272,7 @@ mod tests {
             .evaluate(&genome, 9)
             .unwrap();
         let p = pb::TaskResult::from(work_result(Outcome::Evaluated(evaluation.clone())));
-        assert_eq!((p.generation, p.index, p.attempt), (2, 5, 3));
+        assert_eq!((p.generation, p.index, p.attempt), (3, 7, 1));
         let Some(WireOutcome::Evaluation(e)) = p.outcome else {
             panic!("expected an evaluation");
         };

@@ -28,11 +28,7 @@ impl TryFrom<pb::Task> for WorkTask {
             generation: t.generation,
             index: t.index,
         };
-        let genome = floats("genome", &t.genome).map_err(|fault| MessageError {
-            message: "task",
-            task,
-            fault,
-        })?;
+        let genome = floats("genome", &t.genome).map_err(|fault| fault.about("task", task))?;
         Ok(WorkTask {
             run_id: RunId(t.run_id),
             task,
