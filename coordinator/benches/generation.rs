@@ -208,10 +208,7 @@ fn split(pga: bool, warm: u64, measured: u64) {
     if pga {
         rows.push(("transition packing (worker side)", split.transitions));
     }
-    rows.push((
-        "tell: insertion (128 into 1000 cells), metrics, digest",
-        split.tell,
-    ));
+    rows.push(("tell (128 into 1000 cells, metrics, digest)", split.tell));
     if pga {
         rows.push(("replay append + learner checkpoint", split.replay));
     }
