@@ -12,10 +12,12 @@ use elites_common::policy::PolicyConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+mod derived;
 mod memory;
 mod overrides;
 mod pga;
 
+pub use derived::{DerivedSizes, Resolved};
 pub use memory::{DescriptorMemory, MAX_DESCRIPTOR_BYTES};
 use overrides::apply_override;
 pub use pga::PgaConfig;

@@ -35,6 +35,10 @@ enum Command {
     Status(StatusArgs),
     /// Lists the runs in a database.
     Runs(RunsArgs),
+    /// Prints a configuration with every key resolved (defaults filled in) and the sizes it
+    /// implies: observation and action dimensions, genome length, descriptor dimension and
+    /// memory.
+    Config(ConfigShowArgs),
     /// Plays one episode of a stored elite, a genome or an action sequence and writes it as JSON.
     Rollout(RolloutArgs),
 }
@@ -148,6 +152,19 @@ struct StatusArgs {
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
+    /// Print the run's stored configuration, resolved as `elites config` prints it
+    /// (with --db).
+    #[arg(long, requires = "db")]
+    config: bool,
+}
+
+#[derive(Debug, Args)]
+struct ConfigShowArgs {
+    #[command(flatten)]
+    config: ConfigArgs,
+    /// Print one JSON object mirroring the TOML.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -195,7 +212,11 @@ pub fn main_with_args(args: impl IntoIterator<Item = OsString>) -> ExitCode {
 
 fn init_logging(command: &Command) {
     let default = match command {
-        Command::Run(_) | Command::Status(_) | Command::Runs(_) | Command::Rollout(_) => "warn",
+        Command::Run(_)
+        | Command::Status(_)
+        | Command::Runs(_)
+        | Command::Config(_)
+        | Command::Rollout(_) => "warn",
         _ => "info",
     };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
@@ -254,6 +275,7 @@ async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         }
         Command::Status(a) => query::status(a).await,
         Command::Runs(a) => query::runs(a).await,
+        Command::Config(a) => query::config(&a.config.load()?, a.json),
         Command::Rollout(a) => rollout::rollout(a).await,
     }
 }

@@ -1,7 +1,8 @@
-//! `elites status` and `elites runs`: a run's status, live over gRPC or from the
-//! database, and the list of a database's runs.
+//! `elites status`, `elites runs` and `elites config`: a run's status, live over gRPC or
+//! from the database, the list of a database's runs, and a configuration resolved.
 
 use super::{RunsArgs, StatusArgs};
+use crate::config::RunConfig;
 use crate::driver::unix_ms;
 use crate::status::{StatusReport, report_from_summary};
 use crate::storage::Store;
@@ -32,6 +33,13 @@ pub(super) async fn status(a: StatusArgs) -> anyhow::Result<ExitCode> {
             },
         };
         store.close().await;
+        if a.config {
+            let origin = format!("config stored with run {}", summary.run_id);
+            return config(
+                &RunConfig::parse(&summary.config_toml, &origin, &[])?,
+                a.json,
+            );
+        }
         report_from_summary(&summary, unix_ms())
     } else {
         bail!("give --addr URL or --db FILE");
@@ -85,6 +93,17 @@ pub(super) async fn runs(a: RunsArgs) -> anyhow::Result<ExitCode> {
             r.environment,
             r.descriptor
         );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Prints `config` resolved, with its derived sizes: TOML, or JSON with `json`.
+pub(super) fn config(config: &RunConfig, json: bool) -> anyhow::Result<ExitCode> {
+    let resolved = config.resolved()?;
+    if json {
+        println!("{}", resolved.to_json()?);
+    } else {
+        print!("{}", resolved.to_toml()?);
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -408,3 +408,35 @@ fn refused_values_keep_their_source() {
     assert!(std::error::Error::source(&err).is_some(), "{err:?}");
     assert!(report(err).starts_with("config key `evaluation`: descriptor"));
 }
+
+#[test]
+fn resolved_configs_state_their_sizes_and_every_key() {
+    let config = RunConfig::parse(
+        "[env]\nname = \"point_maze\"\n[policy]\nhidden = [16, 16]\n[descriptor]\nkind = \"final_xy\"\n",
+        "test",
+        &[],
+    )
+    .unwrap();
+    let derived = config.derived_sizes().unwrap();
+    assert_eq!((derived.observation_dim, derived.action_dim), (2, 2));
+    // (2·16 + 16) + (16·16 + 16) + (16·2 + 2) weights and biases.
+    assert_eq!(derived.genome_length, 354);
+    assert_eq!(derived.descriptor_dim, 2);
+    assert_eq!(
+        derived.descriptor_centroid_bytes,
+        config.archive.cells as u64 * 2 * 4
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&config.resolved().unwrap().to_json().unwrap()).unwrap();
+    assert_eq!(json["derived"]["observation_dim"], 2);
+    assert_eq!(json["emitter"]["batch_size"], config.emitter.batch_size);
+    assert_eq!(json["seed"], config.seed);
+    let toml_text = config.resolved().unwrap().to_toml().unwrap();
+    let table: toml::Table = toml_text.parse().unwrap();
+    assert_eq!(table["derived"]["genome_length"].as_integer(), Some(354));
+    // Without its `derived` table the output is the configuration itself.
+    let mut table = table;
+    table.remove("derived");
+    let back = RunConfig::parse(&toml::to_string(&table).unwrap(), "printed", &[]).unwrap();
+    assert_eq!(back.to_toml().unwrap(), config.to_toml().unwrap());
+}
