@@ -112,15 +112,21 @@ fn default_generations() -> u64 {
     2000
 }
 
-/// The archive's CVT (thesis Table A.2: 1000 cells from 50,000 samples).
+/// The archive's CVT (thesis Table A.2: 1000 cells from 50,000 samples; 10,000 for the
+/// occupancy Sinkhorn descriptor).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ArchiveConfig {
     /// Number of cells (centroids) M.
     pub cells: usize,
-    /// Samples drawn in the descriptor space for k-means.
+    /// Samples drawn in the descriptor space for k-means; when the config does not say,
+    /// [`SINKHORN_CVT_SAMPLES`] for `occupancy_sinkhorn` (Table A.2), 50,000 otherwise.
     pub cvt_samples: usize,
 }
+
+/// The archive's k-means samples for `occupancy_sinkhorn` when the config does not set
+/// `archive.cvt_samples` (thesis Table A.2).
+pub const SINKHORN_CVT_SAMPLES: usize = 10_000;
 
 impl Default for ArchiveConfig {
     fn default() -> Self {
@@ -266,7 +272,11 @@ impl RunConfig {
         for o in overrides {
             apply_override(&mut table, o)?;
         }
-        let config: RunConfig = serde_path_to_error::deserialize(toml::Value::Table(table))
+        let samples_given = table
+            .get("archive")
+            .and_then(toml::Value::as_table)
+            .is_some_and(|a| a.contains_key("cvt_samples"));
+        let mut config: RunConfig = serde_path_to_error::deserialize(toml::Value::Table(table))
             .map_err(|e| {
                 let path = e.path().to_string();
                 let inner = e.into_inner();
@@ -274,6 +284,9 @@ impl RunConfig {
                 let key = unknown_field_key(&path, &message).unwrap_or(path);
                 ConfigError::Key { key, message }
             })?;
+        if !samples_given && config.descriptor.kind == DescriptorKind::OccupancySinkhorn {
+            config.archive.cvt_samples = SINKHORN_CVT_SAMPLES;
+        }
         config.validate()?;
         Ok(config)
     }

@@ -157,7 +157,7 @@ impl Default for DescriptorConfig {
             kind: DescriptorKind::OccupancyL1,
             occupancy_centroids: 500,
             occupancy_cvt_samples: 50_000,
-            random_dim: 2,
+            random_dim: 1,
             snapshots: None,
             signature_depth: None,
             sinkhorn_reg: None,

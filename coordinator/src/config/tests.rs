@@ -440,3 +440,38 @@ fn resolved_configs_state_their_sizes_and_every_key() {
     let back = RunConfig::parse(&toml::to_string(&table).unwrap(), "printed", &[]).unwrap();
     assert_eq!(back.to_toml().unwrap(), config.to_toml().unwrap());
 }
+
+#[test]
+fn archive_samples_follow_the_descriptor_unless_given() {
+    let parse = |text: &str, overrides: &[&str]| {
+        let overrides: Vec<String> = overrides.iter().map(|o| o.to_string()).collect();
+        RunConfig::parse(text, "test", &overrides).unwrap()
+    };
+    let sinkhorn = "[descriptor]\nkind = \"occupancy_sinkhorn\"\n";
+    assert_eq!(parse(sinkhorn, &[]).archive.cvt_samples, 10_000);
+    assert_eq!(
+        parse("", &["descriptor.kind=\"occupancy_sinkhorn\""])
+            .archive
+            .cvt_samples,
+        10_000
+    );
+    assert_eq!(
+        parse(sinkhorn, &["archive.cvt_samples=20000"])
+            .archive
+            .cvt_samples,
+        20_000
+    );
+    let given = format!("{sinkhorn}[archive]\ncvt_samples = 50000\n");
+    assert_eq!(parse(&given, &[]).archive.cvt_samples, 50_000);
+    assert_eq!(parse("", &[]).archive.cvt_samples, 50_000);
+    // A resolved configuration reads back to itself.
+    let resolved = parse(sinkhorn, &[]);
+    assert_eq!(parse(&resolved.to_toml().unwrap(), &[]), resolved);
+}
+
+#[test]
+fn the_random_descriptor_is_one_dimensional_by_default() {
+    let config = RunConfig::parse("[descriptor]\nkind = \"random\"\n", "test", &[]).unwrap();
+    assert_eq!(config.descriptor.random_dim, 1);
+    assert_eq!(config.derived_sizes().unwrap().descriptor_dim, 1);
+}
