@@ -1,8 +1,8 @@
 //! The policy-gradient learner of PGA-MAP-Elites: replay buffer, TD3 twin critics and
 //! greedy actor, on a thread of its own, off the async runtime.
 //!
-//! Per generation `g` (thesis Algorithm 6; QDax trains in `state_update` after `tell`,
-//! which is the same sequence of operations):
+//! Per generation `g`, in the order of thesis Algorithm 6 (QDax differs: it trains in
+//! `state_update` after `tell`, so its generation 1 is emitted from an untrained critic):
 //!
 //! 1. for `g >= 1`, [`LearnerCore::emit`] first trains the critics and the greedy actor
 //!    for `critic_steps` steps on the buffer (which holds every transition of

@@ -75,8 +75,9 @@ use kernels::*;
 pub use nearest::{NearestOutcome, all_costs, nearest, nearest_batch, nearest_with_stats};
 use overrelaxation::*;
 
-/// Default entropic regularisation `reg` (the thesis' alpha): 0.05, small against
-/// occupancy costs of order 1.
+/// Default entropic regularisation `reg`: 0.05, small against occupancy costs of order 1.
+/// Our choice: POT's `sinkhorn2` has no default `reg`. It is not the thesis's α (eq. 6.8's
+/// α bounds the plan's entropy); it plays the part of 1/λ in eq. 6.9.
 pub const DEFAULT_REG: f64 = 0.05;
 /// Default stopping threshold on `||P^T 1 - b||_2` (POT's `stopThr` default).
 pub const DEFAULT_TOL: f64 = 1e-9;

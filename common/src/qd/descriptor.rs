@@ -10,7 +10,8 @@
 //!   with the Sinkhorn distance (thesis Section 6.1.4): the transport cost of the
 //!   entropic plan whose ground cost is the Euclidean distance between occupancy
 //!   centroids ([`crate::distance::sinkhorn`]; `descriptor.sinkhorn_reg`, `sinkhorn_tol`,
-//!   `sinkhorn_max_iter`, POT's defaults 0.05, 1e-9 and 1000).
+//!   `sinkhorn_max_iter`: 0.05 (our choice; POT has no default `reg`), and POT's
+//!   defaults 1e-9 and 1000).
 //! * [`DescriptorKind::FinalXy`]: the environment's position after the last step, averaged
 //!   over episodes.
 //! * [`DescriptorKind::LastStateAction`]: `(tanh(s_m), tanh(a_m))` of the last recorded step
