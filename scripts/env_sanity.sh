@@ -42,9 +42,9 @@ run() {  # name config seed extra...
 # Ant episodes are cut to 250 steps here (QDax's usual ant_uni length) to keep the run short.
 # Mutation alone barely moves the ant in such a budget (standing still is a strong local
 # optimum under the control cost); the policy gradients of PGA-MAP-Elites do.
-run ant_uni configs/ant_trap.toml 0 --set env.name=ant_uni --set env.episode_length=250 \
+run ant_uni configs/qdax/ant_trap.toml 0 --set env.name=ant_uni --set env.episode_length=250 \
     --set descriptor.kind=feet_contact --generations "${ANT_GENERATIONS:-200}"
-run walker2d_uni configs/walker2d.toml 0 --set pga.enabled=false \
+run walker2d_uni configs/qdax/walker2d.toml 0 --set pga.enabled=false \
     --generations "${WALKER_GENERATIONS:-100}"
 for ((s = 0; s < maze_seeds; s++)); do
     run square_maze configs/square_maze.toml "$s" --set descriptor.kind=final_xy \

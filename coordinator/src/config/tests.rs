@@ -33,7 +33,10 @@ fn oversized_descriptors_and_bad_sinkhorn_parameters_are_refused_by_key() {
 fn every_shipped_config_loads_and_validates() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
     let mut names = Vec::new();
-    for entry in std::fs::read_dir(&dir).unwrap() {
+    let entries = std::fs::read_dir(&dir)
+        .unwrap()
+        .chain(std::fs::read_dir(dir.join("qdax")).unwrap());
+    for entry in entries {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "toml") {
             if let Err(e) = super::RunConfig::load(&path, &[]) {
@@ -49,6 +52,7 @@ fn every_shipped_config_loads_and_validates() {
         "cart_pole",
         "square_maze",
         "walker2d",
+        "point_maze_pga",
     ] {
         assert!(
             names.iter().any(|n| n == expected),
@@ -474,4 +478,89 @@ fn the_random_descriptor_is_one_dimensional_by_default() {
     let config = RunConfig::parse("[descriptor]\nkind = \"random\"\n", "test", &[]).unwrap();
     assert_eq!(config.descriptor.random_dim, 1);
     assert_eq!(config.derived_sizes().unwrap().descriptor_dim, 1);
+}
+
+/// The PGA-MAP-Elites configs of the thesis's experiments follow Appendix A.2 and
+/// Table A.2: policies and critics of two hidden layers (16 on PointMaze, 64 on the
+/// robots), every parameter of the initial population, the greedy actor and both critics
+/// from N(0, 1) (eqs. 6.30, 6.20, 6.19), and the table's values. The QDax variants differ
+/// only in their critics' width and in the initialisations.
+#[test]
+fn thesis_configs_follow_appendix_a2() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+    let load = |name: &str| RunConfig::load(&dir.join(name), &[]).unwrap();
+    for (file, width) in [
+        ("point_maze_pga.toml", 16),
+        ("ant_trap.toml", 64),
+        ("ant_maze.toml", 64),
+        ("walker2d.toml", 64),
+    ] {
+        let c = load(file);
+        let t = &c.pga.td3;
+        assert!(c.pga.enabled, "{file}");
+        assert_eq!(c.policy.hidden, vec![width; 2], "{file}");
+        assert_eq!(t.critic_hidden, vec![width; 2], "{file}");
+        assert_eq!(
+            (c.policy.init, c.policy.init_std),
+            (Init::Normal, 1.0),
+            "{file}"
+        );
+        assert_eq!(
+            (t.critic_init, t.critic_init_std),
+            (Init::Normal, 1.0),
+            "{file}"
+        );
+        assert_eq!(
+            (c.archive.cells, c.archive.cvt_samples),
+            (1000, 50_000),
+            "{file}"
+        );
+        assert_eq!(c.descriptor.occupancy_centroids, 500, "{file}");
+        assert_eq!((c.emitter.batch_size, c.generations), (128, 2000), "{file}");
+        assert_eq!(
+            (c.emitter.iso_sigma, c.emitter.line_sigma),
+            (0.05, 0.1),
+            "{file}"
+        );
+        assert_eq!(
+            (c.pga.pg_ratio, c.pga.replay_capacity),
+            (0.5, 1_000_000),
+            "{file}"
+        );
+        assert_eq!(
+            (t.critic_steps, t.pg_steps, t.batch_size),
+            (300, 100, 256),
+            "{file}"
+        );
+        assert_eq!(
+            (t.greedy_lr, t.critic_lr, t.policy_lr),
+            (3e-4, 3e-4, 1e-3),
+            "{file}"
+        );
+        assert_eq!(
+            (
+                t.discount,
+                t.policy_noise,
+                t.noise_clip,
+                t.tau,
+                t.policy_delay
+            ),
+            (0.99, 0.2, 0.5, 0.005, 2),
+            "{file}"
+        );
+        if width == 64 {
+            let mut q = load(&format!("qdax/{file}"));
+            assert_eq!(q.pga.td3.critic_hidden, vec![256, 256], "qdax/{file}");
+            assert_eq!(q.policy.init, Init::LecunUniform, "qdax/{file}");
+            q.pga.td3.critic_hidden = t.critic_hidden.clone();
+            q.pga.td3.critic_init = t.critic_init;
+            q.pga.td3.critic_init_std = t.critic_init_std;
+            q.policy.init = c.policy.init;
+            q.policy.init_std = c.policy.init_std;
+            assert_eq!(
+                q, c,
+                "qdax/{file} differs in more than critics and initialisation"
+            );
+        }
+    }
 }
