@@ -4,19 +4,18 @@
 fn oversized_descriptors_and_bad_sinkhorn_parameters_are_refused_by_key() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/ant_trap.toml");
     let set = |kv: &[&str]| kv.iter().map(|s| (*s).to_owned()).collect::<Vec<_>>();
-    let err = super::RunConfig::load(&path, &set(&["descriptor.kind=signature"]))
-        .unwrap_err()
-        .to_string();
+    let err = super::RunConfig::load(
+        &path,
+        &set(&["descriptor.kind=signature", "descriptor.signature_depth=3"]),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(
         err.contains("archive.cvt_samples") && err.contains("dimension 52059"),
         "{err}"
     );
-    // Fewer samples at depth 2 fit.
-    super::RunConfig::load(
-        &path,
-        &set(&["descriptor.kind=signature", "descriptor.signature_depth=2"]),
-    )
-    .unwrap();
+    // Depth 2, the thesis's on the ant tasks and the config's, fits.
+    super::RunConfig::load(&path, &set(&["descriptor.kind=signature"])).unwrap();
     let err = super::RunConfig::load(
         &path,
         &set(&[
