@@ -132,9 +132,6 @@ pub enum SessionError {
     /// The embedded workers' threads could not be started.
     #[error("cannot start the embedded workers")]
     Workers(#[source] std::io::Error),
-    /// A tessellation thread panicked.
-    #[error("the tessellation of the run panicked")]
-    Panicked,
     /// The run stopped with an error.
     #[error("run {run} stopped")]
     Run {
@@ -191,7 +188,7 @@ impl Session {
         let (store, driver) = match plan.start {
             Start::New(config) => {
                 let store = Store::open(&plan.db).await?;
-                let (store, driver) = create(store, *config, events).await?;
+                let driver = create(&store, *config, events).await?;
                 (store, driver)
             }
             Start::Resume { run, force } => {
@@ -328,10 +325,10 @@ fn new_run_id() -> RunId {
 
 /// Prepares `config` and creates its run in `store`.
 async fn create(
-    store: Store,
+    store: &Store,
     config: RunConfig,
     events: Events<'_>,
-) -> Result<(Store, Driver), SessionError> {
+) -> Result<Driver, SessionError> {
     let config_toml = config.to_toml()?;
     let prepared = cpu_bound(|| {
         setup::prepare_new(config, &mut |which, progress| {
@@ -354,8 +351,7 @@ async fn create(
         .await?;
     events(Event::Created(&run_id));
     tell_memory(&prepared.config, events);
-    let driver = Driver::new(run_id, prepared, None, 0, learner, None);
-    Ok((store, driver))
+    Ok(Driver::new(run_id, prepared, None, 0, learner, None))
 }
 
 /// A learner's checkpoint and live replay chunks, as committed.

@@ -39,8 +39,7 @@ pub(super) async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
         None => None,
     };
     let spinner = spinner(plan.quiet);
-    let mut bar: Option<ProgressBar> = None;
-    let mut tell = |event: Event<'_>| show(event, &db_name, &spinner, &mut bar);
+    let mut tell = |event: Event<'_>| show(event, &db_name, &spinner, None);
     let opened = Session::open(
         SessionPlan {
             db: plan.db.clone(),
@@ -69,8 +68,7 @@ pub(super) async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
     let shutdown = CancellationToken::new();
     cancel_on_signal(shutdown.clone());
     let progress = progress_bar(session.config(), plan.quiet);
-    let mut bar = Some(progress.clone());
-    let mut tell = |event: Event<'_>| show(event, &db_name, &spinner, &mut bar);
+    let mut tell = |event: Event<'_>| show(event, &db_name, &spinner, Some(&progress));
     let ended = session.run(&shutdown, &mut tell).await;
     progress.finish_and_clear();
     let ended = ended?;
@@ -90,7 +88,7 @@ pub(super) async fn execute(plan: Plan) -> anyhow::Result<ExitCode> {
 /// Shows one event of a session: tessellation progress on the spinner, generations on
 /// the progress bar (or a line every tenth of the run without a terminal), the rest as
 /// lines on stderr.
-fn show(event: Event<'_>, db_name: &str, spinner: &ProgressBar, bar: &mut Option<ProgressBar>) {
+fn show(event: Event<'_>, db_name: &str, spinner: &ProgressBar, bar: Option<&ProgressBar>) {
     match event {
         Event::Tessellating(which, progress) => {
             let what = match which {
@@ -123,7 +121,7 @@ fn show(event: Event<'_>, db_name: &str, spinner: &ProgressBar, bar: &mut Option
         ),
         Event::Serving(addr, run) => eprintln!("serving gRPC on {addr} (run {run})"),
         Event::Generation(r) => {
-            let Some(shown) = bar.as_ref() else {
+            let Some(shown) = bar else {
                 return;
             };
             shown.set_position(r.generation + 1);
