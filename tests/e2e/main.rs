@@ -354,17 +354,18 @@ fn pga_embedded_and_remote_workers_agree() -> anyhow::Result<()> {
 
 /// The Rapier environments give the same archive with one embedded worker and with two
 /// remote worker processes: an episode of (environment, genome, seed) is the same on
-/// every worker, descriptors included.
+/// every worker, descriptors included (the ant trap with brax's contact block in its
+/// observation, as the thesis configs have it).
 fn rapier_environments_agree_across_workers() -> anyhow::Result<()> {
-    for (env, kind) in [
-        ("ant_trap", "final_xy"),
-        ("ant_uni", "feet_contact"),
-        ("walker2d_uni", "feet_contact"),
+    for (env, kind, extra) in [
+        ("ant_trap", "final_xy", "\ncontact_forces = true"),
+        ("ant_uni", "feet_contact", ""),
+        ("walker2d_uni", "feet_contact", ""),
     ] {
         let config = small_config(GENERATIONS)
             .replace(
                 "name = \"point_maze\"\nepisode_length = 100",
-                &format!("name = \"{env}\"\nepisode_length = 40"),
+                &format!("name = \"{env}\"\nepisode_length = 40{extra}"),
             )
             .replace("kind = \"occupancy_l1\"", &format!("kind = \"{kind}\""));
         ensure!(config.contains(env) && config.contains(kind), "{config}");

@@ -28,18 +28,28 @@
 //! identity rotation and zero velocity; the whole ant is then lifted so that its lowest
 //! point touches the ground (brax's `default_qp`). The noise is drawn from the reset seed.
 //!
-//! # Observation (27, or 29 for `ant_trap` and `ant_maze`)
+//! # Observation (27, or 29 for `ant_trap` and `ant_maze`; 87, 95 and 101 with contacts)
 //! Torso height `z`; torso quaternion `(w, x, y, z)`; the eight joint angles; torso linear
 //! velocity (3) and angular velocity (3) in world coordinates; the eight joint angular
 //! velocities. `ant_trap` prepends `((x − 15)/15, y/8)` and `ant_maze`
 //! `((x − 17.5)/22.5, (y − 17.5)/22.5)`, the torso's normalised position.
 //!
+//! With contacts (`env.contact_forces`, brax v1's `_get_obs`), the observation ends with
+//! the velocity changes due to contacts of every body of brax's system over the step
+//! ([`super::contact`]), each component clipped to `[−1, 1]`: first the linear changes of
+//! all bodies (3 each), then their angular changes (3 each). The bodies, in brax's order:
+//! the torso, then the upper and the lower link of legs 1 to 4, the ground (always zero:
+//! brax's plane is a one-way collider), and the task's frozen bodies: the trap
+//! (`ant_trap`), the maze and the target (`ant_maze`; the target collides with nothing, so
+//! it is always zero). So 10 bodies (27 + 60 = 87), 11 for the trap (2 + 27 + 66 = 95) and
+//! 12 for the maze (2 + 27 + 72 = 101), thesis Table 6.2's dimensions.
+//!
 //! # Reward and termination
 //! * `ant_uni` (also registered as `ant`) and `ant_trap`: forward velocity
 //!   `(x' − x)/dt` + 1 (healthy) − 0.5 Σ a² − contact cost, where the contact cost is
-//!   `5·10⁻⁴ Σ_bodies Σ_xyz clip(J/m, −1, 1)²` for the contact impulse `J` of a body of
-//!   mass `m` over the step (brax's velocity change due to contacts). Ends when the torso
-//!   height leaves `[0.2, 1.0]`.
+//!   `5·10⁻⁴ Σ_bodies Σ_xyz clip(Δv, −1, 1)²` over the linear velocity changes `Δv` due to
+//!   contacts of the bodies of brax's system (the trap's included), whether or not they
+//!   are observed. Ends when the torso height leaves `[0.2, 1.0]`.
 //! * `ant_omni`: the same without the forward term.
 //! * `ant_maze`: `−‖(x, y) − (35, 0)‖` after the step; ends when the torso height is below
 //!   0.2 or above 5.
@@ -59,6 +69,7 @@
 use rapier3d::prelude::{Pose, SharedShape, Vector};
 
 use super::articulation::{Articulation, Builder, HingeSpec, Part, Physics};
+use super::contact::VelocityChange;
 use super::{Environment, Interface, Step};
 use crate::kernels::rounding;
 
@@ -91,6 +102,8 @@ pub const RESET_NOISE: f32 = 0.1;
 pub const MAZE_TARGET: [f32; 2] = [35.0, 0.0];
 
 const OBS: usize = 27;
+/// brax's principal inertia of the trap and the maze bodies.
+const OBSTACLE_INERTIA: f32 = 10_000.0;
 const ACTIONS: usize = 8;
 const LOW: [f32; ACTIONS] = [-1.0; ACTIONS];
 const HIGH: [f32; ACTIONS] = [1.0; ACTIONS];
@@ -241,6 +254,7 @@ pub struct Ant {
     episode_length: u32,
     body: Articulation,
     obs_dim: usize,
+    contact_forces: bool,
 }
 
 impl std::fmt::Debug for Ant {
@@ -276,27 +290,43 @@ fn hinge_limits(j: usize) -> [f32; 2] {
 
 impl Ant {
     /// The ant of `task`, registered as `name`, with episodes of `episode_length` steps,
-    /// simulated with `physics` (see [`physics`] for the ant's).
-    pub fn new(task: Task, name: &'static str, episode_length: u32, physics: Physics) -> Self {
+    /// simulated with `physics` (see [`physics`] for the ant's); with `contact_forces` its
+    /// observation ends with the contact block of brax v1 (see the module documentation).
+    pub fn new(
+        task: Task,
+        name: &'static str,
+        episode_length: u32,
+        physics: Physics,
+        contact_forces: bool,
+    ) -> Self {
         let mut b = Builder::new(physics);
-        b.track_contact_impulses();
+        b.track_contacts();
         b.ground();
-        let walls: &[Wall] = match task {
-            Task::Trap => &TRAP_WALLS,
-            Task::Maze => &MAZE_WALLS,
-            _ => &[],
+        let walls = |walls: &[Wall]| -> Vec<Part> {
+            walls
+                .iter()
+                .map(|wall| {
+                    let half = 0.5 * wall.length - WALL_RADIUS;
+                    let shape = if wall.along_x {
+                        SharedShape::capsule_x(half, WALL_RADIUS)
+                    } else {
+                        SharedShape::capsule_y(half, WALL_RADIUS)
+                    };
+                    let pose = Pose::translation(wall.centre[0], wall.centre[1], WALL_HEIGHT);
+                    Part { shape, pose }
+                })
+                .collect()
         };
-        for wall in walls {
-            let half = 0.5 * wall.length - WALL_RADIUS;
-            let shape = if wall.along_x {
-                SharedShape::capsule_x(half, WALL_RADIUS)
-            } else {
-                SharedShape::capsule_y(half, WALL_RADIUS)
-            };
-            b.fixed(
-                shape,
-                Pose::translation(wall.centre[0], wall.centre[1], WALL_HEIGHT),
-            );
+        match task {
+            Task::Trap => {
+                b.obstacle(&walls(&TRAP_WALLS), OBSTACLE_INERTIA);
+            }
+            Task::Maze => {
+                b.obstacle(&walls(&MAZE_WALLS), OBSTACLE_INERTIA);
+                // brax's target sphere, a frozen body that collides with nothing.
+                b.obstacle(&[], 1.0);
+            }
+            Task::Uni | Task::Omni => {}
         }
         let torso = b.body(
             10.0,
@@ -350,19 +380,46 @@ impl Ant {
                 damping: 20.0,
             });
         }
-        let obs_dim = OBS
-            + if task.position_observation().is_some() {
-                2
-            } else {
-                0
-            };
+        let body = b.build();
+        let position = if task.position_observation().is_some() {
+            2
+        } else {
+            0
+        };
+        let contacts = if contact_forces {
+            6 * Self::reported_bodies(&body)
+        } else {
+            0
+        };
         Self {
             task,
             name,
             episode_length,
-            body: b.build(),
-            obs_dim,
+            obs_dim: position + OBS + contacts,
+            body,
+            contact_forces,
         }
+    }
+
+    /// Number of bodies of brax's system: the ant's, the ground and the obstacles.
+    fn reported_bodies(body: &Articulation) -> usize {
+        body.bodies() + 1 + body.obstacles()
+    }
+
+    /// The velocity change due to contacts of brax's body `i` over the last step (the
+    /// ant's bodies, the ground, the obstacles; see the module documentation).
+    pub fn contact_change(&self, i: usize) -> VelocityChange {
+        let ant = self.body.bodies();
+        match i {
+            i if i < ant => self.body.contact_change(i),
+            i if i == ant => VelocityChange::default(),
+            i => self.body.obstacle_change(i - ant - 1),
+        }
+    }
+
+    /// Whether the observation ends with the contact block.
+    pub fn observes_contacts(&self) -> bool {
+        self.contact_forces
     }
 
     /// The task.
@@ -400,6 +457,21 @@ impl Ant {
         let v = torso.linvel();
         let w = torso.angvel();
         obs[13..19].copy_from_slice(&[v.x, v.y, v.z, w.x, w.y, w.z]);
+        if self.contact_forces {
+            let n = Self::reported_bodies(&self.body);
+            let (linear, angular) = obs[OBS..OBS + 6 * n].split_at_mut(3 * n);
+            for i in 0..n {
+                let change = self.contact_change(i);
+                for (block, v) in [
+                    (&mut *linear, change.linear),
+                    (&mut *angular, change.angular),
+                ] {
+                    block[3 * i] = v.x.clamp(-1.0, 1.0);
+                    block[3 * i + 1] = v.y.clamp(-1.0, 1.0);
+                    block[3 * i + 2] = v.z.clamp(-1.0, 1.0);
+                }
+            }
+        }
     }
 
     /// [`Articulation::motion_bounds`] of the torso over an episode: its reset position is
@@ -410,8 +482,8 @@ impl Ant {
 
     fn contact_cost(&self) -> f32 {
         let mut sum = 0.0;
-        for i in 0..self.body.bodies() {
-            let dv = self.body.contact_impulse(i) / self.body.body(i).mass();
+        for i in 0..Self::reported_bodies(&self.body) {
+            let dv = self.contact_change(i).linear;
             for c in [dv.x, dv.y, dv.z] {
                 let c = c.clamp(-1.0, 1.0);
                 sum += c * c;
@@ -469,9 +541,9 @@ impl Environment for Ant {
     /// * `ant_uni`, `ant_trap`: the forward velocity is at most the torso's largest move
     ///   in a step ([`Articulation::motion_bounds`]: Rapier's 400 m/s speed cap) over `dt`
     ///   in magnitude, plus the healthy reward 1 and minus the costs, which are at most
-    ///   `0.5 · 8` (all actions at ±1) and `5·10⁻⁴ · 27` (every clipped contact term of the
-    ///   9 bodies at 1).
-    /// * `ant_omni`: at most 1 and at least `1 − 0.5 · 8 − 5·10⁻⁴ · 27` (below QDax's
+    ///   `0.5 · 8` (all actions at ±1) and `5·10⁻⁴ · 3 · n` (every clipped contact term of
+    ///   the `n` bodies of brax's system at 1).
+    /// * `ant_omni`: at most 1 and at least `1 − 0.5 · 8 − 5·10⁻⁴ · 30` (below QDax's
     ///   offset −3, which saturated actions reach).
     /// * `ant_maze`: minus the distance to the target, at most 0 and at least minus the
     ///   distance of the farthest point the torso can reach in the episode length (the
@@ -481,7 +553,7 @@ impl Environment for Ant {
     fn reward_bounds(&self) -> (f32, f32) {
         let worst = |forward: f32| {
             let ctrl = CTRL_COST * ACTIONS as f32;
-            let contact = CONTACT_COST * (3 * self.body.bodies()) as f32;
+            let contact = CONTACT_COST * (3 * Self::reported_bodies(&self.body)) as f32;
             forward + HEALTHY_REWARD - ctrl - contact
         };
         match self.task {
@@ -518,7 +590,8 @@ impl Environment for Ant {
     /// * the joint angles: `2 atan2(·, ·)`, within `±2π` (`libm`'s `atan2f` returns at most
     ///   the f32 `π`);
     /// * the velocities: unbounded (Rapier's speed cap is applied before later solver
-    ///   passes change the velocities).
+    ///   passes change the velocities);
+    /// * the contact block: clipped to `[−1, 1]`.
     fn observation_bounds(&self, low: &mut [f32], high: &mut [f32]) {
         use std::f32::consts::TAU;
         low.fill(f32::NEG_INFINITY);
@@ -541,6 +614,10 @@ impl Environment for Ant {
         high[k + 1..k + 5].fill(1.0 + QUATERNION_SLACK);
         low[k + 5..k + 5 + ACTIONS].fill(-TAU);
         high[k + 5..k + 5 + ACTIONS].fill(TAU);
+        if self.contact_forces {
+            low[k + OBS..].fill(-1.0);
+            high[k + OBS..].fill(1.0);
+        }
     }
 
     fn position(&self) -> Option<[f32; 2]> {
@@ -577,7 +654,7 @@ mod tests {
     use rand::Rng;
 
     fn ant(task: Task) -> Ant {
-        Ant::new(task, "ant", task.default_episode_length(), physics())
+        Ant::new(task, "ant", task.default_episode_length(), physics(), false)
     }
 
     /// Plays up to `steps` steps from reset `seed`, `act` choosing each action; returns the
@@ -724,7 +801,18 @@ mod tests {
     /// Pushes the ant with a constant force on the torso, from `start`, and returns the
     /// largest torso `x` reached.
     fn push(task: Task, start: [f32; 2], force: Vector, steps: usize) -> f32 {
-        let mut env = ant(task);
+        push_and_watch(ant(task), start, force, steps, |_, _| {})
+    }
+
+    /// [`push`] of `env`, calling `watch` with the environment and the observation after
+    /// every step.
+    fn push_and_watch(
+        mut env: Ant,
+        start: [f32; 2],
+        force: Vector,
+        steps: usize,
+        mut watch: impl FnMut(&Ant, &[f32]),
+    ) -> f32 {
         let mut obs = vec![0.0; env.obs_dim()];
         env.reset(0, &mut obs);
         env.body.reset(
@@ -737,9 +825,104 @@ mod tests {
         let mut max_x = f32::NEG_INFINITY;
         for _ in 0..steps {
             env.step(&[0.0; ACTIONS], &mut obs);
+            watch(&env, &obs);
             max_x = max_x.max(env.torso_position().x);
         }
         max_x
+    }
+
+    fn with_contacts(task: Task) -> Ant {
+        Ant::new(task, "ant", task.default_episode_length(), physics(), true)
+    }
+
+    #[test]
+    fn contact_block_gives_the_thesis_dimensions() {
+        for (task, plain, with) in [
+            (Task::Uni, 27, 87),
+            (Task::Omni, 27, 87),
+            (Task::Trap, 29, 95),
+            (Task::Maze, 29, 101),
+        ] {
+            assert_eq!(ant(task).obs_dim(), plain, "{task:?}");
+            assert_eq!(with_contacts(task).obs_dim(), with, "{task:?}");
+        }
+    }
+
+    /// The linear (`false`) or angular (`true`) change of brax body `i` in an observation
+    /// of `env` with contacts.
+    fn block(env: &Ant, obs: &[f32], angular: bool, i: usize) -> [f32; 3] {
+        let start = env.obs_dim() - ant(env.task()).obs_dim();
+        let n = start / 6;
+        let at = obs.len() - 6 * n + if angular { 3 * n } else { 0 } + 3 * i;
+        [obs[at], obs[at + 1], obs[at + 2]]
+    }
+
+    #[test]
+    fn resting_feet_report_bounded_contacts_and_the_air_reports_none() {
+        let mut env = with_contacts(Task::Uni);
+        let mut obs = vec![0.0; env.obs_dim()];
+        env.reset(4, &mut obs);
+        assert!(obs[OBS..].iter().all(|&v| v == 0.0), "{:?}", &obs[OBS..]);
+        for _ in 0..100 {
+            env.step(&[0.0; ACTIONS], &mut obs);
+        }
+        assert!(obs[OBS..].iter().all(|v| (-1.0..=1.0).contains(v)));
+        for foot in [2, 4, 6, 8] {
+            let [x, y, z] = block(&env, &obs, false, foot);
+            // The ground holds the foot up: an upward change, with little sideways.
+            assert!(z > 0.05, "foot body {foot}: {x} {y} {z}");
+            assert!(x.abs() < z && y.abs() < z, "foot body {foot}: {x} {y} {z}");
+            assert!(block(&env, &obs, true, foot).iter().any(|&w| w != 0.0));
+        }
+        // The torso and the upper links touch nothing; brax's ground is a one-way plane.
+        for i in [0, 1, 3, 5, 7, 9] {
+            assert_eq!(block(&env, &obs, false, i), [0.0; 3], "body {i}");
+            assert_eq!(block(&env, &obs, true, i), [0.0; 3], "body {i}");
+        }
+        // The first 27 values are the observation without contacts.
+        let mut plain = ant(Task::Uni);
+        let mut plain_obs = vec![0.0; OBS];
+        plain.reset(4, &mut plain_obs);
+        for _ in 0..100 {
+            plain.step(&[0.0; ACTIONS], &mut plain_obs);
+        }
+        assert_eq!(plain_obs[..], obs[..OBS]);
+
+        // Thrown upwards, the ant is in the air: no contact at all.
+        env.reset(4, &mut obs);
+        env.body.add_force(TORSO, Vector::new(0.0, 0.0, 8000.0));
+        env.step(&[0.0; ACTIONS], &mut obs);
+        env.step(&[0.0; ACTIONS], &mut obs);
+        assert!(env.torso_position().z > 1.0);
+        assert!(obs[OBS..].iter().all(|&v| v == 0.0), "{:?}", &obs[OBS..]);
+    }
+
+    #[test]
+    fn the_trap_records_the_push_of_the_torso_against_it() {
+        let env = with_contacts(Task::Trap);
+        let (mut trap_seen, mut torso_seen) = (false, false);
+        push_and_watch(
+            env,
+            [9.0, 0.0],
+            Vector::new(300.0, 0.0, 0.0),
+            200,
+            |env, obs| {
+                assert!(obs[2 + OBS..].iter().all(|v| (-1.0..=1.0).contains(v)));
+                // brax's trap (body 10) records minus the change it made to the ant,
+                // divided by the ant body's mass.
+                let trap = env.contact_change(10).linear;
+                let torso = env.contact_change(TORSO).linear;
+                if trap.x > 0.0 {
+                    trap_seen = true;
+                    torso_seen |= torso.x < 0.0;
+                }
+                assert_eq!(block(env, obs, false, 10)[0], trap.x.clamp(-1.0, 1.0));
+                // brax's trap inertia 10⁴ makes its angular change small.
+                let w = env.contact_change(10).angular;
+                assert!(w.length() <= 20.0 * 12.0 * trap.length() / 1e4 + 1e-6);
+            },
+        );
+        assert!(trap_seen && torso_seen);
     }
 
     #[test]
@@ -754,7 +937,7 @@ mod tests {
     #[test]
     fn rapier_caps_the_torso_speed_that_bounds_the_rewards() {
         for task in [Task::Uni, Task::Maze] {
-            let mut env = Ant::new(task, "ant", 30, physics());
+            let mut env = Ant::new(task, "ant", 30, physics(), false);
             let mut obs = vec![0.0; env.obs_dim()];
             env.reset(0, &mut obs);
             // 10⁹ N on a 10 kg torso: far beyond 400 m/s within one substep.

@@ -26,6 +26,8 @@
 //! results agree across machines.
 
 use rand::Rng;
+
+use super::contact::{ContactBody, ContactLedger, Obstacle, VelocityChange};
 use rapier3d::prelude::{
     BroadPhaseBvh, CCDSolver, ColliderBuilder, ColliderHandle, ColliderSet, Group, ImpulseJointSet,
     IntegrationParameters, InteractionGroups, InteractionTestMode, IslandManager, MassProperties,
@@ -116,7 +118,9 @@ pub struct Builder {
     hinges: Vec<HingeSpec>,
     ground: Option<ColliderHandle>,
     feet: Vec<usize>,
-    track_impulses: bool,
+    inertias: Vec<f32>,
+    obstacles: Vec<Obstacle>,
+    track_contacts: bool,
 }
 
 impl Builder {
@@ -140,15 +144,30 @@ impl Builder {
             hinges: Vec::new(),
             ground: None,
             feet: Vec::new(),
-            track_impulses: false,
+            inertias: Vec::new(),
+            obstacles: Vec::new(),
+            track_contacts: false,
         }
     }
 
-    /// Sums the contact impulses of every body over each control step, for
-    /// [`Articulation::contact_impulse`] (off by default: it costs a pass over the contact
+    /// Sums the velocity changes due to contacts of every body and obstacle over each
+    /// control step, for [`Articulation::contact_change`] and
+    /// [`Articulation::obstacle_change`] (off by default: it costs a pass over the contact
     /// pairs at every Rapier step).
-    pub fn track_contact_impulses(&mut self) {
-        self.track_impulses = true;
+    pub fn track_contacts(&mut self) {
+        self.track_contacts = true;
+    }
+
+    /// Adds an obstacle, fixed colliders of the world at the world poses of `parts` that
+    /// count as one body of principal inertia `(inertia, inertia, inertia)` whose centre is
+    /// the world origin (brax's frozen body), and returns its index.
+    pub fn obstacle(&mut self, parts: &[Part], inertia: f32) -> usize {
+        let colliders = parts
+            .iter()
+            .map(|part| self.fixed(part.shape.clone(), part.pose))
+            .collect();
+        self.obstacles.push(Obstacle { colliders, inertia });
+        self.obstacles.len() - 1
     }
 
     /// Adds the ground, the plane `z = 0` (the half-space below it), whose contacts with
@@ -210,6 +229,7 @@ impl Builder {
         }
         self.bodies.push(handle);
         self.contacts.push(contacts);
+        self.inertias.push(inertia);
         self.bodies.len() - 1
     }
 
@@ -262,14 +282,16 @@ impl Builder {
             contacts: self.contacts,
             hinges: self.hinges,
             ground: self.ground,
-            track_impulses: self.track_impulses,
+            inertias: self.inertias,
+            obstacles: self.obstacles,
+            track_contacts: self.track_contacts,
             contacts_of_feet: vec![false; self.feet.len()],
             feet: self.feet,
             noisy_angles: Vec::new(),
             noisy_velocities: Vec::new(),
             poses: Vec::new(),
             angvels: Vec::new(),
-            impulses: Vec::new(),
+            ledger: ContactLedger::default(),
         }
     }
 }
@@ -286,7 +308,10 @@ pub struct Articulation {
     hinges: Vec<HingeSpec>,
     ground: Option<ColliderHandle>,
     feet: Vec<usize>,
-    track_impulses: bool,
+    /// Principal inertia of each body.
+    inertias: Vec<f32>,
+    obstacles: Vec<Obstacle>,
+    track_contacts: bool,
     /// Whether each foot touched the ground in the last Rapier step.
     contacts_of_feet: Vec<bool>,
     /// Scratch of [`Articulation::reset_with_noise`]: joint angles and velocities.
@@ -295,8 +320,8 @@ pub struct Articulation {
     /// Scratch of [`Articulation::reset`]: body poses and angular velocities.
     poses: Vec<Pose>,
     angvels: Vec<Vector>,
-    /// Contact impulses on each body summed over the Rapier steps of the last control step.
-    impulses: Vec<Vector>,
+    /// Velocity changes due to contacts over the last control step.
+    ledger: ContactLedger,
 }
 
 /// The rotation of `angle` radians about the unit `axis`, with `libm`'s sine and cosine.
@@ -395,6 +420,7 @@ impl Articulation {
         debug_assert_eq!(velocities.len(), self.hinges.len());
         self.sets.clone_from(&self.template);
         self.contacts_of_feet.fill(false);
+        self.ledger.clear(self.bodies.len(), self.obstacles.len());
         self.poses.clear();
         self.poses.resize(self.bodies.len(), root);
         self.angvels.clear();
@@ -436,8 +462,7 @@ impl Articulation {
     /// `substeps` Rapier steps; the torque axes follow the parent bodies at every step.
     pub fn step(&mut self, actions: &[f32]) {
         debug_assert_eq!(actions.len(), self.hinges.len());
-        self.impulses.clear();
-        self.impulses.resize(self.bodies.len(), Vector::ZERO);
+        self.ledger.clear(self.bodies.len(), self.obstacles.len());
         for _ in 0..self.physics.substeps {
             for &handle in &self.bodies {
                 self.sets.bodies[handle].reset_torques(false);
@@ -468,10 +493,15 @@ impl Articulation {
             if self.physics.planar {
                 self.project_to_plane();
             }
-            for i in 0..self.bodies.len() {
-                if self.track_impulses && !self.contacts[i].is_empty() {
-                    let impulse = self.last_contact_impulse(i);
-                    self.impulses[i] += impulse;
+            if self.track_contacts {
+                for i in 0..self.bodies.len() {
+                    let body = ContactBody {
+                        colliders: &self.contacts[i],
+                        mass: self.sets.bodies[self.bodies[i]].mass(),
+                        inertia: self.inertias[i],
+                    };
+                    self.ledger
+                        .add_step(&self.sets.narrow_phase, i, &body, &self.obstacles);
                 }
             }
         }
@@ -546,24 +576,22 @@ impl Articulation {
         })
     }
 
-    /// The contact impulse on body `i` over the last control step, summed over its
-    /// contacts with the world and the Rapier steps (N·s); its sign is Rapier's pair order.
-    /// Zero unless the builder asked for [`Builder::track_contact_impulses`].
-    pub fn contact_impulse(&self, i: usize) -> Vector {
-        self.impulses.get(i).copied().unwrap_or(Vector::ZERO)
+    /// The change of body `i`'s velocity due to its contacts with the world over the last
+    /// control step (see [`super::contact`]); zero after a reset and unless the builder
+    /// asked for [`Builder::track_contacts`].
+    pub fn contact_change(&self, i: usize) -> VelocityChange {
+        self.ledger.body(i)
     }
 
-    /// The contact impulse on body `i` in the last Rapier step.
-    fn last_contact_impulse(&self, i: usize) -> Vector {
-        let mut total = Vector::ZERO;
-        for &c in &self.contacts[i] {
-            for pair in self.sets.narrow_phase.contact_pairs_with(c) {
-                if pair.has_any_active_contact() {
-                    total += pair.total_impulse();
-                }
-            }
-        }
-        total
+    /// Number of obstacles ([`Builder::obstacle`]).
+    pub fn obstacles(&self) -> usize {
+        self.obstacles.len()
+    }
+
+    /// The velocity change brax v1 records for obstacle `k` over the last control step (see
+    /// [`super::contact`]).
+    pub fn obstacle_change(&self, k: usize) -> VelocityChange {
+        self.ledger.obstacle(k)
     }
 
     /// Adds a constant force (N, world frame) on body `i`'s centre of mass, kept until the

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 pub mod ant;
 pub mod articulation;
 pub mod cart_pole;
+pub mod contact;
 pub mod point_maze;
 pub mod square_maze;
 pub mod walker2d;
@@ -212,10 +213,22 @@ pub struct EnvConfig {
     /// default 6, `walker2d_uni` 4; from 1 to 100).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub solver_iterations: Option<u32>,
+    /// End the observation with brax v1's contact block, the clipped velocity changes due
+    /// to contacts of every body (the ant tasks only; default false; see [`ant`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact_forces: Option<bool>,
 }
 
 /// The physics keys of the Rapier environments.
 const RAPIER_KEYS: &[&str] = &["env.substeps", "env.solver_iterations", "env.gravity"];
+
+/// The keys of the ant tasks: the physics and the contact block.
+const ANT_KEYS: &[&str] = &[
+    "env.substeps",
+    "env.solver_iterations",
+    "env.gravity",
+    "env.contact_forces",
+];
 
 /// Largest value of `env.substeps` and `env.solver_iterations`.
 pub const MAX_SOLVER_STEPS: u32 = 100;
@@ -235,6 +248,7 @@ impl Default for EnvConfig {
             maze_seed: None,
             substeps: None,
             solver_iterations: None,
+            contact_forces: None,
         }
     }
 }
@@ -249,6 +263,7 @@ impl EnvConfig {
             ("env.maze_seed", self.maze_seed.is_some()),
             ("env.substeps", self.substeps.is_some()),
             ("env.solver_iterations", self.solver_iterations.is_some()),
+            ("env.contact_forces", self.contact_forces.is_some()),
         ]
         .into_iter()
         .filter_map(|(key, set)| set.then_some(key))
@@ -466,7 +481,7 @@ pub fn make(config: &EnvConfig) -> Result<Box<dyn Environment>, EnvError> {
 const fn ant(name: &'static str) -> Registered {
     Registered {
         name,
-        keys: RAPIER_KEYS,
+        keys: ANT_KEYS,
         build: build_ant,
     }
 }
@@ -483,7 +498,14 @@ fn build_ant(config: &EnvConfig, name: &'static str) -> Result<Box<dyn Environme
         .episode_length
         .unwrap_or_else(|| task.default_episode_length());
     let physics = config.rapier_physics(ant::physics())?;
-    Ok(Box::new(Ant::new(task, name, length, physics)))
+    let contact_forces = config.contact_forces.unwrap_or(false);
+    Ok(Box::new(Ant::new(
+        task,
+        name,
+        length,
+        physics,
+        contact_forces,
+    )))
 }
 
 #[cfg(test)]

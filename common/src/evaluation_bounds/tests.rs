@@ -949,7 +949,8 @@ fn ant_omni_saturated_actions_earn_less_than_the_qd_offset() {
         low <= min && ep.rewards.iter().all(|&r| r <= high),
         "{min} {low}"
     );
-    assert!((-3.0136..-3.0134).contains(&low), "{low}");
+    // 1 − 0.5·8 − 5·10⁻⁴·3·10: all actions at ±1, every contact term of the 10 bodies at 1.
+    assert!((-3.0151..-3.0149).contains(&low), "{low}");
 }
 
 #[test]

@@ -11,7 +11,7 @@ fn oversized_descriptors_and_bad_sinkhorn_parameters_are_refused_by_key() {
     .unwrap_err()
     .to_string();
     assert!(
-        err.contains("archive.cvt_samples") && err.contains("dimension 52059"),
+        err.contains("archive.cvt_samples") && err.contains("dimension 1103439"),
         "{err}"
     );
     // Depth 2, the thesis's on the ant tasks and the config's, fits.
@@ -484,6 +484,57 @@ fn the_random_descriptor_is_one_dimensional_by_default() {
 /// robots), every parameter of the initial population, the greedy actor and both critics
 /// from N(0, 1) (eqs. 6.30, 6.20, 6.19), and the table's values. The QDax variants differ
 /// only in their critics' width and in the initialisations.
+/// Thesis Table 6.2's state dimensions: the ant tasks observe brax v1's contact block.
+#[test]
+fn thesis_configs_have_table_6_2_observation_dimensions() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+    let dim = |name: &str, set: &[&str]| {
+        let sets: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        let c = RunConfig::load(&dir.join(name), &sets).unwrap();
+        c.derived_sizes().unwrap().observation_dim
+    };
+    for file in ["ant_trap.toml", "qdax/ant_trap.toml"] {
+        assert_eq!(dim(file, &[]), 95, "{file}");
+    }
+    for file in ["ant_maze.toml", "qdax/ant_maze.toml"] {
+        assert_eq!(dim(file, &[]), 101, "{file}");
+    }
+    assert_eq!(dim("walker2d.toml", &[]), 17);
+    assert_eq!(dim("point_maze.toml", &[]), 2);
+    let uni = ["env.name=ant_uni", "env.contact_forces=true"];
+    assert_eq!(dim("ant_trap.toml", &uni), 87);
+    assert_eq!(dim("ant_trap.toml", &["env.contact_forces=false"]), 29);
+    assert_eq!(
+        dim(
+            "ant_trap.toml",
+            &["env.name=ant_uni", "env.contact_forces=false"]
+        ),
+        27
+    );
+    let err = RunConfig::load(
+        &dir.join("walker2d.toml"),
+        &["env.contact_forces=true".to_string()],
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("env.contact_forces"), "{err}");
+}
+
+/// SquareMaze (Section 6.3.5) takes Appendix A.2's width 16 and eq. 6.30's N(0, 1)
+/// initial population; the quick start and CartPole say in their comments why they keep
+/// QDax's initialisation.
+#[test]
+fn square_maze_config_follows_the_thesis_initialisation() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+    let c = RunConfig::load(&dir.join("square_maze.toml"), &[]).unwrap();
+    assert_eq!(c.policy.hidden, vec![16, 16]);
+    assert_eq!((c.policy.init, c.policy.init_std), (Init::Normal, 1.0));
+    for file in ["point_maze.toml", "cart_pole.toml"] {
+        let text = std::fs::read_to_string(dir.join(file)).unwrap();
+        assert!(text.contains("LeCun-uniform"), "{file} does not say why");
+    }
+}
+
 #[test]
 fn thesis_configs_follow_appendix_a2() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
