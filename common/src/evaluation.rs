@@ -456,6 +456,25 @@ pub(crate) mod tests {
             assert_eq!(r.fitness.to_bits(), again.fitness.to_bits());
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&r.descriptor), bits(&again.descriptor));
+            // QDax's timing: the states s_0..s_{T-1}, the reset state's contacts (none on
+            // Rapier) included, the contacts after the last step left out.
+            let mut eps = Vec::new();
+            let mut ev = Evaluator::new(&spec, None).unwrap();
+            let r = ev.evaluate_with_episodes(&g, 9, &mut eps).unwrap();
+            let mut sums = vec![0.0f64; feet];
+            for ep in &eps {
+                assert_eq!(ep.feet_contact.len(), (ep.len() + 1) * feet);
+                assert!(ep.feet_contact(0).iter().all(|&c| c == 0.0), "{name}");
+                for (foot, s) in sums.iter_mut().enumerate() {
+                    let touched: f64 = (0..ep.len())
+                        .map(|t| f64::from(ep.feet_contact(t)[foot]))
+                        .sum();
+                    *s += touched / ep.len() as f64;
+                }
+            }
+            let n = eps.len() as f64;
+            let expected: Vec<f32> = sums.iter().map(|&s| (s / n) as f32).collect();
+            assert_eq!(r.descriptor, expected, "{name}");
         }
     }
 
@@ -490,7 +509,10 @@ pub(crate) mod tests {
         let r = ev
             .evaluate_with_episodes(&genome(&spec, 3), 1, &mut eps)
             .unwrap();
-        assert_eq!(r.descriptor, eps[0].final_observation);
+        // PointMaze's observation is its position: the one before the last step, inside
+        // the bounds.
+        let last = eps[0].len() - 1;
+        assert_eq!(r.descriptor, eps[0].observation(last));
     }
 
     #[test]

@@ -23,9 +23,9 @@
 //!   - `occupancy_l1`, `occupancy_sinkhorn`: every bin a whole number of steps divided by
 //!     `steps`, the numbers adding up to `steps` (so the bins are non-negative and sum
 //!     to 1; beyond `2^23` steps: bins in `[0, 1]` summing to 1 within `2^-22`);
-//!   - `final_xy`: within [`Environment::position_range`] (for the ant tasks the reach
-//!     of the torso in the episode length, not the nominal box, which honest positions
-//!     leave);
+//!   - `final_xy`: within [`Environment::position_bounds`], the box the descriptor clips
+//!     positions to, intersected with [`Environment::position_range`] (a position of the
+//!     range clipped to the box stays in both when they overlap);
 //!   - `last_state_action`, `snapshots`: per coordinate within `tanh` of the observation
 //!     bounds and of the action range (so within `[-1, 1]`);
 //!   - `signature`: level 1 (the path's increment) within the width of each squashed

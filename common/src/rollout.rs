@@ -11,9 +11,10 @@ use crate::rl::policy::{Policy, PolicyError};
 /// * `observations`: `len() * obs_dim` values, row `t` is `obs_t`;
 /// * `actions`: `len() * action_dim` values, row `t` is `a_t`;
 /// * `rewards`, `dones`: `len()` values each;
-/// * `feet_contact`: `len() * feet` values, row `t` the ground contact of each foot after
-///   step `t` (1.0 touching, 0.0 not; see [`Environment::feet_contact`]), empty for
-///   environments without feet (`feet == 0`);
+/// * `feet_contact`: `(len() + 1) * feet` values, row `t` the ground contact of each foot
+///   in state `s_t` (1.0 touching, 0.0 not; see [`Environment::feet_contact`]), like the
+///   observations: row 0 as reported after the reset, row `t + 1` after step `t`; empty
+///   for environments without feet (`feet == 0`);
 /// * `final_observation`: `obs_dim` values, the observation after the last step, so that
 ///   the next observation of step `t` is row `t + 1` of `observations`, or
 ///   `final_observation` for the last step.
@@ -35,12 +36,17 @@ pub struct Episode {
     pub rewards: Vec<f32>,
     /// Done flags, `[len]`.
     pub dones: Vec<bool>,
-    /// Foot contacts after each step, `[len][feet]`.
+    /// Foot contacts after the reset and after each step, `[len + 1][feet]`.
     pub feet_contact: Vec<f32>,
     /// Observation after the last step, `[obs_dim]`.
     pub final_observation: Vec<f32>,
     /// The environment's position after the last step, if it has one.
     pub final_position: Option<[f32; 2]>,
+    /// The environment's position in the state the last action was taken in, `s_{len-1}`
+    /// (after the reset for a one-step episode), if it has one; `None` for an empty
+    /// episode. QDax's final-xy descriptor reads this one (see
+    /// [`crate::qd::descriptor`]).
+    pub last_step_position: Option<[f32; 2]>,
     /// Whether the episode ended in the goal, for environments with a goal.
     pub reached_goal: Option<bool>,
 }
@@ -75,7 +81,8 @@ impl Episode {
         }
     }
 
-    /// Foot contacts after step `t`, `feet` values.
+    /// Foot contacts in state `s_t`, `feet` values: after the reset for `t = 0`, after
+    /// step `t - 1` otherwise; `t` ranges over `0..=len()`.
     pub fn feet_contact(&self, t: usize) -> &[f32] {
         &self.feet_contact[t * self.feet..(t + 1) * self.feet]
     }
@@ -97,12 +104,13 @@ impl Episode {
         self.feet_contact.clear();
         self.final_observation.clear();
         self.final_position = None;
+        self.last_step_position = None;
         self.reached_goal = None;
         self.observations.reserve((capacity + 1) * obs_dim);
         self.actions.reserve(capacity * action_dim);
         self.rewards.reserve(capacity);
         self.dones.reserve(capacity);
-        self.feet_contact.reserve(capacity * feet);
+        self.feet_contact.reserve((capacity + 1) * feet);
     }
 }
 
@@ -179,7 +187,14 @@ fn play<E>(
     episode.clear(od, ad, feet, max_steps);
     episode.observations.resize(od, 0.0);
     env.reset(seed, &mut episode.observations[..od]);
+    if feet > 0 {
+        episode.feet_contact.resize(feet, 0.0);
+        env.feet_contact(&mut episode.feet_contact[..feet]);
+    }
+    // The position in the state the next action is taken in.
+    let mut position = env.position();
     for t in 0..max_steps {
+        episode.last_step_position = position;
         episode.actions.resize((t + 1) * ad, 0.0);
         let action = &mut episode.actions[t * ad..];
         act(t, &episode.observations[t * od..], action)?;
@@ -189,9 +204,10 @@ fn play<E>(
         episode.rewards.push(step.reward);
         episode.dones.push(step.done);
         if feet > 0 {
-            episode.feet_contact.resize((t + 1) * feet, 0.0);
-            env.feet_contact(&mut episode.feet_contact[t * feet..]);
+            episode.feet_contact.resize((t + 2) * feet, 0.0);
+            env.feet_contact(&mut episode.feet_contact[(t + 1) * feet..]);
         }
+        position = env.position();
         if step.done {
             break;
         }
@@ -201,7 +217,7 @@ fn play<E>(
         .final_observation
         .extend_from_slice(&episode.observations[steps * od..]);
     episode.observations.truncate(steps * od);
-    episode.final_position = env.position();
+    episode.final_position = position;
     episode.reached_goal = env.reached_goal();
     Ok(())
 }
@@ -279,10 +295,12 @@ pub(crate) mod tests {
     }
 
     /// Two feet, each touching the ground after a step exactly when its action coordinate
-    /// is positive; the observation counts the steps, and the episode ends when the
-    /// count reaches `done_at`. No goal, no position.
+    /// is positive, and after a reset as `reset_contact` says; the observation counts the
+    /// steps, and the episode ends when the count reaches `done_at`. No goal, no position.
     pub(crate) struct Feet {
         pub(crate) done_at: u32,
+        /// The contacts reported after a reset; none by default, like the Rapier robots.
+        pub(crate) reset_contact: [f32; 2],
         steps: u32,
         contact: [f32; 2],
     }
@@ -292,6 +310,7 @@ pub(crate) mod tests {
         pub(crate) fn new(done_at: u32) -> Self {
             Self {
                 done_at,
+                reset_contact: [0.0; 2],
                 steps: 0,
                 contact: [0.0; 2],
             }
@@ -315,7 +334,7 @@ pub(crate) mod tests {
         }
         fn reset(&mut self, _seed: u64, obs: &mut [f32]) {
             self.steps = 0;
-            self.contact = [0.0; 2];
+            self.contact = self.reset_contact;
             obs[0] = 0.0;
         }
         fn step(&mut self, action: &[f32], obs: &mut [f32]) -> crate::env::Step {
@@ -341,7 +360,7 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn records_feet_contacts_after_each_step_without_reallocating() {
+    fn records_feet_contacts_in_every_state_without_reallocating() {
         let mut env = Feet::new(u32::MAX);
         let mut ep = Episode::default();
         let (f, t) = (false, true);
@@ -349,20 +368,34 @@ pub(crate) mod tests {
         rollout_actions(&mut env, &actions, 0, &mut ep);
         assert_eq!(ep.feet, 2);
         assert_eq!(ep.len(), 4);
-        assert_eq!(ep.feet_contact, [1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0]);
-        assert_eq!(ep.feet_contact(2), [1.0, 1.0]);
-        assert_eq!(ep.feet_contact(3), [1.0, 0.0]);
+        // Row 0 after the reset, then one row after each step.
+        assert_eq!(
+            ep.feet_contact,
+            [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 0.0]
+        );
+        assert_eq!(ep.feet_contact(0), [0.0, 0.0]);
+        assert_eq!(ep.feet_contact(3), [1.0, 1.0]);
+        assert_eq!(ep.feet_contact(4), [1.0, 0.0]);
+        // The reset row is what the environment reports after its reset.
+        env.reset_contact = [1.0, 0.0];
+        rollout_actions(&mut env, &actions, 0, &mut ep);
+        assert_eq!(ep.feet_contact(0), [1.0, 0.0]);
+        assert_eq!(ep.feet_contact(1), [1.0, 0.0]);
+        env.reset_contact = [0.0; 2];
         // Stops with the done step, whose contacts are recorded.
         let mut short = Feet::new(2);
         rollout_actions(&mut short, &actions, 0, &mut ep);
-        assert_eq!(ep.feet_contact, [1.0, 0.0, 0.0, 0.0]);
+        assert_eq!(ep.feet_contact, [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+        // An empty episode records the reset row only.
+        rollout_actions(&mut env, &[], 0, &mut ep);
+        assert_eq!(ep.feet_contact, [0.0, 0.0]);
         // A full-length episode reserves every row up front: replaying it reuses the
         // buffer.
         let full = Feet::actions([&[t; 10], &[f; 10]]);
         rollout_actions(&mut env, &full, 0, &mut ep);
         let (ptr, cap) = (ep.feet_contact.as_ptr(), ep.feet_contact.capacity());
         rollout_actions(&mut env, &full, 0, &mut ep);
-        assert_eq!(ep.feet_contact.len(), 20);
+        assert_eq!(ep.feet_contact.len(), 22);
         assert_eq!(
             (ep.feet_contact.as_ptr(), ep.feet_contact.capacity()),
             (ptr, cap)
@@ -379,12 +412,88 @@ pub(crate) mod tests {
             &mut ep,
         )
         .unwrap();
-        assert_eq!(ep.feet_contact, [1.0, 0.0].repeat(10));
+        let mut expected = vec![0.0, 0.0];
+        expected.extend([1.0, 0.0].repeat(10));
+        assert_eq!(ep.feet_contact, expected);
         // An environment without feet records none.
         let mut line = Line { x: 0.0 };
         rollout_actions(&mut line, &[1.0, 1.0], 0, &mut ep);
         assert_eq!(ep.feet, 0);
         assert!(ep.feet_contact.is_empty());
+    }
+
+    /// Walks in the plane by its actions from `(0.5, 0)`; the observation is the position
+    /// and the episode ends when the position's `x` exceeds `done_beyond`.
+    pub(crate) struct Walk {
+        pub(crate) done_beyond: f32,
+        position: [f32; 2],
+    }
+
+    impl Walk {
+        /// A fresh walk ending beyond `done_beyond` (or after 10 steps).
+        pub(crate) fn new(done_beyond: f32) -> Self {
+            Self {
+                done_beyond,
+                position: [0.5, 0.0],
+            }
+        }
+    }
+
+    impl Environment for Walk {
+        fn interface(&self) -> Interface<'_> {
+            Interface::new("walk", 2, &[-10.0, -10.0], &[10.0, 10.0], 10)
+        }
+        fn reset(&mut self, _seed: u64, obs: &mut [f32]) {
+            self.position = [0.5, 0.0];
+            obs.copy_from_slice(&self.position);
+        }
+        fn step(&mut self, action: &[f32], obs: &mut [f32]) -> crate::env::Step {
+            for (p, &a) in self.position.iter_mut().zip(action) {
+                *p += a;
+            }
+            obs.copy_from_slice(&self.position);
+            crate::env::Step {
+                reward: 0.0,
+                done: self.position[0] > self.done_beyond,
+            }
+        }
+        fn min_reward_per_step(&self) -> f32 {
+            0.0
+        }
+        fn position(&self) -> Option<[f32; 2]> {
+            Some(self.position)
+        }
+        /// `[0, 1] × [-1, 1]`.
+        fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
+            Some(([0.0, -1.0], [1.0, 1.0]))
+        }
+    }
+
+    #[test]
+    fn records_the_position_before_and_after_the_last_step() {
+        let mut env = Walk::new(f32::INFINITY);
+        let mut ep = Episode::default();
+        rollout_actions(&mut env, &[0.25, 0.5, 1.0, -2.0], 0, &mut ep);
+        assert_eq!(ep.len(), 2);
+        assert_eq!(ep.last_step_position, Some([0.75, 0.5]));
+        assert_eq!(ep.final_position, Some([1.75, -1.5]));
+        // One step: the reset position.
+        rollout_actions(&mut env, &[3.0, 0.0], 0, &mut ep);
+        assert_eq!(ep.last_step_position, Some([0.5, 0.0]));
+        assert_eq!(ep.final_position, Some([3.5, 0.0]));
+        // Ended by termination: the position the terminating step was taken from.
+        let mut done = Walk::new(1.0);
+        rollout_actions(&mut done, &[0.25, 0.0, 0.5, 0.0, 1.0, 0.0], 0, &mut ep);
+        assert_eq!(ep.dones, [false, true]);
+        assert_eq!(ep.last_step_position, Some([0.75, 0.0]));
+        assert_eq!(ep.final_position, Some([1.25, 0.0]));
+        // No step: no position before one.
+        rollout_actions(&mut env, &[], 0, &mut ep);
+        assert_eq!(ep.last_step_position, None);
+        assert_eq!(ep.final_position, Some([0.5, 0.0]));
+        // Environments without a position have neither.
+        rollout_actions(&mut Line { x: 0.0 }, &[1.0], 0, &mut ep);
+        assert_eq!((ep.last_step_position, ep.final_position), (None, None));
     }
 
     #[test]

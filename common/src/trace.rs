@@ -2,7 +2,8 @@
 //!
 //! A trace holds every observation (the initial one included), every action as the
 //! environment applied it (after the policy's scaling to the action bounds), rewards and
-//! done flags, for environments with feet their ground contacts after every step, and the
+//! done flags, for environments with feet their ground contacts in every state (after the
+//! reset and after every step, like the observations), and the
 //! descriptor of the spec's kind computed from this one episode by the same code an
 //! evaluation uses. With one episode per evaluation, tracing a genome from the
 //! reset seed of its evaluation's episode gives exactly its fitness
@@ -40,7 +41,9 @@ pub struct Trace {
     pub total_return: f64,
     /// Whether the episode ended in the goal; `None` for environments without a goal.
     pub reached_goal: Option<bool>,
-    /// The position after the last step, for environments with a position.
+    /// The position after the last step, for environments with a position. (The
+    /// `final_xy` descriptor is not this: it takes the position before the last step,
+    /// clipped to the environment's position bounds.)
     pub final_position: Option<[f32; 2]>,
     /// The descriptor of this episode, of the spec's kind.
     pub descriptor: Vec<f32>,
@@ -52,8 +55,10 @@ pub struct Trace {
     pub rewards: Vec<f32>,
     /// The `steps` done flags; only the last can be set.
     pub dones: Vec<bool>,
-    /// For environments with feet, `steps` rows of one value per foot: 1.0 if it touched
-    /// the ground after the step, 0.0 if not. `None` (and left out of the JSON) for
+    /// For environments with feet, `steps + 1` rows of one value per foot, like the
+    /// observations: row 0 after the reset, row `t + 1` after step `t`; 1.0 if it touched
+    /// the ground, 0.0 if not. The `feet_contact` descriptor averages the first `steps`
+    /// rows, the states the actions were taken in. `None` (and left out of the JSON) for
     /// environments without feet.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub feet_contact: Option<Vec<Vec<f32>>>,
@@ -201,7 +206,7 @@ impl Trace {
             rewards: episode.rewards.clone(),
             dones: episode.dones.clone(),
             feet_contact: (episode.feet > 0).then(|| {
-                (0..steps)
+                (0..=steps)
                     .map(|t| episode.feet_contact(t).to_vec())
                     .collect()
             }),
@@ -300,8 +305,14 @@ mod tests {
         let mut episode = Episode::default();
         let actions = Feet::actions([&[true, false, true], &[false, false, true]]);
         rollout_actions(&mut Feet::new(u32::MAX), &actions, 0, &mut episode);
-        let t = Trace::new("feet", 0, &episode, vec![2.0 / 3.0, 1.0 / 3.0]);
-        let rows = vec![vec![1.0, 0.0], vec![0.0, 0.0], vec![1.0, 1.0]];
+        let t = Trace::new("feet", 0, &episode, vec![1.0 / 3.0, 0.0]);
+        // The reset state's row, then one after each step.
+        let rows = vec![
+            vec![0.0, 0.0],
+            vec![1.0, 0.0],
+            vec![0.0, 0.0],
+            vec![1.0, 1.0],
+        ];
         assert_eq!(t.feet_contact.as_ref(), Some(&rows));
         let json = serde_json::to_value(&t).unwrap();
         assert_eq!(json["feet_contact"], serde_json::json!(rows));

@@ -141,7 +141,8 @@ pub trait Environment: Send {
     }
     /// Bounds `(low, high)` of [`Environment::position`], for environments that have one:
     /// the nominal box of the `final_xy` descriptor, which the positions of some
-    /// environments can leave (see [`Environment::position_range`]).
+    /// environments can leave (see [`Environment::position_range`]) and the descriptor
+    /// clips them to, as QDax does.
     fn position_bounds(&self) -> Option<([f32; 2], [f32; 2])> {
         None
     }

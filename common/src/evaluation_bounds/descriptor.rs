@@ -119,10 +119,18 @@ impl DescriptorBounds {
                 dim: config.occupancy_centroids,
             },
             DescriptorKind::FinalXy => {
-                let (low, high) = env
-                    .position_range()
-                    .unwrap_or(([f32::NEG_INFINITY; 2], [f32::INFINITY; 2]));
-                boxed(low.into_iter().zip(high).collect(), false, false)
+                let unbounded = ([f32::NEG_INFINITY; 2], [f32::INFINITY; 2]);
+                let (low, high) = env.position_bounds().unwrap_or(unbounded);
+                let (r_low, r_high) = env.position_range().unwrap_or(unbounded);
+                // The descriptor clips a position of the range to the bounds: where the
+                // two overlap, the clipped value lies in both.
+                let pairs = (0..2)
+                    .map(|k| {
+                        let (l, h) = (low[k].max(r_low[k]), high[k].min(r_high[k]));
+                        if l <= h { (l, h) } else { (low[k], high[k]) }
+                    })
+                    .collect();
+                boxed(pairs, false, false)
             }
             DescriptorKind::LastStateAction => boxed(squashed_pairs, false, false),
             DescriptorKind::Snapshots => {

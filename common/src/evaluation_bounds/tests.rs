@@ -443,7 +443,7 @@ fn zero_negative_and_fractional_occupancy_is_rejected() {
 }
 
 #[test]
-fn final_xy_outside_the_position_range_is_rejected() {
+fn final_xy_outside_the_position_bounds_is_rejected() {
     let (bounds, e) = fixture(&point_maze(DescriptorKind::FinalXy, 1, false));
     let (err, msg) = forged(&bounds, &e, |e| e.descriptor[1] = 1.5);
     assert_eq!(
@@ -464,19 +464,42 @@ fn final_xy_outside_the_position_range_is_rejected() {
         matches!(err, InvalidEvaluation::DescriptorRange { high: 6.0, .. }),
         "{err:?}"
     );
-    // The ants' torso positions are not confined to the nominal box [-30, 30]², only to
-    // what Rapier's 400 m/s speed cap lets the torso reach: 5 steps of 0.05 s, 100 m.
+    // The ants' torso positions leave the nominal box [-30, 30]² (Rapier's 400 m/s speed
+    // cap lets the torso reach 100 m in 5 steps of 0.05 s), but the descriptor clips them
+    // to it, as QDax does: the box bounds the descriptor.
     let ant = env_spec("ant_omni", Some(5), DescriptorKind::FinalXy, 1, false);
     let (bounds, mut e) = fixture(&ant);
-    e.descriptor = vec![99.0, -99.0];
+    e.descriptor = vec![30.0, -30.0];
     bounds.check(&e).unwrap();
-    let (err, _) = forged(&bounds, &e, |e| e.descriptor[1] = -1e6);
-    match err {
-        InvalidEvaluation::DescriptorRange { index: 1, low, .. } => {
-            assert!((-100.01..-100.0).contains(&low), "{low}");
-        }
-        other => panic!("{other:?}"),
-    }
+    let (err, _) = forged(&bounds, &e, |e| e.descriptor[1] = -30.5);
+    assert!(
+        matches!(
+            err,
+            InvalidEvaluation::DescriptorRange {
+                index: 1,
+                low: -30.0,
+                high: 30.0,
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    // `ant_trap`'s box is [0, 30] × [-8, 8].
+    let trap = env_spec("ant_trap", Some(5), DescriptorKind::FinalXy, 1, false);
+    let (bounds, e) = fixture(&trap);
+    let (err, _) = forged(&bounds, &e, |e| e.descriptor[0] = -0.5);
+    assert!(
+        matches!(
+            err,
+            InvalidEvaluation::DescriptorRange {
+                index: 0,
+                low: 0.0,
+                high: 30.0,
+                ..
+            }
+        ),
+        "{err:?}"
+    );
     let (err, msg) = forged(&bounds, &e, |e| e.descriptor[0] = f32::INFINITY);
     assert!(
         matches!(err, InvalidEvaluation::DescriptorNotFinite { index: 0, .. }),

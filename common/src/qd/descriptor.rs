@@ -12,18 +12,34 @@
 //!   centroids ([`crate::distance::sinkhorn`]; `descriptor.sinkhorn_reg`, `sinkhorn_tol`,
 //!   `sinkhorn_max_iter`: 0.05 (our choice; POT has no default `reg`), and POT's
 //!   defaults 1e-9 and 1000).
-//! * [`DescriptorKind::FinalXy`]: the environment's position after the last step, averaged
-//!   over episodes.
+//! * [`DescriptorKind::FinalXy`]: QDax's final-xy descriptor: the environment's position
+//!   in the state the last action was taken in, `s_{|tau|-1}`
+//!   ([`Episode::last_step_position`], the reset position for a one-step episode; not the
+//!   position after the last step), clipped coordinate-wise to the nominal box
+//!   [`Environment::position_bounds`]; averaged over episodes. This is QDax v0.1.0's
+//!   timing and clipping: its transitions store the state descriptor of the state each
+//!   action was taken from, `get_final_xy_position` picks the one of the last valid
+//!   transition (the step that set `done`, at termination or at the length limit,
+//!   included), and `XYPositionWrapper` clips the position to the task's descriptor
+//!   bounds (QDax's PointMaze does not clip its descriptor, but its dynamics keep the
+//!   point inside them, so clipping changes nothing there).
 //! * [`DescriptorKind::LastStateAction`]: `(tanh(s_m), tanh(a_m))` of the last recorded step
 //!   `m`. Following the last-state descriptor `phi_ls(tau) = s_|tau|` of the thesis
 //!   (Definition 19, `tau = (s_i, a_i)`), `s_m` is the state in which the last action was
 //!   taken, not the observation that followed it. Averaged over episodes.
-//! * [`DescriptorKind::FeetContact`]: for each foot of the environment
-//!   ([`Environment::feet`]), the fraction of the recorded steps after which it touched
-//!   the ground ([`Episode::feet_contact()`]), in `[0, 1]^feet`: QDax's feet-contact
-//!   descriptor. The fraction of an episode is its contact sum over its steps divided by
-//!   its number of steps, in `f64`; averaged over episodes. Environments without feet
-//!   cannot have it.
+//! * [`DescriptorKind::FeetContact`]: QDax's feet-contact descriptor: for each foot of the
+//!   environment ([`Environment::feet`]), the fraction of the states `s_0, …, s_{|tau|-1}`
+//!   an action was taken in where it touched the ground ([`Episode::feet_contact()`]), in
+//!   `[0, 1]^feet`. As in QDax v0.1.0 (`get_feet_contact_proportion`, the mean of the
+//!   state descriptors of the valid transitions, each the contacts of the state its
+//!   action was taken from), the reset state `s_0` counts and the state after the last
+//!   step does not. The reset state's contacts are what the environment reports after a
+//!   reset: 0.0 for every foot of the Rapier robots (no solver step has run), as in
+//!   QDax, whose reset reads brax's contact impulses at the reset pose, which its
+//!   `default_qp` places with the lowest point at height 0 (no penetration, so no
+//!   impulse, up to rounding). The fraction of an episode is its contact sum over those
+//!   `|tau|` states divided by `|tau|`, in `f64`; averaged over episodes. Environments
+//!   without feet cannot have it.
 //! * [`DescriptorKind::Snapshots`]: `K` snapshots of the states (thesis Definition 19,
 //!   `phi_snapK(tau) = (s_floor((j |tau| + 1) / (K - 1)))_{j = 0..K-1}`), each squashed
 //!   with `tanh`, concatenated: `K · ds` values in `[-1, 1]`. The states are indexed
@@ -282,6 +298,16 @@ pub enum DescriptorError {
         /// Feet of the episode.
         got: usize,
     },
+    /// An episode does not record one row of foot contacts per state, `len() + 1`.
+    #[error("episode records {got} foot-contact values, expected {expected} rows of {feet} feet")]
+    FeetContactRows {
+        /// Expected rows, the episode's length plus one.
+        expected: usize,
+        /// Feet per row.
+        feet: usize,
+        /// Values recorded.
+        got: usize,
+    },
     /// No episode was added before finishing.
     #[error("no episode was added")]
     NoEpisodes,
@@ -500,6 +526,8 @@ pub struct DescriptorAccumulator {
     action_dim: usize,
     /// Feet whose contacts episodes must record; 0 unless the kind is `FeetContact`.
     feet: usize,
+    /// The box `final_xy` clips positions to, [`Environment::position_bounds`].
+    position_bounds: Option<([f32; 2], [f32; 2])>,
     episodes: u32,
     state: State,
 }
@@ -564,6 +592,7 @@ impl DescriptorAccumulator {
             } else {
                 0
             },
+            position_bounds: env.position_bounds(),
             episodes: 0,
             state,
         })
@@ -610,6 +639,15 @@ impl DescriptorAccumulator {
         if episode.is_empty() {
             return Err(DescriptorError::EmptyEpisode);
         }
+        if self.kind == DescriptorKind::FeetContact
+            && episode.feet_contact.len() != (episode.len() + 1) * self.feet
+        {
+            return Err(DescriptorError::FeetContactRows {
+                expected: episode.len() + 1,
+                feet: self.feet,
+                got: episode.feet_contact.len(),
+            });
+        }
         let od = self.obs_dim;
         match &mut self.state {
             State::Occupancy {
@@ -626,24 +664,26 @@ impl DescriptorAccumulator {
             }
             State::Mean { sums } => match self.kind {
                 DescriptorKind::FinalXy => {
-                    let xy = episode
-                        .final_position
-                        .ok_or(DescriptorError::NoPosition { env: self.env })?;
-                    for (s, &v) in sums.iter_mut().zip(&xy) {
-                        *s += f64::from(v);
+                    let no_position = DescriptorError::NoPosition { env: self.env };
+                    let xy = episode.last_step_position.ok_or(no_position.clone())?;
+                    let (low, high) = self.position_bounds.ok_or(no_position)?;
+                    for (k, s) in sums.iter_mut().enumerate() {
+                        // Like `jnp.clip`, a NaN position stays NaN.
+                        *s += f64::from(xy[k].clamp(low[k], high[k]));
                     }
                 }
                 DescriptorKind::FeetContact => {
-                    let steps = episode.len() as f64;
+                    // The states s_0..s_{len-1}: the row after the last step is left out.
+                    let steps = episode.len();
+                    let rows = &episode.feet_contact[..steps * self.feet];
                     for (foot, s) in sums.iter_mut().enumerate() {
-                        let touched: f64 = episode
-                            .feet_contact
+                        let touched: f64 = rows
                             .iter()
                             .skip(foot)
                             .step_by(self.feet)
                             .map(|&c| f64::from(c))
                             .sum();
-                        *s += touched / steps;
+                        *s += touched / steps as f64;
                     }
                 }
                 DescriptorKind::Snapshots => {

@@ -268,6 +268,7 @@ mod tests {
             feet_contact: Vec::new(),
             final_observation: (0..obs_dim).map(|i| 100.0 + i as f32).collect(),
             final_position: None,
+            last_step_position: None,
             reached_goal: None,
         }
     }

@@ -107,6 +107,7 @@ mod tests {
             feet_contact: Vec::new(),
             final_observation: v(obs_dim, 1e3),
             final_position: None,
+            last_step_position: None,
             reached_goal: None,
         }
     }

@@ -3,7 +3,7 @@
 use super::*;
 use crate::env::{EnvConfig, make};
 use crate::rollout::rollout_actions;
-use crate::rollout::tests::Feet;
+use crate::rollout::tests::{Feet, Walk};
 use proptest::prelude::{any, prop_assert, prop_assert_eq, proptest};
 
 fn random_centroids(k: usize, dim: usize, seed: u64) -> Centroids {
@@ -68,6 +68,7 @@ fn episode_from(obs_dim: usize, action_dim: usize, values: &[f32], steps: usize)
     }
     ep.final_observation = vec![0.0; obs_dim];
     ep.final_position = Some([values[0], values[1 % values.len()]]);
+    ep.last_step_position = ep.final_position;
     ep
 }
 
@@ -279,7 +280,7 @@ fn final_xy_and_last_state_action_average_over_episodes() {
     let env = make(&EnvConfig::default()).unwrap();
     let a = episode_from(2, 2, &[0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8], 2);
     let mut b = episode_from(2, 2, &[-0.5, 0.1, 0.0, 1.0], 1);
-    b.final_position = Some([0.3, -0.2]);
+    b.last_step_position = Some([0.3, -0.2]);
     let xy = DescriptorConfig {
         kind: DescriptorKind::FinalXy,
         ..Default::default()
@@ -317,16 +318,17 @@ fn feet_config() -> DescriptorConfig {
     }
 }
 
-/// The episode of [`Feet`] whose foot `i` has the contacts `contacts[i]`.
+/// The episode of [`Feet`] whose foot `i` has the contacts `contacts[i]` after the steps
+/// (none after the reset).
 fn feet_episode(contacts: [&[bool]; 2]) -> Episode {
+    feet_episode_in(&mut Feet::new(u32::MAX), contacts)
+}
+
+/// The episode of `env` whose foot `i` has the contacts `contacts[i]` after the steps.
+fn feet_episode_in(env: &mut Feet, contacts: [&[bool]; 2]) -> Episode {
     let mut ep = Episode::default();
-    rollout_actions(
-        &mut Feet::new(u32::MAX),
-        &Feet::actions(contacts),
-        0,
-        &mut ep,
-    );
-    assert_eq!(ep.len(), contacts[0].len());
+    rollout_actions(env, &Feet::actions(contacts), 0, &mut ep);
+    assert_eq!(ep.len(), contacts[0].len().min(env.done_at as usize));
     ep
 }
 
@@ -391,7 +393,22 @@ fn feet_contact_needs_feet() {
         Err(DescriptorError::EpisodeFeet { feet: 2, got: 0 })
     );
     footless.feet = 2;
+    // One step needs two rows: the reset state's and the one after the step.
     footless.feet_contact = vec![1.0, 0.0];
+    let err = acc.add_episode(&footless).unwrap_err();
+    assert_eq!(
+        err,
+        DescriptorError::FeetContactRows {
+            expected: 2,
+            feet: 2,
+            got: 2
+        }
+    );
+    assert_eq!(
+        err.to_string(),
+        "episode records 2 foot-contact values, expected 2 rows of 2 feet"
+    );
+    footless.feet_contact = vec![1.0, 0.0, 0.0, 1.0];
     acc.add_episode(&footless).unwrap();
     let mut out = Vec::new();
     acc.finish(0, &mut out).unwrap();
@@ -399,38 +416,145 @@ fn feet_contact_needs_feet() {
 }
 
 #[test]
-fn feet_contact_is_the_fraction_of_steps_each_foot_touched() {
+fn feet_contact_is_the_fraction_of_states_acted_in_where_each_foot_touched() {
+    // QDax's timing: the states s_0 (the reset's) to s_{len-1}, each the state an action
+    // was taken in; the contacts after the last step do not count.
     let (f, t) = (false, true);
     let env = Feet::new(u32::MAX);
     let mut acc = DescriptorAccumulator::new(&feet_config(), &env, None).unwrap();
     assert_eq!(acc.dim(), 2);
     let mut out = Vec::new();
+    // States: foot 0 [0 (reset), 1, 0, 1], foot 1 [0, 0, 0, 1]; after the last step
+    // (1, 0), left out.
     acc.add_episode(&feet_episode([&[t, f, t, t], &[f, f, t, f]]))
         .unwrap();
     acc.finish(0, &mut out).unwrap();
-    assert_eq!(out, [0.75, 0.25]);
+    assert_eq!(out, [0.5, 0.25]);
     acc.reset();
+    // Foot 0 [0, 1, 1], foot 1 [0, 0, 0].
     acc.add_episode(&feet_episode([&[t, t, t], &[f, f, f]]))
+        .unwrap();
+    acc.finish(0, &mut out).unwrap();
+    assert_eq!(out, [(2.0f64 / 3.0) as f32, 0.0]);
+    acc.reset();
+    // A one-step episode is described by its reset state alone.
+    acc.add_episode(&feet_episode([&[t], &[t]])).unwrap();
+    acc.finish(0, &mut out).unwrap();
+    assert_eq!(out, [0.0, 0.0]);
+    acc.reset();
+    // The reset state's contacts count as the environment reports them.
+    let mut grounded = Feet::new(u32::MAX);
+    grounded.reset_contact = [1.0, 0.0];
+    acc.add_episode(&feet_episode_in(&mut grounded, [&[t], &[t]]))
         .unwrap();
     acc.finish(0, &mut out).unwrap();
     assert_eq!(out, [1.0, 0.0]);
     acc.reset();
+    // Foot 0 [1, 0, 0], foot 1 [0, 1, 1].
+    acc.add_episode(&feet_episode_in(&mut grounded, [&[f, f, t], &[t, t, f]]))
+        .unwrap();
+    acc.finish(0, &mut out).unwrap();
+    assert_eq!(out, [(1.0f64 / 3.0) as f32, (2.0f64 / 3.0) as f32]);
+    acc.reset();
+    // Ended by termination at step 2 (of 4 actions): the states s_0 and s_1; the
+    // terminating step counts as a step, its successor state does not.
+    let mut ends = Feet::new(2);
+    ends.reset_contact = [0.0, 1.0];
+    let ep = feet_episode_in(&mut ends, [&[t, t, f, f], &[f, t, t, t]]);
+    assert_eq!(ep.dones, [false, true]);
+    acc.add_episode(&ep).unwrap();
+    acc.finish(0, &mut out).unwrap();
+    assert_eq!(out, [0.5, 0.5]);
+    acc.reset();
+    // Foot 0 [0, 1, 0], foot 1 [0, 0, 1].
     let a = feet_episode([&[t, f, t], &[f, t, f]]);
     acc.add_episode(&a).unwrap();
     acc.finish(0, &mut out).unwrap();
-    assert_eq!(out, [(2.0f64 / 3.0) as f32, (1.0f64 / 3.0) as f32]);
+    assert_eq!(out, [(1.0f64 / 3.0) as f32, (1.0f64 / 3.0) as f32]);
 
     // Several episodes: the mean of the per-episode fractions (not of the pooled
-    // steps), in f64.
+    // steps), in f64. Foot 0 [0, 1, 0, 0, 0, 0, 0], foot 1 [0, 1, 1, 1, 1, 1, 1].
     let b = feet_episode([&[t, f, f, f, f, f, f], &[t, t, t, t, t, t, f]]);
     acc.add_episode(&b).unwrap();
     acc.finish(0, &mut out).unwrap();
     let mean = |p: f64, q: f64| ((p + q) / 2.0) as f32;
     assert_eq!(
         out,
-        [mean(2.0 / 3.0, 1.0 / 7.0), mean(1.0 / 3.0, 6.0 / 7.0)]
+        [mean(1.0 / 3.0, 1.0 / 7.0), mean(1.0 / 3.0, 6.0 / 7.0)]
     );
-    assert_ne!(out[0], (3.0f64 / 10.0) as f32);
+    assert_ne!(out[0], (2.0f64 / 10.0) as f32);
+}
+
+fn final_xy_config() -> DescriptorConfig {
+    DescriptorConfig {
+        kind: DescriptorKind::FinalXy,
+        ..Default::default()
+    }
+}
+
+/// The final-xy descriptor of one episode of `env` replaying `actions`.
+fn final_xy_of(env: &mut Walk, actions: &[f32]) -> Vec<f32> {
+    let mut acc = DescriptorAccumulator::new(&final_xy_config(), env, None).unwrap();
+    let mut ep = Episode::default();
+    rollout_actions(env, actions, 0, &mut ep);
+    acc.add_episode(&ep).unwrap();
+    let mut out = Vec::new();
+    acc.finish(0, &mut out).unwrap();
+    out
+}
+
+#[test]
+fn final_xy_is_the_clipped_position_before_the_last_step() {
+    // QDax's timing and clipping. [`Walk`] starts at (0.5, 0) with bounds [0, 1] × [-1, 1].
+    let mut walk = Walk::new(f32::INFINITY);
+    // Positions s_0 = (0.5, 0), s_1 = (0.75, 0.5), after the last step (1.75, -1.5):
+    // s_1 is the one.
+    assert_eq!(final_xy_of(&mut walk, &[0.25, 0.5, 1.0, -2.0]), [0.75, 0.5]);
+    // A one-step episode: the reset position.
+    assert_eq!(final_xy_of(&mut walk, &[3.0, 3.0]), [0.5, 0.0]);
+    // Outside the bounds: clipped coordinate-wise. s_2 = (1.5, -1.25) -> (1, -1).
+    let out = final_xy_of(&mut walk, &[0.5, -0.5, 0.5, -0.75, -5.0, 5.0]);
+    assert_eq!(out, [1.0, -1.0]);
+    // s_1 = (-1.5, 2) -> (0, 1).
+    assert_eq!(final_xy_of(&mut walk, &[-2.0, 2.0, 0.0, 0.0]), [0.0, 1.0]);
+    // Ended by the length limit (10 steps): s_9 = (0.5 + 9 × 0.05, 9 × -0.05).
+    let ten: Vec<f32> = [0.05f32, -0.05].repeat(12);
+    let mut ep = Episode::default();
+    rollout_actions(&mut walk, &ten, 0, &mut ep);
+    assert_eq!(ep.len(), 10);
+    let s9 = ep.observation(9).to_vec();
+    assert_eq!(final_xy_of(&mut walk, &ten), s9);
+    assert!(
+        (s9[0] - 0.95).abs() < 1e-6 && (s9[1] + 0.45).abs() < 1e-6,
+        "{s9:?}"
+    );
+    // Ended by termination (x beyond 1 at step 3 of 4): the position the terminating
+    // step was taken from, s_2 = (0.9, 0.2), not the one it reached, (1.3, 0.3).
+    let mut done = Walk::new(1.0);
+    let actions = [0.2, 0.1, 0.2, 0.1, 0.4, 0.1, 0.0, 0.0];
+    rollout_actions(&mut done, &actions, 0, &mut ep);
+    assert_eq!(ep.dones, [false, false, true]);
+    let out = final_xy_of(&mut done, &actions);
+    assert_eq!(out, ep.observation(2));
+    assert!(
+        (out[0] - 0.9).abs() < 1e-6 && (out[1] - 0.2).abs() < 1e-6,
+        "{out:?}"
+    );
+    // Several episodes: the mean of the clipped positions.
+    let mut acc = DescriptorAccumulator::new(&final_xy_config(), &walk, None).unwrap();
+    for actions in [[-2.0, 2.0, 0.0, 0.0], [0.25, 0.5, 0.0, 0.0]] {
+        rollout_actions(&mut walk, &actions, 0, &mut ep);
+        acc.add_episode(&ep).unwrap();
+    }
+    let mut out = Vec::new();
+    acc.finish(0, &mut out).unwrap();
+    assert_eq!(out, [0.375, 0.75]);
+    // An episode without the position before its last step cannot be described.
+    ep.last_step_position = None;
+    assert_eq!(
+        acc.add_episode(&ep),
+        Err(DescriptorError::NoPosition { env: "walk" })
+    );
 }
 
 /// PointMaze and two episodes of a random 2-8-2 policy (genome from `genome_seed`) from
@@ -595,7 +719,8 @@ proptest! {
             let (a, b): (Vec<bool>, Vec<bool>) = episode.iter().copied().unzip();
             acc.add_episode(&feet_episode([&a, &b])).unwrap();
             for (s, foot) in sums.iter_mut().zip([&a, &b]) {
-                let n = foot.iter().filter(|&&c| c).count();
+                // The reset state (no contact) and the states after all but the last step.
+                let n = foot[..foot.len() - 1].iter().filter(|&&c| c).count();
                 *s += n as f64 / foot.len() as f64;
             }
         }
