@@ -5,6 +5,7 @@
 
 use elites_common::descriptor::{DescriptorConfig, DescriptorKind};
 use elites_common::emitter::IsoLineConfig;
+use elites_common::env::cart_pole::{self, PoleMassLength};
 use elites_common::env::{self, EnvConfig};
 use elites_common::evaluation::EvaluationSpec;
 use elites_common::lease::LeaseConfig;
@@ -262,7 +263,32 @@ impl RunConfig {
     }
 
     /// Parses, overrides and validates config text; `origin` names it in errors.
+    ///
+    /// For a new run: keys left out take their defaults (`env.pole_mass_length` of a
+    /// `cart_pole` config `fixed`). A run's stored config is read with
+    /// [`RunConfig::parse_stored`].
     pub fn parse(text: &str, origin: &str, overrides: &[String]) -> Result<Self, ConfigError> {
+        Self::parse_as(text, origin, overrides, ConfigSource::New)
+    }
+
+    /// [`RunConfig::parse`] for the resolved configuration stored with a run, which
+    /// builds before `env.pole_mass_length` stored without it: a stored `cart_pole`
+    /// config without the key resolves to `follows_length`, what those builds computed
+    /// (see [`resolve_pole_mass_length`]).
+    pub fn parse_stored(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Self, ConfigError> {
+        Self::parse_as(text, origin, overrides, ConfigSource::Stored)
+    }
+
+    fn parse_as(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+        source: ConfigSource,
+    ) -> Result<Self, ConfigError> {
         let mut table: toml::Table =
             text.parse()
                 .map_err(|e: toml::de::Error| ConfigError::Syntax {
@@ -287,6 +313,7 @@ impl RunConfig {
         if !samples_given && config.descriptor.kind == DescriptorKind::OccupancySinkhorn {
             config.archive.cvt_samples = SINKHORN_CVT_SAMPLES;
         }
+        resolve_pole_mass_length(&mut config.env, source);
         config.validate()?;
         Ok(config)
     }
@@ -432,12 +459,36 @@ impl RunConfig {
     /// What a worker needs to evaluate genomes of this run.
     pub fn evaluation_spec(&self) -> EvaluationSpec {
         EvaluationSpec {
-            env: self.env.clone(),
+            env: self.env.for_spec(),
             policy: self.policy.clone(),
             descriptor: self.descriptor.clone(),
             episodes: self.evaluation.episodes,
             transitions: self.pga.enabled,
         }
+    }
+}
+
+/// Where configuration text comes from, which decides what a key it leaves out means.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ConfigSource {
+    /// A configuration for a new run (a file, `--set` overrides).
+    New,
+    /// The resolved configuration stored with a run, possibly by an earlier build.
+    Stored,
+}
+
+/// Fills in `env.pole_mass_length` of a `cart_pole` config that leaves it out: `fixed`
+/// (Gymnasium after `env.unwrapped.length = l`) for a new run, `follows_length` for a
+/// stored config. Runs store their resolved config, which holds the key since it exists,
+/// so a stored `cart_pole` config without it was stored by an earlier build, which
+/// computed `polemass_length = masspole * pole_half_length`. A value given is kept; other
+/// environments are left alone (the key is refused for them).
+pub fn resolve_pole_mass_length(env: &mut EnvConfig, source: ConfigSource) {
+    if env.name == cart_pole::NAME && env.pole_mass_length.is_none() {
+        env.pole_mass_length = Some(match source {
+            ConfigSource::New => PoleMassLength::Fixed,
+            ConfigSource::Stored => PoleMassLength::FollowsLength,
+        });
     }
 }
 

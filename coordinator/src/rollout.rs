@@ -356,7 +356,7 @@ fn replay_elite(request: &Request, stored: StoredElite) -> anyhow::Result<Episod
     let StoredElite { db, run, elite } = stored;
     let run_id = run.summary.run_id.clone();
     let origin = format!("config stored with run {run_id}");
-    let run_config = RunConfig::parse(&run.config_toml, &origin, &[])?;
+    let run_config = RunConfig::parse_stored(&run.config_toml, &origin, &[])?;
     let run_occupancy = run
         .occupancy_centroids
         .map(|b| Centroids::new(b.dim, b.data))
@@ -377,7 +377,7 @@ fn replay_elite(request: &Request, stored: StoredElite) -> anyhow::Result<Episod
     }
     let config = match &request.config {
         Some(path) => RunConfig::load(path, &request.overrides)?,
-        None => RunConfig::parse(&run.config_toml, &origin, &request.overrides)?,
+        None => RunConfig::parse_stored(&run.config_toml, &origin, &request.overrides)?,
     };
     // The run's centroids define its occupancy descriptor; other shapes are computed.
     let fits = |c: &Centroids| {

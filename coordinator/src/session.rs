@@ -411,7 +411,7 @@ fn tell_memory(config: &RunConfig, events: Events<'_>) {
 async fn resume(store: &Store, run: &str, events: Events<'_>) -> Result<Driver, SessionError> {
     let stored = store.load_run(run).await?;
     let summary = stored.summary.clone();
-    let config = RunConfig::parse(
+    let config = RunConfig::parse_stored(
         &stored.config_toml,
         &format!("config stored with run {run}"),
         &[],

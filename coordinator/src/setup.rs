@@ -240,3 +240,83 @@ pub fn prepare_resume(config: RunConfig, stored: StoredRun) -> Result<PreparedRu
     }
     Ok(prepared)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::storage::{NewRun, Store};
+    use elites_common::env::cart_pole::PoleMassLength;
+
+    const CART_POLE: &str = "seed = 3\ngenerations = 5\n[env]\nname = \"cart_pole\"\n\
+        pole_half_length = 1.25\n[descriptor]\nkind = \"occupancy_l1\"\n\
+        occupancy_centroids = 8\noccupancy_cvt_samples = 64\n[archive]\ncells = 10\n\
+        cvt_samples = 100\n";
+
+    /// A `cart_pole` run stored by a build before `env.pole_mass_length` (its config
+    /// without the key, its spec hashed without it) resumes with `follows_length`, what
+    /// that build computed; a new run stores `fixed` and resumes with it.
+    #[tokio::test]
+    async fn cart_pole_runs_of_earlier_builds_resume_as_follows_length() {
+        let fresh = RunConfig::parse(CART_POLE, "t", &[]).unwrap();
+        assert_eq!(fresh.env.pole_mass_length, Some(PoleMassLength::Fixed));
+        // What an earlier build created: the same config, no key anywhere.
+        let mut legacy = fresh.clone();
+        legacy.env.pole_mass_length = None;
+        let legacy_toml = legacy.to_toml().unwrap();
+        assert!(!legacy_toml.contains("pole_mass_length"), "{legacy_toml}");
+        let old = prepare_new(legacy, &mut |_, _| {}).unwrap();
+        assert!(!old.spec.spec_json.contains("pole_mass_length"));
+        let new = prepare_new(fresh.clone(), &mut |_, _| {}).unwrap();
+        assert!(new.spec.spec_json.contains(r#""pole_mass_length":"fixed""#));
+        assert_ne!(new.spec.hash, old.spec.hash);
+
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(&dir.path().join("runs.sqlite")).await.unwrap();
+        for (run, config_toml, prepared) in [
+            ("rold", legacy_toml, &old),
+            ("rnew", fresh.to_toml().unwrap(), &new),
+        ] {
+            store
+                .create_run(&NewRun {
+                    run_id: run.into(),
+                    config_toml,
+                    seed: 3,
+                    generations_total: 5,
+                    spec_hash: prepared.spec.hash.clone(),
+                    created_at_ms: 1,
+                    archive_centroids: prepared.archive_blob(),
+                    occupancy_centroids: prepared.occupancy_blob(),
+                })
+                .await
+                .unwrap();
+        }
+
+        let stored = store.load_run("rold").await.unwrap();
+        let config = RunConfig::parse_stored(&stored.config_toml, "stored", &[]).unwrap();
+        assert_eq!(
+            config.env.pole_mass_length,
+            Some(PoleMassLength::FollowsLength)
+        );
+        let resumed = prepare_resume(config, stored).unwrap();
+        assert_eq!(resumed.spec.hash, old.spec.hash);
+        assert_eq!(resumed.spec.spec_json, old.spec.spec_json);
+        // Read as a new config, the old run would evaluate differently, which the spec
+        // hash refuses.
+        let stored = store.load_run("rold").await.unwrap();
+        let as_new = RunConfig::parse(&stored.config_toml, "stored", &[]).unwrap();
+        let err = prepare_resume(as_new, stored).err().unwrap();
+        assert!(matches!(err, SetupError::Mismatch(_)), "{err}");
+
+        let stored = store.load_run("rnew").await.unwrap();
+        assert!(
+            stored.config_toml.contains("pole_mass_length = \"fixed\""),
+            "{}",
+            stored.config_toml
+        );
+        let config = RunConfig::parse_stored(&stored.config_toml, "stored", &[]).unwrap();
+        assert_eq!(config, fresh);
+        let resumed = prepare_resume(config, stored).unwrap();
+        assert_eq!(resumed.spec.hash, new.spec.hash);
+        store.close().await;
+    }
+}

@@ -35,7 +35,7 @@ pub fn descriptor_name(config: &RunConfig) -> String {
 
 /// The status recorded in the database; `now_ms` decides whether a `running` run is stale.
 pub fn report_from_summary(summary: &RunSummary, now_ms: i64) -> StatusReport {
-    let config = RunConfig::parse(&summary.config_toml, "stored config", &[]).ok();
+    let config = RunConfig::parse_stored(&summary.config_toml, "stored config", &[]).ok();
     let state = match summary.state {
         RunState::Running if now_ms - summary.heartbeat_at_ms > STALE_AFTER_MS => {
             RunState::Interrupted

@@ -9,8 +9,9 @@
 //!   force `+10` N), anything else (`<= 0`, NaN) pushes left (action 0, force `-10` N).
 //!   [`CartPole::push`] takes the discrete action directly.
 //! * Dynamics: one explicit Euler step of `tau = 0.02` s with `masscart = 1.0`,
-//!   `masspole = 0.1`, `total_mass = masspole + masscart`, `polemass_length = masspole *
-//!   length`, exactly in Gymnasium's order:
+//!   `masspole = 0.1`, `total_mass = masspole + masscart`, `polemass_length = 0.05`
+//!   (`masspole` times the default `length`; see [`PoleMassLength`] for other lengths),
+//!   exactly in Gymnasium's order:
 //!   `temp = (force + polemass_length * (theta_dot * theta_dot) * sin) / total_mass`,
 //!   `thetaacc = (gravity * sin - cos * temp) / (length * (4.0 / 3.0 - masspole * (cos * cos)
 //!   / total_mass))`, `xacc = temp - polemass_length * thetaacc * cos / total_mass`, then
@@ -29,15 +30,31 @@
 //!
 //! # Physics parameters
 //!
-//! `gravity` (m/s², default 9.8) and `pole_half_length` (m, default 0.5) can be set
-//! ([`Physics`], `env.gravity` and `env.pole_half_length` of a run config).
+//! `gravity` (m/s², default 9.8), `pole_half_length` (m, default 0.5) and the
+//! `pole_mass_length` reading can be set ([`Physics`]; `env.gravity`,
+//! `env.pole_half_length` and `env.pole_mass_length` of a run config).
 //! `pole_half_length` is Gymnasium's `length` attribute, which is **half** the pole's
-//! length (the default pole is 1 m long); setting it also sets
-//! `polemass_length = masspole * pole_half_length`. The modified CartPole of the thesis
-//! (Definition 24, a grid `g_i = 5i - 2.5`, `l_j = 0.5j - 0.25`) is reproduced, as in the
-//! reference data and as assigning `env.unwrapped.length = l_j` in Gymnasium does, with
-//! `gravity = g_i` and `pole_half_length = l_j` (a pole `2 l_j` long). Masses, force,
-//! `tau` and the termination thresholds are fixed.
+//! length (the default pole is 1 m long). Gymnasium computes `polemass_length = masspole *
+//! length` once, in `__init__`; what it is for another length depends on how the length was
+//! changed, hence [`PoleMassLength`]:
+//!
+//! * [`PoleMassLength::Fixed`] (the default of a run config): `polemass_length` stays
+//!   `0.1 * 0.5 = 0.05` whatever `pole_half_length` is, as assigning
+//!   `env.unwrapped.length = l` after `gymnasium.make` leaves it. Only the `length` factor
+//!   of `thetaacc`'s denominator sees the new length.
+//! * [`PoleMassLength::FollowsLength`]: `polemass_length = masspole * pole_half_length`, as
+//!   if the pole were built with that length (and what runs of earlier builds, which had no
+//!   choice, computed).
+//!
+//! Both agree at the default length. The modified CartPole of the thesis (Definition 24, a
+//! grid `g_i = 5i - 2.5`, `l_j = 0.5j - 0.25`) sets `gravity = g_i` and
+//! `pole_half_length = l_j` (a pole `2 l_j` long); the thesis does not say how
+//! `polemass_length` was treated, and assigning Gymnasium's attributes, the likely way, is
+//! the `Fixed` reading. Both readings are checked against Gymnasium
+//! (`common/tests/cart_pole_gymnasium.rs`: `tests/fixtures/cartpole.json` also assigns
+//! `polemass_length = masspole * l`, `tests/fixtures/cartpole_fixed.json`, made by
+//! `scripts/cartpole_fixed_fixture.py`, does not). Masses, force, `tau` and the
+//! termination thresholds are fixed.
 //!
 //! # sin and cos
 //!
@@ -46,14 +63,16 @@
 //! (glibc on Linux), which Rust's `f64::sin`/`f64::cos` also call: with them every
 //! reference state is reproduced bit for bit on Linux, but results would differ between
 //! platforms. `libm` and glibc differ in the last bit for about 1.2% of `sin` and 0.4% of
-//! `cos` arguments with `|theta| < 0.25`; on the 41 reference episodes (random actions,
-//! 500-step controller episodes, modified gravity and pole length;
-//! `common/tests/cart_pole_gymnasium.rs`) this leaves 39 episodes bit-exact and two
+//! `cos` arguments with `|theta| < 0.25`; on the 41 reference episodes of
+//! `cartpole.json` (random actions, 500-step controller episodes, modified gravity and pole
+//! length; `common/tests/cart_pole_gymnasium.rs`) this leaves 39 episodes bit-exact and two
 //! random-action episodes with modified physics at most 1.2e-16 from Gymnasium's states,
 //! with the same termination and truncation steps everywhere: well inside the required
-//! absolute `1e-12`.
+//! absolute `1e-12`. On the 24 episodes of `cartpole_fixed.json` (modified lengths, `Fixed`),
+//! 2528 of 2534 states are bit-exact and the others at most 4.5e-16 from Gymnasium's.
 
 use rand::Rng;
+use serde::{Deserialize, Serialize};
 
 use super::{EnvError, Environment, Interface, ParameterProblem, Step};
 use crate::kernels::rounding;
@@ -121,6 +140,38 @@ impl Push {
     }
 }
 
+/// What Gymnasium's `polemass_length` is when the pole's length is not the default
+/// (`env.pole_mass_length`: `"fixed"` or `"follows_length"`; see the module
+/// documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PoleMassLength {
+    /// `polemass_length = masspole * 0.5 = 0.05` whatever the length, as after assigning
+    /// `env.unwrapped.length` in Gymnasium.
+    #[default]
+    Fixed,
+    /// `polemass_length = masspole * pole_half_length` (the reading of earlier builds).
+    FollowsLength,
+}
+
+impl PoleMassLength {
+    /// The config value: `"fixed"` or `"follows_length"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Fixed => "fixed",
+            Self::FollowsLength => "follows_length",
+        }
+    }
+
+    /// Gymnasium's `polemass_length` for a pole of half length `pole_half_length`.
+    pub fn polemass_length(self, pole_half_length: f64) -> f64 {
+        match self {
+            Self::Fixed => MASSPOLE * DEFAULT_POLE_HALF_LENGTH,
+            Self::FollowsLength => MASSPOLE * pole_half_length,
+        }
+    }
+}
+
 /// The adjustable physical parameters (see the module documentation).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Physics {
@@ -128,6 +179,8 @@ pub struct Physics {
     pub gravity: f64,
     /// Half the pole's length, m (Gymnasium's `length`).
     pub pole_half_length: f64,
+    /// How `polemass_length` follows `pole_half_length`.
+    pub pole_mass_length: PoleMassLength,
 }
 
 impl Default for Physics {
@@ -135,6 +188,7 @@ impl Default for Physics {
         Self {
             gravity: DEFAULT_GRAVITY,
             pole_half_length: DEFAULT_POLE_HALF_LENGTH,
+            pole_mass_length: PoleMassLength::Fixed,
         }
     }
 }
@@ -174,6 +228,7 @@ pub struct CartPole {
     episode_length: u32,
     gravity: f64,
     length: f64,
+    pole_mass_length: PoleMassLength,
     polemass_length: f64,
     state: [f64; 4],
     /// Steps since the last reset or [`CartPole::set_state`].
@@ -190,7 +245,10 @@ impl CartPole {
             episode_length,
             gravity: physics.gravity,
             length: physics.pole_half_length,
-            polemass_length: MASSPOLE * physics.pole_half_length,
+            pole_mass_length: physics.pole_mass_length,
+            polemass_length: physics
+                .pole_mass_length
+                .polemass_length(physics.pole_half_length),
             state: [0.0; 4],
             elapsed: 0,
             terminated: false,
@@ -202,6 +260,7 @@ impl CartPole {
         Physics {
             gravity: self.gravity,
             pole_half_length: self.length,
+            pole_mass_length: self.pole_mass_length,
         }
     }
 
@@ -355,15 +414,71 @@ mod tests {
         assert_eq!(THETA_THRESHOLD_RADIANS, 0.20943951023931953);
         assert_eq!(TOTAL_MASS, 1.1);
         assert_eq!(cart().polemass_length, 0.05);
-        let long = CartPole::new(
-            500,
-            Physics {
-                gravity: 7.5,
-                pole_half_length: 0.75,
-            },
-        )
-        .unwrap();
-        assert_eq!(long.polemass_length, 0.07500000000000001);
+        let long = |pole_mass_length| {
+            CartPole::new(
+                500,
+                Physics {
+                    gravity: 7.5,
+                    pole_half_length: 0.75,
+                    pole_mass_length,
+                },
+            )
+            .unwrap()
+        };
+        assert_eq!(
+            long(PoleMassLength::FollowsLength).polemass_length,
+            0.07500000000000001
+        );
+        // Gymnasium's value after `env.unwrapped.length = 0.75`.
+        let fixed = long(PoleMassLength::Fixed);
+        assert_eq!(fixed.polemass_length, 0.05);
+        assert_eq!(fixed.length, 0.75);
+        assert_eq!(fixed.physics().pole_mass_length, PoleMassLength::Fixed);
+    }
+
+    #[test]
+    fn pole_mass_length_readings() {
+        assert_eq!(Physics::default().pole_mass_length, PoleMassLength::Fixed);
+        assert_eq!(PoleMassLength::default(), PoleMassLength::Fixed);
+        for (reading, name) in [
+            (PoleMassLength::Fixed, "fixed"),
+            (PoleMassLength::FollowsLength, "follows_length"),
+        ] {
+            assert_eq!(reading.as_str(), name);
+            let json = serde_json::to_string(&reading).unwrap();
+            assert_eq!(json, format!("\"{name}\""));
+            assert_eq!(
+                serde_json::from_str::<PoleMassLength>(&json).unwrap(),
+                reading
+            );
+            // The readings agree at the default length, bit for bit.
+            assert_eq!(reading.polemass_length(DEFAULT_POLE_HALF_LENGTH), 0.05);
+        }
+        for l in [0.25, 0.75, 1.25, 9.75] {
+            assert_eq!(PoleMassLength::Fixed.polemass_length(l), 0.05);
+            assert_eq!(PoleMassLength::FollowsLength.polemass_length(l), 0.1 * l);
+        }
+        let err = serde_json::from_str::<PoleMassLength>("\"follows\"")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("`fixed`") && err.contains("`follows_length`"),
+            "{err}"
+        );
+        // A longer pole with a fixed polemass_length falls differently.
+        let mut states = Vec::new();
+        for reading in [PoleMassLength::Fixed, PoleMassLength::FollowsLength] {
+            let physics = Physics {
+                pole_half_length: 1.25,
+                pole_mass_length: reading,
+                ..Physics::default()
+            };
+            let mut env = CartPole::new(500, physics).unwrap();
+            env.set_state([0.0, 0.0, 0.1, 0.5]);
+            env.push(Push::Right);
+            states.push(env.state());
+        }
+        assert_ne!(states[0], states[1]);
     }
 
     #[test]
@@ -410,6 +525,7 @@ mod tests {
             let physics = Physics {
                 gravity,
                 pole_half_length,
+                ..Physics::default()
             };
             let err = CartPole::new(500, physics).unwrap_err();
             assert_eq!(err.parameter_key(), Some(key));

@@ -198,6 +198,14 @@ pub struct EnvConfig {
     /// a pole 1 m long).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pole_half_length: Option<f64>,
+    /// What Gymnasium's `polemass_length` is for a pole of another length (`cart_pole`
+    /// only; see [`cart_pole::PoleMassLength`]). Unlike the other parameters, `None` is
+    /// not the run configuration's default (`fixed`, which the coordinator writes into
+    /// every `cart_pole` config it resolves) but the reading of the builds before the key
+    /// existed, `follows_length`: a spec without the key evaluates, and hashes, as those
+    /// builds' specs did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pole_mass_length: Option<cart_pole::PoleMassLength>,
     /// Maze size `n`, an `n × n` maze (`square_maze` only; default 6, from 2 to 100).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub maze_size: Option<u32>,
@@ -231,6 +239,7 @@ impl Default for EnvConfig {
             episode_length: None,
             gravity: None,
             pole_half_length: None,
+            pole_mass_length: None,
             maze_size: None,
             maze_seed: None,
             substeps: None,
@@ -245,6 +254,7 @@ impl EnvConfig {
         [
             ("env.gravity", self.gravity.is_some()),
             ("env.pole_half_length", self.pole_half_length.is_some()),
+            ("env.pole_mass_length", self.pole_mass_length.is_some()),
             ("env.maze_size", self.maze_size.is_some()),
             ("env.maze_seed", self.maze_seed.is_some()),
             ("env.substeps", self.substeps.is_some()),
@@ -252,6 +262,18 @@ impl EnvConfig {
         ]
         .into_iter()
         .filter_map(|(key, set)| set.then_some(key))
+    }
+
+    /// This configuration as an evaluation spec carries it: `env.pole_mass_length =
+    /// "follows_length"` is left out (`None` reads as it), so that a run of the builds
+    /// before the key, whose stored config resolves to `follows_length`, keeps its spec
+    /// JSON and hash; `fixed` stays.
+    pub fn for_spec(&self) -> Self {
+        let mut config = self.clone();
+        if config.pole_mass_length == Some(cart_pole::PoleMassLength::FollowsLength) {
+            config.pole_mass_length = None;
+        }
+        config
     }
 
     /// The physics of a Rapier environment: `defaults` with the config's `env.substeps`,
@@ -396,7 +418,11 @@ const REGISTRY: &[Registered] = &[
     },
     Registered {
         name: cart_pole::NAME,
-        keys: &["env.gravity", "env.pole_half_length"],
+        keys: &[
+            "env.gravity",
+            "env.pole_half_length",
+            "env.pole_mass_length",
+        ],
         build: |config, _| {
             let length = config
                 .episode_length
@@ -406,6 +432,10 @@ const REGISTRY: &[Registered] = &[
                 pole_half_length: config
                     .pole_half_length
                     .unwrap_or(cart_pole::DEFAULT_POLE_HALF_LENGTH),
+                // Unset: the reading of the builds before the key (see the field).
+                pole_mass_length: config
+                    .pole_mass_length
+                    .unwrap_or(cart_pole::PoleMassLength::FollowsLength),
             };
             Ok(Box::new(CartPole::new(length, physics)?))
         },
@@ -559,6 +589,85 @@ mod tests {
     }
 
     #[test]
+    fn cart_pole_pole_mass_length_reading() {
+        use cart_pole::PoleMassLength::{Fixed, FollowsLength};
+        // The same episode under each reading, through the registry and directly.
+        let play = |pole_mass_length| {
+            let mut env = make(&EnvConfig {
+                name: "cart_pole".into(),
+                pole_half_length: Some(1.25),
+                pole_mass_length,
+                ..Default::default()
+            })
+            .unwrap();
+            let mut obs = [0.0f32; 4];
+            env.reset(7, &mut obs);
+            for _ in 0..5 {
+                env.step(&[1.0], &mut obs);
+            }
+            obs
+        };
+        let direct = |reading| {
+            let physics = cart_pole::Physics {
+                pole_half_length: 1.25,
+                pole_mass_length: reading,
+                ..Default::default()
+            };
+            let mut env = CartPole::new(500, physics).unwrap();
+            let mut obs = [0.0f32; 4];
+            env.reset(7, &mut obs);
+            for _ in 0..5 {
+                env.step(&[1.0], &mut obs);
+            }
+            obs
+        };
+        assert_eq!(play(Some(Fixed)), direct(Fixed));
+        assert_eq!(play(Some(FollowsLength)), direct(FollowsLength));
+        assert_ne!(play(Some(Fixed)), play(Some(FollowsLength)));
+        // Unset is the reading of the builds before the key.
+        assert_eq!(play(None), direct(FollowsLength));
+        // The key round-trips through JSON; a spec leaves follows_length out, so that it
+        // serialises (and hashes) as before the key, and keeps fixed.
+        let c = EnvConfig {
+            name: "cart_pole".into(),
+            pole_mass_length: Some(Fixed),
+            ..Default::default()
+        };
+        let json = serde_json::to_string(&c).unwrap();
+        assert_eq!(
+            json,
+            r#"{"name":"cart_pole","episode_length":null,"pole_mass_length":"fixed"}"#
+        );
+        assert_eq!(serde_json::from_str::<EnvConfig>(&json).unwrap(), c);
+        assert_eq!(c.for_spec(), c);
+        let follows = EnvConfig {
+            pole_mass_length: Some(FollowsLength),
+            ..c.clone()
+        };
+        let json = serde_json::to_string(&follows).unwrap();
+        assert!(
+            json.contains(r#""pole_mass_length":"follows_length""#),
+            "{json}"
+        );
+        assert_eq!(serde_json::from_str::<EnvConfig>(&json).unwrap(), follows);
+        assert_eq!(
+            serde_json::to_string(&follows.for_spec()).unwrap(),
+            r#"{"name":"cart_pole","episode_length":null}"#
+        );
+        let err = serde_json::from_str::<EnvConfig>(
+            r#"{"name":"cart_pole","pole_mass_length":"recomputed"}"#,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("recomputed")
+                && err.contains("`fixed`")
+                && err.contains("`follows_length`"),
+            "{err}"
+        );
+    }
+
+    #[test]
     fn unsupported_parameters_are_named() {
         for (config, key) in [
             (
@@ -574,6 +683,13 @@ mod tests {
                     ..Default::default()
                 },
                 "env.pole_half_length",
+            ),
+            (
+                EnvConfig {
+                    pole_mass_length: Some(cart_pole::PoleMassLength::Fixed),
+                    ..Default::default()
+                },
+                "env.pole_mass_length",
             ),
         ] {
             let err = make(&config).err().unwrap();
@@ -637,6 +753,16 @@ mod tests {
                 format!("env.maze_size is not a parameter of {name}")
             );
         }
+        let err = make(&EnvConfig {
+            pole_mass_length: Some(cart_pole::PoleMassLength::Fixed),
+            ..rapier("walker2d_uni", None, None)
+        })
+        .err()
+        .unwrap();
+        assert_eq!(
+            err.to_string(),
+            "env.pole_mass_length is not a parameter of walker2d_uni"
+        );
         let err = make(&rapier("cart_pole", Some(2), None)).err().unwrap();
         assert_eq!(
             err.to_string(),
@@ -680,6 +806,13 @@ mod tests {
                     ..maze(Some(8), None)
                 },
                 "env.pole_half_length",
+            ),
+            (
+                EnvConfig {
+                    pole_mass_length: Some(cart_pole::PoleMassLength::FollowsLength),
+                    ..maze(None, None)
+                },
+                "env.pole_mass_length",
             ),
         ] {
             let err = make(&config).err().unwrap();

@@ -36,7 +36,7 @@ pub(super) async fn status(a: StatusArgs) -> anyhow::Result<ExitCode> {
         if a.config {
             let origin = format!("config stored with run {}", summary.run_id);
             return config(
-                &RunConfig::parse(&summary.config_toml, &origin, &[])?,
+                &RunConfig::parse_stored(&summary.config_toml, &origin, &[])?,
                 a.json,
             );
         }

@@ -563,3 +563,130 @@ fn thesis_configs_follow_appendix_a2() {
         }
     }
 }
+
+#[test]
+fn pole_mass_length_resolution_rule() {
+    use elites_common::env::cart_pole::PoleMassLength::{Fixed, FollowsLength};
+    let cart = |pole_mass_length| EnvConfig {
+        name: "cart_pole".into(),
+        pole_mass_length,
+        ..Default::default()
+    };
+    for (given, source, want) in [
+        (None, ConfigSource::New, Some(Fixed)),
+        (None, ConfigSource::Stored, Some(FollowsLength)),
+        (Some(Fixed), ConfigSource::New, Some(Fixed)),
+        (Some(Fixed), ConfigSource::Stored, Some(Fixed)),
+        (Some(FollowsLength), ConfigSource::New, Some(FollowsLength)),
+        (
+            Some(FollowsLength),
+            ConfigSource::Stored,
+            Some(FollowsLength),
+        ),
+    ] {
+        let mut env = cart(given);
+        resolve_pole_mass_length(&mut env, source);
+        assert_eq!(env.pole_mass_length, want, "{given:?} {source:?}");
+    }
+    // Other environments do not have the key.
+    for source in [ConfigSource::New, ConfigSource::Stored] {
+        let mut env = EnvConfig::default();
+        resolve_pole_mass_length(&mut env, source);
+        assert_eq!(env.pole_mass_length, None);
+    }
+}
+
+#[test]
+fn pole_mass_length_is_fixed_for_new_runs_and_follows_length_for_old_stored_ones() {
+    use elites_common::env::cart_pole::PoleMassLength::{Fixed, FollowsLength};
+    let text = "[env]\nname = \"cart_pole\"\npole_half_length = 1.25\n";
+    let fresh = RunConfig::parse(text, "t", &[]).unwrap();
+    assert_eq!(fresh.env.pole_mass_length, Some(Fixed));
+    // A new run stores the resolved key, which reads back as it was.
+    let stored = fresh.to_toml().unwrap();
+    assert!(stored.contains("pole_mass_length = \"fixed\""), "{stored}");
+    assert_eq!(RunConfig::parse_stored(&stored, "s", &[]).unwrap(), fresh);
+    // A stored config without the key is an earlier build's, which recomputed it.
+    let old = RunConfig::parse_stored(text, "s", &[]).unwrap();
+    assert_eq!(old.env.pole_mass_length, Some(FollowsLength));
+    // ... and its spec is the one the earlier build hashed, without the key.
+    let spec = serde_json::to_string(&old.evaluation_spec()).unwrap();
+    assert!(!spec.contains("pole_mass_length"), "{spec}");
+    assert_eq!(old.evaluation_spec().env.pole_mass_length, None);
+    let spec = serde_json::to_string(&fresh.evaluation_spec()).unwrap();
+    assert!(spec.contains(r#""pole_mass_length":"fixed""#), "{spec}");
+    // Given values are kept, in a file or by `--set` (also on a stored config).
+    for (text, overrides, want) in [
+        (
+            "[env]\nname = \"cart_pole\"\npole_mass_length = \"follows_length\"\n",
+            vec![],
+            FollowsLength,
+        ),
+        (
+            "[env]\nname = \"cart_pole\"\n",
+            vec!["env.pole_mass_length=follows_length".to_owned()],
+            FollowsLength,
+        ),
+        (
+            "[env]\nname = \"cart_pole\"\n",
+            vec!["env.pole_mass_length=\"fixed\"".to_owned()],
+            Fixed,
+        ),
+    ] {
+        for parse in [RunConfig::parse, RunConfig::parse_stored] {
+            let c = parse(text, "t", &overrides).unwrap();
+            assert_eq!(c.env.pole_mass_length, Some(want), "{text} {overrides:?}");
+        }
+    }
+    // Other environments have no such key, neither resolved nor stored.
+    for parse in [RunConfig::parse, RunConfig::parse_stored] {
+        let c = parse(SMALL, "t", &[]).unwrap();
+        assert_eq!(c.env.pole_mass_length, None);
+        assert!(!c.to_toml().unwrap().contains("pole_mass_length"));
+    }
+}
+
+#[test]
+fn bad_pole_mass_length_is_refused_by_key() {
+    let err = RunConfig::parse(
+        "[env]\nname = \"cart_pole\"\npole_mass_length = \"recomputed\"\n",
+        "t",
+        &[],
+    )
+    .unwrap_err();
+    assert_eq!(
+        report(err),
+        "config key `env.pole_mass_length`: unknown variant `recomputed`, expected `fixed` or \
+         `follows_length`"
+    );
+    let err = RunConfig::parse(
+        "[env]\nname = \"cart_pole\"\n",
+        "t",
+        &["env.pole_mass_length=0.05".into()],
+    )
+    .unwrap_err();
+    assert!(
+        report(err).starts_with("config key `env.pole_mass_length`: "),
+        "bad type"
+    );
+    for (text, env) in [
+        ("[env]\npole_mass_length = \"fixed\"\n", "point_maze"),
+        (
+            "[env]\nname = \"square_maze\"\npole_mass_length = \"follows_length\"\n",
+            "square_maze",
+        ),
+        (
+            "[env]\nname = \"ant\"\npole_mass_length = \"fixed\"\n",
+            "ant",
+        ),
+    ] {
+        for parse in [RunConfig::parse, RunConfig::parse_stored] {
+            let msg = report(parse(text, "t", &[]).unwrap_err());
+            assert_eq!(
+                msg,
+                format!("config key `env.pole_mass_length`: is not a parameter of {env}"),
+                "{text}"
+            );
+        }
+    }
+}
