@@ -61,8 +61,8 @@
 //! * `ant_maze`: the seven capsule walls of QDax's `MAZE_CONFIG`.
 //! * Positions: the torso's `(x, y)`, with bounds `[−30, 30]²` (`ant_uni`, `ant_omni`),
 //!   `[0, 30] × [−8, 8]` (`ant_trap`) and `[−5, 40]²` (`ant_maze`).
-//! * Feet: a foot touches the ground when Rapier produced a solver contact between the
-//!   foot and the ground in the last Rapier step of the action.
+//! * Feet: a foot touches when a contact pushed it (a non-zero contact impulse) in one of
+//!   the action's Rapier steps ([`Articulation::feet_contact`]).
 //!
 //! Default episode lengths: 1000 steps, 3000 for `ant_maze` (thesis Table 6.2).
 
@@ -300,7 +300,6 @@ impl Ant {
         contact_forces: bool,
     ) -> Self {
         let mut b = Builder::new(physics);
-        b.track_contacts();
         b.ground();
         let walls = |walls: &[Wall]| -> Vec<Part> {
             walls

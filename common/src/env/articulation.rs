@@ -116,11 +116,9 @@ pub struct Builder {
     bodies: Vec<RigidBodyHandle>,
     contacts: Vec<Vec<ColliderHandle>>,
     hinges: Vec<HingeSpec>,
-    ground: Option<ColliderHandle>,
     feet: Vec<usize>,
     inertias: Vec<f32>,
     obstacles: Vec<Obstacle>,
-    track_contacts: bool,
 }
 
 impl Builder {
@@ -142,20 +140,10 @@ impl Builder {
             bodies: Vec::new(),
             contacts: Vec::new(),
             hinges: Vec::new(),
-            ground: None,
             feet: Vec::new(),
             inertias: Vec::new(),
             obstacles: Vec::new(),
-            track_contacts: false,
         }
-    }
-
-    /// Sums the velocity changes due to contacts of every body and obstacle over each
-    /// control step, for [`Articulation::contact_change`] and
-    /// [`Articulation::obstacle_change`] (off by default: it costs a pass over the contact
-    /// pairs at every Rapier step).
-    pub fn track_contacts(&mut self) {
-        self.track_contacts = true;
     }
 
     /// Adds an obstacle, fixed colliders of the world at the world poses of `parts` that
@@ -170,15 +158,12 @@ impl Builder {
         self.obstacles.len() - 1
     }
 
-    /// Adds the ground, the plane `z = 0` (the half-space below it), whose contacts with
-    /// the feet [`Articulation::feet_contact`] reports.
+    /// Adds the ground, the plane `z = 0` (the half-space below it).
     pub fn ground(&mut self) -> ColliderHandle {
-        let handle = self.fixed(SharedShape::halfspace(Vector::Z), Pose::IDENTITY);
-        self.ground = Some(handle);
-        handle
+        self.fixed(SharedShape::halfspace(Vector::Z), Pose::IDENTITY)
     }
 
-    /// Marks body `i` as a foot: its ground contact is reported after every step, in the
+    /// Marks body `i` as a foot: its contact is reported after every step, in the
     /// order the feet were marked.
     pub fn foot(&mut self, i: usize) {
         assert!(i < self.bodies.len());
@@ -281,11 +266,8 @@ impl Builder {
             bodies: self.bodies,
             contacts: self.contacts,
             hinges: self.hinges,
-            ground: self.ground,
             inertias: self.inertias,
             obstacles: self.obstacles,
-            track_contacts: self.track_contacts,
-            contacts_of_feet: vec![false; self.feet.len()],
             feet: self.feet,
             noisy_angles: Vec::new(),
             noisy_velocities: Vec::new(),
@@ -306,14 +288,10 @@ pub struct Articulation {
     bodies: Vec<RigidBodyHandle>,
     contacts: Vec<Vec<ColliderHandle>>,
     hinges: Vec<HingeSpec>,
-    ground: Option<ColliderHandle>,
     feet: Vec<usize>,
     /// Principal inertia of each body.
     inertias: Vec<f32>,
     obstacles: Vec<Obstacle>,
-    track_contacts: bool,
-    /// Whether each foot touched the ground in the last Rapier step.
-    contacts_of_feet: Vec<bool>,
     /// Scratch of [`Articulation::reset_with_noise`]: joint angles and velocities.
     noisy_angles: Vec<f32>,
     noisy_velocities: Vec<f32>,
@@ -419,7 +397,6 @@ impl Articulation {
         debug_assert_eq!(angles.len(), self.hinges.len());
         debug_assert_eq!(velocities.len(), self.hinges.len());
         self.sets.clone_from(&self.template);
-        self.contacts_of_feet.fill(false);
         self.ledger.clear(self.bodies.len(), self.obstacles.len());
         self.poses.clear();
         self.poses.resize(self.bodies.len(), root);
@@ -493,21 +470,14 @@ impl Articulation {
             if self.physics.planar {
                 self.project_to_plane();
             }
-            if self.track_contacts {
-                for i in 0..self.bodies.len() {
-                    let body = ContactBody {
-                        colliders: &self.contacts[i],
-                        mass: self.sets.bodies[self.bodies[i]].mass(),
-                        inertia: self.inertias[i],
-                    };
-                    self.ledger
-                        .add_step(&self.sets.narrow_phase, i, &body, &self.obstacles);
-                }
-            }
-        }
-        if let Some(ground) = self.ground {
-            for k in 0..self.feet.len() {
-                self.contacts_of_feet[k] = self.touches(self.feet[k], ground);
+            for i in 0..self.bodies.len() {
+                let body = ContactBody {
+                    colliders: &self.contacts[i],
+                    mass: self.sets.bodies[self.bodies[i]].mass(),
+                    inertia: self.inertias[i],
+                };
+                self.ledger
+                    .add_step(&self.sets.narrow_phase, i, &body, &self.obstacles);
             }
         }
     }
@@ -517,11 +487,14 @@ impl Articulation {
         self.feet.len()
     }
 
-    /// Writes 1.0 for each foot that touched the ground (had a solver contact with it) in
-    /// the last Rapier step, 0.0 for the others; all 0.0 after a reset.
+    /// Writes 1.0 for each foot that touched anything (the ground, a wall) in the last
+    /// control step, 0.0 for the others; all 0.0 after a reset. A foot touched when some
+    /// contact pushed it, a non-zero contact impulse in one of the step's Rapier steps:
+    /// QDax's `any(info.contact.vel[foot])`, a non-zero velocity change due to contacts
+    /// over the step's substeps.
     pub fn feet_contact(&self, out: &mut [f32]) {
-        for (o, &c) in out.iter_mut().zip(&self.contacts_of_feet) {
-            *o = if c { 1.0 } else { 0.0 };
+        for (o, &foot) in out.iter_mut().zip(&self.feet) {
+            *o = if self.ledger.touched(foot) { 1.0 } else { 0.0 };
         }
     }
 
@@ -565,20 +538,8 @@ impl Articulation {
         (child.angvel() - parent.angvel()).dot(axis)
     }
 
-    /// True when a world-touching collider of body `i` had a solver contact with the
-    /// world's collider `world` in the last Rapier step.
-    pub fn touches(&self, i: usize, world: ColliderHandle) -> bool {
-        self.contacts[i].iter().any(|&c| {
-            self.sets
-                .narrow_phase
-                .contact_pair(c, world)
-                .is_some_and(|pair| pair.has_any_active_contact())
-        })
-    }
-
     /// The change of body `i`'s velocity due to its contacts with the world over the last
-    /// control step (see [`super::contact`]); zero after a reset and unless the builder
-    /// asked for [`Builder::track_contacts`].
+    /// control step (see [`super::contact`]); zero after a reset.
     pub fn contact_change(&self, i: usize) -> VelocityChange {
         self.ledger.body(i)
     }

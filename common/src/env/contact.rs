@@ -53,6 +53,8 @@ pub(super) struct Obstacle {
 #[derive(Debug, Clone, Default)]
 pub(super) struct ContactLedger {
     bodies: Vec<VelocityChange>,
+    /// Whether some contact pushed each body (a non-zero impulse).
+    touched: Vec<bool>,
     obstacles: Vec<VelocityChange>,
 }
 
@@ -61,6 +63,8 @@ impl ContactLedger {
     pub fn clear(&mut self, bodies: usize, obstacles: usize) {
         self.bodies.clear();
         self.bodies.resize(bodies, VelocityChange::default());
+        self.touched.clear();
+        self.touched.resize(bodies, false);
         self.obstacles.clear();
         self.obstacles.resize(obstacles, VelocityChange::default());
     }
@@ -68,6 +72,11 @@ impl ContactLedger {
     /// The change of body `i` (zero when out of range).
     pub fn body(&self, i: usize) -> VelocityChange {
         self.bodies.get(i).copied().unwrap_or_default()
+    }
+
+    /// Whether some contact pushed body `i` (false when out of range).
+    pub fn touched(&self, i: usize) -> bool {
+        self.touched.get(i).copied().unwrap_or(false)
     }
 
     /// The change of obstacle `k` (zero when out of range).
@@ -112,6 +121,7 @@ impl ContactLedger {
                         if lambda == 0.0 {
                             continue;
                         }
+                        self.touched[i] = true;
                         let p = normal * lambda;
                         let (arm, at) = if first {
                             (point.data.solver_dp1, point.data.solver_dp2)

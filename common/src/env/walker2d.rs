@@ -36,8 +36,8 @@
 //! 1000.
 //!
 //! # Descriptor
-//! Two feet (right, left); a foot touches the ground when Rapier produced a solver contact
-//! between the foot and the ground in the last Rapier step of the action.
+//! Two feet (right, left); a foot touches when a contact pushed it (a non-zero contact
+//! impulse) in one of the action's Rapier steps ([`Articulation::feet_contact`]).
 
 use rapier3d::prelude::{Pose, SharedShape, Vector};
 
@@ -305,18 +305,22 @@ mod tests {
             env.reset(seed, &mut obs);
             assert_eq!(obs[0], TORSO_HEIGHT);
             let mut feet = [0.0; 2];
-            let mut done_at = None;
+            let (mut done_at, mut standing) = (None, 0u32);
             for t in 0..DEFAULT_EPISODE_LENGTH {
                 let step = env.step(&[0.0; ACTIONS], &mut obs);
                 env.feet_contact(&mut feet);
-                // Both feet stand on the ground while the walker collapses on its knees.
-                assert_eq!(feet, [1.0, 1.0], "seed {seed} step {t}");
+                assert!(feet.iter().all(|&f| f == 0.0 || f == 1.0), "{feet:?}");
+                standing += u32::from(feet == [1.0, 1.0]);
                 if step.done {
                     done_at = Some(t);
                     break;
                 }
             }
             let t = done_at.expect("a walker without torques must fall");
+            // Both feet stand on the ground (the ground pushes them) while the walker
+            // collapses on its knees, but for a few steps (the reset pose settling, the
+            // fall shifting the weight).
+            assert!(standing >= t * 9 / 10, "seed {seed}: {standing} of {t} steps");
             assert!(
                 t > 20,
                 "seed {seed}: fell at once ({t} steps), unstable solver?"
