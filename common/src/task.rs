@@ -3,6 +3,7 @@
 //! evaluation spec it refers to, and [`TaskEvaluator`], the one way a task is evaluated.
 
 use crate::cvt::Centroids;
+use crate::descriptor::DescriptorKind;
 use crate::evaluation::{EvalError, Evaluation, EvaluationSpec, Evaluator};
 use crate::evaluation_bounds::EvaluationBounds;
 use crate::ids::{RunId, TaskId};
@@ -110,7 +111,7 @@ impl SpecBundle {
     /// Bundles a spec with its centroids and computes the content hash.
     pub fn new(spec: EvaluationSpec, occupancy: Option<Centroids>) -> Result<Self, SpecError> {
         let spec_json = serde_json::to_string(&spec)?;
-        let hash = spec_hash(&spec_json, occupancy.as_ref());
+        let hash = spec_hash(&spec, &spec_json, occupancy.as_ref());
         Ok(Self {
             hash,
             spec,
@@ -126,7 +127,7 @@ impl SpecBundle {
         occupancy: Option<Centroids>,
     ) -> Result<Self, SpecError> {
         let spec: EvaluationSpec = serde_json::from_str(spec_json)?;
-        let actual = spec_hash(spec_json, occupancy.as_ref());
+        let actual = spec_hash(&spec, spec_json, occupancy.as_ref());
         if actual != expected_hash {
             return Err(SpecError::HashMismatch {
                 expected: expected_hash.to_string(),
@@ -142,9 +143,11 @@ impl SpecBundle {
     }
 }
 
-/// Lowercase hex SHA-256 of the spec JSON, a zero byte, the occupancy dimension
-/// (u32 LE, 0 when absent) and the occupancy centroids (f32 LE, row-major).
-pub fn spec_hash(spec_json: &str, occupancy: Option<&Centroids>) -> String {
+/// Lowercase hex SHA-256 of the spec JSON `spec_json` of `spec`, a zero byte, the
+/// occupancy dimension (u32 LE, 0 when absent) and the occupancy centroids (f32 LE,
+/// row-major), then, when the spec's [`evaluation_revision`] is not 0, the bytes
+/// `revision` and the revision (u32 LE).
+pub fn spec_hash(spec: &EvaluationSpec, spec_json: &str, occupancy: Option<&Centroids>) -> String {
     let mut h = Sha256::new();
     h.update(spec_json.as_bytes());
     h.update([0u8]);
@@ -157,7 +160,29 @@ pub fn spec_hash(spec_json: &str, occupancy: Option<&Centroids>) -> String {
         }
         None => h.update(0u32.to_le_bytes()),
     }
+    let revision = evaluation_revision(spec);
+    if revision != 0 {
+        h.update(b"revision");
+        h.update(revision.to_le_bytes());
+    }
     hex::encode(h.finalize())
+}
+
+/// How many times the evaluation of specs like `spec` changed since spec hashes exist,
+/// so that a run created by a build that evaluated differently hashes differently and
+/// is not resumed (nor served to workers of another build) as if nothing had changed.
+/// Specs whose evaluation never changed keep revision 0 and their hashes.
+///
+/// Revision 1: `final_xy` and `feet_contact` follow QDax's timing and clipping, a foot
+/// touches when a contact impulse pushed it in the step; the ant tasks' contact cost
+/// sums the velocity changes of brax's bodies, the trap's and maze's included.
+pub fn evaluation_revision(spec: &EvaluationSpec) -> u32 {
+    let descriptor_changed = matches!(
+        spec.descriptor.kind,
+        DescriptorKind::FinalXy | DescriptorKind::FeetContact
+    );
+    let ant = crate::env::ant::NAMES.contains(&spec.env.name.as_str());
+    u32::from(descriptor_changed || ant)
 }
 
 /// Evaluates tasks, keeping the evaluators of the last few specs it met (building one
@@ -267,5 +292,47 @@ mod tests {
         let back = SpecBundle::from_parts(&on.hash, &on.spec_json, None).unwrap();
         assert!(back.spec.transitions);
         assert_eq!(back.hash, on.hash);
+    }
+
+    /// The hash of a spec as builds before evaluation revisions computed it.
+    fn unrevised_hash(bundle: &SpecBundle) -> String {
+        let mut h = Sha256::new();
+        h.update(bundle.spec_json.as_bytes());
+        h.update([0u8]);
+        h.update(0u32.to_le_bytes());
+        hex::encode(h.finalize())
+    }
+
+    #[test]
+    fn specs_whose_evaluation_changed_hash_differently_and_the_others_as_before() {
+        let spec = |env: &str, kind| {
+            let mut spec = EvaluationSpec::default();
+            spec.env.name = env.to_owned();
+            spec.descriptor.kind = kind;
+            SpecBundle::new(spec, None).unwrap()
+        };
+        for (env, kind, revision) in [
+            ("point_maze", DescriptorKind::LastStateAction, 0),
+            ("walker2d_uni", DescriptorKind::Signature, 0),
+            ("point_maze", DescriptorKind::FinalXy, 1),
+            ("walker2d_uni", DescriptorKind::FeetContact, 1),
+            ("ant_uni", DescriptorKind::Signature, 1),
+            ("ant_trap", DescriptorKind::FinalXy, 1),
+        ] {
+            let bundle = spec(env, kind);
+            assert_eq!(
+                evaluation_revision(&bundle.spec),
+                revision,
+                "{env} {kind:?}"
+            );
+            assert_eq!(
+                bundle.hash == unrevised_hash(&bundle),
+                revision == 0,
+                "{env} {kind:?}"
+            );
+            // Workers recompute the same hash from the wire form.
+            let back = SpecBundle::from_parts(&bundle.hash, &bundle.spec_json, None).unwrap();
+            assert_eq!(back.hash, bundle.hash);
+        }
     }
 }

@@ -319,4 +319,54 @@ mod tests {
         assert_eq!(resumed.spec.hash, new.spec.hash);
         store.close().await;
     }
+
+    /// A run of a spec whose evaluation changed (evaluation revision 1: `final_xy` here),
+    /// stored by an earlier build with the hash of its spec JSON alone, is refused; the
+    /// same run created by this build resumes.
+    #[tokio::test]
+    async fn runs_whose_evaluation_changed_since_their_build_are_refused() {
+        let config_toml = "seed = 3\ngenerations = 5\n[descriptor]\nkind = \"final_xy\"\n\
+            [archive]\ncells = 10\ncvt_samples = 100\n";
+        let config = RunConfig::parse(config_toml, "t", &[]).unwrap();
+        let prepared = prepare_new(config.clone(), &mut |_, _| {}).unwrap();
+        assert_eq!(
+            elites_common::task::evaluation_revision(&prepared.spec.spec),
+            1
+        );
+        use sha2::Digest as _;
+        let mut h = sha2::Sha256::new();
+        h.update(prepared.spec.spec_json.as_bytes());
+        h.update([0u8]);
+        h.update(0u32.to_le_bytes());
+        let earlier_hash = hex::encode(h.finalize());
+        assert_ne!(earlier_hash, prepared.spec.hash);
+
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(&dir.path().join("runs.sqlite")).await.unwrap();
+        for (run, spec_hash) in [("rold", &earlier_hash), ("rnew", &prepared.spec.hash)] {
+            store
+                .create_run(&NewRun {
+                    run_id: run.into(),
+                    config_toml: config.to_toml().unwrap(),
+                    seed: 3,
+                    generations_total: 5,
+                    spec_hash: spec_hash.clone(),
+                    created_at_ms: 1,
+                    archive_centroids: prepared.archive_blob(),
+                    occupancy_centroids: prepared.occupancy_blob(),
+                })
+                .await
+                .unwrap();
+        }
+        let stored = store.load_run("rold").await.unwrap();
+        let err = prepare_resume(config.clone(), stored).err().unwrap();
+        let message = err.to_string();
+        assert!(
+            message.contains("would not evaluate policies as the run did"),
+            "{message}"
+        );
+        let stored = store.load_run("rnew").await.unwrap();
+        prepare_resume(config, stored).unwrap();
+        store.close().await;
+    }
 }

@@ -84,6 +84,8 @@ pub const OMNI: &str = "ant_omni";
 pub const TRAP: &str = "ant_trap";
 /// Registry name of the ant in a maze.
 pub const MAZE: &str = "ant_maze";
+/// Every registry name of the ant tasks.
+pub const NAMES: [&str; 5] = [NAME, UNI, OMNI, TRAP, MAZE];
 /// Default episode length of every task but the maze.
 pub const DEFAULT_EPISODE_LENGTH: u32 = 1000;
 /// Default episode length of the maze.

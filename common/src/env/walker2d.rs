@@ -320,7 +320,10 @@ mod tests {
             // Both feet stand on the ground (the ground pushes them) while the walker
             // collapses on its knees, but for a few steps (the reset pose settling, the
             // fall shifting the weight).
-            assert!(standing >= t * 9 / 10, "seed {seed}: {standing} of {t} steps");
+            assert!(
+                standing >= t * 9 / 10,
+                "seed {seed}: {standing} of {t} steps"
+            );
             assert!(
                 t > 20,
                 "seed {seed}: fell at once ({t} steps), unstable solver?"
