@@ -21,7 +21,8 @@
 //!
 //! `ELITES_BENCH_SUBSTEPS` and `ELITES_BENCH_SOLVER_ITERATIONS` set `env.substeps` and
 //! `env.solver_iterations` of every measured environment (Rapier environments only), to
-//! measure the cost of more physics per step.
+//! measure the cost of more physics per step. `ELITES_BENCH_CONTACT_FORCES=1` sets
+//! `env.contact_forces = true` for the ant tasks (the thesis configs' observation).
 //!
 //! After each environment it also times the forward pass of an MLP policy with hidden
 //! layers `ELITES_BENCH_POLICY` (default `64,64`, the thesis setups' size) on that
@@ -201,10 +202,13 @@ fn main() -> ExitCode {
                 .ok()
                 .and_then(|v| v.trim().parse::<u32>().ok())
         };
+        let contacts = std::env::var("ELITES_BENCH_CONTACT_FORCES").is_ok_and(|v| v.trim() == "1")
+            && env::ant::NAMES.contains(&name);
         let config = EnvConfig {
             name: name.to_owned(),
             substeps: solver("ELITES_BENCH_SUBSTEPS"),
             solver_iterations: solver("ELITES_BENCH_SOLVER_ITERATIONS"),
+            contact_forces: contacts.then_some(true),
             ..Default::default()
         };
         let mut env = match env::make(&config) {
@@ -224,7 +228,7 @@ fn main() -> ExitCode {
         };
         let m = measure(env.as_mut(), budget);
         println!(
-            "RESULT env_steps env={name} steps={} seconds={:.4} steps_per_second={:.1} resets={}",
+            "RESULT env_steps env={name} contact_forces={contacts} steps={} seconds={:.4} steps_per_second={:.1} resets={}",
             m.steps,
             m.seconds,
             m.steps as f64 / m.seconds,
