@@ -1,10 +1,12 @@
-//! The lease table: which worker holds which task of the current generation.
+//! The lease table: which worker holds which task of the generations in progress.
 //!
 //! A pure state machine driven by its caller, with time passed in as milliseconds
-//! on any monotonic clock (the caller's). It follows the pull protocol:
+//! on any monotonic clock (the caller's). Each run in progress has a [`Lane`] with at
+//! most one generation at a time; the workers are shared by all lanes. It follows the
+//! pull protocol:
 //!
 //! - a worker's poll is its heartbeat and takes up to its free slots of pending tasks,
-//!   in task order;
+//!   the lanes in the order their generations began, each lane's tasks in task order;
 //! - a lease is a (task, attempt) pair with a deadline; only the current attempt's
 //!   result is accepted, late or duplicate results are reported as stale;
 //! - an expired lease, or every lease of a worker that stopped polling or said
@@ -54,9 +56,15 @@ pub struct TooManyWorkers {
     pub max_workers: u32,
 }
 
+/// The lane of one run in progress (the caller numbers them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Lane(pub u32);
+
 /// A task handed to a worker: the task and the attempt whose result will be accepted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Lease {
+    /// The lane of the task's run.
+    pub lane: Lane,
     /// The leased task.
     pub task: TaskId,
     /// Attempt number (1 for the first lease of the task).
@@ -70,7 +78,7 @@ pub struct Lease {
 pub enum Completion {
     /// The result of the current attempt: accept it.
     Accepted,
-    /// An older attempt, a duplicate, or a task of another generation: drop it.
+    /// An older attempt, a duplicate, or a task of another generation or lane: drop it.
     Stale,
 }
 
@@ -92,7 +100,7 @@ pub enum FailureOutcome {
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct TickReport {
     /// Tasks whose lease passed its deadline.
-    pub expired: Vec<TaskId>,
+    pub expired: Vec<(Lane, TaskId)>,
     /// Workers considered lost (not heard from within the worker timeout).
     pub lost_workers: Vec<WorkerId>,
 }
@@ -114,19 +122,36 @@ struct TaskState {
 #[derive(Debug, Clone)]
 struct WorkerState {
     last_seen_ms: u64,
-    leases: BTreeSet<u32>,
+    leases: BTreeSet<(Lane, u32)>,
     /// Whether the worker polled at least once since it registered.
     polled: bool,
 }
 
-/// The lease table of one run.
+/// The generation in progress in one lane.
 #[derive(Debug, Clone)]
-pub struct LeaseTable {
-    config: LeaseConfig,
-    generation: Option<u64>,
+struct Batch {
+    generation: u64,
     tasks: Vec<TaskState>,
     pending: VecDeque<u32>,
     done: usize,
+    /// When the generation began, in begin order: polls serve older batches first.
+    order: u64,
+}
+
+impl Batch {
+    /// Puts a task back to pending, keeping task order among pending tasks.
+    fn requeue(&mut self, index: u32) {
+        let at = self.pending.partition_point(|&i| i < index);
+        self.pending.insert(at, index);
+    }
+}
+
+/// The lease table of the runs a coordinator serves.
+#[derive(Debug, Clone)]
+pub struct LeaseTable {
+    config: LeaseConfig,
+    batches: BTreeMap<Lane, Batch>,
+    next_order: u64,
     workers: BTreeMap<WorkerId, WorkerState>,
 }
 
@@ -135,10 +160,8 @@ impl LeaseTable {
     pub fn new(config: LeaseConfig) -> Self {
         Self {
             config,
-            generation: None,
-            tasks: Vec::new(),
-            pending: VecDeque::new(),
-            done: 0,
+            batches: BTreeMap::new(),
+            next_order: 0,
             workers: BTreeMap::new(),
         }
     }
@@ -148,39 +171,46 @@ impl LeaseTable {
         &self.config
     }
 
-    /// Starts `generation` with `n_tasks` pending tasks; any lease of the previous
-    /// generation becomes stale.
-    pub fn begin_generation(&mut self, generation: u64, n_tasks: u32) {
-        self.generation = Some(generation);
-        self.tasks = vec![
-            TaskState {
-                slot: Slot::Pending,
-                attempt: 0,
-                failures: 0,
-            };
-            n_tasks as usize
-        ];
-        self.pending = (0..n_tasks).collect();
-        self.done = 0;
+    /// Starts `generation` in `lane` with `n_tasks` pending tasks; any lease of the
+    /// lane's previous generation becomes stale.
+    pub fn begin_generation(&mut self, lane: Lane, generation: u64, n_tasks: u32) {
+        self.drop_leases_of(lane);
+        let order = self.next_order;
+        self.next_order += 1;
+        self.batches.insert(
+            lane,
+            Batch {
+                generation,
+                tasks: vec![
+                    TaskState {
+                        slot: Slot::Pending,
+                        attempt: 0,
+                        failures: 0,
+                    };
+                    n_tasks as usize
+                ],
+                pending: (0..n_tasks).collect(),
+                done: 0,
+                order,
+            },
+        );
+    }
+
+    /// Ends the lane's generation: every later result of it is stale.
+    pub fn end_generation(&mut self, lane: Lane) {
+        self.batches.remove(&lane);
+        self.drop_leases_of(lane);
+    }
+
+    fn drop_leases_of(&mut self, lane: Lane) {
         for w in self.workers.values_mut() {
-            w.leases.clear();
+            w.leases.retain(|&(l, _)| l != lane);
         }
     }
 
-    /// Ends the current generation: every later result is stale.
-    pub fn end_generation(&mut self) {
-        self.generation = None;
-        self.tasks.clear();
-        self.pending.clear();
-        self.done = 0;
-        for w in self.workers.values_mut() {
-            w.leases.clear();
-        }
-    }
-
-    /// The generation in progress, if any.
-    pub fn generation(&self) -> Option<u64> {
-        self.generation
+    /// The generation in progress in `lane`, if any.
+    pub fn generation(&self, lane: Lane) -> Option<u64> {
+        self.batches.get(&lane).map(|b| b.generation)
     }
 
     /// Registers `worker` (or records that a known one is alive), unless the table
@@ -230,8 +260,9 @@ impl LeaseTable {
     }
 
     /// A poll from a known `worker` with `free_slots`: the heartbeat, and up to that many
-    /// leases of pending tasks in task order, never more than the worker's room under
-    /// `max_leases_per_worker`. An unknown worker gets nothing and stays unknown.
+    /// leases of pending tasks (the lanes in the order their generations began, tasks in
+    /// task order), never more than the worker's room under `max_leases_per_worker`. An
+    /// unknown worker gets nothing and stays unknown.
     pub fn poll(&mut self, worker: WorkerId, free_slots: u32, now_ms: u64) -> Vec<Lease> {
         let cap = self.config.max_leases_per_worker as usize;
         let Some(w) = self.workers.get_mut(&worker) else {
@@ -240,39 +271,60 @@ impl LeaseTable {
         w.last_seen_ms = now_ms;
         w.polled = true;
         let room = cap.saturating_sub(w.leases.len()).min(free_slots as usize);
-        let Some(generation) = self.generation else {
-            return Vec::new();
-        };
         let deadline_ms = now_ms.saturating_add(self.config.lease_timeout_ms);
         let mut leases = Vec::new();
-        while leases.len() < room {
-            let Some(index) = self.pending.pop_front() else {
-                break;
+        if room == 0 {
+            return leases;
+        }
+        let mut lanes: Vec<(u64, Lane)> = self
+            .batches
+            .iter()
+            .filter(|(_, b)| !b.pending.is_empty())
+            .map(|(&lane, b)| (b.order, lane))
+            .collect();
+        lanes.sort_unstable();
+        for (_, lane) in lanes {
+            let Some(batch) = self.batches.get_mut(&lane) else {
+                continue;
             };
-            let task = &mut self.tasks[index as usize];
-            task.attempt += 1;
-            task.slot = Slot::Leased {
-                worker,
-                deadline_ms,
-            };
-            if let Some(w) = self.workers.get_mut(&worker) {
-                w.leases.insert(index);
+            while leases.len() < room {
+                let Some(index) = batch.pending.pop_front() else {
+                    break;
+                };
+                let task = &mut batch.tasks[index as usize];
+                task.attempt += 1;
+                task.slot = Slot::Leased {
+                    worker,
+                    deadline_ms,
+                };
+                if let Some(w) = self.workers.get_mut(&worker) {
+                    w.leases.insert((lane, index));
+                }
+                leases.push(Lease {
+                    lane,
+                    task: TaskId {
+                        generation: batch.generation,
+                        index,
+                    },
+                    attempt: task.attempt,
+                    deadline_ms,
+                });
             }
-            leases.push(Lease {
-                task: TaskId { generation, index },
-                attempt: task.attempt,
-                deadline_ms,
-            });
+            if leases.len() == room {
+                break;
+            }
         }
         leases
     }
 
-    /// The task's index and holder if (`task`, `attempt`) is the lease currently out.
-    fn current(&self, task: TaskId, attempt: u32) -> Option<(usize, WorkerId)> {
-        if self.generation != Some(task.generation) {
-            return None;
-        }
-        let state = self.tasks.get(task.index as usize)?;
+    /// The task's index and holder if (`lane`, `task`, `attempt`) is the lease currently
+    /// out.
+    fn current(&self, lane: Lane, task: TaskId, attempt: u32) -> Option<(usize, WorkerId)> {
+        let batch = self
+            .batches
+            .get(&lane)
+            .filter(|b| b.generation == task.generation)?;
+        let state = batch.tasks.get(task.index as usize)?;
         match state.slot {
             Slot::Leased { worker, .. } if state.attempt == attempt => {
                 Some((task.index as usize, worker))
@@ -281,84 +333,95 @@ impl LeaseTable {
         }
     }
 
-    /// Whether (`task`, `attempt`) is the lease currently out (its result would be accepted).
-    pub fn is_current(&self, task: TaskId, attempt: u32) -> bool {
-        self.current(task, attempt).is_some()
+    /// Whether (`lane`, `task`, `attempt`) is the lease currently out (its result would be
+    /// accepted).
+    pub fn is_current(&self, lane: Lane, task: TaskId, attempt: u32) -> bool {
+        self.current(lane, task, attempt).is_some()
     }
 
-    /// A result of (`task`, `attempt`) reported by `worker`; accepted only from the
-    /// worker holding that lease.
+    /// A result of (`lane`, `task`, `attempt`) reported by `worker`; accepted only from
+    /// the worker holding that lease.
     pub fn complete(
         &mut self,
         worker: WorkerId,
-        task: TaskId,
+        (lane, task): (Lane, TaskId),
         attempt: u32,
         now_ms: u64,
     ) -> Completion {
         self.seen(worker, now_ms);
-        let Some((index, holder)) = self.current(task, attempt).filter(|&(_, h)| h == worker)
+        let Some((index, holder)) = self
+            .current(lane, task, attempt)
+            .filter(|&(_, h)| h == worker)
         else {
             return Completion::Stale;
         };
-        self.tasks[index].slot = Slot::Done;
-        self.done += 1;
+        if let Some(batch) = self.batches.get_mut(&lane) {
+            batch.tasks[index].slot = Slot::Done;
+            batch.done += 1;
+        }
         if let Some(w) = self.workers.get_mut(&holder) {
-            w.leases.remove(&task.index);
+            w.leases.remove(&(lane, task.index));
         }
         Completion::Accepted
     }
 
-    /// A failure of (`task`, `attempt`) reported by `worker`; counted only from the
-    /// worker holding that lease.
+    /// A failure of (`lane`, `task`, `attempt`) reported by `worker`; counted only from
+    /// the worker holding that lease.
     pub fn fail(
         &mut self,
         worker: WorkerId,
-        task: TaskId,
+        (lane, task): (Lane, TaskId),
         attempt: u32,
         now_ms: u64,
     ) -> FailureOutcome {
         self.seen(worker, now_ms);
-        let Some((index, holder)) = self.current(task, attempt).filter(|&(_, h)| h == worker)
+        let Some((index, holder)) = self
+            .current(lane, task, attempt)
+            .filter(|&(_, h)| h == worker)
         else {
             return FailureOutcome::Stale;
         };
         if let Some(w) = self.workers.get_mut(&holder) {
-            w.leases.remove(&task.index);
+            w.leases.remove(&(lane, task.index));
         }
-        let state = &mut self.tasks[index];
+        let max_failures = self.config.max_failures;
+        let Some(batch) = self.batches.get_mut(&lane) else {
+            return FailureOutcome::Stale;
+        };
+        let state = &mut batch.tasks[index];
         state.failures += 1;
-        if state.failures >= self.config.max_failures {
+        if state.failures >= max_failures {
             state.slot = Slot::Done;
             return FailureOutcome::Exhausted;
         }
         state.slot = Slot::Pending;
-        self.requeue(index as u32);
-        FailureOutcome::Retried {
-            failures: self.tasks[index].failures,
-        }
-    }
-
-    /// Puts a task back to pending, keeping task order among pending tasks.
-    fn requeue(&mut self, index: u32) {
-        let at = self.pending.partition_point(|&i| i < index);
-        self.pending.insert(at, index);
+        let failures = state.failures;
+        batch.requeue(index as u32);
+        FailureOutcome::Retried { failures }
     }
 
     /// Returns every lease of `worker` to pending and forgets it (goodbye or loss).
-    pub fn remove_worker(&mut self, worker: WorkerId) -> Vec<TaskId> {
+    pub fn remove_worker(&mut self, worker: WorkerId) -> Vec<(Lane, TaskId)> {
         let Some(state) = self.workers.remove(&worker) else {
             return Vec::new();
         };
         let mut returned = Vec::new();
-        for index in state.leases {
-            if let Some(task) = self.tasks.get_mut(index as usize)
+        for (lane, index) in state.leases {
+            let Some(batch) = self.batches.get_mut(&lane) else {
+                continue;
+            };
+            if let Some(task) = batch.tasks.get_mut(index as usize)
                 && matches!(task.slot, Slot::Leased { worker: w, .. } if w == worker)
             {
                 task.slot = Slot::Pending;
-                self.requeue(index);
-                if let Some(generation) = self.generation {
-                    returned.push(TaskId { generation, index });
-                }
+                batch.requeue(index);
+                returned.push((
+                    lane,
+                    TaskId {
+                        generation: batch.generation,
+                        index,
+                    },
+                ));
             }
         }
         returned
@@ -378,43 +441,49 @@ impl LeaseTable {
             report.expired.extend(self.remove_worker(worker));
             report.lost_workers.push(worker);
         }
-        let Some(generation) = self.generation else {
-            return report;
-        };
-        for index in 0..self.tasks.len() {
-            if let Slot::Leased {
-                worker,
-                deadline_ms,
-            } = self.tasks[index].slot
-                && now_ms >= deadline_ms
-            {
-                self.tasks[index].slot = Slot::Pending;
-                if let Some(w) = self.workers.get_mut(&worker) {
-                    w.leases.remove(&(index as u32));
+        for (&lane, batch) in &mut self.batches {
+            for index in 0..batch.tasks.len() {
+                if let Slot::Leased {
+                    worker,
+                    deadline_ms,
+                } = batch.tasks[index].slot
+                    && now_ms >= deadline_ms
+                {
+                    batch.tasks[index].slot = Slot::Pending;
+                    if let Some(w) = self.workers.get_mut(&worker) {
+                        w.leases.remove(&(lane, index as u32));
+                    }
+                    batch.requeue(index as u32);
+                    report.expired.push((
+                        lane,
+                        TaskId {
+                            generation: batch.generation,
+                            index: index as u32,
+                        },
+                    ));
                 }
-                self.requeue(index as u32);
-                report.expired.push(TaskId {
-                    generation,
-                    index: index as u32,
-                });
             }
         }
         report
     }
 
-    /// Tasks of the current generation not yet done.
-    pub fn remaining(&self) -> usize {
-        self.tasks.len() - self.done
+    /// Tasks of the lane's generation not yet done.
+    pub fn remaining(&self, lane: Lane) -> usize {
+        self.batches
+            .get(&lane)
+            .map_or(0, |b| b.tasks.len() - b.done)
     }
 
-    /// Number of tasks waiting for a worker.
+    /// Number of tasks of every lane waiting for a worker.
     pub fn pending(&self) -> usize {
-        self.pending.len()
+        self.batches.values().map(|b| b.pending.len()).sum()
     }
 
-    /// Whether every task of the current generation is done.
-    pub fn is_complete(&self) -> bool {
-        self.generation.is_some() && self.done == self.tasks.len()
+    /// Whether every task of the lane's generation is done.
+    pub fn is_complete(&self, lane: Lane) -> bool {
+        self.batches
+            .get(&lane)
+            .is_some_and(|b| b.done == b.tasks.len())
     }
 }
 
@@ -435,13 +504,14 @@ mod tests {
         t
     }
 
+    const L: Lane = Lane(0);
     const W1: WorkerId = WorkerId(1);
     const W2: WorkerId = WorkerId(2);
 
     #[test]
     fn poll_hands_out_tasks_in_order_up_to_free_slots() {
         let mut t = table();
-        t.begin_generation(3, 5);
+        t.begin_generation(L, 3, 5);
         let a = t.poll(W1, 2, 0);
         assert_eq!(
             a.iter().map(|l| l.task.index).collect::<Vec<_>>(),
@@ -459,47 +529,56 @@ mod tests {
     #[test]
     fn only_the_current_attempt_is_accepted_once() {
         let mut t = table();
-        t.begin_generation(0, 1);
+        t.begin_generation(L, 0, 1);
         let l = t.poll(W1, 1, 0)[0];
-        assert_eq!(t.complete(W1, l.task, l.attempt + 1, 1), Completion::Stale);
-        assert_eq!(t.complete(W1, l.task, l.attempt, 1), Completion::Accepted);
-        assert_eq!(t.complete(W1, l.task, l.attempt, 2), Completion::Stale);
-        assert!(t.is_complete());
+        assert_eq!(
+            t.complete(W1, (L, l.task), l.attempt + 1, 1),
+            Completion::Stale
+        );
+        assert_eq!(
+            t.complete(W1, (L, l.task), l.attempt, 1),
+            Completion::Accepted
+        );
+        assert_eq!(t.complete(W1, (L, l.task), l.attempt, 2), Completion::Stale);
+        assert!(t.is_complete(L));
     }
 
     #[test]
     fn only_the_holder_completes_a_lease() {
         let mut t = table();
-        t.begin_generation(0, 1);
+        t.begin_generation(L, 0, 1);
         let l = t.poll(W1, 1, 0)[0];
-        assert_eq!(t.complete(W2, l.task, l.attempt, 1), Completion::Stale);
-        assert_eq!(t.fail(W2, l.task, l.attempt, 1), FailureOutcome::Stale);
+        assert_eq!(t.complete(W2, (L, l.task), l.attempt, 1), Completion::Stale);
+        assert_eq!(t.fail(W2, (L, l.task), l.attempt, 1), FailureOutcome::Stale);
         // An unknown worker does not become known by reporting.
         assert!(!t.knows(WorkerId(9)));
         assert_eq!(
-            t.complete(WorkerId(9), l.task, l.attempt, 1),
+            t.complete(WorkerId(9), (L, l.task), l.attempt, 1),
             Completion::Stale
         );
         assert!(!t.knows(WorkerId(9)));
-        assert_eq!(t.complete(W1, l.task, l.attempt, 1), Completion::Accepted);
+        assert_eq!(
+            t.complete(W1, (L, l.task), l.attempt, 1),
+            Completion::Accepted
+        );
     }
 
     #[test]
     fn expired_lease_is_reissued_and_old_attempt_dropped() {
         let mut t = table();
-        t.begin_generation(0, 2);
+        t.begin_generation(L, 0, 2);
         let first = t.poll(W1, 1, 0)[0];
         let report = t.tick(100);
-        assert_eq!(report.expired, vec![first.task]);
+        assert_eq!(report.expired, vec![(L, first.task)]);
         let again = t.poll(W2, 1, 100)[0];
         assert_eq!(again.task, first.task);
         assert_eq!(again.attempt, 2);
         assert_eq!(
-            t.complete(W1, first.task, first.attempt, 101),
+            t.complete(W1, (L, first.task), first.attempt, 101),
             Completion::Stale
         );
         assert_eq!(
-            t.complete(W2, again.task, again.attempt, 101),
+            t.complete(W2, (L, again.task), again.attempt, 101),
             Completion::Accepted
         );
     }
@@ -507,7 +586,7 @@ mod tests {
     #[test]
     fn lost_worker_returns_leases_without_failure() {
         let mut t = table();
-        t.begin_generation(0, 3);
+        t.begin_generation(L, 0, 3);
         let l = t.poll(W1, 3, 0);
         assert_eq!(l.len(), 3);
         t.poll(W2, 0, 900);
@@ -527,7 +606,7 @@ mod tests {
     #[test]
     fn goodbye_returns_leases_in_task_order() {
         let mut t = table();
-        t.begin_generation(0, 4);
+        t.begin_generation(L, 0, 4);
         let _ = t.poll(W1, 1, 0);
         let _ = t.poll(W2, 2, 0);
         let _ = t.poll(W1, 1, 0);
@@ -542,27 +621,63 @@ mod tests {
     #[test]
     fn failures_count_toward_the_limit() {
         let mut t = table();
-        t.begin_generation(0, 1);
+        t.begin_generation(L, 0, 1);
         let l = t.poll(W1, 1, 0)[0];
         assert_eq!(
-            t.fail(W1, l.task, l.attempt, 1),
+            t.fail(W1, (L, l.task), l.attempt, 1),
             FailureOutcome::Retried { failures: 1 }
         );
         let l = t.poll(W1, 1, 2)[0];
-        assert_eq!(t.fail(W1, l.task, l.attempt, 3), FailureOutcome::Exhausted);
-        assert_eq!(t.fail(W1, l.task, l.attempt, 3), FailureOutcome::Stale);
+        assert_eq!(
+            t.fail(W1, (L, l.task), l.attempt, 3),
+            FailureOutcome::Exhausted
+        );
+        assert_eq!(t.fail(W1, (L, l.task), l.attempt, 3), FailureOutcome::Stale);
     }
 
     #[test]
     fn results_of_another_generation_are_stale() {
         let mut t = table();
-        t.begin_generation(0, 1);
+        t.begin_generation(L, 0, 1);
         let l = t.poll(W1, 1, 0)[0];
-        t.begin_generation(1, 1);
-        assert_eq!(t.complete(W1, l.task, l.attempt, 1), Completion::Stale);
-        assert!(!t.is_complete());
-        t.end_generation();
+        t.begin_generation(L, 1, 1);
+        assert_eq!(t.complete(W1, (L, l.task), l.attempt, 1), Completion::Stale);
+        assert!(!t.is_complete(L));
+        t.end_generation(L);
         assert!(t.poll(W1, 1, 2).is_empty());
+    }
+
+    #[test]
+    fn lanes_are_served_in_the_order_their_generations_began() {
+        let mut t = table();
+        let (a, b) = (Lane(7), Lane(2));
+        t.begin_generation(a, 4, 2);
+        t.begin_generation(b, 0, 3);
+        let first = t.poll(W1, 3, 0);
+        let got: Vec<_> = first.iter().map(|l| (l.lane, l.task.index)).collect();
+        assert_eq!(got, vec![(a, 0), (a, 1), (b, 0)]);
+        assert_eq!(first[2].task.generation, 0);
+        // A result of one lane's task does not complete the other lane's.
+        assert_eq!(
+            t.complete(W1, (b, first[0].task), first[0].attempt, 1),
+            Completion::Stale
+        );
+        for l in &first[..2] {
+            assert_eq!(
+                t.complete(W1, (a, l.task), l.attempt, 1),
+                Completion::Accepted
+            );
+        }
+        assert!(t.is_complete(a) && !t.is_complete(b));
+        assert_eq!((t.remaining(a), t.remaining(b)), (0, 3));
+        // Ending one lane leaves the other's leases alone.
+        t.end_generation(a);
+        assert_eq!(t.held_by(W1), 1);
+        assert_eq!(t.generation(a), None);
+        assert_eq!(t.generation(b), Some(0));
+        let lost = t.remove_worker(W1);
+        assert_eq!(lost, vec![(b, first[2].task)]);
+        assert_eq!(t.pending(), 3);
     }
 
     #[test]
@@ -573,7 +688,7 @@ mod tests {
         });
         t.register(W1, 0).unwrap();
         t.register(W2, 0).unwrap();
-        t.begin_generation(0, 10);
+        t.begin_generation(L, 0, 10);
         assert_eq!(t.poll(W1, u32::MAX, 0).len(), 3);
         assert!(t.poll(W1, u32::MAX, 1).is_empty());
         assert_eq!(t.held_by(W1), 3);
@@ -583,7 +698,7 @@ mod tests {
         let l = t.poll(W2, 5, 2);
         assert_eq!(l.len(), 1);
         assert_eq!(
-            t.complete(W2, l[0].task, l[0].attempt, 3),
+            t.complete(W2, (L, l[0].task), l[0].attempt, 3),
             Completion::Accepted
         );
         assert_eq!(t.poll(W2, 5, 4).len(), 1);
@@ -611,7 +726,7 @@ mod tests {
         assert_eq!(report.lost_workers, vec![W1, W2]);
         t.register(WorkerId(3), 20_000).unwrap();
         // An unknown worker's poll leases nothing and does not register it.
-        t.begin_generation(0, 1);
+        t.begin_generation(L, 0, 1);
         assert!(t.poll(WorkerId(4), 1, 20_001).is_empty());
         assert!(!t.knows(WorkerId(4)));
     }

@@ -219,7 +219,7 @@ impl Driver {
         let result = self
             .generations(engine, store, &stop, progress, total)
             .await;
-        engine.end_generation();
+        engine.end_generation(&self.run_id);
         // A run taken over by another process is left as the new owner has it.
         if let Some(lost) = heartbeat.stop().await {
             return Err(lost.into());
@@ -253,10 +253,10 @@ impl Driver {
             let asked = self.ask(g).await?;
             engine.begin_generation(self.step.tasks(&self.run_id, g, &asked));
             let results = tokio::select! {
-                r = engine.generation_results() => r.map_err(RunError::TaskFailed)?,
+                r = engine.generation_results(&self.run_id) => r.map_err(RunError::TaskFailed)?,
                 () = shutdown.cancelled() => return Ok(RunOutcome::Interrupted),
             };
-            engine.end_generation();
+            engine.end_generation(&self.run_id);
             let n = results.len();
             let (told, commit) = self.tell(g, asked, results, started).await?;
             // The commit is the generation boundary: once it returns, the generation

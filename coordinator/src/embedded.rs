@@ -177,7 +177,7 @@ mod tests {
             evaluation.steps as usize
         );
         let workers = EmbeddedWorkers::start(&engine, 2).unwrap();
-        let results = engine.generation_results().await.unwrap();
+        let results = engine.generation_results(&run).await.unwrap();
         assert_eq!(results, vec![TaskOutput::Evaluated(evaluation)]);
         workers.stop().await;
         assert_eq!(engine.connected_workers(), 0);

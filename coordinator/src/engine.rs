@@ -1,9 +1,12 @@
-//! The engine: the one owner of the lease table and of the generation in progress.
+//! The engine: the one owner of the lease table and of the generations in progress.
 //!
 //! Services and the in-process source are thin adapters over [`Engine`]; the
-//! generation loop ([`crate::driver`]) hands it a batch of tasks and waits for all of
-//! their results. Results are kept per task index and handed back in task order, so
-//! nothing about arrival order, worker count or timing reaches the archive.
+//! generation loop of each served run ([`crate::driver`]) hands it a batch of tasks and
+//! waits for all of their results. An engine serves any number of runs at once (a study
+//! runs several on one set of workers), each with at most one generation in progress
+//! in a lane of its own; workers take tasks of whichever generation began first.
+//! Results are kept per run and task index and handed back in task order, so nothing
+//! about arrival order, worker count, timing or the other runs reaches an archive.
 //!
 //! What a reported result becomes:
 //! - a valid evaluation, or a policy failure (the worker evaluated honestly, and the
@@ -24,9 +27,9 @@ use crate::wire_limits::WireLimits;
 use elites_common::evaluation::Evaluation;
 use elites_common::evaluation_bounds::EvaluationBounds;
 use elites_common::ids::{RunId, TaskId, WorkerId};
-use elites_common::lease::{Completion, FailureOutcome, LeaseConfig, LeaseTable};
+use elites_common::lease::{Completion, FailureOutcome, Lane, LeaseConfig, LeaseTable};
 use elites_common::task::{Outcome, SpecBundle, Verdict, WorkResult, WorkTask};
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 use tokio::sync::Notify;
@@ -106,16 +109,31 @@ struct WorkerInfo {
     hostname: String,
 }
 
+/// A run the engine serves.
+struct ServedRun {
+    lane: Lane,
+    /// Its generation in progress.
+    current: Option<Generation>,
+    /// Why its generation in progress failed, once it did.
+    failure: Option<String>,
+    /// Its status as its driver last published it.
+    status: Option<StatusReport>,
+}
+
 struct State {
     lease: LeaseTable,
     next_worker: u64,
     workers: HashMap<WorkerId, WorkerInfo>,
     specs: HashMap<String, Arc<SpecBundle>>,
     bounds: HashMap<String, Arc<EvaluationBounds>>,
-    current: Option<Generation>,
-    served_run: Option<RunId>,
-    failure: Option<String>,
-    status: Option<StatusReport>,
+    runs: BTreeMap<RunId, ServedRun>,
+    /// The run of each lane in use.
+    lanes: HashMap<Lane, RunId>,
+    next_lane: u32,
+    /// Runs served earlier and retired: their late results are stale, not unknown.
+    retired: HashSet<RunId>,
+    /// The run served most recently, the default of status queries.
+    last_served: Option<RunId>,
     log_limit: LogLimiter,
 }
 
@@ -175,17 +193,17 @@ impl State {
         }
     }
 
-    /// Counts a failure of (`task`, `attempt`) held by `worker`; a task past its retry
-    /// limit fails the generation with `message` as the last error.
+    /// Counts a failure of (`task`, `attempt`) of `lane` held by `worker`; a task past its
+    /// retry limit fails the lane's generation with `message` as the last error.
     fn fail_attempt(
         &mut self,
         worker: WorkerId,
-        task: TaskId,
+        (lane, task): (Lane, TaskId),
         attempt: u32,
         now_ms: u64,
         message: &str,
     ) -> FailureOutcome {
-        let outcome = self.lease.fail(worker, task, attempt, now_ms);
+        let outcome = self.lease.fail(worker, (lane, task), attempt, now_ms);
         let message = shown(message, MAX_MESSAGE_CHARS);
         match outcome {
             FailureOutcome::Retried { failures } => {
@@ -200,12 +218,15 @@ impl State {
                     .workers
                     .get(&worker)
                     .map_or_else(String::new, |w| format!(" ({} {})", w.peer, w.hostname));
-                self.failure.get_or_insert_with(|| {
-                    format!(
-                        "task {task} failed {} times; the last failure, from worker {worker}{host}: {message}",
-                        self.lease.config().max_failures
-                    )
-                });
+                let max_failures = self.lease.config().max_failures;
+                let run = self.lanes.get(&lane).and_then(|r| self.runs.get_mut(r));
+                if let Some(run) = run {
+                    run.failure.get_or_insert_with(|| {
+                        format!(
+                            "task {task} failed {max_failures} times; the last failure, from worker {worker}{host}: {message}"
+                        )
+                    });
+                }
             }
             FailureOutcome::Stale => {}
         }
@@ -229,10 +250,11 @@ impl Engine {
                     workers: HashMap::new(),
                     specs: HashMap::new(),
                     bounds: HashMap::new(),
-                    current: None,
-                    served_run: None,
-                    failure: None,
-                    status: None,
+                    runs: BTreeMap::new(),
+                    lanes: HashMap::new(),
+                    next_lane: 0,
+                    retired: HashSet::new(),
+                    last_served: None,
                     log_limit: LogLimiter::new(),
                 }),
                 work: Notify::new(),
@@ -272,16 +294,49 @@ impl Engine {
         self.shared.options.lease.max_leases_per_worker
     }
 
-    /// Makes `spec` available to workers by its hash and marks `run` as served.
+    /// Makes `spec` available to workers by its hash and serves `run` (it may then
+    /// begin generations); serving a served run again only updates its spec.
     pub fn serve_run(&self, run: RunId, spec: Arc<SpecBundle>) {
         let mut s = self.lock();
         s.specs.insert(spec.hash.clone(), spec);
-        s.served_run = Some(run);
+        s.retired.remove(&run);
+        if !s.runs.contains_key(&run) {
+            let lane = Lane(s.next_lane);
+            s.next_lane += 1;
+            s.lanes.insert(lane, run.clone());
+            s.runs.insert(
+                run.clone(),
+                ServedRun {
+                    lane,
+                    current: None,
+                    failure: None,
+                    status: None,
+                },
+            );
+        }
+        s.last_served = Some(run);
     }
 
-    /// The run being served, if any.
+    /// Stops serving `run` (finished, or stopped): its generation in progress ends, and
+    /// results reported for it later are stale.
+    pub fn retire_run(&self, run: &RunId) {
+        let mut s = self.lock();
+        if let Some(served) = s.runs.remove(run) {
+            s.lease.end_generation(served.lane);
+            s.lanes.remove(&served.lane);
+            s.retired.insert(run.clone());
+        }
+    }
+
+    /// The run served most recently, if it is still served.
     pub fn served_run(&self) -> Option<RunId> {
-        self.lock().served_run.clone()
+        let s = self.lock();
+        s.last_served.clone().filter(|r| s.runs.contains_key(r))
+    }
+
+    /// Every run being served, in id order.
+    pub fn served_runs(&self) -> Vec<RunId> {
+        self.lock().runs.keys().cloned().collect()
     }
 
     /// Registers a worker from `peer` (its address, or [`LOCAL_PEER`]) that calls itself
@@ -353,11 +408,12 @@ impl Engine {
                 }
                 let leases = s.lease.poll(worker, free_slots, now);
                 if !leases.is_empty() {
-                    let g = s.current.as_ref();
+                    let s = &*s;
                     return Ok(leases
                         .into_iter()
                         .filter_map(|l| {
-                            let t = &g?.tasks;
+                            let run = s.runs.get(s.lanes.get(&l.lane)?)?;
+                            let t = &run.current.as_ref()?.tasks;
                             let i = l.task.index as usize;
                             Some(WorkTask {
                                 run_id: t.run_id.clone(),
@@ -404,12 +460,15 @@ impl Engine {
         let mut requeued = false;
         for r in results {
             let (task, attempt) = (r.task, r.attempt);
+            let lane = served_lane(state, &r.run_id);
             let verdict = match validate(state, &r) {
                 Err(e) => {
                     if let EngineError::InvalidResult { task, reason } = &e
-                        && state.lease.is_current(*task, r.attempt)
+                        && let Some(lane) = lane
+                        && state.lease.is_current(lane, *task, r.attempt)
                     {
-                        let outcome = state.fail_attempt(worker, *task, r.attempt, now, reason);
+                        let outcome =
+                            state.fail_attempt(worker, (lane, *task), r.attempt, now, reason);
                         requeued |= matches!(outcome, FailureOutcome::Retried { .. });
                     } else {
                         state.warn(worker, now, format_args!("rejected result: {e}"));
@@ -418,10 +477,15 @@ impl Engine {
                     first_rejection.get_or_insert(e);
                     verdict
                 }
-                Ok(()) => match task_output(r.outcome) {
-                    Ok(output) => complete(state, worker, (task, attempt), now, output),
-                    Err(message) => {
-                        match state.fail_attempt(worker, task, attempt, now, &message) {
+                // A result of a retired run: late.
+                Ok(()) if lane.is_none() => Verdict::Stale,
+                Ok(()) => match (lane, task_output(r.outcome)) {
+                    (None, _) => Verdict::Stale,
+                    (Some(lane), Ok(output)) => {
+                        complete(state, worker, (lane, task, attempt), now, output)
+                    }
+                    (Some(lane), Err(message)) => {
+                        match state.fail_attempt(worker, (lane, task), attempt, now, &message) {
                             FailureOutcome::Retried { .. } => {
                                 requeued = true;
                                 Verdict::Accepted
@@ -445,14 +509,19 @@ impl Engine {
         }
     }
 
-    /// Starts a generation: its tasks become pending.
+    /// Starts a generation of its run (which must be served, see [`Engine::serve_run`]):
+    /// its tasks become pending.
     ///
     /// Evaluations are checked against the [`EvaluationBounds`] of the spec served under
-    /// `tasks.spec_hash` (see [`Engine::serve_run`]): shape, finiteness and every range
-    /// an honest evaluation stays in, transitions included.
+    /// `tasks.spec_hash`: shape, finiteness and every range an honest evaluation stays
+    /// in, transitions included.
     pub fn begin_generation(&self, tasks: GenerationTasks) {
         let n = tasks.genomes.len();
         let mut s = self.lock();
+        let Some(lane) = s.runs.get(&tasks.run_id).map(|r| r.lane) else {
+            tracing::error!(run = %tasks.run_id.0, "a generation of a run that is not served");
+            return;
+        };
         // Bounds cannot fail for a spec that passed validation; should they, the
         // generation fails instead of accepting results nobody can check.
         let (bounds, failure) = match s.bounds.get(&tasks.spec_hash) {
@@ -480,22 +549,28 @@ impl Engine {
                 ),
             },
         };
-        s.lease.begin_generation(tasks.generation, n as u32);
-        s.failure = failure;
-        s.current = Some(Generation {
-            tasks,
-            bounds,
-            results: vec![None; n],
-        });
+        s.lease.begin_generation(lane, tasks.generation, n as u32);
+        if let Some(run) = s.runs.get_mut(&tasks.run_id) {
+            run.failure = failure;
+            run.current = Some(Generation {
+                tasks,
+                bounds,
+                results: vec![None; n],
+            });
+        }
         drop(s);
         self.shared.work.notify_waiters();
     }
 
-    /// Ends the generation in progress (all later results are stale).
-    pub fn end_generation(&self) {
+    /// Ends the generation in progress of `run` (all later results of it are stale).
+    pub fn end_generation(&self, run: &RunId) {
         let mut s = self.lock();
-        s.lease.end_generation();
-        s.current = None;
+        let Some(served) = s.runs.get_mut(run) else {
+            return;
+        };
+        served.current = None;
+        let lane = served.lane;
+        s.lease.end_generation(lane);
     }
 
     /// Expires leases and lost workers; call periodically.
@@ -520,16 +595,20 @@ impl Engine {
         }
     }
 
-    /// Checks on the generation in progress; takes its results when complete.
-    pub fn check_generation(&self) -> GenerationState {
+    /// Checks on the generation in progress of `run`; takes its results when complete.
+    pub fn check_generation(&self, run: &RunId) -> GenerationState {
         let mut s = self.lock();
-        if let Some(f) = s.failure.take() {
+        let state = &mut *s;
+        let Some(served) = state.runs.get_mut(run) else {
+            return GenerationState::Failed(format!("run {} is not served", run.0));
+        };
+        if let Some(f) = served.failure.take() {
             return GenerationState::Failed(f);
         }
-        if !s.lease.is_complete() {
+        if !state.lease.is_complete(served.lane) {
             return GenerationState::Waiting;
         }
-        let Some(g) = s.current.as_mut() else {
+        let Some(g) = served.current.as_mut() else {
             return GenerationState::Waiting;
         };
         let results: Option<Vec<TaskOutput>> = g.results.iter_mut().map(Option::take).collect();
@@ -542,12 +621,12 @@ impl Engine {
         }
     }
 
-    /// Waits for the generation in progress: its results in task order once every task
-    /// has one, or the reason it failed. Leases and lost workers expire meanwhile (every
-    /// [`EXPIRY_CHECK`] at the latest).
-    pub async fn generation_results(&self) -> Result<Vec<TaskOutput>, String> {
+    /// Waits for the generation in progress of `run`: its results in task order once
+    /// every task has one, or the reason it failed. Leases and lost workers expire
+    /// meanwhile (every [`EXPIRY_CHECK`] at the latest).
+    pub async fn generation_results(&self, run: &RunId) -> Result<Vec<TaskOutput>, String> {
         loop {
-            match self.check_generation() {
+            match self.check_generation(run) {
                 GenerationState::Complete(results) => return Ok(results),
                 GenerationState::Failed(why) => return Err(why),
                 GenerationState::Waiting => {}
@@ -562,15 +641,19 @@ impl Engine {
         let _ = tokio::time::timeout(timeout, self.shared.progress.notified()).await;
     }
 
-    /// Publishes the served run's status.
+    /// Publishes the status of a served run (the run its `run_id` names).
     pub fn set_status(&self, status: StatusReport) {
-        self.lock().status = Some(status);
+        let mut s = self.lock();
+        if let Some(run) = s.runs.get_mut(&RunId(status.run_id.clone())) {
+            run.status = Some(status);
+        }
     }
 
-    /// The served run's status, with the live worker count.
-    pub fn status(&self) -> Option<StatusReport> {
+    /// The status of the served run `run_id`, with the live worker count.
+    pub fn status(&self, run_id: &str) -> Option<StatusReport> {
         let s = self.lock();
-        s.status.clone().map(|mut st| {
+        let run = s.runs.get(&RunId(run_id.to_owned()))?;
+        run.status.clone().map(|mut st| {
             st.connected_workers = Some(s.lease.connected_workers() as u64);
             st
         })
@@ -586,17 +669,24 @@ fn task_output(outcome: Outcome) -> Result<TaskOutput, String> {
     }
 }
 
-/// Records `output` as the result of `task` if `attempt` is its current attempt.
+/// The lane of `run` if it is served.
+fn served_lane(state: &State, run: &RunId) -> Option<Lane> {
+    state.runs.get(run).map(|r| r.lane)
+}
+
+/// Records `output` as the result of `task` of `lane` if `attempt` is its current
+/// attempt.
 fn complete(
     state: &mut State,
     worker: WorkerId,
-    (task, attempt): (TaskId, u32),
+    (lane, task, attempt): (Lane, TaskId, u32),
     now_ms: u64,
     output: TaskOutput,
 ) -> Verdict {
-    match state.lease.complete(worker, task, attempt, now_ms) {
+    match state.lease.complete(worker, (lane, task), attempt, now_ms) {
         Completion::Accepted => {
-            if let Some(g) = state.current.as_mut() {
+            let run = state.lanes.get(&lane).and_then(|r| state.runs.get_mut(r));
+            if let Some(g) = run.and_then(|r| r.current.as_mut()) {
                 g.results[task.index as usize] = Some(output);
             }
             Verdict::Accepted
@@ -609,17 +699,19 @@ fn complete(
 }
 
 fn validate(state: &State, r: &WorkResult) -> Result<(), EngineError> {
-    let served = state.served_run.as_ref();
-    if served != Some(&r.run_id) {
+    let Some(served) = state.runs.get(&r.run_id) else {
+        if state.retired.contains(&r.run_id) {
+            return Ok(());
+        }
         return Err(EngineError::UnknownRun(r.run_id.0.clone()));
-    }
-    let Some(generation) = state
+    };
+    let Some(generation) = served
         .current
         .as_ref()
         .filter(|g| g.tasks.generation == r.task.generation)
     else {
         // A task of another generation of the served run: late, or from the future.
-        return match state.current.as_ref() {
+        return match served.current.as_ref() {
             Some(g) if r.task.generation > g.tasks.generation => Err(EngineError::UnknownTask {
                 run: r.run_id.0.clone(),
                 task: r.task,

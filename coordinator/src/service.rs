@@ -175,9 +175,7 @@ impl StatusApi {
     }
 
     async fn report_for(&self, run_id: &str) -> Result<StatusReport, Status> {
-        if let Some(live) = self.engine.status()
-            && live.run_id == run_id
-        {
+        if let Some(live) = self.engine.status(run_id) {
             return Ok(live);
         }
         let summary = self.store.run_summary(run_id).await.map_err(store_status)?;

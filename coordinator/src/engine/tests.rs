@@ -147,7 +147,7 @@ async fn transitions_are_required_and_checked_when_the_spec_asks_for_them() {
         .map(|t| with_transitions(&run, t, 2, good.clone()))
         .collect();
     assert_eq!(e.report(w, results).unwrap(), vec![Verdict::Accepted; 5]);
-    let GenerationState::Complete(results) = e.check_generation() else {
+    let GenerationState::Complete(results) = e.check_generation(&RunId("r".into())) else {
         panic!("generation should be complete");
     };
     assert!(
@@ -209,7 +209,7 @@ async fn real_evaluations_with_transitions_are_accepted_unchanged() {
         })
         .collect();
     assert_eq!(e.report(w, results).unwrap(), vec![Verdict::Accepted; 2]);
-    let GenerationState::Complete(results) = e.check_generation() else {
+    let GenerationState::Complete(results) = e.check_generation(&RunId("r".into())) else {
         panic!("generation should be complete");
     };
     assert_eq!(
@@ -292,7 +292,7 @@ async fn results_come_back_in_task_order() {
         .map(|t| ok(&run, t, vec![0.0, 0.0]))
         .collect();
     assert_eq!(e.report(w, reversed).unwrap(), vec![Verdict::Accepted; 3]);
-    let GenerationState::Complete(results) = e.check_generation() else {
+    let GenerationState::Complete(results) = e.check_generation(&RunId("r".into())) else {
         panic!("generation should be complete");
     };
     let fitness = |r: &TaskOutput| match r {
@@ -359,7 +359,7 @@ async fn policy_failures_are_results_and_complete_the_generation() {
         .report(w, vec![failed, ok(&run, &tasks[0], vec![0.5, 0.5])])
         .unwrap();
     assert_eq!(verdicts, vec![Verdict::Accepted; 2]);
-    let GenerationState::Complete(results) = e.check_generation() else {
+    let GenerationState::Complete(results) = e.check_generation(&RunId("r".into())) else {
         panic!("generation should be complete");
     };
     assert!(matches!(&results[0], TaskOutput::Evaluated(_)));
@@ -375,7 +375,10 @@ async fn rejections_past_the_retry_limit_fail_the_generation_instead_of_hanging(
     let run = start(&e, 1);
     let w = e.register(LOCAL_PEER, "test").unwrap();
     for _ in 0..2 {
-        assert!(matches!(e.check_generation(), GenerationState::Waiting));
+        assert!(matches!(
+            e.check_generation(&RunId("r".into())),
+            GenerationState::Waiting
+        ));
         let t = e.poll(w, 1).await.unwrap().remove(0);
         let mut r = ok(&run, &t, vec![0.0, 0.0]);
         if let Outcome::Evaluated(ev) = &mut r.outcome {
@@ -383,7 +386,7 @@ async fn rejections_past_the_retry_limit_fail_the_generation_instead_of_hanging(
         }
         assert!(e.report(w, vec![r]).is_err());
     }
-    match e.check_generation() {
+    match e.check_generation(&RunId("r".into())) {
         GenerationState::Failed(why) => {
             assert!(why.contains("failed 2 times"), "{why}");
             assert!(why.contains("fitness inf is not finite"), "{why}");
@@ -471,5 +474,88 @@ async fn repeated_failures_fail_the_generation() {
         };
         e.report(w, vec![r]).unwrap();
     }
-    assert!(matches!(e.check_generation(), GenerationState::Failed(m) if m.contains("boom")));
+    assert!(
+        matches!(e.check_generation(&RunId("r".into())), GenerationState::Failed(m) if m.contains("boom"))
+    );
+}
+
+/// Starts generation `generation` of `n` tasks of a second served run `id`.
+fn start_run(e: &Engine, id: &str, generation: u64, n: usize) -> RunId {
+    let run = RunId(id.into());
+    let s = spec();
+    e.serve_run(run.clone(), Arc::clone(&s));
+    e.begin_generation(GenerationTasks {
+        run_id: run.clone(),
+        generation,
+        spec_hash: s.hash.clone(),
+        descriptor_dim: 2,
+        genomes: (0..n).map(|i| Arc::from(vec![i as f32; 3])).collect(),
+        seeds: (0..n as u64).collect(),
+    });
+    run
+}
+
+#[tokio::test]
+async fn several_runs_share_the_workers_and_keep_their_results_apart() {
+    let e = engine();
+    let a = start_run(&e, "ra", 4, 2);
+    let b = start_run(&e, "rb", 0, 3);
+    let w = e.register(LOCAL_PEER, "test").unwrap();
+    let tasks = e.poll(w, 10).await.unwrap();
+    // The run whose generation began first is served first.
+    let order: Vec<_> = tasks
+        .iter()
+        .map(|t| (t.run_id.0.clone(), t.task.generation, t.task.index))
+        .collect();
+    assert_eq!(
+        order,
+        vec![
+            ("ra".into(), 4, 0),
+            ("ra".into(), 4, 1),
+            ("rb".into(), 0, 0),
+            ("rb".into(), 0, 1),
+            ("rb".into(), 0, 2)
+        ]
+    );
+    // Results of run b, reported first, complete b only; the descriptor tells them apart.
+    let results: Vec<_> = tasks[2..]
+        .iter()
+        .map(|t| ok(&b, t, vec![0.5, t.task.index as f32 / 10.0]))
+        .collect();
+    assert_eq!(e.report(w, results).unwrap(), vec![Verdict::Accepted; 3]);
+    assert!(matches!(e.check_generation(&a), GenerationState::Waiting));
+    let GenerationState::Complete(done) = e.check_generation(&b) else {
+        panic!("run b should be complete");
+    };
+    assert_eq!(done.len(), 3);
+    for (i, r) in done.iter().enumerate() {
+        assert!(matches!(r, TaskOutput::Evaluated(ev) if ev.descriptor == [0.5, i as f32 / 10.0]));
+    }
+    // A run that is retired reports its late results as stale, not as unknown.
+    e.end_generation(&b);
+    e.retire_run(&b);
+    assert_eq!(e.served_runs(), vec![a.clone()]);
+    let late = ok(&b, &tasks[2], vec![0.0, 0.0]);
+    assert_eq!(e.report(w, vec![late]).unwrap(), vec![Verdict::Stale]);
+    assert!(matches!(
+        e.check_generation(&b),
+        GenerationState::Failed(m) if m.contains("not served")
+    ));
+    // A failure of run a's task past its limit fails run a only.
+    let c = start_run(&e, "rc", 0, 1);
+    let fail = |t: &WorkTask| WorkResult {
+        run_id: t.run_id.clone(),
+        task: t.task,
+        attempt: t.attempt,
+        outcome: Outcome::Failed("boom".into()),
+    };
+    e.report(w, vec![fail(&tasks[0])]).unwrap();
+    let again = e.poll(w, 1).await.unwrap();
+    assert_eq!(
+        (again[0].run_id.clone(), again[0].task),
+        (a.clone(), tasks[0].task)
+    );
+    e.report(w, vec![fail(&again[0])]).unwrap();
+    assert!(matches!(e.check_generation(&a), GenerationState::Failed(m) if m.contains("boom")));
+    assert!(matches!(e.check_generation(&c), GenerationState::Waiting));
 }
