@@ -16,5 +16,6 @@ pub mod session;
 pub mod setup;
 pub mod status;
 pub mod storage;
+pub mod study;
 pub mod untrusted;
 pub mod wire_limits;

@@ -324,7 +324,7 @@ fn new_run_id() -> RunId {
 }
 
 /// Prepares `config` and creates its run in `store`.
-async fn create(
+pub(crate) async fn create(
     store: &Store,
     config: RunConfig,
     events: Events<'_>,
@@ -408,7 +408,11 @@ fn tell_memory(config: &RunConfig, events: Events<'_>) {
 
 /// The driver of claimed run `run`, from its last committed generation, after checking
 /// that the stored archive and learner are those its last generation committed.
-async fn resume(store: &Store, run: &str, events: Events<'_>) -> Result<Driver, SessionError> {
+pub(crate) async fn resume(
+    store: &Store,
+    run: &str,
+    events: Events<'_>,
+) -> Result<Driver, SessionError> {
     let stored = store.load_run(run).await?;
     let summary = stored.summary.clone();
     let config = RunConfig::parse_stored(
@@ -455,7 +459,7 @@ async fn resume(store: &Store, run: &str, events: Events<'_>) -> Result<Driver, 
 /// Passes `result` on; when it is an error, first releases the claim of `run`, created or
 /// claimed by this process, leaving it `interrupted` (a start that fails leaves no phantom
 /// `running` run).
-async fn released<T>(
+pub(crate) async fn released<T>(
     store: &Store,
     run: &str,
     result: Result<T, SessionError>,

@@ -57,6 +57,16 @@ pub struct MessageSizes {
 }
 
 impl MessageSizes {
+    /// The larger of each size of `self` and `other`.
+    pub fn max(self, other: Self) -> Self {
+        Self {
+            task: self.task.max(other.task),
+            result: self.result.max(other.result),
+            spec: self.spec.max(other.spec),
+            elite: self.elite.max(other.elite),
+        }
+    }
+
     /// The sizes of `bundle`'s messages for a run id of `run_id_len` bytes.
     pub fn of(bundle: &SpecBundle, run_id_len: usize) -> Result<Self, EvalError> {
         let spec = &bundle.spec;

@@ -1,0 +1,553 @@
+//! Study plans: a base configuration, seeds and axes whose Cartesian product is the study's
+//! runs, each an ordinary run configuration.
+//!
+//! ```toml
+//! name = "point-maze-descriptors"
+//! base = "../configs/point_maze_pga.toml"
+//! seeds = [0, 1, 2]                # or seeds = { from = 0, to = 10 } (to excluded)
+//! set = { generations = 2000 }     # overrides for every run
+//!
+//! [[axis.env]]
+//! label = "PointMaze"
+//! config = "../configs/point_maze_pga.toml"   # replaces the base for this value
+//!
+//! [[axis.descriptor]]
+//! label = "Random BD"
+//! set = { "descriptor.kind" = "random", "descriptor.random_dim" = 1 }
+//! ```
+//!
+//! Paths are relative to the plan file. A run's overrides are applied in this order: the
+//! plan's `set`, each axis value's `set` (axes in the order the plan names them), the seed,
+//! then the command line's `--set`. Runs are ordered by axis values (the first axis
+//! slowest), then by seed. The seed comes only from `seeds`: a `set` of `seed` is refused.
+
+use crate::config::{ConfigError, RunConfig};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// Errors of reading a plan; each names the place in the plan.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    /// The plan or a config it names cannot be read.
+    #[error("cannot read {path}")]
+    Read {
+        /// The file.
+        path: String,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The plan is not valid TOML or has unknown or missing keys.
+    #[error("plan {path}: {message}")]
+    Syntax {
+        /// The plan file.
+        path: String,
+        /// The parser's message (with line and column).
+        message: String,
+    },
+    /// A part of the plan is wrong.
+    #[error("plan {path}, {place}: {problem}")]
+    Invalid {
+        /// The plan file.
+        path: String,
+        /// Where (`seeds`, `axis.descriptor[1] ("Random BD")`, ...).
+        place: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// A run of the plan is not a valid configuration.
+    #[error("plan {path}, {place}")]
+    Config {
+        /// The plan file.
+        path: String,
+        /// Which overrides or run.
+        place: String,
+        /// Why.
+        #[source]
+        source: ConfigError,
+    },
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPlan {
+    name: String,
+    base: Option<String>,
+    seeds: RawSeeds,
+    #[serde(default)]
+    set: toml::Table,
+    #[serde(default)]
+    axis: toml::Table,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RawSeeds {
+    List(Vec<u64>),
+    Range { from: u64, to: u64 },
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawValue {
+    label: String,
+    config: Option<String>,
+    #[serde(default)]
+    set: toml::Table,
+}
+
+/// One value of an axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AxisValue {
+    /// Its label in reports.
+    pub label: String,
+    /// A config replacing the base for this value.
+    pub config: Option<PathBuf>,
+    /// Its overrides, `KEY=VALUE`.
+    pub set: Vec<String>,
+}
+
+/// One axis of the plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Axis {
+    /// Its name (`env`, `descriptor`, ...).
+    pub name: String,
+    /// Its values, in plan order.
+    pub values: Vec<AxisValue>,
+}
+
+/// One run of a study.
+#[derive(Debug, Clone)]
+pub struct PlannedRun {
+    /// Its position in the study (0-based, in run order).
+    pub position: usize,
+    /// Axis name and label of each axis, in axis order.
+    pub labels: Vec<(String, String)>,
+    /// Its seed.
+    pub seed: u64,
+    /// Its configuration, validated.
+    pub config: RunConfig,
+}
+
+/// A plan, expanded into its runs.
+#[derive(Debug, Clone)]
+pub struct StudyPlan {
+    /// The study's name.
+    pub name: String,
+    /// The plan text as read.
+    pub text: String,
+    /// The axes.
+    pub axes: Vec<Axis>,
+    /// The seeds.
+    pub seeds: Vec<u64>,
+    /// The runs, in run order.
+    pub runs: Vec<PlannedRun>,
+}
+
+/// The most runs one plan may have.
+pub const MAX_RUNS: usize = 100_000;
+
+impl StudyPlan {
+    /// Reads the plan at `path` and validates every run, with `cli_sets` (`KEY=VALUE`)
+    /// applied to every run after the plan's own overrides.
+    pub fn load(path: &Path, cli_sets: &[String]) -> Result<Self, PlanError> {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| PlanError::Read {
+            path: shown.clone(),
+            source,
+        })?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        Self::parse(&text, &shown, dir, cli_sets)
+    }
+
+    /// [`StudyPlan::load`] of plan text `text` named `origin`, its paths relative to `dir`.
+    pub fn parse(
+        text: &str,
+        origin: &str,
+        dir: &Path,
+        cli_sets: &[String],
+    ) -> Result<Self, PlanError> {
+        let invalid = |place: &str, problem: String| PlanError::Invalid {
+            path: origin.to_owned(),
+            place: place.to_owned(),
+            problem,
+        };
+        let raw: RawPlan = toml::from_str(text).map_err(|e| PlanError::Syntax {
+            path: origin.to_owned(),
+            message: e.to_string(),
+        })?;
+        if raw.name.trim().is_empty() {
+            return Err(invalid("name", "is empty".into()));
+        }
+        let seeds = match raw.seeds {
+            RawSeeds::List(list) => list,
+            RawSeeds::Range { from, to } => {
+                if to <= from {
+                    return Err(invalid(
+                        "seeds",
+                        format!("{{ from = {from}, to = {to} }} is empty (to is excluded)"),
+                    ));
+                }
+                if to - from > MAX_RUNS as u64 {
+                    return Err(invalid("seeds", format!("more than {MAX_RUNS} seeds")));
+                }
+                (from..to).collect()
+            }
+        };
+        if seeds.is_empty() {
+            return Err(invalid("seeds", "is empty".into()));
+        }
+        for (i, s) in seeds.iter().enumerate() {
+            if seeds[..i].contains(s) {
+                return Err(invalid("seeds", format!("seed {s} is given twice")));
+            }
+        }
+        let plan_set = flatten_set(&raw.set, "set").map_err(|p| invalid("set", p))?;
+        let mut axes = Vec::new();
+        for (name, value) in &raw.axis {
+            let place = format!("axis.{name}");
+            let toml::Value::Array(values) = value else {
+                return Err(invalid(
+                    &place,
+                    "must be an array of tables ([[axis.NAME]] with label, config, set)".into(),
+                ));
+            };
+            if values.is_empty() {
+                return Err(invalid(&place, "has no values".into()));
+            }
+            let mut parsed: Vec<AxisValue> = Vec::new();
+            for (i, v) in values.iter().enumerate() {
+                let at = format!("{place}[{i}]");
+                let raw: RawValue = v
+                    .clone()
+                    .try_into()
+                    .map_err(|e: toml::de::Error| invalid(&at, e.message().to_owned()))?;
+                let at = format!("{at} ({:?})", raw.label);
+                if raw.label.trim().is_empty() {
+                    return Err(invalid(&at, "the label is empty".into()));
+                }
+                if parsed.iter().any(|p| p.label == raw.label) {
+                    return Err(invalid(&at, "the label is used twice in this axis".into()));
+                }
+                let set = flatten_set(&raw.set, "set").map_err(|p| invalid(&at, p))?;
+                parsed.push(AxisValue {
+                    label: raw.label,
+                    config: raw.config.map(|c| dir.join(c)),
+                    set,
+                });
+            }
+            axes.push(Axis {
+                name: name.clone(),
+                values: parsed,
+            });
+        }
+        if let Some(bad) = cli_sets.iter().find(|s| is_seed(s)) {
+            return Err(invalid(
+                "--set",
+                format!("{bad:?}: the seeds are the plan's `seeds`"),
+            ));
+        }
+        let base = raw.base.map(|b| dir.join(b));
+        let combinations: usize = axes.iter().map(|a| a.values.len()).product();
+        let total = combinations.saturating_mul(seeds.len());
+        if total > MAX_RUNS {
+            return Err(invalid(
+                "axis",
+                format!("the plan has {total} runs, more than {MAX_RUNS}"),
+            ));
+        }
+        let config_error = |place: String, source| PlanError::Config {
+            path: origin.to_owned(),
+            place,
+            source,
+        };
+        let read = |path: &Path| {
+            std::fs::read_to_string(path).map_err(|source| PlanError::Read {
+                path: path.display().to_string(),
+                source,
+            })
+        };
+        // Each override on its own first, so that a bad key is named where it is written.
+        let base_text = base.as_deref().map(read).transpose()?;
+        let base_origin = base.as_ref().map(|b| b.display().to_string());
+        let parse = |text: Option<&str>, origin: Option<&str>, sets: &[String]| {
+            RunConfig::parse(text.unwrap_or(""), origin.unwrap_or("(defaults)"), sets)
+        };
+        parse(base_text.as_deref(), base_origin.as_deref(), &plan_set)
+            .map_err(|e| config_error("set".into(), e))?;
+        parse(base_text.as_deref(), base_origin.as_deref(), cli_sets)
+            .map_err(|e| config_error("--set".into(), e))?;
+        let mut value_texts = Vec::new();
+        for axis in &axes {
+            let mut texts = Vec::new();
+            for (i, v) in axis.values.iter().enumerate() {
+                let place = format!("axis.{}[{i}] ({:?})", axis.name, v.label);
+                let own = v.config.as_deref().map(read).transpose()?;
+                let own_origin = v.config.as_ref().map(|c| c.display().to_string());
+                let (t, o) = match &own {
+                    Some(t) => (Some(t.as_str()), own_origin.as_deref()),
+                    None => (base_text.as_deref(), base_origin.as_deref()),
+                };
+                parse(t, o, &v.set).map_err(|e| config_error(place, e))?;
+                texts.push(own.map(|t| (t, own_origin.unwrap_or_default())));
+            }
+            value_texts.push(texts);
+        }
+        let mut runs = Vec::with_capacity(total);
+        let mut index = vec![0usize; axes.len()];
+        for _ in 0..combinations {
+            let mut sets = plan_set.clone();
+            let mut labels = Vec::with_capacity(axes.len());
+            let mut own: Option<(&str, &str, &str)> = None;
+            for (a, axis) in axes.iter().enumerate() {
+                let v = &axis.values[index[a]];
+                labels.push((axis.name.clone(), v.label.clone()));
+                sets.extend(v.set.iter().cloned());
+                if let Some((t, o)) = &value_texts[a][index[a]] {
+                    if let Some((_, _, first)) = own {
+                        return Err(invalid(
+                            &format!("axis.{}[{}] ({:?})", axis.name, index[a], v.label),
+                            format!(
+                                "replaces the base config, and so does the value of axis {first}: \
+                                 at most one axis value of a run may give a config"
+                            ),
+                        ));
+                    }
+                    own = Some((t.as_str(), o.as_str(), axis.name.as_str()));
+                }
+            }
+            let (t, o) = match own {
+                Some((t, o, _)) => (Some(t), Some(o)),
+                None => (base_text.as_deref(), base_origin.as_deref()),
+            };
+            for &seed in &seeds {
+                let mut all = sets.clone();
+                all.push(format!("seed={seed}"));
+                all.extend(cli_sets.iter().cloned());
+                let place = format!("run {} (seed {seed})", describe(&labels));
+                let config = parse(t, o, &all).map_err(|e| config_error(place, e))?;
+                runs.push(PlannedRun {
+                    position: runs.len(),
+                    labels: labels.clone(),
+                    seed,
+                    config,
+                });
+            }
+            // Next combination: the last axis fastest.
+            for a in (0..axes.len()).rev() {
+                index[a] += 1;
+                if index[a] < axes[a].values.len() {
+                    break;
+                }
+                index[a] = 0;
+            }
+        }
+        Ok(Self {
+            name: raw.name,
+            text: text.to_owned(),
+            axes,
+            seeds,
+            runs,
+        })
+    }
+}
+
+/// `axis=label, axis=label` of a run's labels.
+pub fn describe(labels: &[(String, String)]) -> String {
+    if labels.is_empty() {
+        return "(no axes)".into();
+    }
+    labels
+        .iter()
+        .map(|(a, l)| format!("{a}={l}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Whether a `KEY=VALUE` override sets the seed.
+fn is_seed(set: &str) -> bool {
+    set.split_once('=').is_some_and(|(k, _)| k.trim() == "seed")
+}
+
+/// The `KEY=VALUE` overrides of a `set` table: nested tables become dotted keys, values
+/// are written as TOML (strings quoted), so that they parse back as they were.
+fn flatten_set(table: &toml::Table, place: &str) -> Result<Vec<String>, String> {
+    let mut out = Vec::new();
+    flatten_into(table, "", &mut out);
+    if let Some(bad) = out.iter().find(|s| is_seed(s)) {
+        return Err(format!(
+            "{place} may not set the seed ({bad}): the seeds are the plan's `seeds`"
+        ));
+    }
+    Ok(out)
+}
+
+fn flatten_into(table: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+    for (key, value) in table {
+        let key = if prefix.is_empty() {
+            key.clone()
+        } else {
+            format!("{prefix}.{key}")
+        };
+        match value {
+            toml::Value::Table(inner) => flatten_into(inner, &key, out),
+            other => out.push(format!("{key}={other}")),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PLAN: &str = r#"
+name = "pm"
+seeds = [0, 1]
+set = { generations = 3, "archive.cells" = 10, archive = { cvt_samples = 100 } }
+
+[[axis.descriptor]]
+label = "Final xy"
+set = { "descriptor.kind" = "final_xy" }
+
+[[axis.descriptor]]
+label = "Random BD"
+set = { descriptor = { kind = "random", random_dim = 2 } }
+
+[[axis.emitter]]
+label = "small"
+set = { "emitter.iso_sigma" = 0.01 }
+"#;
+
+    fn parse(text: &str, cli: &[&str]) -> Result<StudyPlan, PlanError> {
+        let cli: Vec<String> = cli.iter().map(|s| s.to_string()).collect();
+        StudyPlan::parse(text, "plan.toml", Path::new("."), &cli)
+    }
+
+    #[test]
+    fn runs_are_the_product_of_axes_and_seeds_in_order() {
+        let plan = parse(PLAN, &["emitter.batch_size=8"]).unwrap();
+        assert_eq!(plan.name, "pm");
+        assert_eq!(plan.runs.len(), 4);
+        let got: Vec<_> = plan
+            .runs
+            .iter()
+            .map(|r| (describe(&r.labels), r.seed))
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                ("descriptor=Final xy, emitter=small".to_string(), 0),
+                ("descriptor=Final xy, emitter=small".to_string(), 1),
+                ("descriptor=Random BD, emitter=small".to_string(), 0),
+                ("descriptor=Random BD, emitter=small".to_string(), 1),
+            ]
+        );
+        let r = &plan.runs[3];
+        assert_eq!(r.config.seed, 1);
+        assert_eq!(r.config.generations, 3);
+        assert_eq!(
+            (r.config.archive.cells, r.config.archive.cvt_samples),
+            (10, 100)
+        );
+        assert_eq!(r.config.descriptor.random_dim, 2);
+        assert_eq!(r.config.emitter.iso_sigma, 0.01);
+        assert_eq!(r.config.emitter.batch_size, 8);
+        assert!(plan.runs.iter().enumerate().all(|(i, r)| r.position == i));
+    }
+
+    #[test]
+    fn seed_ranges_exclude_their_end() {
+        let text = PLAN.replace("seeds = [0, 1]", "seeds = { from = 5, to = 8 }");
+        assert_eq!(parse(&text, &[]).unwrap().seeds, vec![5, 6, 7]);
+    }
+
+    fn error(text: &str, cli: &[&str]) -> String {
+        let e = parse(text, cli).unwrap_err();
+        let mut s = e.to_string();
+        let mut source = std::error::Error::source(&e);
+        while let Some(inner) = source {
+            s.push_str(": ");
+            s.push_str(&inner.to_string());
+            source = inner.source();
+        }
+        s
+    }
+
+    #[test]
+    fn bad_plans_are_refused_naming_the_place() {
+        let cases = [
+            (
+                PLAN.replace("label = \"small\"", "lable = \"small\""),
+                "axis.emitter[0]",
+            ),
+            (
+                PLAN.replace(
+                    "\"emitter.iso_sigma\" = 0.01",
+                    "\"emitter.iso_sigmaa\" = 0.01",
+                ),
+                "axis.emitter[0] (\"small\")",
+            ),
+            (
+                "name = \"x\"\nseeds = [0]\naxis = { emitter = [] }\n".to_string(),
+                "axis.emitter: has no values",
+            ),
+            (
+                PLAN.replace("seeds = [0, 1]", "seeds = []"),
+                "seeds: is empty",
+            ),
+            (
+                PLAN.replace("seeds = [0, 1]", "seeds = [3, 3]"),
+                "seed 3 is given twice",
+            ),
+            (
+                PLAN.replace("seeds = [0, 1]", "seeds = { from = 2, to = 2 }"),
+                "seeds",
+            ),
+            (
+                PLAN.replace("generations = 3", "generations = 3, seed = 4"),
+                "may not set the seed",
+            ),
+            (
+                PLAN.replace("label = \"Random BD\"", "label = \"Final xy\""),
+                "used twice",
+            ),
+            (
+                PLAN.replace("name = \"pm\"", "nam = \"pm\""),
+                "unknown field",
+            ),
+            (
+                PLAN.replace("\"archive.cells\" = 10", "\"archive.cells\" = -1"),
+                "plan plan.toml, set",
+            ),
+        ];
+        for (text, needle) in cases {
+            let e = error(&text, &[]);
+            assert!(e.contains(needle), "expected {needle:?} in {e:?}");
+        }
+        assert!(error(PLAN, &["seed=3"]).contains("--set"));
+        assert!(error(PLAN, &["nope.key=1"]).contains("--set"));
+        let missing = "name = \"x\"\nbase = \"no/such.toml\"\nseeds = [0]\n";
+        assert!(error(missing, &[]).contains("no/such.toml"));
+    }
+
+    #[test]
+    fn an_axis_value_may_replace_the_base_config() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(
+            dir.path().join("maze.toml"),
+            "[env]\nname = \"square_maze\"\n[archive]\ncells = 12\ncvt_samples = 100\n",
+        )
+        .unwrap();
+        let text = "name = \"x\"\nseeds = [0]\n[[axis.env]]\nlabel = \"Maze\"\nconfig = \"maze.toml\"\n[[axis.env]]\nlabel = \"Point\"\nset = { \"archive.cells\" = 11, \"archive.cvt_samples\" = 100 }\n";
+        let plan = StudyPlan::parse(text, "p", dir.path(), &[]).unwrap();
+        assert_eq!(plan.runs[0].config.env.name, "square_maze");
+        assert_eq!(plan.runs[0].config.archive.cells, 12);
+        assert_eq!(plan.runs[1].config.env.name, "point_maze");
+        // Two axes both replacing the base are refused.
+        let two = format!("{text}[[axis.other]]\nlabel = \"o\"\nconfig = \"maze.toml\"\n");
+        let e = StudyPlan::parse(&two, "p", dir.path(), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("at most one axis value"), "{e}");
+    }
+}
