@@ -23,6 +23,7 @@ pub mod rl;
 pub mod rollout;
 pub mod run_status;
 pub mod seed;
+pub mod stats;
 pub mod task;
 pub mod trace;
 
