@@ -5,6 +5,7 @@
 mod query;
 mod rollout;
 mod run;
+mod study;
 
 use crate::config::RunConfig;
 use crate::session::Start;
@@ -41,6 +42,53 @@ enum Command {
     Config(ConfigShowArgs),
     /// Plays one episode of a stored elite, a genome or an action sequence and writes it as JSON.
     Rollout(RolloutArgs),
+    /// Runs a study (a plan's grid of runs, several at once on one set of workers), or
+    /// resumes one.
+    Study(StudyArgs),
+    /// Lists the studies in a database.
+    Studies(StudiesArgs),
+}
+
+#[derive(Debug, Args)]
+struct StudyArgs {
+    /// The study plan (TOML) of a new study.
+    #[arg(long, conflicts_with = "resume", required_unless_present = "resume")]
+    plan: Option<PathBuf>,
+    /// Continue the unfinished runs of the study given by --study (see `elites studies`).
+    #[arg(long, requires = "study")]
+    resume: bool,
+    /// The study to resume.
+    #[arg(long, value_name = "STUDY_ID", requires = "resume")]
+    study: Option<String>,
+    /// Overrides a config key of every run, after the plan's own overrides.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// SQLite database of the study and its runs (created if missing).
+    #[arg(long, default_value = "study.sqlite")]
+    db: PathBuf,
+    /// Embedded workers (default: the number of cores; 0 with --listen for remote workers only).
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Serve gRPC on this address (status queries, remote workers).
+    #[arg(long)]
+    listen: Option<SocketAddr>,
+    /// Most runs in flight at once (default 2: the workers roll out one run's offspring
+    /// while another trains its critics).
+    #[arg(long)]
+    concurrent: Option<usize>,
+    /// With --resume: take runs over even if their process looks alive.
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Debug, Args)]
+struct StudiesArgs {
+    /// SQLite database.
+    #[arg(long, default_value = "study.sqlite")]
+    db: PathBuf,
+    /// Print a JSON array.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -216,7 +264,9 @@ fn init_logging(command: &Command) {
         | Command::Status(_)
         | Command::Runs(_)
         | Command::Config(_)
-        | Command::Rollout(_) => "warn",
+        | Command::Rollout(_)
+        | Command::Study(_)
+        | Command::Studies(_) => "warn",
         _ => "info",
     };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
@@ -277,6 +327,27 @@ async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Runs(a) => query::runs(a).await,
         Command::Config(a) => query::config(&a.config.load()?, a.json),
         Command::Rollout(a) => rollout::rollout(a).await,
+        Command::Study(a) => {
+            let workers = a.workers.unwrap_or_else(|| {
+                if a.listen.is_some() {
+                    0
+                } else {
+                    default_workers()
+                }
+            });
+            study::execute(study::StudyRequest {
+                plan: a.plan,
+                resume: if a.resume { a.study } else { None },
+                force: a.force,
+                set: a.set,
+                db: a.db,
+                workers,
+                listen: a.listen,
+                concurrent: a.concurrent,
+            })
+            .await
+        }
+        Command::Studies(a) => study::studies(&a.db, a.json).await,
     }
 }
 

@@ -55,6 +55,7 @@ pub(super) async fn status(a: StatusArgs) -> anyhow::Result<ExitCode> {
 pub(super) async fn runs(a: RunsArgs) -> anyhow::Result<ExitCode> {
     let store = Store::open_existing(&a.db).await?;
     let summaries = store.list_runs().await?;
+    let studies = store.run_studies().await?;
     store.close().await;
     let now = unix_ms();
     let reports: Vec<StatusReport> = summaries
@@ -62,7 +63,30 @@ pub(super) async fn runs(a: RunsArgs) -> anyhow::Result<ExitCode> {
         .map(|s| report_from_summary(s, now))
         .collect();
     if a.json {
-        println!("{}", serde_json::to_string(&reports)?);
+        // Each status, with the study the run belongs to and its axis labels (null and {}
+        // for runs outside studies).
+        let mut out = Vec::with_capacity(reports.len());
+        for r in &reports {
+            let mut value = serde_json::to_value(r)?;
+            if let serde_json::Value::Object(map) = &mut value {
+                let study = studies.get(&r.run_id);
+                map.insert(
+                    "study_id".into(),
+                    study.map_or(serde_json::Value::Null, |s| s.study_id.clone().into()),
+                );
+                let labels: serde_json::Map<String, serde_json::Value> = study
+                    .map(|s| {
+                        s.labels
+                            .iter()
+                            .map(|(axis, label)| (axis.clone(), label.clone().into()))
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                map.insert("labels".into(), serde_json::Value::Object(labels));
+            }
+            out.push(value);
+        }
+        println!("{}", serde_json::to_string(&out)?);
         return Ok(ExitCode::SUCCESS);
     }
     if reports.is_empty() {

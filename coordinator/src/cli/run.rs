@@ -175,7 +175,7 @@ fn progress_bar(config: &RunConfig, quiet: bool) -> ProgressBar {
 }
 
 /// Cancels `token` on SIGINT or SIGTERM: the run stops at the next generation boundary.
-fn cancel_on_signal(token: CancellationToken) {
+pub(super) fn cancel_on_signal(token: CancellationToken) {
     tokio::spawn(async move {
         #[cfg(unix)]
         {
