@@ -90,6 +90,7 @@ impl Sandbox {
 }
 
 /// Output of a finished command.
+#[derive(Debug)]
 pub struct Output {
     pub code: Option<i32>,
     pub stdout: String,

@@ -6,6 +6,7 @@
 mod harness;
 mod prober;
 mod reliability;
+mod studies;
 
 use anyhow::{Context, bail, ensure};
 use harness::{
@@ -69,6 +70,11 @@ fn main() -> std::process::ExitCode {
             "out_of_range_integers_are_refused_by_key",
             reliability::out_of_range_integers_are_refused_by_key,
         ),
+        trial(
+            "study_runs_match_their_solo_runs_after_a_kill_and_resume",
+            studies::study_runs_match_their_solo_runs_after_a_kill_and_resume,
+        ),
+        trial("bad_plans_store_nothing", studies::bad_plans_store_nothing),
         trial(
             "embedded_and_remote_workers_agree",
             embedded_and_remote_workers_agree,
