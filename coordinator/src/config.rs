@@ -55,6 +55,14 @@ pub enum ConfigError {
 }
 
 impl ConfigError {
+    /// The configuration key the error is about, if it names one.
+    pub fn config_key(&self) -> Option<&str> {
+        match self {
+            Self::Key { key, .. } | Self::Invalid { key, .. } => Some(key),
+            _ => None,
+        }
+    }
+
     fn key(key: &str, message: impl Into<String>) -> Self {
         Self::Key {
             key: key.to_string(),

@@ -14,6 +14,10 @@
 //! [[axis.descriptor]]
 //! label = "Random BD"
 //! set = { "descriptor.kind" = "random", "descriptor.random_dim" = 1 }
+//!
+//! [axis.maze]                      # an axis over the values of one key, labelled by them
+//! key = "env.maze_seed"
+//! values = { from = 0, to = 100 }  # or values = [3, 5, 8]
 //! ```
 //!
 //! Paths are relative to the plan file. A run's overrides are applied in this order: the
@@ -206,10 +210,20 @@ impl StudyPlan {
         let mut axes = Vec::new();
         for (name, value) in &raw.axis {
             let place = format!("axis.{name}");
+            if let toml::Value::Table(range) = value {
+                let values = range_axis(range).map_err(|p| invalid(&place, p))?;
+                axes.push(Axis {
+                    name: name.clone(),
+                    values,
+                });
+                continue;
+            }
             let toml::Value::Array(values) = value else {
                 return Err(invalid(
                     &place,
-                    "must be an array of tables ([[axis.NAME]] with label, config, set)".into(),
+                    "must be an array of tables ([[axis.NAME]] with label, config, set) or a \
+                     table { key, values }"
+                        .into(),
                 ));
             };
             if values.is_empty() {
@@ -280,16 +294,17 @@ impl StudyPlan {
         let mut value_texts = Vec::new();
         for axis in &axes {
             let mut texts = Vec::new();
-            for (i, v) in axis.values.iter().enumerate() {
-                let place = format!("axis.{}[{i}] ({:?})", axis.name, v.label);
+            for v in &axis.values {
                 let own = v.config.as_deref().map(read).transpose()?;
-                let own_origin = v.config.as_ref().map(|c| c.display().to_string());
-                let (t, o) = match &own {
-                    Some(t) => (Some(t.as_str()), own_origin.as_deref()),
-                    None => (base_text.as_deref(), base_origin.as_deref()),
-                };
-                parse(t, o, &v.set).map_err(|e| config_error(place, e))?;
-                texts.push(own.map(|t| (t, own_origin.unwrap_or_default())));
+                texts.push(own.map(|t| {
+                    (
+                        t,
+                        v.config
+                            .as_ref()
+                            .map(|c| c.display().to_string())
+                            .unwrap_or_default(),
+                    )
+                }));
             }
             value_texts.push(texts);
         }
@@ -324,8 +339,35 @@ impl StudyPlan {
                 let mut all = sets.clone();
                 all.push(format!("seed={seed}"));
                 all.extend(cli_sets.iter().cloned());
-                let place = format!("run {} (seed {seed})", describe(&labels));
-                let config = parse(t, o, &all).map_err(|e| config_error(place, e))?;
+                let config = parse(t, o, &all).map_err(|e| {
+                    // Name where the key that failed is written: an axis value of this run,
+                    // the plan's `set` or the command line.
+                    let key = e.config_key().map(str::to_owned);
+                    let sets_key = |set: &[String]| {
+                        key.as_deref().is_some_and(|k| {
+                            set.iter()
+                                .any(|s| s.split_once('=').is_some_and(|(sk, _)| sk.trim() == k))
+                        })
+                    };
+                    let mut place = None;
+                    for (a, axis) in axes.iter().enumerate() {
+                        let v = &axis.values[index[a]];
+                        if sets_key(&v.set) {
+                            place =
+                                Some(format!("axis.{}[{}] ({:?})", axis.name, index[a], v.label));
+                        }
+                    }
+                    if sets_key(cli_sets) {
+                        place = Some("--set".to_owned());
+                    }
+                    let place = place.or_else(|| sets_key(&plan_set).then(|| "set".to_owned()));
+                    let run = format!("run {} (seed {seed})", describe(&labels));
+                    let place = match place {
+                        Some(p) => format!("{p}, in {run}"),
+                        None => run,
+                    };
+                    config_error(place, e)
+                })?;
                 runs.push(PlannedRun {
                     position: runs.len(),
                     labels: labels.clone(),
@@ -350,6 +392,64 @@ impl StudyPlan {
             runs,
         })
     }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRangeAxis {
+    key: String,
+    values: RawRangeValues,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RawRangeValues {
+    List(Vec<toml::Value>),
+    Range { from: i64, to: i64 },
+}
+
+/// The values of an axis written as `{ key = "env.maze_seed", values = { from = 0, to =
+/// 100 } }` (or `values = [...]`): one value per number, labelled by it, setting `key`.
+fn range_axis(table: &toml::Table) -> Result<Vec<AxisValue>, String> {
+    let raw: RawRangeAxis = toml::Value::Table(table.clone())
+        .try_into()
+        .map_err(|e: toml::de::Error| e.message().to_owned())?;
+    if raw.key.trim() == "seed" {
+        return Err("may not set the seed: the seeds are the plan's `seeds`".into());
+    }
+    let values: Vec<toml::Value> = match raw.values {
+        RawRangeValues::List(list) => list,
+        RawRangeValues::Range { from, to } => {
+            if to <= from {
+                return Err(format!(
+                    "values {{ from = {from}, to = {to} }} is empty (to is excluded)"
+                ));
+            }
+            if (to - from) as u64 > MAX_RUNS as u64 {
+                return Err(format!("more than {MAX_RUNS} values"));
+            }
+            (from..to).map(toml::Value::Integer).collect()
+        }
+    };
+    if values.is_empty() {
+        return Err("has no values".into());
+    }
+    let mut out: Vec<AxisValue> = Vec::with_capacity(values.len());
+    for v in values {
+        let label = match &v {
+            toml::Value::String(s) => s.clone(),
+            other => other.to_string(),
+        };
+        if out.iter().any(|o| o.label == label) {
+            return Err(format!("value {label} is given twice"));
+        }
+        out.push(AxisValue {
+            set: vec![format!("{}={v}", raw.key.trim())],
+            label,
+            config: None,
+        });
+    }
+    Ok(out)
 }
 
 /// `axis=label, axis=label` of a run's labels.
@@ -528,6 +628,54 @@ set = { "emitter.iso_sigma" = 0.01 }
         assert!(error(PLAN, &["nope.key=1"]).contains("--set"));
         let missing = "name = \"x\"\nbase = \"no/such.toml\"\nseeds = [0]\n";
         assert!(error(missing, &[]).contains("no/such.toml"));
+    }
+
+    /// Every plan shipped in `studies/` loads, with the thesis's grid and budget.
+    #[test]
+    fn shipped_plans_load_with_the_thesis_grid() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../studies");
+        for (file, runs) in [
+            ("point_maze.toml", 70),
+            ("walker2d.toml", 70),
+            ("ant_trap.toml", 70),
+            ("ant_maze.toml", 70),
+            ("square_maze.toml", 1800),
+        ] {
+            let plan = StudyPlan::load(&dir.join(file), &[]).unwrap();
+            assert_eq!(plan.runs.len(), runs, "{file}");
+            assert!(plan.runs.iter().all(|r| r.config.generations == 2000), "{file}");
+            assert!(plan.runs.iter().all(|r| r.config.pga.enabled), "{file}");
+            let kinds: std::collections::BTreeSet<_> = plan
+                .runs
+                .iter()
+                .map(|r| format!("{:?}", r.config.descriptor.kind))
+                .collect();
+            assert!(kinds.len() >= 6, "{file}: {kinds:?}");
+            if file.starts_with("ant") {
+                assert!(plan.runs.iter().all(|r| r.config.env.contact_forces == Some(true)));
+                assert!(plan.runs.iter().all(|r| r.config.descriptor.signature_depth == Some(2)));
+            }
+            // Generation overrides on the command line apply to every run.
+            let short = StudyPlan::load(&dir.join(file), &["generations=2".into()]).unwrap();
+            assert!(short.runs.iter().all(|r| r.config.generations == 2), "{file}");
+        }
+    }
+
+    #[test]
+    fn an_axis_may_range_over_the_values_of_one_key() {
+        let text = "name = \"x\"\nseeds = [0]\nset = { \"env.name\" = \"square_maze\", \"archive.cvt_samples\" = 100, \"archive.cells\" = 10 }\n[axis.size]\nkey = \"env.maze_size\"\nvalues = [6, 8]\n[axis.maze]\nkey = \"env.maze_seed\"\nvalues = { from = 3, to = 6 }\n";
+        let plan = parse(text, &[]).unwrap();
+        assert_eq!(plan.runs.len(), 6);
+        let r = &plan.runs[5];
+        assert_eq!(describe(&r.labels), "size=8, maze=5");
+        assert_eq!(
+            (r.config.env.maze_size, r.config.env.maze_seed),
+            (Some(8), Some(5))
+        );
+        let bad = text.replace("from = 3, to = 6", "from = 3, to = 3");
+        assert!(error(&bad, &[]).contains("axis.maze: values"));
+        let seed = text.replace("key = \"env.maze_seed\"", "key = \"seed\"");
+        assert!(error(&seed, &[]).contains("may not set the seed"));
     }
 
     #[test]
