@@ -61,7 +61,7 @@ pub use records::{
     Blob2d, EliteRecord, GenerationRecord, LearnerCommit, LearnerRecord, NewRun,
     ParseRunStateError, ReplayChunk, RunState, RunSummary, StoredRun,
 };
-pub use studies::{NewStudy, PlannedRunRecord, RunStudy, StudyRecord};
+pub use studies::{PlannedRunRecord, RunStudy, StudyRecord};
 
 /// `PRAGMA application_id` of an elites database (`"ELIT"` in ASCII).
 pub const APPLICATION_ID: i32 = 0x454C_4954;

@@ -4,25 +4,6 @@
 use super::*;
 use sqlx::Row;
 
-/// A new study with its planned runs.
-#[derive(Debug, Clone, PartialEq)]
-pub struct NewStudy {
-    /// Unique, non-empty id.
-    pub study_id: String,
-    /// Its name (from the plan).
-    pub name: String,
-    /// The plan as given.
-    pub plan_toml: String,
-    /// Where the plan was read from.
-    pub plan_path: String,
-    /// The command line's `--set` arguments.
-    pub cli_sets: Vec<String>,
-    /// Creation time, milliseconds since the Unix epoch.
-    pub created_at_ms: i64,
-    /// The planned runs, in run order.
-    pub runs: Vec<PlannedRunRecord>,
-}
-
 /// A planned run of a study.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlannedRunRecord {
@@ -38,12 +19,12 @@ pub struct PlannedRunRecord {
     pub run_id: Option<String>,
 }
 
-/// A stored study.
+/// A study with its planned runs, as created and as stored.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StudyRecord {
-    /// Its id.
+    /// Its id, unique and not empty.
     pub study_id: String,
-    /// Its name.
+    /// Its name (from the plan).
     pub name: String,
     /// The plan as given.
     pub plan_toml: String,
@@ -80,7 +61,7 @@ impl Store {
 
     /// Records a study and its planned runs in one transaction; fails with
     /// [`StoreError::Invalid`] if the id is taken or empty.
-    pub async fn create_study(&self, study: &NewStudy) -> Result<(), StoreError> {
+    pub async fn create_study(&self, study: &StudyRecord) -> Result<(), StoreError> {
         if study.study_id.is_empty() {
             return Err(StoreError::Invalid {
                 what: "study id is empty".to_owned(),

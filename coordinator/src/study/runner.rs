@@ -15,7 +15,7 @@ use crate::service;
 use crate::session::{self, Event, SessionError};
 use crate::setup::Tessellation;
 use crate::status::STALE_AFTER_MS;
-use crate::storage::{NewStudy, PlannedRunRecord, RunState, Store, StoreError, StudyRecord};
+use crate::storage::{PlannedRunRecord, RunState, Store, StoreError, StudyRecord};
 use crate::study::plan::{StudyPlan, describe};
 use crate::wire_limits::{MessageSizes, WireLimits};
 use elites_common::cvt::{Centroids, KMeansProgress};
@@ -270,7 +270,7 @@ pub async fn run_study(
                 });
             }
             let store = Store::open(&options.db).await?;
-            let new = NewStudy {
+            let new = StudyRecord {
                 study_id: new_study_id(),
                 name: plan.name.clone(),
                 plan_toml: plan.text.clone(),
