@@ -63,6 +63,7 @@ fn elites(kind: Kind, n: usize, rng: &mut ChaCha8Rng) -> Vec<Elite> {
                 .collect(),
             fitness: rng.random_range(-1.0f32..1.0),
             descriptor: descriptor(kind, rng),
+            projected: Vec::new(),
             reached_goal: Some(false),
             generation: 1,
         })

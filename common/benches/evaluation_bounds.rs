@@ -45,6 +45,7 @@ fn bench(c: &mut Criterion) {
     let e = Evaluation {
         fitness: 0.0,
         descriptor: vec![0.5; 4],
+        projected: Vec::new(),
         reached_goal: None,
         steps: ROWS as u32,
         transitions: vec![0.0; ROWS * width],

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::{self, EnvConfig, EnvError, Environment};
 use crate::qd::cvt::Centroids;
 use crate::qd::descriptor::{DescriptorAccumulator, DescriptorConfig, DescriptorError};
+use crate::qd::projected;
 use crate::rl::policy::{MlpLayout, Policy, PolicyConfig, PolicyError};
 use crate::rl::transition::TransitionLayout;
 use crate::rollout::{Episode, rollout};
@@ -104,6 +105,13 @@ impl EvaluationSpec {
         Ok(self.descriptor.dim(env.as_ref()))
     }
 
+    /// Dimension of the reference descriptor `φ′` of the projected metrics, 0 for
+    /// environments without a reference space.
+    pub fn projected_dim(&self) -> Result<usize, EvalError> {
+        let env = env::make(&self.env)?;
+        Ok(projected::reference_box(env.as_ref()).map_or(0, |(low, _)| low.len()))
+    }
+
     /// The row shape of the transitions of this spec's environment.
     pub fn transition_layout(&self) -> Result<TransitionLayout, EvalError> {
         let env = env::make(&self.env)?;
@@ -137,6 +145,9 @@ pub struct Evaluation {
     pub fitness: f32,
     /// The behavioural descriptor.
     pub descriptor: Vec<f32>,
+    /// The reference descriptor `φ′` of the projected metrics ([`crate::qd::projected`]),
+    /// whatever the archive's descriptor; empty for environments without a reference space.
+    pub projected: Vec<f32>,
     /// For environments with a goal: true only if every episode ended in the goal.
     pub reached_goal: Option<bool>,
     /// Environment steps taken, summed over episodes.
@@ -154,6 +165,8 @@ pub struct Evaluator {
     env: Box<dyn Environment>,
     policy: Policy,
     descriptor: DescriptorAccumulator,
+    /// The reference descriptor's accumulator, for environments with a reference space.
+    reference: Option<DescriptorAccumulator>,
     buffers: Vec<Episode>,
     transitions: Option<TransitionLayout>,
 }
@@ -169,7 +182,11 @@ impl Evaluator {
         let policy = Policy::new(layout, env.action_low(), env.action_high())?;
         let descriptor =
             DescriptorAccumulator::new(&spec.descriptor, env.as_ref(), occupancy.as_ref())?;
+        let reference = projected::reference_config(env.as_ref())
+            .map(|config| DescriptorAccumulator::new(&config, env.as_ref(), None))
+            .transpose()?;
         Ok(Self {
+            reference,
             episodes: spec.episodes,
             policy,
             descriptor,
@@ -189,6 +206,13 @@ impl Evaluator {
     /// Dimension of the descriptors it produces.
     pub fn descriptor_dim(&self) -> usize {
         self.descriptor.dim()
+    }
+
+    /// Dimension of the reference descriptors `φ′` it produces (0 without a reference space).
+    pub fn projected_dim(&self) -> usize {
+        self.reference
+            .as_ref()
+            .map_or(0, DescriptorAccumulator::dim)
     }
 
     /// The transition layout, when the evaluator packs transitions.
@@ -255,6 +279,9 @@ impl Evaluator {
         }
         episodes.resize_with(self.episodes as usize, Episode::default);
         self.descriptor.reset();
+        if let Some(reference) = &mut self.reference {
+            reference.reset();
+        }
         let mut returns = 0.0f64;
         let mut steps = 0u32;
         let mut reached_goal: Option<bool> = None;
@@ -262,6 +289,9 @@ impl Evaluator {
             let seed = seed::derive(task_seed, Stream::Episode, &[e as u64]);
             rollout(self.env.as_mut(), &mut self.policy, genome, seed, episode)?;
             self.descriptor.add_episode(episode)?;
+            if let Some(reference) = &mut self.reference {
+                reference.add_episode(episode)?;
+            }
             returns += episode.total_reward();
             steps = steps.saturating_add(u32::try_from(episode.len()).unwrap_or(u32::MAX));
             reached_goal = match (e, reached_goal, episode.reached_goal) {
@@ -273,6 +303,11 @@ impl Evaluator {
         let fitness = (returns / f64::from(self.episodes)) as f32;
         let mut descriptor = Vec::with_capacity(self.descriptor.dim());
         self.descriptor.finish(task_seed, &mut descriptor)?;
+        let mut projected = Vec::new();
+        if let Some(reference) = &self.reference {
+            projected.reserve_exact(reference.dim());
+            reference.finish(task_seed, &mut projected)?;
+        }
         // One allocation of exactly the result's size; the episode buffers are the reused ones.
         let transitions = match self.transitions {
             Some(layout) => {
@@ -288,6 +323,7 @@ impl Evaluator {
         Ok(Evaluation {
             fitness,
             descriptor,
+            projected,
             reached_goal,
             steps,
             transitions,
@@ -476,6 +512,70 @@ pub(crate) mod tests {
             let expected: Vec<f32> = sums.iter().map(|&s| (s / n) as f32).collect();
             assert_eq!(r.descriptor, expected, "{name}");
         }
+    }
+
+    /// φ′ is the `final_xy` (mazes, `ant_omni`, ...) or `feet_contact` (`ant_uni`,
+    /// `walker2d_uni`) descriptor of the same episodes, whatever the archive's descriptor;
+    /// `cart_pole` has none.
+    #[test]
+    fn projected_descriptor_is_the_reference_descriptor_of_the_same_episodes() {
+        for (name, reference, length) in [
+            ("point_maze", DescriptorKind::FinalXy, 50),
+            ("square_maze", DescriptorKind::FinalXy, 30),
+            ("ant_omni", DescriptorKind::FinalXy, 20),
+            ("walker2d_uni", DescriptorKind::FeetContact, 20),
+            ("ant_uni", DescriptorKind::FeetContact, 20),
+        ] {
+            let spec = |kind| EvaluationSpec {
+                env: EnvConfig {
+                    name: name.into(),
+                    episode_length: Some(length),
+                    ..Default::default()
+                },
+                descriptor: DescriptorConfig {
+                    kind,
+                    ..Default::default()
+                },
+                episodes: 2,
+                ..Default::default()
+            };
+            let random = spec(DescriptorKind::Random);
+            let direct = spec(reference);
+            let g = genome(&random, 8);
+            let a = Evaluator::new(&random, None)
+                .unwrap()
+                .evaluate(&g, 3)
+                .unwrap();
+            let b = Evaluator::new(&direct, None)
+                .unwrap()
+                .evaluate(&g, 3)
+                .unwrap();
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a.projected), bits(&b.descriptor), "{name}");
+            assert_eq!(bits(&b.projected), bits(&b.descriptor), "{name}");
+            assert_eq!(a.projected.len(), random.projected_dim().unwrap());
+            assert_eq!(a.fitness.to_bits(), b.fitness.to_bits());
+        }
+        let spec = EvaluationSpec {
+            env: EnvConfig {
+                name: "cart_pole".into(),
+                episode_length: Some(20),
+                ..Default::default()
+            },
+            descriptor: DescriptorConfig {
+                kind: DescriptorKind::Random,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut ev = Evaluator::new(&spec, None).unwrap();
+        assert_eq!(ev.projected_dim(), 0);
+        assert!(
+            ev.evaluate(&genome(&spec, 1), 2)
+                .unwrap()
+                .projected
+                .is_empty()
+        );
     }
 
     #[test]

@@ -35,6 +35,9 @@
 //!   - `feet_contact`: in `[0, 1]`; with one episode, every value a whole number of steps
 //!     divided by `steps`;
 //!   - `random`: in `[0, 1)`, a multiple of `2^-24`;
+//! * the reference descriptor `φ′` of the projected metrics ([`crate::qd::projected`]):
+//!   empty for environments without a reference space, otherwise checked as its kind
+//!   (`final_xy` or `feet_contact`) above;
 //! * the transitions: none unless the spec asks for them; otherwise
 //!   [`TransitionLayout::validate`] (`steps` finite rows, terminal flags 0 or 1), every
 //!   observation and next observation within the observation bounds, every action within
@@ -54,6 +57,7 @@ pub use invalid::InvalidEvaluation;
 use crate::env::{self, Environment};
 use crate::evaluation::{EvalError, Evaluation, EvaluationSpec};
 use crate::kernels::rounding;
+use crate::qd::projected;
 use crate::rl::policy::{MlpLayout, Policy};
 use crate::rl::transition::TransitionLayout;
 use descriptor::DescriptorBounds;
@@ -75,6 +79,9 @@ pub struct EvaluationBounds {
     reward: (f32, f32),
     episode_return: (f32, f32),
     descriptor: DescriptorBounds,
+    /// The bounds of the reference descriptor `φ′` and its length (0 and `None` without a
+    /// reference space).
+    projected: Option<(usize, DescriptorBounds)>,
     transitions: Option<TransitionBounds>,
 }
 
@@ -117,6 +124,12 @@ impl EvaluationBounds {
             reward,
             episode_return: mean_range(f64::from(return_low), f64::from(return_high), episodes),
             descriptor: DescriptorBounds::new(&spec.descriptor, env, episodes, &actions),
+            projected: projected::reference_config(env).map(|config| {
+                (
+                    config.dim(env),
+                    DescriptorBounds::new(&config, env, episodes, &actions),
+                )
+            }),
             transitions,
         })
     }
@@ -154,6 +167,18 @@ impl EvaluationBounds {
             });
         }
         self.descriptor.check(&e.descriptor, e.steps)?;
+        let expected = self.projected.as_ref().map_or(0, |(dim, _)| *dim);
+        if e.projected.len() != expected {
+            return Err(InvalidEvaluation::ProjectedLength {
+                expected,
+                got: e.projected.len(),
+            });
+        }
+        if let Some((_, bounds)) = &self.projected {
+            bounds
+                .check(&e.projected, e.steps)
+                .map_err(|why| InvalidEvaluation::Projected(Box::new(why)))?;
+        }
         match &self.transitions {
             Some(t) => t.check(&e.transitions, e.steps, e.fitness),
             None if !e.transitions.is_empty() => Err(InvalidEvaluation::UnexpectedTransitions {

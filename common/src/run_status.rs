@@ -47,6 +47,19 @@ pub struct StatusReport {
     pub seed: u64,
     /// The policy-gradient learner's figures; null when the run has no learner.
     pub learner: Option<LearnerReport>,
+    /// Percent of the reference cells filled by the current elites projected onto the
+    /// reference space `Φ′` (thesis Definition 27); null when the environment has none.
+    #[serde(default)]
+    pub projected_coverage: Option<f64>,
+    /// QD score of that projected repertoire.
+    #[serde(default)]
+    pub projected_qd_score: Option<f64>,
+    /// Percent of the reference cells filled by every policy inserted so far.
+    #[serde(default)]
+    pub accumulated_projected_coverage: Option<f64>,
+    /// QD score of that accumulated projected repertoire.
+    #[serde(default)]
+    pub accumulated_projected_qd_score: Option<f64>,
 }
 
 /// Figures of a run's policy-gradient (TD3) learner.
@@ -104,10 +117,21 @@ impl StatusReport {
             .learner
             .as_ref()
             .map_or_else(String::new, |l| format!("learner:     {}\n", l.render()));
+        let projected = match (
+            self.projected_coverage,
+            self.projected_qd_score,
+            self.accumulated_projected_coverage,
+            self.accumulated_projected_qd_score,
+        ) {
+            (Some(c), Some(q), Some(ac), Some(aq)) => {
+                format!("{c:.2}% (qd score {q:.4}), accumulated {ac:.2}% (qd score {aq:.4})")
+            }
+            _ => "n/a".to_string(),
+        };
         format!(
             "run          {}\nstate        {}\nenvironment  {} (descriptor {}, seed {})\n\
              generations  {} of {} committed (last: {})\ncoverage     {:.2}% ({} of {} cells)\nqd score     {:.4}\n\
-             max fitness  {}\nmean fitness {}\nsolved       {}\nevaluations  {}\n\
+             projected    {}\nmax fitness  {}\nmean fitness {}\nsolved       {}\nevaluations  {}\n\
              not inserted {} (their policy failed)\nworkers      {}\n{}digest       {}",
             self.run_id,
             self.state,
@@ -121,6 +145,7 @@ impl StatusReport {
             self.filled,
             self.cells,
             self.qd_score,
+            projected,
             opt(self.max_fitness),
             opt(self.mean_fitness),
             solved,
@@ -158,7 +183,56 @@ mod tests {
             descriptor: "final_xy".into(),
             seed: 7,
             learner,
+            projected_coverage: None,
+            projected_qd_score: None,
+            accumulated_projected_coverage: None,
+            accumulated_projected_qd_score: None,
         }
+    }
+
+    #[test]
+    fn projected_metrics_in_json_and_rendering() {
+        let none = report(None);
+        let json = serde_json::to_value(&none).unwrap();
+        for key in [
+            "projected_coverage",
+            "projected_qd_score",
+            "accumulated_projected_coverage",
+            "accumulated_projected_qd_score",
+        ] {
+            assert!(json[key].is_null(), "{key}");
+        }
+        assert!(none.render().contains("\nprojected    n/a\n"));
+        let some = StatusReport {
+            projected_coverage: Some(1.5),
+            projected_qd_score: Some(20.0),
+            accumulated_projected_coverage: Some(2.25),
+            accumulated_projected_qd_score: Some(30.5),
+            ..report(None)
+        };
+        let json = serde_json::to_value(&some).unwrap();
+        assert_eq!(json["projected_coverage"], 1.5);
+        assert_eq!(json["projected_qd_score"], 20.0);
+        assert_eq!(json["accumulated_projected_coverage"], 2.25);
+        assert_eq!(json["accumulated_projected_qd_score"], 30.5);
+        let rendered = some.render();
+        assert!(
+            rendered.contains(
+                "\nprojected    1.50% (qd score 20.0000), accumulated 2.25% (qd score 30.5000)\n"
+            ),
+            "{rendered}"
+        );
+        // Reports written before the fields existed read as null.
+        let mut old = json;
+        for key in [
+            "projected_coverage",
+            "projected_qd_score",
+            "accumulated_projected_coverage",
+            "accumulated_projected_qd_score",
+        ] {
+            old.as_object_mut().unwrap().remove(key);
+        }
+        assert_eq!(serde_json::from_value::<StatusReport>(old).unwrap(), none);
     }
 
     fn learner() -> LearnerReport {

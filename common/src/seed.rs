@@ -26,6 +26,8 @@ pub enum Stream {
     Episode = 6,
     /// Learner (reserved for the policy-gradient emitter).
     Learner = 7,
+    /// k-means of the reference tessellation of the projected metrics.
+    ProjectedCvt = 8,
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mixer with good avalanche.

@@ -32,7 +32,8 @@ use tokio_util::sync::CancellationToken;
 
 fn config(pga: bool, learner_threads: usize) -> RunConfig {
     let mut text = String::from(
-        "[archive]\ncells = 1000\ncvt_samples = 1000\n[descriptor]\noccupancy_cvt_samples = 500\n",
+        "[archive]\ncells = 1000\ncvt_samples = 1000\n[descriptor]\noccupancy_cvt_samples = 500\n\
+         [metrics]\nprojected_cvt_samples = 1000\n",
     );
     if pga {
         text.push_str(&format!(
@@ -84,6 +85,9 @@ fn split(pga: bool, warm: u64, measured: u64) {
     let mut acc =
         DescriptorAccumulator::new(&spec.descriptor, environment.as_ref(), occupancy.as_ref())
             .expect("acc");
+    let mut reference = elites_common::projected::reference_config(environment.as_ref())
+        .map(|c| DescriptorAccumulator::new(&c, environment.as_ref(), None).expect("reference"));
+    let mut projected = Vec::new();
     let mut episode = Episode::default();
     let mut descriptor = Vec::new();
 
@@ -104,12 +108,13 @@ fn split(pga: bool, warm: u64, measured: u64) {
         created_at_ms: unix_ms(),
         archive_centroids: prepared.archive_blob(),
         occupancy_centroids: prepared.occupancy_blob(),
+        projected_centroids: prepared.projected_blob(),
     }))
     .expect("create run");
 
     let mut learner = pga.then(|| LearnerCore::new(&config).expect("learner"));
     let transition_layout = TransitionLayout::new(environment.obs_dim(), environment.action_dim());
-    let mut step = GenerationStep::new(prepared, 0, 0);
+    let mut step = GenerationStep::new(prepared, 0, 0).expect("step");
     let mut split = Split::default();
     let mut steps = 0u64;
     for g in 0..warm + measured {
@@ -153,6 +158,12 @@ fn split(pga: bool, warm: u64, measured: u64) {
             acc.reset();
             acc.add_episode(&episode).expect("descriptor");
             acc.finish(task_seed, &mut descriptor).expect("descriptor");
+            projected.clear();
+            if let Some(r) = reference.as_mut() {
+                r.reset();
+                r.add_episode(&episode).expect("reference");
+                r.finish(task_seed, &mut projected).expect("reference");
+            }
             descriptor_time += t.elapsed();
             let mut rows = Vec::new();
             if pga {
@@ -163,6 +174,7 @@ fn split(pga: bool, warm: u64, measured: u64) {
             results.push(TaskOutput::Evaluated(Evaluation {
                 fitness: episode.total_reward() as f32,
                 descriptor: descriptor.clone(),
+                projected: projected.clone(),
                 reached_goal: None,
                 steps: episode.len() as u32,
                 transitions: rows,
@@ -264,6 +276,7 @@ fn whole(pga: bool, workers: usize, generations: u64) {
             created_at_ms: unix_ms(),
             archive_centroids: prepared.archive_blob(),
             occupancy_centroids: prepared.occupancy_blob(),
+            projected_centroids: prepared.projected_blob(),
         }))
         .expect("create");
         let engine = Engine::new(EngineOptions {
@@ -281,7 +294,8 @@ fn whole(pga: bool, workers: usize, generations: u64) {
                 0,
                 learner,
                 None,
-            );
+            )
+            .expect("driver");
             let t = Instant::now();
             let never = CancellationToken::new();
             driver

@@ -107,6 +107,9 @@ pub struct RunConfig {
     /// Policy-gradient assistance (PGA-MAP-Elites); off by default.
     #[serde(default)]
     pub pga: PgaConfig,
+    /// The projected metrics' reference tessellation.
+    #[serde(default)]
+    pub metrics: MetricsConfig,
 }
 
 fn default_generations() -> u64 {
@@ -134,6 +137,26 @@ impl Default for ArchiveConfig {
         Self {
             cells: 1000,
             cvt_samples: 50_000,
+        }
+    }
+}
+
+/// The reference tessellation of the projected metrics (thesis Definition 27): a CVT of
+/// the environment's reference space `Φ′` (see `elites_common::projected`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MetricsConfig {
+    /// Reference cells `n′`.
+    pub projected_cells: usize,
+    /// Samples drawn uniformly in `Φ′`'s box for the reference k-means.
+    pub projected_cvt_samples: usize,
+}
+
+impl Default for MetricsConfig {
+    fn default() -> Self {
+        Self {
+            projected_cells: 1000,
+            projected_cvt_samples: 50_000,
         }
     }
 }
@@ -404,6 +427,16 @@ impl RunConfig {
         if self.descriptor.kind == DescriptorKind::Random {
             positive("descriptor.random_dim", self.descriptor.random_dim as u64)?;
         }
+        positive(
+            "metrics.projected_cells",
+            self.metrics.projected_cells as u64,
+        )?;
+        enough_samples(
+            "metrics.projected_cvt_samples",
+            self.metrics.projected_cvt_samples,
+            "metrics.projected_cells",
+            self.metrics.projected_cells,
+        )?;
         positive("cvt.max_iter", self.cvt.max_iter as u64)?;
         if !(self.cvt.tol.is_finite() && self.cvt.tol >= 0.0) {
             return Err(ConfigError::key("cvt.tol", "must be a non-negative number"));

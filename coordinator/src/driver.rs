@@ -38,6 +38,9 @@ pub enum RunError {
     /// The policy-gradient learner failed.
     #[error(transparent)]
     Learner(#[from] LearnerError),
+    /// An inserted offspring or an elite could not be projected onto the reference space.
+    #[error("projected metrics: {0}")]
+    Projected(#[from] elites_common::projected::ProjectedError),
 }
 
 /// How a run ended.
@@ -98,15 +101,15 @@ impl Driver {
         evaluations: u64,
         learner: Option<Learner>,
         learner_record: Option<LearnerRecord>,
-    ) -> Self {
-        Self {
+    ) -> Result<Self, RunError> {
+        Ok(Self {
             run_id,
-            step: GenerationStep::new(prepared, evaluations, 0),
+            step: GenerationStep::new(prepared, evaluations, 0)?,
             next_generation: last_generation.map_or(0, |g| g + 1),
             learner,
             learner_record,
             heartbeat_every: HEARTBEAT_EVERY,
-        }
+        })
     }
 
     /// Continues counting policy failures from `count` (a resumed run's committed count).
@@ -144,6 +147,7 @@ impl Driver {
     /// The run's status for status queries (the live worker count is the engine's).
     fn status(&self, state: RunState, metrics: &ArchiveMetrics, digest: String) -> StatusReport {
         let c = self.step.config();
+        let projected = self.step.projected_metrics();
         StatusReport {
             run_id: self.run_id.0.clone(),
             state: state.as_str().to_string(),
@@ -164,6 +168,10 @@ impl Driver {
             descriptor: descriptor_name(c),
             seed: c.seed,
             learner: self.learner_report(),
+            projected_coverage: projected.map(|p| p.projected.coverage),
+            projected_qd_score: projected.map(|p| p.projected.qd_score),
+            accumulated_projected_coverage: projected.map(|p| p.accumulated.coverage),
+            accumulated_projected_qd_score: projected.map(|p| p.accumulated.qd_score),
         }
     }
 

@@ -10,17 +10,18 @@ use crate::driver::{RunError, unix_ms};
 use crate::engine::{GenerationTasks, TaskOutput};
 use crate::learner::{self, Emitted};
 use crate::setup::PreparedRun;
-use crate::storage::{EliteRecord, GenerationRecord};
+use crate::storage::{EliteRecord, GenerationRecord, ProjectedCell, ProjectedRecord};
 use elites_common::archive::{AddStatus, Archive, Elite, Insertion};
 use elites_common::emitter::IsoLineEmitter;
 use elites_common::evaluation::Evaluation;
 use elites_common::ids::{CellIndex, RunId};
 use elites_common::metrics::ArchiveMetrics;
 use elites_common::policy;
+use elites_common::projected::{self, ProjectedError, ProjectedMetrics, ReferenceRepertoire};
 use elites_common::seed::{self, Stream};
 use elites_common::td3::TrainStats;
 use rand::Rng;
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -31,6 +32,8 @@ pub struct GenerationStep {
     emitter: IsoLineEmitter,
     evaluations: u64,
     policy_failures: u64,
+    /// Projected metrics of the archive as it is now; `None` without a reference space.
+    projected: Option<ProjectedMetrics>,
 }
 
 /// The genomes of a generation and where they came from.
@@ -63,14 +66,34 @@ pub struct Told {
 
 impl GenerationStep {
     /// The step of `prepared`, with `evaluations` and `policy_failures` so far.
-    pub fn new(prepared: PreparedRun, evaluations: u64, policy_failures: u64) -> Self {
+    ///
+    /// Fails when an elite's φ′ does not fit the run's reference tessellation.
+    pub fn new(
+        prepared: PreparedRun,
+        evaluations: u64,
+        policy_failures: u64,
+    ) -> Result<Self, ProjectedError> {
         let emitter = IsoLineEmitter::new(prepared.config.emitter.iso_line());
-        Self {
+        let projected = prepared
+            .accumulated
+            .as_ref()
+            .map(|accumulated| {
+                projected_metrics(&prepared.archive, accumulated, prepared.fitness_offset)
+            })
+            .transpose()?;
+        Ok(Self {
             prepared,
             emitter,
             evaluations,
             policy_failures,
-        }
+            projected,
+        })
+    }
+
+    /// Projected and accumulated projected metrics of the archive as it is now; `None`
+    /// when the run has no reference space.
+    pub fn projected_metrics(&self) -> Option<ProjectedMetrics> {
+        self.projected
     }
 
     /// Continues counting policy failures from `count` (a resumed run's committed count).
@@ -220,14 +243,48 @@ impl GenerationStep {
                     genome: genome.to_vec(),
                     fitness: e.fitness,
                     descriptor: e.descriptor,
+                    projected: e.projected,
                     reached_goal: e.reached_goal,
                     generation: g,
                 }),
                 TaskOutput::PolicyFailed(_) => None,
             })
             .collect();
+        // φ′ and fitness of each row, for the accumulated projected repertoire.
+        let rows: Vec<(Vec<f32>, f32)> = match self.prepared.accumulated {
+            Some(_) => batch
+                .iter()
+                .map(|e| (e.projected.clone(), e.fitness))
+                .collect(),
+            None => Vec::new(),
+        };
         let archive = &mut self.prepared.archive;
         let insertions = archive.insert_batch(batch)?;
+        let mut projected = None;
+        if let Some(accumulated) = &mut self.prepared.accumulated {
+            // Every inserted row (New or Improved), in task order, even one a later row of
+            // the batch replaced.
+            let mut raised = BTreeMap::new();
+            for ((phi, fitness), insertion) in rows.iter().zip(&insertions) {
+                if insertion.status != AddStatus::NotAdded
+                    && let Some(cell) = accumulated.insert(phi, *fitness)?
+                {
+                    raised.insert(cell, *fitness);
+                }
+            }
+            let m = projected_metrics(archive, accumulated, self.prepared.fitness_offset)?;
+            self.projected = Some(m);
+            projected = Some(ProjectedRecord {
+                coverage: m.projected.coverage,
+                qd_score: m.projected.qd_score,
+                accumulated_coverage: m.accumulated.coverage,
+                accumulated_qd_score: m.accumulated.qd_score,
+                raised: raised
+                    .into_iter()
+                    .map(|(cell, fitness)| ProjectedCell { cell, fitness })
+                    .collect(),
+            });
+        }
         self.evaluations += n;
         self.policy_failures = policy_failures;
         let metrics = archive.metrics(self.prepared.fitness_offset);
@@ -241,6 +298,7 @@ impl GenerationStep {
             started.elapsed().as_millis() as i64,
         );
         record.policy_failures = policy_failures;
+        record.projected = projected;
         Ok(Told {
             record,
             changed,
@@ -345,7 +403,27 @@ pub fn generation_record(
         // Set by the caller, which counts them.
         policy_failures: 0,
         learner: None,
+        projected: None,
     }
+}
+
+/// The projected metrics of `archive` (its elites projected onto `accumulated`'s reference
+/// tessellation) and of the accumulated repertoire, `offset` added to every fitness.
+pub fn projected_metrics(
+    archive: &Archive,
+    accumulated: &ReferenceRepertoire,
+    offset: f64,
+) -> Result<ProjectedMetrics, ProjectedError> {
+    let current = projected::project(
+        accumulated.centroids(),
+        archive
+            .iter()
+            .map(|(_, e)| (e.projected.as_slice(), e.fitness)),
+    )?;
+    Ok(ProjectedMetrics {
+        projected: current.scores(offset),
+        accumulated: accumulated.scores(offset),
+    })
 }
 
 /// The stored form of the cells a batch changed (each cell once, in cell order).
@@ -366,6 +444,7 @@ pub fn changed_elites(archive: &Archive, insertions: &[Insertion]) -> Vec<EliteR
                 genome: e.genome.clone(),
                 reached_goal: e.reached_goal,
                 generation: e.generation,
+                projected: (!e.projected.is_empty()).then(|| e.projected.clone()),
             })
         })
         .collect()

@@ -347,11 +347,16 @@ async fn create(
             created_at_ms: unix_ms(),
             archive_centroids: prepared.archive_blob(),
             occupancy_centroids: prepared.occupancy_blob(),
+            projected_centroids: prepared.projected_blob(),
         })
         .await?;
     events(Event::Created(&run_id));
     tell_memory(&prepared.config, events);
-    Ok(Driver::new(run_id, prepared, None, 0, learner, None))
+    let driver = Driver::new(run_id.clone(), prepared, None, 0, learner, None);
+    driver.map_err(|source| SessionError::Run {
+        run: run_id,
+        source,
+    })
 }
 
 /// A learner's checkpoint and live replay chunks, as committed.
@@ -441,15 +446,19 @@ async fn resume(store: &Store, run: &str, events: Events<'_>) -> Result<Driver, 
     let run_id = RunId(run.to_owned());
     events(Event::Resuming(&run_id, summary.last_generation));
     let policy_failures = summary.latest.as_ref().map_or(0, |g| g.policy_failures);
-    Ok(Driver::new(
-        run_id,
+    let driver = Driver::new(
+        run_id.clone(),
         prepared,
         summary.last_generation,
         evaluations,
         learner,
         summary.learner.clone(),
     )
-    .with_policy_failures(policy_failures))
+    .map_err(|source| SessionError::Run {
+        run: run_id,
+        source,
+    })?;
+    Ok(driver.with_policy_failures(policy_failures))
 }
 
 /// Passes `result` on; when it is an error, first releases the claim of `run`, created or

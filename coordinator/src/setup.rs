@@ -7,6 +7,7 @@ use elites_common::cvt::{self, Centroids, KMeansParams, KMeansProgress};
 use elites_common::descriptor::{DescriptorConfig, DescriptorSpace};
 use elites_common::env;
 use elites_common::ids::CellIndex;
+use elites_common::projected::{self, ReferenceRepertoire};
 use elites_common::seed::{self, Stream};
 use elites_common::task::SpecBundle;
 use std::sync::Arc;
@@ -41,6 +42,8 @@ pub enum Tessellation {
     Occupancy,
     /// The archive's cells.
     Archive,
+    /// The reference cells of the projected metrics.
+    Projected,
 }
 
 /// Everything a run needs in memory, whether new or resumed.
@@ -57,6 +60,10 @@ pub struct PreparedRun {
     pub genome_len: usize,
     /// Descriptor length.
     pub descriptor_dim: usize,
+    /// The accumulated projected repertoire over the run's reference tessellation (every
+    /// policy inserted so far); `None` when the environment has no reference space, or the
+    /// run was created before projected metrics existed.
+    pub accumulated: Option<ReferenceRepertoire>,
 }
 
 impl std::fmt::Debug for PreparedRun {
@@ -77,6 +84,14 @@ impl PreparedRun {
             dim: c.dim(),
             data: c.as_slice().to_vec(),
         }
+    }
+
+    /// The reference tessellation of the projected metrics as stored, if any.
+    pub fn projected_blob(&self) -> Option<Blob2d> {
+        self.accumulated.as_ref().map(|r| Blob2d {
+            dim: r.centroids().dim(),
+            data: r.centroids().as_slice().to_vec(),
+        })
     }
 
     /// The occupancy centroids as stored, if any.
@@ -140,7 +155,40 @@ pub fn prepare_new(
         seed::derive(config.seed, Stream::ArchiveCvt, &[1]),
         &mut |p| progress(Tessellation::Archive, p),
     )?;
-    finish(config, d, centroids, occupancy)
+    let reference = reference_centroids(&config, &mut |p| progress(Tessellation::Projected, p))?;
+    let mut prepared = finish(config, d, centroids, occupancy)?;
+    prepared.accumulated = reference.map(ReferenceRepertoire::new);
+    Ok(prepared)
+}
+
+/// The reference tessellation of the projected metrics of `config` (`None` when its
+/// environment has no reference space): `metrics.projected_cells` centroids by k-means of
+/// `metrics.projected_cvt_samples` uniform samples in the reference space's box, seeded from
+/// the run seed as the archive's centroids are (CPU-heavy: run it off the async runtime).
+pub fn reference_centroids(
+    config: &RunConfig,
+    progress: &mut dyn FnMut(KMeansProgress),
+) -> Result<Option<Centroids>, SetupError> {
+    let environment = env::make(&config.env)?;
+    let Some((low, high)) = projected::reference_box(environment.as_ref()) else {
+        return Ok(None);
+    };
+    let mut rng = seed::rng(seed::derive(config.seed, Stream::ProjectedCvt, &[0]));
+    let samples =
+        cvt::sample_uniform_box(config.metrics.projected_cvt_samples, &low, &high, &mut rng);
+    let params = KMeansParams {
+        k: config.metrics.projected_cells,
+        max_iter: config.cvt.max_iter,
+        tol: config.cvt.tol,
+    };
+    let (centroids, _) = cvt::kmeans(
+        &samples,
+        low.len(),
+        &params,
+        seed::derive(config.seed, Stream::ProjectedCvt, &[1]),
+        progress,
+    )?;
+    Ok(Some(centroids))
 }
 
 /// The occupancy centroids of `config` (`None` when its descriptor needs none), computed
@@ -194,6 +242,7 @@ fn finish(
         fitness_offset: d.fitness_offset,
         genome_len: d.genome_len,
         descriptor_dim: d.descriptor_dim,
+        accumulated: None,
     })
 }
 
@@ -225,11 +274,45 @@ pub fn prepare_resume(config: RunConfig, stored: StoredRun) -> Result<PreparedRu
             prepared.spec.hash, stored.summary.spec_hash
         )));
     }
+    let projected_dim = prepared.spec.spec.projected_dim()?;
+    if let Some(stored_reference) = stored.projected_centroids {
+        let reference = blob(stored_reference)?;
+        if projected_dim == 0
+            || reference.dim() != projected_dim
+            || reference.len() != prepared.config.metrics.projected_cells
+        {
+            return Err(SetupError::Mismatch(format!(
+                "projected reference centroids are {}x{}, the config asks for {}x{}",
+                reference.len(),
+                reference.dim(),
+                prepared.config.metrics.projected_cells,
+                projected_dim
+            )));
+        }
+        let mut accumulated = ReferenceRepertoire::new(reference);
+        for c in stored.accumulated_projected {
+            accumulated.restore(c.cell, c.fitness).map_err(|err| {
+                SetupError::Mismatch(format!("accumulated projected repertoire: {err}"))
+            })?;
+        }
+        prepared.accumulated = Some(accumulated);
+    }
+    let projects = prepared.accumulated.is_some();
     for e in stored.elites {
+        let projected = e.projected.unwrap_or_default();
+        if projects && projected.len() != projected_dim {
+            return Err(SetupError::Mismatch(format!(
+                "elite of cell {} has a projected φ′ of {} values, the reference space has {}",
+                e.cell,
+                projected.len(),
+                projected_dim
+            )));
+        }
         let elite = Elite {
             genome: e.genome,
             fitness: e.fitness,
             descriptor: e.descriptor,
+            projected,
             reached_goal: e.reached_goal,
             generation: e.generation,
         };
@@ -286,6 +369,7 @@ mod tests {
                     created_at_ms: 1,
                     archive_centroids: prepared.archive_blob(),
                     occupancy_centroids: prepared.occupancy_blob(),
+                    projected_centroids: prepared.projected_blob(),
                 })
                 .await
                 .unwrap();
@@ -354,6 +438,7 @@ mod tests {
                     created_at_ms: 1,
                     archive_centroids: prepared.archive_blob(),
                     occupancy_centroids: prepared.occupancy_blob(),
+                    projected_centroids: prepared.projected_blob(),
                 })
                 .await
                 .unwrap();

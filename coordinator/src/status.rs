@@ -70,6 +70,12 @@ pub fn report_from_summary(summary: &RunSummary, now_ms: i64) -> StatusReport {
             let capacity = config.as_ref().map_or(0, |c| c.pga.replay_capacity as u64);
             learner_report(l, capacity)
         }),
+        projected_coverage: latest.and_then(|g| g.projected.as_ref().map(|p| p.coverage)),
+        projected_qd_score: latest.and_then(|g| g.projected.as_ref().map(|p| p.qd_score)),
+        accumulated_projected_coverage: latest
+            .and_then(|g| g.projected.as_ref().map(|p| p.accumulated_coverage)),
+        accumulated_projected_qd_score: latest
+            .and_then(|g| g.projected.as_ref().map(|p| p.accumulated_qd_score)),
     }
 }
 
@@ -110,7 +116,24 @@ mod tests {
             duration_ms: 0,
             policy_failures: 9,
             learner: None,
+            projected: Some(crate::storage::ProjectedRecord {
+                coverage: 0.5,
+                qd_score: 2.0,
+                accumulated_coverage: 0.75,
+                accumulated_qd_score: 3.0,
+                raised: Vec::new(),
+            }),
         });
-        assert_eq!(report_from_summary(&summary, 0).policy_failures, 9);
+        let report = report_from_summary(&summary, 0);
+        assert_eq!(report.policy_failures, 9);
+        assert_eq!(
+            (
+                report.projected_coverage,
+                report.projected_qd_score,
+                report.accumulated_projected_coverage,
+                report.accumulated_projected_qd_score
+            ),
+            (Some(0.5), Some(2.0), Some(0.75), Some(3.0))
+        );
     }
 }

@@ -58,7 +58,8 @@ use codec::Corruption;
 pub use error::StoreError;
 pub use records::{
     Blob2d, EliteRecord, GenerationRecord, LearnerCommit, LearnerRecord, NewRun,
-    ParseRunStateError, ReplayChunk, RunState, RunSummary, StoredRun,
+    ParseRunStateError, ProjectedCell, ProjectedRecord, ReplayChunk, RunState, RunSummary,
+    StoredRun,
 };
 
 /// `PRAGMA application_id` of an elites database (`"ELIT"` in ASCII).
@@ -88,15 +89,21 @@ const SUMMARY_SELECT: &str = "SELECT r.run_id, r.state, r.seed, r.generations_to
      g.rng_state AS g_rng_state, g.committed_at_ms AS g_committed_at_ms, \
      g.duration_ms AS g_duration_ms, g.critic_loss AS g_critic_loss, g.mean_q AS g_mean_q, \
      g.greedy_fitness AS g_greedy_fitness, g.replay_size AS g_replay_size, \
-     g.critic_steps AS g_critic_steps, g.policy_failures AS g_policy_failures \
+     g.critic_steps AS g_critic_steps, g.policy_failures AS g_policy_failures, \
+     g.projected_coverage AS g_projected_coverage, g.projected_qd_score AS g_projected_qd_score, \
+     g.accumulated_projected_coverage AS g_accumulated_projected_coverage, \
+     g.accumulated_projected_qd_score AS g_accumulated_projected_qd_score \
      FROM runs r LEFT JOIN generations g \
      ON g.run_id = r.run_id AND g.generation = r.last_generation";
 
 const GENERATION_COLUMNS: &str = "generation, filled, coverage, qd_score, max_fitness, \
      mean_fitness, solved, evaluations, archive_digest, rng_state, committed_at_ms, duration_ms, \
-     critic_loss, mean_q, greedy_fitness, replay_size, critic_steps, policy_failures";
+     critic_loss, mean_q, greedy_fitness, replay_size, critic_steps, policy_failures, \
+     projected_coverage, projected_qd_score, accumulated_projected_coverage, \
+     accumulated_projected_qd_score";
 
-const ELITE_COLUMNS: &str = "cell, fitness, descriptor, genome, reached_goal, generation";
+const ELITE_COLUMNS: &str =
+    "cell, fitness, descriptor, genome, reached_goal, generation, projected";
 
 /// A handle on one run database. Cheap to clone; clones share one connection pool and one
 /// owner token (see [`Store::owner`]).

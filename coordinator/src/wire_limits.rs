@@ -62,7 +62,7 @@ impl MessageSizes {
         let spec = &bundle.spec;
         let environment = env::make(&spec.env)?;
         let genome = 4 * spec.genome_len()?;
-        let descriptor = 4 * spec.descriptor_dim()?;
+        let descriptor = 4 * (spec.descriptor_dim()? + spec.projected_dim()?);
         let transitions = if spec.transitions {
             let steps = spec.episodes as usize * environment.episode_length() as usize;
             4 * steps * spec.transition_layout()?.width()

@@ -65,6 +65,7 @@ async fn create(store: &Store, prepared: &PreparedRun) {
             created_at_ms: unix_ms(),
             archive_centroids: prepared.archive_blob(),
             occupancy_centroids: prepared.occupancy_blob(),
+            projected_centroids: prepared.projected_blob(),
         })
         .await
         .unwrap();
@@ -116,6 +117,7 @@ fn heartbeat_stays_fresh_through_a_long_generation_set_up() {
         });
 
         let driver = Driver::new(RunId(RUN.into()), prepared, None, 0, Some(learner), None)
+            .unwrap()
             .with_heartbeat_every(HEARTBEAT);
         driver
             .run(&engine, &store, &CancellationToken::new(), &mut |_| {})
@@ -153,6 +155,7 @@ fn a_run_taken_over_stops_and_writes_nothing_more() {
         let engine = engine(&config);
         // No worker: generation 0 waits for results until the run is taken over.
         let driver = Driver::new(RunId(RUN.into()), prepared, None, 0, None, None)
+            .unwrap()
             .with_heartbeat_every(HEARTBEAT);
         let second = Store::open_existing(&path).await.unwrap();
         let take_over = async {

@@ -17,8 +17,9 @@ pub mod v1 {
 
 /// Protocol version spoken by this build; a mismatch is refused with `FailedPrecondition`.
 /// Version 2 added transitions to evaluations and the `transitions` flag of the spec;
-/// version 3 policy failures, per-result rejections and the message limits of registration.
-pub const PROTOCOL_VERSION: u32 = 3;
+/// version 3 policy failures, per-result rejections and the message limits of registration;
+/// version 4 the reference descriptor φ′ of every evaluation (projected metrics).
+pub const PROTOCOL_VERSION: u32 = 4;
 
 pub mod convert;
 

@@ -812,6 +812,7 @@ fn bad_results_are_rejected() -> anyhow::Result<()> {
                     outcome: Some(pb::task_result::Outcome::Evaluation(pb::Evaluation {
                         fitness,
                         descriptor: f32s_to_bytes(&descriptor),
+                        projected: Vec::new(),
                         reached_goal: Some(false),
                         steps: 1,
                         transitions: Vec::new(),

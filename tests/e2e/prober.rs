@@ -106,6 +106,7 @@ impl Prober {
             outcome: Some(pb::task_result::Outcome::Evaluation(pb::Evaluation {
                 fitness,
                 descriptor: f32s_to_bytes(descriptor),
+                projected: Vec::new(),
                 reached_goal: Some(false),
                 steps: 1,
                 transitions: Vec::new(),

@@ -309,6 +309,7 @@ mod tests {
         let evaluation = Evaluation {
             fitness: 1.0,
             descriptor: vec![0.5; 2],
+            projected: Vec::new(),
             reached_goal: None,
             steps: 1,
             transitions: vec![0.25; floats],

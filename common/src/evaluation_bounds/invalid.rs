@@ -127,6 +127,18 @@ pub enum InvalidEvaluation {
         /// The value.
         value: f32,
     },
+    /// The reference descriptor `φ′` of the projected metrics has the wrong number of
+    /// values (none for an environment without a reference space).
+    #[error("projected descriptor φ′ has {got} values, expected {expected}")]
+    ProjectedLength {
+        /// Required length.
+        expected: usize,
+        /// Reported length.
+        got: usize,
+    },
+    /// The reference descriptor `φ′` fails the checks of its descriptor kind.
+    #[error("projected descriptor φ′: {0}")]
+    Projected(Box<InvalidEvaluation>),
     /// Transitions were reported although the spec asks for none.
     #[error("{len} transition values reported, but the spec asks for none")]
     UnexpectedTransitions {

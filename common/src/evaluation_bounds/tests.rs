@@ -1040,6 +1040,7 @@ fn a_long_pga_result_checks_in_one_pass() {
     let e = Evaluation {
         fitness: 0.0,
         descriptor: vec![0.5; 4],
+        projected: Vec::new(),
         reached_goal: None,
         steps: 18_000,
         transitions: vec![0.0; 18_000 * 68],

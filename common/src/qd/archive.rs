@@ -253,6 +253,7 @@ mod tests {
                 genome: vec![i as f32],
                 fitness: i as f32,
                 descriptor: q.to_vec(),
+                projected: Vec::new(),
                 reached_goal: None,
                 generation: 1,
             })
@@ -284,6 +285,7 @@ mod tests {
             genome: vec![tag],
             fitness,
             descriptor: vec![cell],
+            projected: Vec::new(),
             reached_goal: None,
             generation: 0,
         }
@@ -398,6 +400,7 @@ mod tests {
             genome: vec![1.0, -2.0],
             fitness: 0.5,
             descriptor: vec![3.0],
+            projected: Vec::new(),
             reached_goal: Some(true),
             generation: 9,
         }])

@@ -13,6 +13,9 @@ pub struct Elite {
     pub fitness: f32,
     /// Behaviour descriptor; its length is the archive's dimension.
     pub descriptor: Vec<f32>,
+    /// Reference descriptor `φ′` of the projected metrics ([`crate::qd::projected`]);
+    /// empty for environments without a reference space. Not hashed by the archive digest.
+    pub projected: Vec<f32>,
     /// Whether the episode reached the goal; `None` for environments without a goal.
     pub reached_goal: Option<bool>,
     /// Generation that produced the elite (0 is the initial population).

@@ -149,6 +149,7 @@ mod tests {
                 genome: g.clone(),
                 fitness: 0.0,
                 descriptor: vec![i as f32],
+                projected: Vec::new(),
                 reached_goal: None,
                 generation: 0,
             })

@@ -72,6 +72,7 @@ mod tests {
             genome: vec![0.0],
             fitness,
             descriptor: vec![0.0],
+            projected: Vec::new(),
             reached_goal,
             generation: 0,
         }

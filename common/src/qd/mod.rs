@@ -12,3 +12,4 @@ pub mod descriptor;
 pub mod elite;
 pub mod emitter;
 pub mod metrics;
+pub mod projected;

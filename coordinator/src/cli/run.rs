@@ -94,6 +94,7 @@ fn show(event: Event<'_>, db_name: &str, spinner: &ProgressBar, bar: Option<&Pro
             let what = match which {
                 Tessellation::Occupancy => "occupancy centroids",
                 Tessellation::Archive => "archive cells",
+                Tessellation::Projected => "projected reference cells",
             };
             spinner.set_message(match progress {
                 KMeansProgress::Seeding { done, total } => {

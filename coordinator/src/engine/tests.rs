@@ -69,6 +69,7 @@ fn ok(run: &RunId, t: &WorkTask, descriptor: Vec<f32>) -> WorkResult {
         outcome: Outcome::Evaluated(Evaluation {
             fitness: -0.5 * t.task.index as f32,
             descriptor,
+            projected: Vec::new(),
             reached_goal: Some(false),
             steps: 1,
             transitions: Vec::new(),

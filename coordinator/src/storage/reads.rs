@@ -24,7 +24,7 @@ impl Store {
         let summary = self.summary_on(&mut tx, run_id).await?;
         let row = sqlx::query(
             "SELECT config_toml, archive_dim, archive_centroids, occupancy_dim, \
-             occupancy_centroids FROM runs WHERE run_id = ?",
+             occupancy_centroids, projected_dim, projected_centroids FROM runs WHERE run_id = ?",
         )
         .bind(run_id)
         .fetch_optional(&mut *tx)
@@ -51,7 +51,22 @@ impl Store {
                 ))));
             }
         };
+        let projected_dim: Option<i64> = row.try_get("projected_dim")?;
+        let projected_bytes: Option<Vec<u8>> = row.try_get("projected_centroids")?;
+        let projected_centroids = match (projected_dim, projected_bytes) {
+            (Some(dim), Some(bytes)) => Some(
+                codec::decode_blob2d(dim, &bytes, "projected reference centroids")
+                    .map_err(|c| self.corrupt(c))?,
+            ),
+            (None, None) => None,
+            _ => {
+                return Err(self.corrupt(Corruption(format!(
+                    "run `{run_id}`: projected reference centroids and their dimension disagree"
+                ))));
+            }
+        };
         let elites = self.elites_on(&mut tx, run_id).await?;
+        let accumulated_projected = self.accumulated_projected_on(&mut tx, run_id).await?;
         tx.commit().await?;
         Ok(StoredRun {
             summary,
@@ -59,6 +74,8 @@ impl Store {
             archive_centroids,
             occupancy_centroids,
             elites,
+            projected_centroids,
+            accumulated_projected,
         })
     }
 
@@ -235,6 +252,37 @@ impl Store {
         rows.iter().map(|row| self.decode_elite(row)).collect()
     }
 
+    /// The accumulated projected repertoire of a run: its filled reference cells in order.
+    pub(super) async fn accumulated_projected_on(
+        &self,
+        conn: &mut SqliteConnection,
+        run_id: &str,
+    ) -> Result<Vec<ProjectedCell>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT cell, fitness FROM accumulated_projected WHERE run_id = ? ORDER BY cell",
+        )
+        .bind(run_id)
+        .fetch_all(conn)
+        .await?;
+        rows.iter()
+            .map(|row| {
+                let cell: i64 = row.try_get("cell")?;
+                let fitness: f64 = row.try_get("fitness")?;
+                let decoded = (|| {
+                    let cell = u32::try_from(cell).map_err(|_| {
+                        Corruption(format!("accumulated projected cell {cell} is not a u32"))
+                    })?;
+                    let fitness = codec::f64_to_f32(
+                        fitness,
+                        &format!("accumulated projected fitness of reference cell {cell}"),
+                    )?;
+                    Ok::<_, Corruption>(ProjectedCell { cell, fitness })
+                })();
+                decoded.map_err(|c| self.corrupt(c))
+            })
+            .collect()
+    }
+
     pub(super) fn decode_summary(&self, row: &SqliteRow) -> Result<RunSummary, StoreError> {
         let run_id: String = row.try_get("run_id")?;
         let state: String = row.try_get("state")?;
@@ -286,6 +334,7 @@ impl Store {
         let genome: Vec<u8> = row.try_get("genome")?;
         let reached_goal: Option<i64> = row.try_get("reached_goal")?;
         let generation: i64 = row.try_get("generation")?;
+        let projected: Option<Vec<u8>> = row.try_get("projected")?;
         let decoded = (|| {
             let cell = u32::try_from(cell)
                 .map_err(|_| Corruption(format!("elite cell {cell} is not a u32")))?;
@@ -301,6 +350,9 @@ impl Store {
                     .map(|v| codec::i64_to_bool(v, "reached_goal"))
                     .transpose()?,
                 generation: codec::i64_to_u64(generation, "elite generation")?,
+                projected: projected
+                    .map(|p| codec::bytes_to_f32s(&p, &format!("projected φ′ of cell {cell}")))
+                    .transpose()?,
             })
         })();
         decoded.map_err(|c| self.corrupt(c))
@@ -342,7 +394,44 @@ pub(super) fn decode_generation(
         duration_ms: int("duration_ms")?,
         policy_failures: codec::i64_to_u64(int("policy_failures")?, "policy failures")?,
         learner: decode_learner(row, prefix, generation)?,
+        projected: decode_projected(row, prefix, generation)?,
     })
+}
+
+/// Reads the projected columns of a generation row: all NULL or all set.
+pub(super) fn decode_projected(
+    row: &SqliteRow,
+    prefix: &str,
+    generation: u64,
+) -> Result<Option<ProjectedRecord>, Corruption> {
+    let get_err = |e: sqlx::Error| Corruption(format!("generation row {generation}: {e}"));
+    let opt_real = |name: &str| {
+        row.try_get::<Option<f64>, _>(format!("{prefix}{name}").as_str())
+            .map_err(get_err)
+    };
+    match (
+        opt_real("projected_coverage")?,
+        opt_real("projected_qd_score")?,
+        opt_real("accumulated_projected_coverage")?,
+        opt_real("accumulated_projected_qd_score")?,
+    ) {
+        (None, None, None, None) => Ok(None),
+        (
+            Some(coverage),
+            Some(qd_score),
+            Some(accumulated_coverage),
+            Some(accumulated_qd_score),
+        ) => Ok(Some(ProjectedRecord {
+            coverage,
+            qd_score,
+            accumulated_coverage,
+            accumulated_qd_score,
+            raised: Vec::new(),
+        })),
+        _ => Err(Corruption(format!(
+            "generation row {generation}: projected figures are partly NULL"
+        ))),
+    }
 }
 
 /// Reads the learner columns of a generation row: all NULL (no learner) or all set, except

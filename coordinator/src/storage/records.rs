@@ -89,6 +89,9 @@ pub struct NewRun {
     pub archive_centroids: Blob2d,
     /// Centroids used by the occupancy descriptor, when it has any.
     pub occupancy_centroids: Option<Blob2d>,
+    /// The reference tessellation of the projected metrics, when the environment has a
+    /// reference space.
+    pub projected_centroids: Option<Blob2d>,
 }
 
 /// The elite currently held by one archive cell.
@@ -106,6 +109,37 @@ pub struct EliteRecord {
     pub reached_goal: Option<bool>,
     /// Generation in which this elite entered the cell.
     pub generation: u64,
+    /// Reference descriptor φ′ of the projected metrics; stored bit for bit. `None` for
+    /// environments without a reference space and for elites stored before schema 4.
+    pub projected: Option<Vec<f32>>,
+}
+
+/// One reference cell of the accumulated projected repertoire and its best fitness.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProjectedCell {
+    /// Reference cell index.
+    pub cell: u32,
+    /// Best fitness of the policies inserted so far whose φ′ fell in it; stored exactly.
+    pub fitness: f32,
+}
+
+/// Projected metrics of one generation (thesis Definition 27).
+///
+/// Floating-point values are stored exactly (including `-0.0`); NaN is refused.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProjectedRecord {
+    /// Projected coverage of the current elites, in percent of the reference cells.
+    pub coverage: f64,
+    /// Projected QD score of the current elites.
+    pub qd_score: f64,
+    /// Accumulated projected coverage (every policy inserted so far).
+    pub accumulated_coverage: f64,
+    /// Accumulated projected QD score.
+    pub accumulated_qd_score: f64,
+    /// The reference cells whose accumulated best this generation raised, with their new
+    /// best, in cell order: written with the generation; a record read back has none (the
+    /// whole accumulated repertoire is in [`StoredRun::accumulated_projected`]).
+    pub raised: Vec<ProjectedCell>,
 }
 
 /// Metrics and checkpoint of one committed generation.
@@ -143,6 +177,9 @@ pub struct GenerationRecord {
     /// Figures of the run's gradient learner after this generation; `None` for runs without a
     /// learner (and for every generation committed before schema 2).
     pub learner: Option<LearnerRecord>,
+    /// Projected metrics after this generation; `None` for environments without a reference
+    /// space (and for every generation committed before schema 4).
+    pub projected: Option<ProjectedRecord>,
 }
 
 /// Per-generation figures of a PGA-MAP-Elites learner (TD3 critics and greedy actor), stored
@@ -248,4 +285,8 @@ pub struct StoredRun {
     pub occupancy_centroids: Option<Blob2d>,
     /// Current elites in cell order.
     pub elites: Vec<EliteRecord>,
+    /// The reference tessellation of the projected metrics, if the run has one.
+    pub projected_centroids: Option<Blob2d>,
+    /// The accumulated projected repertoire: its filled reference cells in cell order.
+    pub accumulated_projected: Vec<ProjectedCell>,
 }

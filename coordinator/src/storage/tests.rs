@@ -38,6 +38,7 @@ fn new_run(run_id: &str, seed: u64) -> NewRun {
             dim: 3,
             data: vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
         }),
+        projected_centroids: None,
     }
 }
 
@@ -53,6 +54,7 @@ fn elite(cell: u32, fitness: f32, generation: u64) -> EliteRecord {
             _ => Some(false),
         },
         generation,
+        projected: (cell % 2 == 0).then(|| vec![-0.0, 0.5 * cell as f32]),
     }
 }
 
@@ -76,6 +78,7 @@ fn generation(generation: u64) -> GenerationRecord {
         duration_ms: 40 + generation as i64,
         policy_failures: 3 * generation,
         learner: None,
+        projected: None,
     }
 }
 
@@ -856,6 +859,7 @@ fn learner_record(generation: u64) -> LearnerRecord {
 fn learner_generation(generation: u64) -> GenerationRecord {
     GenerationRecord {
         learner: Some(learner_record(generation)),
+        projected: None,
         ..self::generation(generation)
     }
 }

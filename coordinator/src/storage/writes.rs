@@ -29,13 +29,26 @@ impl Store {
             }
             None => None,
         };
+        let projected = match &run.projected_centroids {
+            Some(blob) => {
+                if codec::check_blob2d(blob, "projected reference centroids")? == 0 {
+                    return Err(StoreError::Invalid {
+                        what: "projected reference centroids have no rows".to_owned(),
+                    });
+                }
+                let dim = codec::u64_to_i64(blob.dim as u64, "projected dim")?;
+                Some((dim, codec::f32s_to_bytes(&blob.data)))
+            }
+            None => None,
+        };
         let generations_total = codec::u64_to_i64(run.generations_total, "generations total")?;
 
         let inserted = sqlx::query(
             "INSERT INTO runs (run_id, state, config_toml, seed, generations_total, spec_hash, \
              created_at_ms, heartbeat_at_ms, last_generation, evaluations, archive_cells, \
-             archive_dim, archive_centroids, occupancy_dim, occupancy_centroids, owner) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, NULL, 0, ?, ?, ?, ?, ?, ?)",
+             archive_dim, archive_centroids, occupancy_dim, occupancy_centroids, owner, \
+             projected_dim, projected_centroids) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, NULL, 0, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&run.run_id)
         .bind(RunState::Running.as_str())
@@ -51,6 +64,8 @@ impl Store {
         .bind(occupancy.as_ref().map(|(dim, _)| *dim))
         .bind(occupancy.map(|(_, bytes)| bytes))
         .bind(&*self.owner)
+        .bind(projected.as_ref().map(|(dim, _)| *dim))
+        .bind(projected.map(|(_, bytes)| bytes))
         .execute(&self.pool)
         .await;
         match inserted {
@@ -151,10 +166,11 @@ impl Store {
         for elite in &elites {
             sqlx::query(
                 "INSERT INTO elites (run_id, cell, fitness, descriptor, genome, reached_goal, \
-                 generation) VALUES (?, ?, ?, ?, ?, ?, ?) \
+                 generation, projected) VALUES (?, ?, ?, ?, ?, ?, ?, ?) \
                  ON CONFLICT (run_id, cell) DO UPDATE SET fitness = excluded.fitness, \
                  descriptor = excluded.descriptor, genome = excluded.genome, \
-                 reached_goal = excluded.reached_goal, generation = excluded.generation",
+                 reached_goal = excluded.reached_goal, generation = excluded.generation, \
+                 projected = excluded.projected",
             )
             .bind(run_id)
             .bind(elite.cell)
@@ -163,13 +179,14 @@ impl Store {
             .bind(&elite.genome)
             .bind(elite.reached_goal)
             .bind(elite.generation)
+            .bind(&elite.projected)
             .execute(&mut *tx)
             .await?;
         }
 
         sqlx::query(&format!(
             "INSERT INTO generations (run_id, {GENERATION_COLUMNS}) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
         ))
         .bind(run_id)
         .bind(generation.generation)
@@ -190,8 +207,27 @@ impl Store {
         .bind(generation.learner.as_ref().map(|l| l.replay_size))
         .bind(generation.learner.as_ref().map(|l| l.critic_steps))
         .bind(generation.policy_failures)
+        .bind(record.projected.as_ref().map(|p| p.coverage))
+        .bind(record.projected.as_ref().map(|p| p.qd_score))
+        .bind(record.projected.as_ref().map(|p| p.accumulated_coverage))
+        .bind(record.projected.as_ref().map(|p| p.accumulated_qd_score))
         .execute(&mut *tx)
         .await?;
+
+        // After the generation row, which the accumulated cells reference.
+        for raised in record.projected.iter().flat_map(|p| &p.raised) {
+            sqlx::query(
+                "INSERT INTO accumulated_projected (run_id, cell, fitness, generation) \
+                 VALUES (?, ?, ?, ?) ON CONFLICT (run_id, cell) DO UPDATE SET \
+                 fitness = excluded.fitness, generation = excluded.generation",
+            )
+            .bind(run_id)
+            .bind(i64::from(raised.cell))
+            .bind(f64::from(raised.fitness))
+            .bind(generation.generation)
+            .execute(&mut *tx)
+            .await?;
+        }
 
         if let Some(learner) = &learner {
             // After the generation row: both learner tables reference it.
@@ -340,6 +376,27 @@ impl EncodedGeneration {
         if let Some(v) = record.mean_fitness {
             codec::check_not_nan(v, "mean fitness")?;
         }
+        if let Some(p) = &record.projected {
+            codec::check_not_nan(p.coverage, "projected coverage")?;
+            codec::check_not_nan(p.qd_score, "projected QD score")?;
+            codec::check_not_nan(p.accumulated_coverage, "accumulated projected coverage")?;
+            codec::check_not_nan(p.accumulated_qd_score, "accumulated projected QD score")?;
+            let mut seen = HashSet::with_capacity(p.raised.len());
+            for r in &p.raised {
+                codec::check_not_nan(
+                    f64::from(r.fitness),
+                    &format!("accumulated projected fitness of reference cell {}", r.cell),
+                )?;
+                if !seen.insert(r.cell) {
+                    return Err(StoreError::Invalid {
+                        what: format!(
+                            "reference cell {} is raised twice in one generation",
+                            r.cell
+                        ),
+                    });
+                }
+            }
+        }
         let learner = match &record.learner {
             Some(learner) => {
                 codec::check_not_nan(learner.critic_loss, "critic loss")?;
@@ -445,6 +502,7 @@ pub(super) struct EncodedElite {
     genome: Vec<u8>,
     reached_goal: Option<i64>,
     generation: i64,
+    projected: Option<Vec<u8>>,
 }
 
 impl EncodedElite {
@@ -460,6 +518,7 @@ impl EncodedElite {
             genome: codec::f32s_to_bytes(&elite.genome),
             reached_goal: elite.reached_goal.map(codec::bool_to_i64),
             generation: codec::u64_to_i64(elite.generation, "elite generation")?,
+            projected: elite.projected.as_deref().map(codec::f32s_to_bytes),
         })
     }
 }

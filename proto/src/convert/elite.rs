@@ -13,6 +13,7 @@ pub fn elite_to_proto(cell: CellIndex, elite: Elite, include_genome: bool) -> pb
         cell: cell.0,
         fitness: elite.fitness,
         descriptor: f32s_to_bytes(&elite.descriptor),
+        projected: f32s_to_bytes(&elite.projected),
         genome: if include_genome {
             f32s_to_bytes(&elite.genome)
         } else {
@@ -31,6 +32,7 @@ pub fn elite_from_proto(e: pb::Elite) -> Result<(CellIndex, Elite), WireError> {
             genome: floats("genome", &e.genome)?,
             fitness: e.fitness,
             descriptor: floats("descriptor", &e.descriptor)?,
+            projected: floats("projected", &e.projected)?,
             reached_goal: e.reached_goal,
             generation: e.generation,
         },
@@ -46,6 +48,7 @@ mod tests {
             genome: vec![0.5, -0.0, 3e-9],
             fitness: -0.0,
             descriptor: vec![0.25, f32::MIN_POSITIVE],
+            projected: vec![-0.0, 0.75],
             reached_goal: Some(true),
             generation: 12,
         }
@@ -58,6 +61,7 @@ mod tests {
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&back.genome), bits(&elite().genome));
         assert_eq!(bits(&back.descriptor), bits(&elite().descriptor));
+        assert_eq!(bits(&back.projected), bits(&elite().projected));
         assert_eq!(back.fitness.to_bits(), (-0.0f32).to_bits());
         assert_eq!((back.reached_goal, back.generation), (Some(true), 12));
     }

@@ -15,6 +15,7 @@ impl From<WorkResult> for pb::TaskResult {
             Outcome::Evaluated(e) => WireOutcome::Evaluation(pb::Evaluation {
                 fitness: e.fitness,
                 descriptor: f32s_to_bytes(&e.descriptor),
+                projected: f32s_to_bytes(&e.projected),
                 reached_goal: e.reached_goal,
                 steps: e.steps,
                 transitions: f32s_to_bytes(&e.transitions),
@@ -57,6 +58,7 @@ fn outcome(wire: Option<WireOutcome>) -> Result<Outcome, WireError> {
         Some(WireOutcome::Evaluation(e)) => Outcome::Evaluated(Evaluation {
             fitness: e.fitness,
             descriptor: floats("descriptor", &e.descriptor)?,
+            projected: floats("projected", &e.projected)?,
             reached_goal: e.reached_goal,
             steps: e.steps,
             transitions: floats("transitions", &e.transitions)?,
@@ -157,6 +159,7 @@ mod tests {
             let sent = Evaluation {
                 fitness: uniform(&mut state, 100.0),
                 descriptor: vec![0.25, -0.5],
+                projected: Vec::new(),
                 reached_goal: Some(case % 2 == 0),
                 steps: steps as u32,
                 transitions: data,
@@ -221,6 +224,7 @@ mod tests {
         let sent = Evaluation {
             fitness: 1.0,
             descriptor: vec![0.5],
+            projected: Vec::new(),
             reached_goal: None,
             steps: 10,
             transitions: Vec::new(),
@@ -241,6 +245,7 @@ mod tests {
         let mut proto = pb::TaskResult::from(result(Evaluation {
             fitness: 1.0,
             descriptor: vec![0.5],
+            projected: Vec::new(),
             reached_goal: None,
             steps: 1,
             transitions: vec![0.0; 8],
@@ -297,6 +302,7 @@ mod tests {
         let p = pb::TaskResult::from(work_result(Outcome::Evaluated(Evaluation {
             fitness: 1.0,
             descriptor: vec![0.5, 0.25],
+            projected: Vec::new(),
             reached_goal: Some(true),
             steps: 4,
             transitions: Vec::new(),

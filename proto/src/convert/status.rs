@@ -55,6 +55,10 @@ impl From<StatusReport> for pb::RunStatus {
             environment: s.environment,
             descriptor: s.descriptor,
             learner: s.learner.map(Into::into),
+            projected_coverage: s.projected_coverage,
+            projected_qd_score: s.projected_qd_score,
+            accumulated_projected_coverage: s.accumulated_projected_coverage,
+            accumulated_projected_qd_score: s.accumulated_projected_qd_score,
         }
     }
 }
@@ -81,6 +85,10 @@ impl From<pb::RunStatus> for StatusReport {
             descriptor: s.descriptor,
             seed: s.seed,
             learner: s.learner.map(Into::into),
+            projected_coverage: s.projected_coverage,
+            projected_qd_score: s.projected_qd_score,
+            accumulated_projected_coverage: s.accumulated_projected_coverage,
+            accumulated_projected_qd_score: s.accumulated_projected_qd_score,
         }
     }
 }
@@ -110,6 +118,10 @@ mod tests {
             descriptor: "final_xy".into(),
             seed: 7,
             learner,
+            projected_coverage: Some(3.5),
+            projected_qd_score: Some(-0.0),
+            accumulated_projected_coverage: Some(4.0),
+            accumulated_projected_qd_score: Some(1e300),
         }
     }
 
