@@ -1040,10 +1040,65 @@ fn a_long_pga_result_checks_in_one_pass() {
     let e = Evaluation {
         fitness: 0.0,
         descriptor: vec![0.5; 4],
-        projected: Vec::new(),
+        projected: vec![1.0, 0.0],
         reached_goal: None,
         steps: 18_000,
         transitions: vec![0.0; 18_000 * 68],
     };
     bounds.check(&e).unwrap();
+}
+
+/// φ′ is checked as its kind: present exactly when the environment has a reference space,
+/// of its length, within the reference box (`final_xy` on PointMaze, `feet_contact` on the
+/// walker), whatever the archive's descriptor.
+#[test]
+fn projected_descriptor_is_checked_as_its_reference_kind() {
+    for (name, length) in [("point_maze", 30), ("walker2d_uni", 20), ("cart_pole", 20)] {
+        let spec = EvaluationSpec {
+            env: EnvConfig {
+                name: name.into(),
+                episode_length: Some(length),
+                ..Default::default()
+            },
+            descriptor: DescriptorConfig {
+                kind: DescriptorKind::Random,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let bounds = EvaluationBounds::new(&spec).unwrap();
+        let mut ev = Evaluator::new(&spec, None).unwrap();
+        let genome = init_genome(&spec.layout().unwrap(), &spec.policy, &mut seed::rng(3));
+        let honest = ev.evaluate(&genome, 5).unwrap();
+        bounds.check(&honest).unwrap();
+        let mut longer = honest.clone();
+        longer.projected.push(0.5);
+        assert!(
+            matches!(
+                bounds.check(&longer),
+                Err(InvalidEvaluation::ProjectedLength { .. })
+            ),
+            "{name}"
+        );
+        if honest.projected.is_empty() {
+            continue;
+        }
+        let mut outside = honest.clone();
+        outside.projected[0] = 7.0;
+        let err = bounds.check(&outside).unwrap_err();
+        assert!(
+            matches!(err, InvalidEvaluation::Projected(_)),
+            "{name}: {err}"
+        );
+        assert!(
+            err.to_string().starts_with("projected descriptor φ′: "),
+            "{err}"
+        );
+        let mut missing = honest;
+        missing.projected.clear();
+        assert!(matches!(
+            bounds.check(&missing),
+            Err(InvalidEvaluation::ProjectedLength { got: 0, .. })
+        ));
+    }
 }

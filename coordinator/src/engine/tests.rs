@@ -69,7 +69,8 @@ fn ok(run: &RunId, t: &WorkTask, descriptor: Vec<f32>) -> WorkResult {
         outcome: Outcome::Evaluated(Evaluation {
             fitness: -0.5 * t.task.index as f32,
             descriptor,
-            projected: Vec::new(),
+            // PointMaze's φ′: a final position in [-1, 1]².
+            projected: vec![0.0, -0.85],
             reached_goal: Some(false),
             steps: 1,
             transitions: Vec::new(),
