@@ -4,7 +4,8 @@
 //! [`GenerationRecord`], ...) that the engine converts to and from its own types. One committed
 //! generation is one transaction: the generation row (metrics and checkpoint), the changed
 //! elites of the current archive, the run's row and, for runs with a gradient learner, the
-//! learner state and the replay buffer's new rows move together or not at all.
+//! learner state and the replay buffer's new rows, and for runs with projected metrics the
+//! reference cells the accumulated projected repertoire raised, move together or not at all.
 //!
 //! Replay buffer: a run's FIFO buffer is stored as a rolling window of per-generation
 //! [`ReplayChunk`]s. Each commit appends the chunk of rows that generation inserted and deletes
