@@ -158,7 +158,7 @@ fn stored_elite_to_proto(e: EliteRecord, include_genome: bool) -> pb::Elite {
         genome: e.genome,
         fitness: e.fitness,
         descriptor: e.descriptor,
-        projected: Vec::new(),
+        projected: e.projected.unwrap_or_default(),
         reached_goal: e.reached_goal,
         generation: e.generation,
     };
