@@ -321,37 +321,52 @@ mod tests {
     }
 
     proptest! {
-        /// Over any sequence of insertions into an archive, the accumulated repertoire
-        /// (every inserted policy) never loses coverage or QD score and dominates the
-        /// projected repertoire of the current elites.
+        /// Over any sequence of batches inserted into an archive (its own descriptor, here a
+        /// 1-d one, unrelated to φ′), the accumulated repertoire fed with every inserted row
+        /// never loses coverage or QD score, and dominates the projected repertoire of the
+        /// current elites cell by cell.
         #[test]
         fn accumulated_never_decreases_and_dominates_the_current(
-            rows in proptest::collection::vec(
-                (0usize..6, -1.0f32..1.0, -1.0f32..1.0, -50.0f32..0.0), 1..60)
+            batches in proptest::collection::vec(
+                proptest::collection::vec(
+                    (0.0f32..1.0, -1.0f32..1.0, -1.0f32..1.0, -50.0f32..0.0), 1..8),
+                1..12)
         ) {
+            use crate::qd::archive::{AddStatus, Archive, Elite};
             let reference = Centroids::new(
                 2,
                 vec![-0.5, -0.5, 0.5, -0.5, -0.5, 0.5, 0.5, 0.5, 0.0, 0.0],
             )
             .unwrap();
             let offset = 50.0;
-            // A toy archive of 6 cells with the thesis's rule: replace when >=.
-            let mut archive: Vec<Option<(Vec<f32>, f32)>> = vec![None; 6];
+            let cells = Centroids::new(1, (0..6).map(|i| i as f32 / 5.0).collect()).unwrap();
+            let mut archive = Archive::new(cells, Metric::L2);
             let mut accumulated = ReferenceRepertoire::new(reference.clone());
             let mut last = accumulated.scores(offset);
-            for (cell, x, y, fitness) in rows {
-                let phi = vec![x, y];
-                let inserted = archive[cell].as_ref().is_none_or(|(_, f)| fitness >= *f);
-                if inserted {
-                    archive[cell] = Some((phi.clone(), fitness));
-                    accumulated.insert(&phi, fitness).unwrap();
+            for batch in batches {
+                let rows: Vec<Elite> = batch
+                    .iter()
+                    .map(|&(d, x, y, fitness)| Elite {
+                        genome: vec![0.0],
+                        fitness,
+                        descriptor: vec![d],
+                        projected: vec![x, y],
+                        reached_goal: None,
+                        generation: 0,
+                    })
+                    .collect();
+                let insertions = archive.insert_batch(rows.clone()).unwrap();
+                for (row, insertion) in rows.iter().zip(&insertions) {
+                    if insertion.status != AddStatus::NotAdded {
+                        accumulated.insert(&row.projected, row.fitness).unwrap();
+                    }
                 }
                 let now = accumulated.scores(offset);
                 prop_assert!(now.coverage >= last.coverage);
                 prop_assert!(now.qd_score >= last.qd_score);
                 let current = project(
                     &reference,
-                    archive.iter().flatten().map(|(p, f)| (p.as_slice(), *f)),
+                    archive.iter().map(|(_, e)| (e.projected.as_slice(), e.fitness)),
                 )
                 .unwrap();
                 let c = current.scores(offset);

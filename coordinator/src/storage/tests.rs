@@ -54,7 +54,9 @@ fn elite(cell: u32, fitness: f32, generation: u64) -> EliteRecord {
             _ => Some(false),
         },
         generation,
-        projected: cell.is_multiple_of(2).then(|| vec![-0.0, 0.5 * cell as f32]),
+        projected: cell
+            .is_multiple_of(2)
+            .then(|| vec![-0.0, 0.5 * cell as f32]),
     }
 }
 
