@@ -660,6 +660,15 @@ fn status_over_grpc() -> anyhow::Result<()> {
     }
     ensure!(s["state"] == "running");
     ensure!(s["connected_workers"].as_u64() == Some(1), "{s}");
+    // PointMaze projects onto its final positions: the four projected figures are numbers.
+    for key in [
+        "projected_coverage",
+        "projected_qd_score",
+        "accumulated_projected_coverage",
+        "accumulated_projected_qd_score",
+    ] {
+        ensure!(s[key].is_f64(), "key {key} is not a number in {s}");
+    }
     ensure!(s["solved"].is_boolean());
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -710,6 +719,10 @@ fn status_over_grpc() -> anyhow::Result<()> {
             .get_run_status(pb::GetRunStatusRequest::default())
             .await?
             .into_inner();
+        match (st.projected_coverage, st.accumulated_projected_coverage) {
+            (Some(p), Some(a)) => ensure!(0.0 < p && p <= a, "projected {p}, accumulated {a}"),
+            other => bail!("projected coverage missing from the gRPC status: {other:?}"),
+        }
         let mut stream = status
             .stream_elites(pb::StreamElitesRequest {
                 run_id: st.run_id.clone(),
@@ -721,6 +734,12 @@ fn status_over_grpc() -> anyhow::Result<()> {
         let mut first_cell = None;
         while let Some(e) = stream.message().await? {
             ensure!(!e.genome.is_empty() && !e.descriptor.is_empty());
+            ensure!(
+                e.projected.len() == 8,
+                "φ′ of cell {}: {:?}",
+                e.cell,
+                e.projected
+            );
             first_cell.get_or_insert(e.cell);
             n += 1;
         }
