@@ -1348,7 +1348,7 @@ async fn schema1_database_migrates_on_open() {
             .fetch_all(&store.pool)
             .await
             .unwrap();
-    assert_eq!(versions, vec![1, 2, 3, 4]);
+    assert_eq!(versions, vec![1, 2, 3, 4, 5]);
     let id: i64 = sqlx::query_scalar("PRAGMA application_id")
         .fetch_one(&store.pool)
         .await
