@@ -9,6 +9,7 @@ pub mod archive;
 pub mod cell_rule;
 pub mod cvt;
 pub mod descriptor;
+pub mod dns;
 pub mod elite;
 pub mod emitter;
 pub mod metrics;
