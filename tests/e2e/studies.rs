@@ -127,6 +127,32 @@ pub fn study_runs_match_their_solo_runs_after_a_kill_and_resume() -> anyhow::Res
         ensure!(start.elapsed() < Duration::from_secs(180), "no progress");
         std::thread::sleep(Duration::from_millis(50));
     }
+    // While its process lives, the study is not resumed elsewhere.
+    let running = studies(&db, &sb.path(""))?;
+    ensure!(
+        running.len() == 1 && running[0]["state"] == "running",
+        "{running:?}"
+    );
+    let id = running[0]["study_id"].as_str().context("no id")?;
+    let out = elites(
+        &[
+            "study",
+            "--resume",
+            "--study",
+            id,
+            "--db",
+            &db,
+            "--workers",
+            "1",
+        ],
+        &sb.path(""),
+    )?;
+    if coordinator.exited()?.is_none() {
+        ensure!(
+            out.code == Some(1) && out.stderr.contains("looks alive"),
+            "a second process resumed a live study: {out:?}"
+        );
+    }
     coordinator.signal("KILL")?;
     coordinator.wait(Duration::from_secs(10))?;
     let listed = studies(&db, &sb.path(""))?;

@@ -288,14 +288,17 @@ pub async fn run_study(
             let record = store.study(&study).await?;
             // Refuse before touching anything if another process advances one of its runs.
             if !force {
-                for run in record.runs.iter().filter_map(|r| r.run_id.as_deref()) {
+                for planned in &record.runs {
+                    let Some(run) = planned.run_id.as_deref() else {
+                        continue;
+                    };
                     let summary = store.run_summary(run).await?;
                     let age = unix_ms() - summary.heartbeat_at_ms;
                     if summary.state == RunState::Running && age < STALE_AFTER_MS {
                         return Err(StudyError::Run {
                             study: record.study_id.clone(),
-                            position: 0,
-                            what: format!("run {run}"),
+                            position: planned.position as usize,
+                            what: what(planned),
                             source: Box::new(SessionError::RunBusy {
                                 run: run.to_owned(),
                                 age_s: age as f64 / 1e3,
