@@ -10,6 +10,7 @@ pub mod generation;
 pub mod heartbeat;
 pub mod learner;
 pub mod log_limit;
+pub mod report;
 pub mod rollout;
 pub mod service;
 pub mod session;

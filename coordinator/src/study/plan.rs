@@ -643,7 +643,10 @@ set = { "emitter.iso_sigma" = 0.01 }
         ] {
             let plan = StudyPlan::load(&dir.join(file), &[]).unwrap();
             assert_eq!(plan.runs.len(), runs, "{file}");
-            assert!(plan.runs.iter().all(|r| r.config.generations == 2000), "{file}");
+            assert!(
+                plan.runs.iter().all(|r| r.config.generations == 2000),
+                "{file}"
+            );
             assert!(plan.runs.iter().all(|r| r.config.pga.enabled), "{file}");
             let kinds: std::collections::BTreeSet<_> = plan
                 .runs
@@ -652,12 +655,23 @@ set = { "emitter.iso_sigma" = 0.01 }
                 .collect();
             assert!(kinds.len() >= 6, "{file}: {kinds:?}");
             if file.starts_with("ant") {
-                assert!(plan.runs.iter().all(|r| r.config.env.contact_forces == Some(true)));
-                assert!(plan.runs.iter().all(|r| r.config.descriptor.signature_depth == Some(2)));
+                assert!(
+                    plan.runs
+                        .iter()
+                        .all(|r| r.config.env.contact_forces == Some(true))
+                );
+                assert!(
+                    plan.runs
+                        .iter()
+                        .all(|r| r.config.descriptor.signature_depth == Some(2))
+                );
             }
             // Generation overrides on the command line apply to every run.
             let short = StudyPlan::load(&dir.join(file), &["generations=2".into()]).unwrap();
-            assert!(short.runs.iter().all(|r| r.config.generations == 2), "{file}");
+            assert!(
+                short.runs.iter().all(|r| r.config.generations == 2),
+                "{file}"
+            );
         }
     }
 
