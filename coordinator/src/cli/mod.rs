@@ -1,8 +1,9 @@
-//! The `elites` command line: run, serve, resume, status, runs, rollout. Clap definitions
-//! and printing only; the work is the library's (a [`crate::session::Session`] for run,
+//! The `elites` command line: run, serve, resume, status, runs, rollout, study, studies,
+//! report. Clap definitions and printing only; the work is the library's (a [`crate::session::Session`] for run,
 //! serve and resume).
 
 mod query;
+mod report;
 mod rollout;
 mod run;
 mod study;
@@ -47,6 +48,29 @@ enum Command {
     Study(StudyArgs),
     /// Lists the studies in a database.
     Studies(StudiesArgs),
+    /// Writes a study's report into a directory: CSV tables, Mann–Whitney U tests,
+    /// critical-difference diagrams and curves (SVG), report.md and index.html.
+    Report(ReportArgs),
+}
+
+#[derive(Debug, Args)]
+struct ReportArgs {
+    /// SQLite database of the study.
+    #[arg(long, default_value = "study.sqlite")]
+    db: PathBuf,
+    /// The study to report (see `elites studies`).
+    #[arg(long, value_name = "STUDY_ID")]
+    study: String,
+    /// Directory to write the report into (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Metric of the final table, the tests and the diagrams: coverage, qd_score,
+    /// max_fitness, mean_fitness or solved (0/1).
+    #[arg(long, default_value = "max_fitness")]
+    metric: String,
+    /// Compare every run at this generation (default: each run's last committed one).
+    #[arg(long, value_name = "G")]
+    generation: Option<u64>,
 }
 
 #[derive(Debug, Args)]
@@ -266,7 +290,8 @@ fn init_logging(command: &Command) {
         | Command::Config(_)
         | Command::Rollout(_)
         | Command::Study(_)
-        | Command::Studies(_) => "warn",
+        | Command::Studies(_)
+        | Command::Report(_) => "warn",
         _ => "info",
     };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
@@ -348,6 +373,16 @@ async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             .await
         }
         Command::Studies(a) => study::studies(&a.db, a.json).await,
+        Command::Report(a) => {
+            report::execute(report::ReportRequest {
+                db: a.db,
+                study: a.study,
+                out: a.out,
+                metric: a.metric,
+                generation: a.generation,
+            })
+            .await
+        }
     }
 }
 

@@ -1,0 +1,57 @@
+//! `elites report`: reads a study, builds its report and writes the files.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+
+use crate::report::{Metric, ReportOptions, build_report, load_study};
+use crate::storage::Store;
+
+/// What `elites report` was asked.
+#[derive(Debug)]
+pub(super) struct ReportRequest {
+    pub db: PathBuf,
+    pub study: String,
+    pub out: PathBuf,
+    pub metric: String,
+    pub generation: Option<u64>,
+}
+
+/// `elites report --db F --study ID --out DIR [--metric M] [--generation G]`.
+pub(super) async fn execute(request: ReportRequest) -> anyhow::Result<ExitCode> {
+    let metric = Metric::parse(&request.metric).context("--metric")?;
+    let store = Store::open_existing(&request.db)
+        .await
+        .with_context(|| format!("opening {}", request.db.display()))?;
+    let data = load_study(&store, &request.study).await;
+    store.close().await;
+    let data = data.with_context(|| format!("reading study {}", request.study))?;
+    let report = build_report(
+        &data,
+        &ReportOptions {
+            metric,
+            generation: request.generation,
+        },
+    )
+    .with_context(|| format!("reporting study {}", request.study))?;
+    let written = report
+        .write_to(&request.out)
+        .with_context(|| format!("writing the report into {}", request.out.display()))?;
+    println!(
+        "study {} ({}): {} runs reported, {} unfinished, {} files in {}",
+        report.study.name,
+        report.study.study_id,
+        report.runs,
+        report.unfinished,
+        written.len(),
+        request.out.display()
+    );
+    if report.unfinished > 0 {
+        println!(
+            "note: {} runs are unfinished; they are reported at their last committed generation",
+            report.unfinished
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
