@@ -1,6 +1,6 @@
 //! The `elites` command line: run, serve, resume, status, runs, rollout, study, studies,
-//! report. Clap definitions and printing only; the work is the library's (a [`crate::session::Session`] for run,
-//! serve and resume).
+//! report. Clap definitions and printing only; the work is the library's (a
+//! [`crate::session::Session`] for run, serve and resume).
 
 mod query;
 mod report;

@@ -145,15 +145,20 @@ pub fn table_a4(report: &Report) -> Option<Table> {
     if report.metric != Metric::MaxFitness {
         return None;
     }
-    let ours = report.tests.iter().find(|t| {
-        t.env == thesis::POINT_MAZE
-            && thesis::is_table_a4_pair(&t.a, &t.b)
-            && thesis::thesis_key(&t.a) == Some("random_bd")
-    })?;
+    let ours = report
+        .tests
+        .iter()
+        .find(|t| t.env == thesis::POINT_MAZE && thesis::is_table_a4_pair(&t.a, &t.b))?;
+    // The thesis's R1 is Random BD's rank sum, whichever side of our pair it is.
+    let (r_random, r_sinkhorn) = if thesis::thesis_key(&ours.a) == Some("random_bd") {
+        (ours.test.rank_sum1, ours.test.rank_sum2)
+    } else {
+        (ours.test.rank_sum2, ours.test.rank_sum1)
+    };
     let a4 = &thesis::tables()?.table_a_4_point_maze_best_fitness;
     let rows = [
-        ("R_a (Random BD)", ours.test.rank_sum1, a4.r1),
-        ("R_b (Occupancy Sinkhorn)", ours.test.rank_sum2, a4.r2),
+        ("R1 (Random BD)", r_random, a4.r1),
+        ("R2 (Occupancy Sinkhorn)", r_sinkhorn, a4.r2),
         ("U", ours.test.u, a4.u),
         ("μ", ours.test.mu, a4.mu),
         ("σ", ours.test.sigma, a4.sigma),
