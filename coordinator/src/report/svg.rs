@@ -77,6 +77,8 @@ pub fn curves_svg(set: &CurveSet) -> Result<String, ReportError> {
             .map_err(|e| plot_error(&what, e))?;
         chart
             .configure_mesh()
+            .x_labels((x_max as usize + 1).clamp(2, 11))
+            .x_label_formatter(&|x| format!("{x:.0}"))
             .x_desc("generation")
             .y_desc(set.metric.name())
             .draw()
