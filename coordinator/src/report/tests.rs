@@ -615,6 +615,47 @@ mod store {
         store.close().await;
     }
 
+    /// The CLI writes the same files and fails with exit code 1 on bad arguments.
+    #[test]
+    fn the_cli_writes_the_report_and_refuses_bad_arguments() {
+        let dir = tempfile::tempdir().unwrap();
+        let db = dir.path().join("s.sqlite");
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        runtime.block_on(async {
+            let store = Store::open(&db).await.unwrap();
+            tiny_study(&store).await;
+            store.close().await;
+        });
+        drop(runtime);
+        let out = dir.path().join("cli-out");
+        let run = |extra: &[&str]| {
+            let mut args: Vec<std::ffi::OsString> = ["elites", "report", "--study", "st"]
+                .iter()
+                .map(Into::into)
+                .collect();
+            args.extend([
+                "--db".into(),
+                db.clone().into_os_string(),
+                "--out".into(),
+                out.clone().into_os_string(),
+            ]);
+            args.extend(extra.iter().map(Into::into));
+            crate::cli::main_with_args(args)
+        };
+        assert_eq!(
+            run(&["--metric", "coverage"]),
+            std::process::ExitCode::SUCCESS
+        );
+        let tests = std::fs::read_to_string(out.join("tests.csv")).unwrap();
+        assert_eq!(parse(&tests).unwrap().len(), 2);
+        assert_eq!(run(&["--metric", "nope"]), std::process::ExitCode::FAILURE);
+        assert_eq!(run(&["--generation", "2"]), std::process::ExitCode::FAILURE);
+        assert_eq!(run(&["--generation", "1"]), std::process::ExitCode::SUCCESS);
+    }
+
     #[tokio::test]
     async fn unknown_and_unstarted_studies_are_clear_errors() {
         let dir = tempfile::tempdir().unwrap();
