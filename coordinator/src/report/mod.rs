@@ -131,6 +131,9 @@ pub struct Report {
     pub curves: Vec<CurveSet>,
     /// The runtime table.
     pub runtime: RuntimeTable,
+    /// Each reported environment's configured `env.name` (that of its first run), which
+    /// the thesis's tables are matched on.
+    pub env_names: Vec<(String, String)>,
 }
 
 /// Builds the report of `data`.
@@ -167,6 +170,13 @@ pub fn build_report(data: &StudyData, options: &ReportOptions) -> Result<Report,
         diagrams: pairwise::diagrams(data, &groups, &finals, metric)?,
         curves: curves::curves(data, &groups, &finals)?,
         runtime: tables::runtime_table(data, &groups, &finals),
+        env_names: groups
+            .iter()
+            .filter_map(|g| {
+                let first = g.descriptors.first()?.runs.first()?;
+                Some((g.env.clone(), data.runs[*first].env_name.clone()))
+            })
+            .collect(),
     })
 }
 
@@ -185,6 +195,14 @@ pub fn file_part(text: &str) -> String {
 }
 
 impl Report {
+    /// The configured `env.name` of reported environment `env` (`env` itself if unknown).
+    pub fn env_name<'a>(&'a self, env: &'a str) -> &'a str {
+        self.env_names
+            .iter()
+            .find(|(key, _)| key == env)
+            .map_or(env, |(_, name)| name.as_str())
+    }
+
     /// How the reported generation was chosen, for notes.
     pub fn generation_note(&self) -> String {
         match self.generation {

@@ -49,7 +49,7 @@ pub fn final_table(report: &Report) -> Table {
         .final_rows
         .iter()
         .map(|r| {
-            let point_maze = r.env == thesis::POINT_MAZE;
+            let point_maze = report.env_name(&r.env) == thesis::POINT_MAZE;
             let thesis_fitness = thesis::best_fitness(&r.descriptor)
                 .filter(|_| point_maze && metric == Metric::MaxFitness)
                 .map(|v| {
@@ -110,8 +110,9 @@ pub fn tests_table(report: &Report) -> Table {
         .tests
         .iter()
         .map(|t| {
-            let thesis_p = thesis::p_value(&t.a, &t.b)
-                .filter(|_| t.env == thesis::POINT_MAZE && report.metric == Metric::MaxFitness);
+            let thesis_p = thesis::p_value(&t.a, &t.b).filter(|_| {
+                report.env_name(&t.env) == thesis::POINT_MAZE && report.metric == Metric::MaxFitness
+            });
             vec![
                 t.env.clone(),
                 t.a.clone(),
@@ -145,10 +146,9 @@ pub fn table_a4(report: &Report) -> Option<Table> {
     if report.metric != Metric::MaxFitness {
         return None;
     }
-    let ours = report
-        .tests
-        .iter()
-        .find(|t| t.env == thesis::POINT_MAZE && thesis::is_table_a4_pair(&t.a, &t.b))?;
+    let ours = report.tests.iter().find(|t| {
+        report.env_name(&t.env) == thesis::POINT_MAZE && thesis::is_table_a4_pair(&t.a, &t.b)
+    })?;
     // The thesis's R1 is Random BD's rank sum, whichever side of our pair it is.
     let (r_random, r_sinkhorn) = if thesis::thesis_key(&ours.a) == Some("random_bd") {
         (ours.test.rank_sum1, ours.test.rank_sum2)
@@ -187,7 +187,7 @@ pub fn runtime_table(report: &Report) -> Table {
     let mut header = vec!["descriptor".to_owned()];
     for env in &rt.envs {
         header.push(env.clone());
-        header.push(format!("thesis 6.3 {env}"));
+        header.push(format!("thesis 6.3 {}", report.env_name(env)));
     }
     let rows = rt
         .descriptors
@@ -198,7 +198,7 @@ pub fn runtime_table(report: &Report) -> Table {
             for (env, s) in rt.envs.iter().zip(row) {
                 cells.push(fmt(*s));
                 cells.push(
-                    thesis::seconds_per_generation(env, label)
+                    thesis::seconds_per_generation(report.env_name(env), label)
                         .map(|v| fmt(Some(v)))
                         .unwrap_or_default(),
                 );

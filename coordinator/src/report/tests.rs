@@ -314,6 +314,16 @@ fn final_and_runtime_tables_summarise_each_descriptor() {
     assert!(md.contains("0.5710"));
     assert!(md.contains("Table A.4"));
     assert!(md.contains("Odd, \"quoted\" label"));
+
+    // An `env` axis labelled otherwise is matched on the runs' configured env.name.
+    for r in &mut data.runs {
+        r.labels
+            .insert(0, ("env".to_owned(), "PointMaze".to_owned()));
+    }
+    let report = build_report(&data, &ReportOptions::default()).unwrap();
+    assert_eq!(report.final_rows[0].env, "PointMaze");
+    let md = render::markdown(&report);
+    assert!(md.contains("thesis 6.3 point_maze") && md.contains("0.5710"));
 }
 
 #[test]
