@@ -24,6 +24,13 @@ fn record(generation: u64, fitness: f64, coverage: f64) -> GenerationRecord {
         duration_ms: 1_500 + 10 * generation as i64,
         policy_failures: 0,
         learner: None,
+        projected: Some(crate::storage::ProjectedRecord {
+            coverage: coverage / 2.0,
+            qd_score: 5.0 * coverage,
+            accumulated_coverage: coverage,
+            accumulated_qd_score: 10.0 * coverage,
+            raised: Vec::new(),
+        }),
     }
 }
 
@@ -145,6 +152,10 @@ fn generation_and_final_csvs_have_a_row_per_run_and_generation() {
             "max_fitness",
             "mean_fitness",
             "solved",
+            "projected_coverage",
+            "projected_qd_score",
+            "accumulated_projected_coverage",
+            "accumulated_projected_qd_score",
             "evaluations",
             "seconds"
         ]
@@ -158,8 +169,14 @@ fn generation_and_final_csvs_have_a_row_per_run_and_generation() {
     assert_eq!(odd[6].parse::<f64>().unwrap(), want.max_fitness.unwrap());
     assert_eq!(odd[4].parse::<f64>().unwrap(), want.coverage);
     assert_eq!(odd[8], if want.solved.unwrap() { "1" } else { "0" });
+    let projected = want.projected.as_ref().unwrap();
+    assert_eq!(odd[9].parse::<f64>().unwrap(), projected.coverage);
     assert_eq!(
-        odd[10].parse::<f64>().unwrap(),
+        odd[12].parse::<f64>().unwrap(),
+        projected.accumulated_qd_score
+    );
+    assert_eq!(
+        odd[14].parse::<f64>().unwrap(),
         want.duration_ms as f64 / 1000.0
     );
 
@@ -366,6 +383,10 @@ fn svgs_are_svg_with_labels_legends_and_bars() {
             "curves_point_maze_coverage.svg",
             "curves_point_maze_qd_score.svg",
             "curves_point_maze_max_fitness.svg",
+            "curves_point_maze_projected_coverage.svg",
+            "curves_point_maze_projected_qd_score.svg",
+            "curves_point_maze_accumulated_projected_coverage.svg",
+            "curves_point_maze_accumulated_projected_qd_score.svg",
         ]
     );
     let escaped_c = render::html_escape(C);
@@ -398,7 +419,7 @@ fn svgs_are_svg_with_labels_legends_and_bars() {
     assert!(band.lower.iter().zip(&band.mean).all(|(l, m)| l <= m));
     let html = render::html(&report, &svgs);
     assert!(html.starts_with("<!DOCTYPE html>"));
-    assert_eq!(html.matches("<svg").count(), 4);
+    assert_eq!(html.matches("<svg").count(), 8);
     assert!(html.contains(&escaped_c));
 }
 
@@ -462,7 +483,7 @@ fn empty_study_is_an_error() {
 
 mod store {
     use super::*;
-    use crate::storage::{Blob2d, NewRun, NewStudy, PlannedRunRecord, RunState, Store};
+    use crate::storage::{Blob2d, NewRun, PlannedRunRecord, RunState, Store, StudyRecord};
 
     fn config(descriptor: &str) -> String {
         format!("seed = 1\n[env]\nname = \"point_maze\"\n[descriptor]\nkind = \"{descriptor}\"\n")
@@ -489,7 +510,7 @@ mod store {
             }
         }
         store
-            .create_study(&NewStudy {
+            .create_study(&StudyRecord {
                 study_id: "st".to_owned(),
                 name: "tiny study".to_owned(),
                 plan_toml: String::new(),
@@ -515,6 +536,7 @@ mod store {
                         data: vec![0.0, 0.0, 1.0, 1.0],
                     },
                     occupancy_centroids: None,
+                    projected_centroids: None,
                 })
                 .await
                 .unwrap();
@@ -606,7 +628,7 @@ mod store {
         assert!(md.contains("tiny study") && md.contains("2 unfinished"));
         assert!(md.contains("(cd_point_maze.svg)"));
         let html = std::fs::read_to_string(out.join("index.html")).unwrap();
-        assert_eq!(html.matches("<svg").count(), 4);
+        assert_eq!(html.matches("<svg").count(), 8);
 
         let beyond = build_report(
             &data,
@@ -674,7 +696,7 @@ mod store {
         assert!(matches!(err, ReportError::UnknownStudy { .. }), "{err}");
         assert!(err.to_string().contains("no study nope"));
         store
-            .create_study(&NewStudy {
+            .create_study(&StudyRecord {
                 study_id: "empty".to_owned(),
                 name: "e".to_owned(),
                 plan_toml: String::new(),
