@@ -14,7 +14,7 @@ use crate::learner::{Learner, LearnerCore, LearnerError};
 use crate::service::{self, ServeError};
 use crate::setup::{self, SetupError, Tessellation};
 use crate::status::{STALE_AFTER_MS, StatusReport, descriptor_name, report_from_summary};
-use crate::storage::{NewRun, ReplayChunk, RunState, Store, StoreError};
+use crate::storage::{ReplayChunk, RunState, Store, StoreError};
 use crate::wire_limits::WireLimits;
 use elites_common::cvt::KMeansProgress;
 use elites_common::evaluation::EvalError;
@@ -193,28 +193,13 @@ impl Session {
             }
             Start::Resume { run, force } => {
                 let store = Store::open_existing(&plan.db).await?;
-                match store
-                    .claim_run(&run, unix_ms(), STALE_AFTER_MS, force)
-                    .await
-                {
-                    Ok(()) => {}
-                    Err(StoreError::RunFinished { .. }) => {
-                        let summary = store.run_summary(&run).await?;
-                        return Ok(Opened::AlreadyFinished {
-                            run,
-                            last_generation: summary.last_generation,
-                            generations_total: summary.generations_total,
-                        });
-                    }
-                    Err(StoreError::RunBusy {
-                        heartbeat_age_ms, ..
-                    }) => {
-                        return Err(SessionError::RunBusy {
-                            run,
-                            age_s: heartbeat_age_ms as f64 / 1e3,
-                        });
-                    }
-                    Err(e) => return Err(e.into()),
+                if !claim(&store, &run, force).await? {
+                    let summary = store.run_summary(&run).await?;
+                    return Ok(Opened::AlreadyFinished {
+                        run,
+                        last_generation: summary.last_generation,
+                        generations_total: summary.generations_total,
+                    });
                 }
                 let driver = released(&store, &run, resume(&store, &run, events).await).await?;
                 (store, driver)
@@ -291,17 +276,7 @@ impl Session {
             .run(&engine, &store, shutdown, &mut on_generation)
             .await;
         embedded.stop().await;
-        server_stop.cancel();
-        if let Some(mut server) = server {
-            // Graceful shutdown waits for clients to close their connections; a client
-            // that never reads its socket must not keep the process alive.
-            if tokio::time::timeout(SERVER_GRACE, &mut server)
-                .await
-                .is_err()
-            {
-                server.abort();
-            }
-        }
+        stop_server(&server_stop, server).await;
         let status = report_from_summary(&store.run_summary(&run_id.0).await?, unix_ms());
         store.close().await;
         let (outcome, _) = result.map_err(|source| SessionError::Run {
@@ -313,6 +288,39 @@ impl Session {
             outcome,
             status,
         })
+    }
+}
+
+/// Stops a gRPC server started with `stop` as its shutdown signal. Graceful shutdown
+/// waits for clients to close their connections; a client that never reads its socket
+/// must not keep the process alive, so the server is aborted after [`SERVER_GRACE`].
+pub(crate) async fn stop_server<T>(
+    stop: &CancellationToken,
+    server: Option<tokio::task::JoinHandle<T>>,
+) {
+    stop.cancel();
+    if let Some(mut server) = server
+        && tokio::time::timeout(SERVER_GRACE, &mut server)
+            .await
+            .is_err()
+    {
+        server.abort();
+    }
+}
+
+/// Claims stored run `run` for this process (taking it over with `force`); false when it
+/// is finished, nothing to claim it for.
+pub(crate) async fn claim(store: &Store, run: &str, force: bool) -> Result<bool, SessionError> {
+    match store.claim_run(run, unix_ms(), STALE_AFTER_MS, force).await {
+        Ok(()) => Ok(true),
+        Err(StoreError::RunFinished { .. }) => Ok(false),
+        Err(StoreError::RunBusy {
+            heartbeat_age_ms, ..
+        }) => Err(SessionError::RunBusy {
+            run: run.to_owned(),
+            age_s: heartbeat_age_ms as f64 / 1e3,
+        }),
+        Err(e) => Err(e.into()),
     }
 }
 
@@ -338,17 +346,7 @@ pub(crate) async fn create(
     let learner = start_learner(&prepared.config, None)?;
     let run_id = new_run_id();
     store
-        .create_run(&NewRun {
-            run_id: run_id.0.clone(),
-            config_toml,
-            seed: prepared.config.seed,
-            generations_total: prepared.config.generations,
-            spec_hash: prepared.spec.hash.clone(),
-            created_at_ms: unix_ms(),
-            archive_centroids: prepared.archive_blob(),
-            occupancy_centroids: prepared.occupancy_blob(),
-            projected_centroids: prepared.projected_blob(),
-        })
+        .create_run(&prepared.new_run(&run_id.0, config_toml, unix_ms()))
         .await?;
     events(Event::Created(&run_id));
     tell_memory(&prepared.config, events);

@@ -1,7 +1,7 @@
 //! Building a run: tessellations at creation, or everything back from the database.
 
 use crate::config::RunConfig;
-use crate::storage::{Blob2d, StoredRun};
+use crate::storage::{Blob2d, NewRun, StoredRun};
 use elites_common::archive::{Archive, Elite};
 use elites_common::cvt::{self, Centroids, KMeansParams, KMeansProgress};
 use elites_common::descriptor::{DescriptorConfig, DescriptorSpace};
@@ -92,6 +92,22 @@ impl PreparedRun {
             dim: r.centroids().dim(),
             data: r.centroids().as_slice().to_vec(),
         })
+    }
+
+    /// The record that creates this prepared run as `run_id`, created at `created_at_ms`,
+    /// with `config_toml` as its stored configuration.
+    pub fn new_run(&self, run_id: &str, config_toml: String, created_at_ms: i64) -> NewRun {
+        NewRun {
+            run_id: run_id.to_owned(),
+            config_toml,
+            seed: self.config.seed,
+            generations_total: self.config.generations,
+            spec_hash: self.spec.hash.clone(),
+            created_at_ms,
+            archive_centroids: self.archive_blob(),
+            occupancy_centroids: self.occupancy_blob(),
+            projected_centroids: self.projected_blob(),
+        }
     }
 
     /// The occupancy centroids as stored, if any.
@@ -360,17 +376,7 @@ mod tests {
             ("rnew", fresh.to_toml().unwrap(), &new),
         ] {
             store
-                .create_run(&NewRun {
-                    run_id: run.into(),
-                    config_toml,
-                    seed: 3,
-                    generations_total: 5,
-                    spec_hash: prepared.spec.hash.clone(),
-                    created_at_ms: 1,
-                    archive_centroids: prepared.archive_blob(),
-                    occupancy_centroids: prepared.occupancy_blob(),
-                    projected_centroids: prepared.projected_blob(),
-                })
+                .create_run(&prepared.new_run(run, config_toml, 1))
                 .await
                 .unwrap();
         }
@@ -430,15 +436,8 @@ mod tests {
         for (run, spec_hash) in [("rold", &earlier_hash), ("rnew", &prepared.spec.hash)] {
             store
                 .create_run(&NewRun {
-                    run_id: run.into(),
-                    config_toml: config.to_toml().unwrap(),
-                    seed: 3,
-                    generations_total: 5,
                     spec_hash: spec_hash.clone(),
-                    created_at_ms: 1,
-                    archive_centroids: prepared.archive_blob(),
-                    occupancy_centroids: prepared.occupancy_blob(),
-                    projected_centroids: prepared.projected_blob(),
+                    ..prepared.new_run(run, config.to_toml().unwrap(), 1)
                 })
                 .await
                 .unwrap();

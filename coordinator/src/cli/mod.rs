@@ -329,13 +329,7 @@ async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             .await
         }
         Command::Resume(a) => {
-            let workers = a.workers.unwrap_or_else(|| {
-                if a.listen.is_some() {
-                    0
-                } else {
-                    default_workers()
-                }
-            });
+            let workers = workers_beside(a.workers, a.listen.is_some());
             run::execute(run::Plan {
                 db: a.db,
                 start: Start::Resume {
@@ -353,13 +347,7 @@ async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Config(a) => query::config(&a.config.load()?, a.json),
         Command::Rollout(a) => rollout::rollout(a).await,
         Command::Study(a) => {
-            let workers = a.workers.unwrap_or_else(|| {
-                if a.listen.is_some() {
-                    0
-                } else {
-                    default_workers()
-                }
-            });
+            let workers = workers_beside(a.workers, a.listen.is_some());
             study::execute(study::StudyRequest {
                 plan: a.plan,
                 resume: if a.resume { a.study } else { None },
@@ -384,6 +372,12 @@ async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             .await
         }
     }
+}
+
+/// The embedded workers asked for, else none beside a listener for remote workers, else
+/// one per core.
+fn workers_beside(workers: Option<usize>, listening: bool) -> usize {
+    workers.unwrap_or_else(|| if listening { 0 } else { default_workers() })
 }
 
 fn default_workers() -> usize {

@@ -358,14 +358,7 @@ pub async fn run_study(
     let embedded = EmbeddedWorkers::start(&engine, options.workers).map_err(StudyError::Workers)?;
     let result = drive(&store, &engine, &study, k, force, shutdown, events).await;
     embedded.stop().await;
-    server_stop.cancel();
-    if let Some(mut server) = server
-        && tokio::time::timeout(Duration::from_secs(3), &mut server)
-            .await
-            .is_err()
-    {
-        server.abort();
-    }
+    session::stop_server(&server_stop, server).await;
     store.close().await;
     result
 }
@@ -542,18 +535,8 @@ async fn start_run(
             Ok(Some(driver))
         }
         Some(run) => {
-            match store.claim_run(run, unix_ms(), STALE_AFTER_MS, force).await {
-                Ok(()) => {}
-                Err(StoreError::RunFinished { .. }) => return Ok(None),
-                Err(StoreError::RunBusy {
-                    heartbeat_age_ms, ..
-                }) => {
-                    return Err(SessionError::RunBusy {
-                        run: run.clone(),
-                        age_s: heartbeat_age_ms as f64 / 1e3,
-                    });
-                }
-                Err(e) => return Err(e.into()),
+            if !session::claim(store, run, force).await? {
+                return Ok(None);
             }
             let driver = session::resume(store, run, &mut forward).await;
             Ok(Some(session::released(store, run, driver).await?))
