@@ -117,7 +117,9 @@ fn bench_nearest(c: &mut Criterion) {
             CellRule::Metric(m) => *m,
             CellRule::Sinkhorn { .. } => unreachable!("the bench archives use metrics"),
         };
-        let centroids = archive.centroids();
+        let Some(centroids) = archive.centroids() else {
+            unreachable!("the bench archives are CVT archives")
+        };
         g.bench_function(name, |b| {
             b.iter(|| centroids.nearest_batch(black_box(&flat), metric))
         });

@@ -29,5 +29,5 @@ pub mod trace;
 
 pub use distance::{dtw, ot, signature, sinkhorn};
 pub use kernels::{linalg, rounding};
-pub use qd::{archive, cvt, descriptor, emitter, metrics, projected};
+pub use qd::{archive, cvt, descriptor, dns, emitter, metrics, projected};
 pub use rl::{nn, normal, policy, replay, td3, transition};

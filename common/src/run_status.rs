@@ -15,8 +15,8 @@ pub struct StatusReport {
     pub generation: Option<u64>,
     /// Generations the run is configured for.
     pub generations_total: u64,
-    /// Percent of archive cells filled.
-    pub coverage: f64,
+    /// Percent of archive cells filled; null for a dominated-novelty population.
+    pub coverage: Option<f64>,
     /// Sum over elites of fitness minus the environment's lowest fitness.
     pub qd_score: f64,
     /// Best fitness in the archive.
@@ -128,9 +128,16 @@ impl StatusReport {
             }
             _ => "n/a".to_string(),
         };
+        let coverage = match self.coverage {
+            Some(c) => format!("{c:.2}% ({} of {} cells)", self.filled, self.cells),
+            None => format!(
+                "n/a (a population: {} of {} places)",
+                self.filled, self.cells
+            ),
+        };
         format!(
             "run          {}\nstate        {}\nenvironment  {} (descriptor {}, seed {})\n\
-             generations  {} of {} committed (last: {})\ncoverage     {:.2}% ({} of {} cells)\nqd score     {:.4}\n\
+             generations  {} of {} committed (last: {})\ncoverage     {}\nqd score     {:.4}\n\
              projected    {}\nmax fitness  {}\nmean fitness {}\nsolved       {}\nevaluations  {}\n\
              not inserted {} (their policy failed)\nworkers      {}\n{}digest       {}",
             self.run_id,
@@ -141,9 +148,7 @@ impl StatusReport {
             self.generation.map_or(0, |g| g + 1),
             self.generations_total,
             generation,
-            self.coverage,
-            self.filled,
-            self.cells,
+            coverage,
             self.qd_score,
             projected,
             opt(self.max_fitness),
@@ -168,7 +173,7 @@ mod tests {
             state: "running".into(),
             generation: Some(4),
             generations_total: 10,
-            coverage: 12.5,
+            coverage: Some(12.5),
             qd_score: 100.0,
             max_fitness: Some(-3.0),
             mean_fitness: Some(-7.5),

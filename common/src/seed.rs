@@ -28,6 +28,8 @@ pub enum Stream {
     Learner = 7,
     /// k-means of the reference tessellation of the projected metrics.
     ProjectedCvt = 8,
+    /// Tie breaks of a dominated-novelty population's competition.
+    Survival = 9,
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mixer with good avalanche.

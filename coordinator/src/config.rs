@@ -118,17 +118,22 @@ pub struct RunConfig {
     /// The projected metrics' reference tessellation.
     #[serde(default)]
     pub metrics: MetricsConfig,
+    /// The dominated-novelty population (`archive.kind = "dns"`).
+    #[serde(default)]
+    pub dns: DnsConfig,
 }
 
 fn default_generations() -> u64 {
     2000
 }
 
-/// The archive's CVT (thesis Table A.2: 1000 cells from 50,000 samples; 10,000 for the
-/// occupancy Sinkhorn descriptor).
+/// The archive: MAP-Elites over a CVT (thesis Table A.2: 1000 cells from 50,000 samples;
+/// 10,000 for the occupancy Sinkhorn descriptor), or a dominated-novelty population.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ArchiveConfig {
+    /// How the archive keeps elites.
+    pub kind: ArchiveKind,
     /// Number of cells (centroids) M.
     pub cells: usize,
     /// Samples drawn in the descriptor space for k-means; when the config does not say,
@@ -140,9 +145,73 @@ pub struct ArchiveConfig {
 /// `archive.cvt_samples` (thesis Table A.2).
 pub const SINKHORN_CVT_SAMPLES: usize = 10_000;
 
+/// How the archive keeps elites.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ArchiveKind {
+    /// One elite per cell of a CVT of the descriptor space (`archive.cells`).
+    #[default]
+    Cvt,
+    /// Dominated novelty search (thesis Section 6.4.1): a population of `dns.population`.
+    Dns,
+}
+
+/// Dominated novelty search (thesis Section 6.4.1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DnsConfig {
+    /// Population size N.
+    pub population: usize,
+    /// Neighbours k of the score; when the config does not say, 5 for the thesis's
+    /// variant and 15 for QDax's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub k: Option<usize>,
+    /// Whose score: the thesis's (strictly fitter neighbours, +inf below k of them) or
+    /// QDax's `DominatedNoveltyRepertoire` (fitter or equal, the mean over those there are).
+    pub variant: DnsVariantConfig,
+}
+
+/// Whose dominated-novelty score.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DnsVariantConfig {
+    /// Thesis Section 6.4.1.
+    #[default]
+    Thesis,
+    /// QDax's `DominatedNoveltyRepertoire`.
+    Qdax,
+}
+
+impl Default for DnsConfig {
+    fn default() -> Self {
+        Self {
+            population: 200,
+            k: None,
+            variant: DnsVariantConfig::Thesis,
+        }
+    }
+}
+
+impl DnsConfig {
+    /// The population's parameters, with `k`'s default for the variant.
+    pub fn params(&self) -> elites_common::dns::DnsParams {
+        use elites_common::dns::{DnsParams, DnsVariant};
+        let (variant, default_k) = match self.variant {
+            DnsVariantConfig::Thesis => (DnsVariant::Thesis, 5),
+            DnsVariantConfig::Qdax => (DnsVariant::Qdax, 15),
+        };
+        DnsParams {
+            population: self.population,
+            k: self.k.unwrap_or(default_k),
+            variant,
+        }
+    }
+}
+
 impl Default for ArchiveConfig {
     fn default() -> Self {
         Self {
+            kind: ArchiveKind::Cvt,
             cells: 1000,
             cvt_samples: 50_000,
         }
@@ -414,6 +483,10 @@ impl RunConfig {
             ));
         }
         positive("archive.cells", self.archive.cells as u64)?;
+        positive("dns.population", self.dns.population as u64)?;
+        if let Some(k) = self.dns.k {
+            positive("dns.k", k as u64)?;
+        }
         enough_samples(
             "archive.cvt_samples",
             self.archive.cvt_samples,

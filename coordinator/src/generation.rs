@@ -259,7 +259,8 @@ impl GenerationStep {
             None => Vec::new(),
         };
         let archive = &mut self.prepared.archive;
-        let insertions = archive.insert_batch(batch)?;
+        let ties = seed::derive(self.prepared.config.seed, Stream::Survival, &[g]);
+        let insertions = archive.insert_generation(batch, ties)?;
         let mut projected = None;
         if let Some(accumulated) = &mut self.prepared.accumulated {
             // Every inserted row (New or Improved), in task order, even one a later row of

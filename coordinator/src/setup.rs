@@ -1,6 +1,6 @@
 //! Building a run: tessellations at creation, or everything back from the database.
 
-use crate::config::RunConfig;
+use crate::config::{ArchiveKind, RunConfig};
 use crate::storage::{Blob2d, NewRun, StoredRun};
 use elites_common::archive::{Archive, Elite};
 use elites_common::cvt::{self, Centroids, KMeansParams, KMeansProgress};
@@ -77,12 +77,14 @@ impl std::fmt::Debug for PreparedRun {
 }
 
 impl PreparedRun {
-    /// The archive centroids as stored.
+    /// The archive centroids as stored (no rows for a dominated-novelty population).
     pub fn archive_blob(&self) -> Blob2d {
-        let c = self.archive.centroids();
         Blob2d {
-            dim: c.dim(),
-            data: c.as_slice().to_vec(),
+            dim: self.archive.dim(),
+            data: self
+                .archive
+                .centroids()
+                .map_or_else(Vec::new, |c| c.as_slice().to_vec()),
         }
     }
 
@@ -149,12 +151,26 @@ pub fn prepare_new(
     progress: &mut dyn FnMut(Tessellation, KMeansProgress),
 ) -> Result<PreparedRun, SetupError> {
     let d = dims(&config)?;
-    let params = |k: usize| KMeansParams {
-        k,
-        max_iter: config.cvt.max_iter,
-        tol: config.cvt.tol,
-    };
     let occupancy = occupancy_centroids(&config, &mut |p| progress(Tessellation::Occupancy, p))?;
+    let centroids = match config.archive.kind {
+        ArchiveKind::Cvt => Some(archive_centroids(&config, &d, &mut |p| {
+            progress(Tessellation::Archive, p)
+        })?),
+        ArchiveKind::Dns => None,
+    };
+    let reference = reference_centroids(&config, &mut |p| progress(Tessellation::Projected, p))?;
+    let mut prepared = finish(config, d, centroids, occupancy)?;
+    prepared.accumulated = reference.map(ReferenceRepertoire::new);
+    Ok(prepared)
+}
+
+/// The archive's CVT: k-means of `archive.cvt_samples` uniform samples in the descriptor's
+/// box, or Dirichlet(1) samples in its simplex.
+fn archive_centroids(
+    config: &RunConfig,
+    d: &Dims,
+    progress: &mut dyn FnMut(KMeansProgress),
+) -> Result<Centroids, SetupError> {
     let mut rng = seed::rng(seed::derive(config.seed, Stream::ArchiveCvt, &[0]));
     let samples = match &d.space {
         DescriptorSpace::Box { low, high } => {
@@ -164,17 +180,19 @@ pub fn prepare_new(
             cvt::sample_dirichlet_ones(config.archive.cvt_samples, *dim, &mut rng)
         }
     };
+    let params = KMeansParams {
+        k: config.archive.cells,
+        max_iter: config.cvt.max_iter,
+        tol: config.cvt.tol,
+    };
     let (centroids, _) = cvt::kmeans(
         &samples,
         d.descriptor_dim,
-        &params(config.archive.cells),
+        &params,
         seed::derive(config.seed, Stream::ArchiveCvt, &[1]),
-        &mut |p| progress(Tessellation::Archive, p),
+        progress,
     )?;
-    let reference = reference_centroids(&config, &mut |p| progress(Tessellation::Projected, p))?;
-    let mut prepared = finish(config, d, centroids, occupancy)?;
-    prepared.accumulated = reference.map(ReferenceRepertoire::new);
-    Ok(prepared)
+    Ok(centroids)
 }
 
 /// The reference tessellation of the projected metrics of `config` (`None` when its
@@ -242,15 +260,20 @@ pub fn occupancy_centroids(
     Ok(Some(centroids))
 }
 
+/// The prepared run over the archive's `centroids` (`None` for a dominated-novelty
+/// population).
 fn finish(
     config: RunConfig,
     d: Dims,
-    centroids: Centroids,
+    centroids: Option<Centroids>,
     occupancy: Option<Centroids>,
 ) -> Result<PreparedRun, SetupError> {
     let rule = config.descriptor.cell_rule(occupancy.as_ref())?;
     let spec = SpecBundle::new(config.evaluation_spec(), occupancy)?;
-    let archive = Archive::new(centroids, rule);
+    let archive = match centroids {
+        Some(centroids) => Archive::new(centroids, rule),
+        None => Archive::dns(config.dns.params(), d.descriptor_dim, rule),
+    };
     Ok(PreparedRun {
         config,
         spec: Arc::new(spec),
@@ -266,16 +289,34 @@ fn finish(
 pub fn prepare_resume(config: RunConfig, stored: StoredRun) -> Result<PreparedRun, SetupError> {
     let d = dims(&config)?;
     let blob = |b: Blob2d| Centroids::new(b.dim, b.data);
-    let centroids = blob(stored.archive_centroids)?;
-    if centroids.dim() != d.descriptor_dim || centroids.len() != config.archive.cells {
-        return Err(SetupError::Mismatch(format!(
-            "archive centroids are {}x{}, the config asks for {}x{}",
-            centroids.len(),
-            centroids.dim(),
-            config.archive.cells,
-            d.descriptor_dim
-        )));
-    }
+    let stored_archive = stored.archive_centroids;
+    let centroids = match config.archive.kind {
+        ArchiveKind::Cvt => {
+            let centroids = blob(stored_archive)?;
+            if centroids.dim() != d.descriptor_dim || centroids.len() != config.archive.cells {
+                return Err(SetupError::Mismatch(format!(
+                    "archive centroids are {}x{}, the config asks for {}x{}",
+                    centroids.len(),
+                    centroids.dim(),
+                    config.archive.cells,
+                    d.descriptor_dim
+                )));
+            }
+            Some(centroids)
+        }
+        ArchiveKind::Dns => {
+            if !stored_archive.data.is_empty() || stored_archive.dim != d.descriptor_dim {
+                return Err(SetupError::Mismatch(format!(
+                    "the run stored {} archive centroid values of dimension {}, a \
+                     dominated-novelty population of {}-value descriptors has none",
+                    stored_archive.data.len(),
+                    stored_archive.dim,
+                    d.descriptor_dim
+                )));
+            }
+            None
+        }
+    };
     let occupancy = stored.occupancy_centroids.map(blob).transpose()?;
     if config.descriptor.needs_occupancy_centroids() != occupancy.is_some() {
         return Err(SetupError::Mismatch(

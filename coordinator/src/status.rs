@@ -48,7 +48,11 @@ pub fn report_from_summary(summary: &RunSummary, now_ms: i64) -> StatusReport {
         state: state.as_str().to_string(),
         generation: summary.last_generation,
         generations_total: summary.generations_total,
-        coverage: latest.map_or(0.0, |g| g.coverage),
+        // A population (no cells stored) has no coverage.
+        coverage: match latest {
+            Some(g) => g.coverage,
+            None => (summary.archive_cells > 0).then_some(0.0),
+        },
         qd_score: latest.map_or(0.0, |g| g.qd_score),
         max_fitness: latest.and_then(|g| g.max_fitness),
         mean_fitness: latest.and_then(|g| g.mean_fitness),
@@ -58,7 +62,10 @@ pub fn report_from_summary(summary: &RunSummary, now_ms: i64) -> StatusReport {
         evaluations: latest.map_or(0, |g| g.evaluations),
         policy_failures: latest.map_or(0, |g| g.policy_failures),
         filled: latest.map_or(0, |g| g.filled),
-        cells: summary.archive_cells,
+        cells: match (&config, summary.archive_cells) {
+            (Some(c), 0) => c.dns.population as u64,
+            (_, cells) => cells,
+        },
         connected_workers: None,
         environment: config
             .as_ref()
@@ -104,7 +111,7 @@ mod tests {
         summary.latest = Some(crate::storage::GenerationRecord {
             generation: 3,
             filled: 1,
-            coverage: 0.25,
+            coverage: Some(0.25),
             qd_score: 1.0,
             max_fitness: Some(1.0),
             mean_fitness: Some(1.0),

@@ -178,17 +178,17 @@ fn random_descriptor_run_has_low_projected_coverage_and_resumes_bit_for_bit() {
     // The random descriptor fills its archive; the final positions cover little of the maze.
     let last = straight.last().unwrap();
     let p = last.projected.as_ref().unwrap();
+    let coverage = last.coverage.unwrap();
     eprintln!(
-        "coverage {:.1}%, projected {:.1}% (accumulated {:.1}%)",
-        last.coverage, p.coverage, p.accumulated_coverage
+        "coverage {coverage:.1}%, projected {:.1}% (accumulated {:.1}%)",
+        p.coverage, p.accumulated_coverage
     );
-    assert!(last.coverage >= 75.0, "coverage {}", last.coverage);
+    assert!(coverage >= 75.0, "coverage {coverage}");
     assert!(p.coverage > 0.0);
     assert!(
-        p.coverage <= last.coverage / 2.0,
-        "projected coverage {} against coverage {}",
+        p.coverage <= coverage / 2.0,
+        "projected coverage {} against coverage {coverage}",
         p.coverage,
-        last.coverage
     );
 
     // `elites status --json` shows the committed figures under their names; the text

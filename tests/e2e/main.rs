@@ -76,6 +76,28 @@ fn main() -> std::process::ExitCode {
         ),
         trial("bad_plans_store_nothing", studies::bad_plans_store_nothing),
         trial(
+            "dns_runs_are_worker_independent_and_resume_bit_for_bit",
+            dns_runs_are_worker_independent_and_resume_bit_for_bit,
+        ),
+        trial("shipped_plan_point_maze_starts_and_resumes", || {
+            studies::shipped_plan_starts_and_resumes("point_maze.toml", 70)
+        }),
+        trial("shipped_plan_walker2d_starts_and_resumes", || {
+            studies::shipped_plan_starts_and_resumes("walker2d.toml", 70)
+        }),
+        trial("shipped_plan_ant_trap_starts_and_resumes", || {
+            studies::shipped_plan_starts_and_resumes("ant_trap.toml", 70)
+        }),
+        trial("shipped_plan_ant_maze_starts_and_resumes", || {
+            studies::shipped_plan_starts_and_resumes("ant_maze.toml", 70)
+        }),
+        trial("shipped_plan_square_maze_starts_and_resumes", || {
+            studies::shipped_plan_starts_and_resumes("square_maze.toml", 1800)
+        }),
+        trial("shipped_plan_dns_starts_and_resumes", || {
+            studies::shipped_plan_starts_and_resumes("dns.toml", 80)
+        }),
+        trial(
             "embedded_and_remote_workers_agree",
             embedded_and_remote_workers_agree,
         ),
@@ -147,6 +169,8 @@ enum Algo {
     MapElites,
     /// PGA-MAP-Elites.
     Pga,
+    /// PGA-MAP-Elites over a dominated-novelty population smaller than a batch.
+    Dns,
 }
 
 impl Algo {
@@ -154,6 +178,10 @@ impl Algo {
         match self {
             Algo::MapElites => small_config(generations),
             Algo::Pga => small_pga_config(generations),
+            Algo::Dns => {
+                small_pga_config(generations).replace("[archive]\n", "[archive]\nkind = \"dns\"\n")
+                    + "[dns]\npopulation = 24\n"
+            }
         }
     }
 }
@@ -452,6 +480,28 @@ fn worker_sigstop_keeps_digest() -> anyhow::Result<()> {
         std::thread::sleep(Duration::from_millis(4_000));
         w.signal("CONT")
     })
+}
+
+/// A dominated-novelty run gives the same population with 1 or 2 embedded workers and
+/// with remote workers, through a coordinator SIGKILL and resume; it has no coverage.
+fn dns_runs_are_worker_independent_and_resume_bit_for_bit() -> anyhow::Result<()> {
+    let s = embedded_status(&Algo::Dns.config(GENERATIONS), 1, &[])?;
+    ensure!(s["coverage"].is_null(), "a population has no coverage: {s}");
+    ensure!(s["cells"] == 24 && s["filled"] == 24, "{s}");
+    ensure!(
+        s["projected_coverage"].as_f64().is_some_and(|c| c > 0.0),
+        "{s}"
+    );
+    check_learner_status(&s)?;
+    let one = digest_of(&s)?;
+    let two = run_embedded(2, Algo::Dns, &[])?;
+    ensure!(one == two, "1 worker: {one}, 2 workers: {two}");
+    let served = Served::start_with(Algo::Dns, &[])?;
+    let _w1 = Proc::worker(&served.addr, 1)?;
+    let _w2 = Proc::worker(&served.addr, 2)?;
+    let remote = served.finish()?;
+    ensure!(one == remote, "embedded: {one}, remote workers: {remote}");
+    sigkill_then_resume(Algo::Dns, &one)
 }
 
 fn coordinator_sigkill_then_resume_keeps_digest() -> anyhow::Result<()> {

@@ -242,3 +242,100 @@ pub fn bad_plans_store_nothing() -> anyhow::Result<()> {
     ensure!(!db.exists(), "a database was created");
     Ok(())
 }
+
+/// Overrides that keep a shipped plan's runs small enough for a smoke test: two
+/// generations, and small tessellations (their k-means and, for `occupancy_sinkhorn`,
+/// the archive insertion are what makes the full-size runs slow to start).
+const SMOKE_SETS: [&str; 9] = [
+    "generations=2",
+    "cvt.max_iter=3",
+    "archive.cells=40",
+    "archive.cvt_samples=400",
+    "descriptor.occupancy_centroids=40",
+    "descriptor.occupancy_cvt_samples=400",
+    "metrics.projected_cells=40",
+    "metrics.projected_cvt_samples=400",
+    "dns.population=40",
+];
+
+/// A plan shipped in `studies/` (`file`, with `runs` runs) starts its first and last
+/// runs, is interrupted (SIGINT) once one of them has committed a generation, and resumes
+/// to the end.
+pub fn shipped_plan_starts_and_resumes(file: &str, runs_in_plan: usize) -> anyhow::Result<()> {
+    let plan = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../studies")
+        .join(file);
+    let plan = plan.display().to_string();
+    let sb = Sandbox::new(&crate::harness::small_config(1))?;
+    let db = sb.path("study.sqlite").display().to_string();
+    let selection = format!("0,{}", runs_in_plan - 1);
+    let mut args = vec![
+        "study",
+        "--plan",
+        &plan,
+        "--db",
+        &db,
+        "--workers",
+        "2",
+        "--concurrent",
+        "2",
+        "--runs",
+        &selection,
+    ];
+    for set in SMOKE_SETS {
+        args.extend(["--set", set]);
+    }
+    let mut coordinator = Proc::elites(&args, &sb.path(""))?;
+    let start = Instant::now();
+    loop {
+        let listed = runs(&db, &sb.path("")).unwrap_or_default();
+        if listed.iter().any(|r| r["generation"].as_u64().is_some()) {
+            break;
+        }
+        if let Some(code) = coordinator.exited()? {
+            ensure!(code == Some(0), "{file}: {}", coordinator.stderr());
+            break;
+        }
+        ensure!(
+            start.elapsed() < Duration::from_secs(300),
+            "{file}: no generation committed:\n{}",
+            coordinator.stderr()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    if coordinator.exited()?.is_none() {
+        coordinator.signal("INT")?;
+        let code = coordinator.wait(Duration::from_secs(300))?;
+        ensure!(
+            matches!(code, Some(0) | Some(130)),
+            "{file}: interrupted study exited {code:?}:\n{}",
+            coordinator.stderr()
+        );
+    }
+    let listed = studies(&db, &sb.path(""))?;
+    ensure!(listed.len() == 1 && listed[0]["runs"] == 2, "{listed:?}");
+    let id = listed[0]["study_id"].as_str().context("no id")?.to_owned();
+    let out = elites(
+        &[
+            "study",
+            "--resume",
+            "--study",
+            &id,
+            "--db",
+            &db,
+            "--workers",
+            "2",
+        ],
+        &sb.path(""),
+    )?;
+    ensure!(out.code == Some(0), "{file}: resume failed: {}", out.stderr);
+    let listed = studies(&db, &sb.path(""))?;
+    ensure!(
+        listed[0]["state"] == "finished" && listed[0]["finished"] == 2,
+        "{file}: {listed:?}"
+    );
+    for r in runs(&db, &sb.path(""))? {
+        ensure!(r["generation"] == 1, "{file}: {r}");
+    }
+    Ok(())
+}

@@ -1,8 +1,10 @@
-//! The MAP-Elites archive over a centroidal Voronoi tessellation (Definition 30).
+//! The archive of elites: MAP-Elites over a centroidal Voronoi tessellation (Definition
+//! 30), or the unstructured population of dominated novelty search (Section 6.4.1).
 
 use crate::ids::CellIndex;
 pub use crate::qd::cell_rule::CellRule;
 use crate::qd::cvt::Centroids;
+use crate::qd::dns::{self, DnsParams, Placement};
 pub use crate::qd::elite::{ArchiveError, Elite, EliteField, InvalidElite};
 use crate::qd::metrics::ArchiveMetrics;
 use sha2::{Digest, Sha256};
@@ -18,19 +20,36 @@ pub enum AddStatus {
     New,
 }
 
+/// The cell of a dominated-novelty offspring that did not survive.
+pub const NO_PLACE: CellIndex = CellIndex(u32::MAX);
+
 /// Outcome of one row of [`Archive::insert_batch`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Insertion {
-    /// Cell of the nearest centroid.
+    /// Cell of the nearest centroid; for a dominated-novelty population, the place the
+    /// row took, or [`NO_PLACE`] when it did not survive.
     pub cell: CellIndex,
-    /// What happened to the cell.
+    /// What happened to the cell (for a population: `New` into an empty place,
+    /// `Improved` in place of a member that did not survive).
     pub status: AddStatus,
 }
 
-/// An archive of at most one elite per centroid of a CVT.
+/// How an archive decides which elites it keeps.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Structure {
+    /// At most one elite per centroid of a CVT, the fittest (MAP-Elites).
+    Cvt(Centroids),
+    /// A population of at most `params.population` elites chosen by dominated novelty
+    /// search: its places are numbered like cells, but have no position.
+    Dns(DnsParams),
+}
+
+/// An archive of elites in numbered places: the cells of a CVT, or the places of a
+/// dominated-novelty population.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Archive {
-    centroids: Centroids,
+    structure: Structure,
+    dim: usize,
     rule: CellRule,
     cells: Vec<Option<Elite>>,
     filled: usize,
@@ -42,14 +61,67 @@ impl Archive {
     pub fn new(centroids: Centroids, rule: impl Into<CellRule>) -> Self {
         let cells = vec![None; centroids.len()];
         Self {
-            centroids,
+            dim: centroids.dim(),
+            structure: Structure::Cvt(centroids),
             rule: rule.into(),
             cells,
             filled: 0,
         }
     }
 
-    /// Inserts a batch; returns one [`Insertion`] per row, in batch order.
+    /// An empty dominated-novelty population of `params.population` places for
+    /// descriptors of `dim` values, measuring descriptor distances with `rule`'s metric.
+    pub fn dns(params: DnsParams, dim: usize, rule: impl Into<CellRule>) -> Self {
+        Self {
+            cells: vec![None; params.population],
+            structure: Structure::Dns(params),
+            dim,
+            rule: rule.into(),
+            filled: 0,
+        }
+    }
+
+    /// Inserts a generation's batch; returns one [`Insertion`] per row, in batch order.
+    ///
+    /// A CVT archive inserts as [`Archive::insert_batch`] does (`tie_seed` unused). A
+    /// dominated-novelty population lets its members and the batch compete
+    /// ([`dns::compete`]), equal scores ordered by a stream seeded with `tie_seed`.
+    pub fn insert_generation(
+        &mut self,
+        batch: Vec<Elite>,
+        tie_seed: u64,
+    ) -> Result<Vec<Insertion>, ArchiveError> {
+        let Structure::Dns(params) = &self.structure else {
+            return self.insert_batch(batch);
+        };
+        for (row, e) in batch.iter().enumerate() {
+            validate(e, self.dim).map_err(|reason| ArchiveError::InvalidRow { row, reason })?;
+        }
+        let params = *params;
+        let placements = dns::compete(&mut self.cells, batch, &params, &self.rule, tie_seed)?;
+        self.filled = self.cells.iter().filter(|c| c.is_some()).count();
+        Ok(placements
+            .into_iter()
+            .map(|p| match p {
+                Placement::Placed { place, replaced } => Insertion {
+                    cell: cell_index(place),
+                    status: if replaced {
+                        AddStatus::Improved
+                    } else {
+                        AddStatus::New
+                    },
+                },
+                Placement::NotKept => Insertion {
+                    cell: NO_PLACE,
+                    status: AddStatus::NotAdded,
+                },
+            })
+            .collect())
+    }
+
+    /// Inserts a batch into a CVT archive; returns one [`Insertion`] per row, in batch
+    /// order. On a dominated-novelty population, the same as
+    /// [`Archive::insert_generation`] with tie seed 0.
     ///
     /// Every row is validated first (descriptor length, finite fitness, descriptor and
     /// genome); on error nothing changes. The cells (nearest centroid under the archive's
@@ -61,7 +133,10 @@ impl Archive {
     /// [`AddStatus::New`] if its cell was empty at the moment the row was applied (a later
     /// row of the same batch for that cell is `Improved` or `NotAdded`).
     pub fn insert_batch(&mut self, batch: Vec<Elite>) -> Result<Vec<Insertion>, ArchiveError> {
-        let dim = self.centroids.dim();
+        let Structure::Cvt(centroids) = &self.structure else {
+            return self.insert_generation(batch, 0);
+        };
+        let dim = self.dim;
         for (row, e) in batch.iter().enumerate() {
             validate(e, dim).map_err(|reason| ArchiveError::InvalidRow { row, reason })?;
         }
@@ -69,7 +144,7 @@ impl Archive {
         for e in &batch {
             flat.extend_from_slice(&e.descriptor);
         }
-        let cells = self.rule.nearest_batch(&self.centroids, &flat)?;
+        let cells = self.rule.nearest_batch(centroids, &flat)?;
         let mut out = Vec::with_capacity(batch.len());
         for (e, i) in batch.into_iter().zip(cells) {
             let slot = &mut self.cells[i];
@@ -102,7 +177,7 @@ impl Archive {
             .cells
             .get_mut(cell.0 as usize)
             .ok_or(ArchiveError::CellOutOfRange { cell, cells })?;
-        validate(&elite, self.centroids.dim())
+        validate(&elite, self.dim)
             .map_err(|reason| ArchiveError::InvalidRestore { cell, reason })?;
         if slot.is_none() {
             self.filled += 1;
@@ -116,7 +191,7 @@ impl Archive {
         self.cells.get(cell.0 as usize).and_then(Option::as_ref)
     }
 
-    /// Number of cells (centroids).
+    /// Number of cells (centroids), or of places of a dominated-novelty population.
     pub fn num_cells(&self) -> usize {
         self.cells.len()
     }
@@ -144,9 +219,22 @@ impl Archive {
         self.iter().map(|(c, _)| c).collect()
     }
 
-    /// The tessellation.
-    pub fn centroids(&self) -> &Centroids {
-        &self.centroids
+    /// The tessellation; `None` for a dominated-novelty population.
+    pub fn centroids(&self) -> Option<&Centroids> {
+        match &self.structure {
+            Structure::Cvt(centroids) => Some(centroids),
+            Structure::Dns(_) => None,
+        }
+    }
+
+    /// How the archive decides which elites it keeps.
+    pub fn structure(&self) -> &Structure {
+        &self.structure
+    }
+
+    /// Descriptor length.
+    pub fn dim(&self) -> usize {
+        self.dim
     }
 
     /// How cells are found.
@@ -177,13 +265,18 @@ impl Archive {
         hex::encode(h.finalize())
     }
 
-    /// Coverage, QD score and fitness statistics; see [`ArchiveMetrics`].
+    /// Coverage, QD score and fitness statistics; see [`ArchiveMetrics`]. A
+    /// dominated-novelty population has no coverage (`None`).
     pub fn metrics(&self, fitness_offset: f64) -> ArchiveMetrics {
-        ArchiveMetrics::compute(
+        let mut m = ArchiveMetrics::compute(
             self.cells.len(),
             self.iter().map(|(_, e)| e),
             fitness_offset,
-        )
+        );
+        if matches!(self.structure, Structure::Dns(_)) {
+            m.coverage = None;
+        }
+        m
     }
 }
 
@@ -192,7 +285,7 @@ fn cell_index(i: usize) -> CellIndex {
     CellIndex(u32::try_from(i).unwrap_or(u32::MAX))
 }
 
-fn validate(e: &Elite, dim: usize) -> Result<(), InvalidElite> {
+pub(crate) fn validate(e: &Elite, dim: usize) -> Result<(), InvalidElite> {
     if e.descriptor.len() != dim {
         return Err(InvalidElite::DescriptorLength {
             expected: dim,
@@ -428,7 +521,7 @@ mod tests {
         let m = a.metrics(10.0);
         assert_eq!(m.filled, 3);
         assert_eq!(m.cells, 4);
-        assert_eq!(m.coverage, 75.0);
+        assert_eq!(m.coverage, Some(75.0));
         assert_eq!(m.qd_score, 13.0 + 13.0 + 9.0);
         assert_eq!(m.max_fitness, Some(3.0));
         assert_eq!(m.mean_fitness, Some(5.0 / 3.0));

@@ -1,7 +1,7 @@
 //! How the archive finds the cell of a descriptor: nearest centroid under a metric, or
 //! under the Sinkhorn distance between occupancy histograms.
 
-use crate::distance::sinkhorn::{self, CostMatrix, SinkhornConfig};
+use crate::distance::sinkhorn::{self, CostMatrix, Sinkhorn, SinkhornConfig};
 use crate::qd::cvt::{Centroids, Metric};
 use crate::qd::elite::ArchiveError;
 use std::sync::Arc;
@@ -70,6 +70,43 @@ impl CellRule {
                         }
                     })?;
                 Ok(found.into_iter().map(|o| o.index).collect())
+            }
+        }
+    }
+
+    /// The distance between two descriptors under the rule's metric: L1, Euclidean (not
+    /// squared) or the Sinkhorn transport cost, computed in `f64`. `sinkhorn` is a
+    /// workspace for the Sinkhorn rule (made on first use; unused otherwise).
+    pub fn distance(
+        &self,
+        a: &[f32],
+        b: &[f32],
+        sinkhorn: &mut Option<Sinkhorn>,
+    ) -> Result<f64, ArchiveError> {
+        match self {
+            Self::Metric(Metric::L1) => Ok(a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| (f64::from(*x) - f64::from(*y)).abs())
+                .sum()),
+            Self::Metric(Metric::L2) => Ok(a
+                .iter()
+                .zip(b)
+                .map(|(x, y)| {
+                    let d = f64::from(*x) - f64::from(*y);
+                    d * d
+                })
+                .sum::<f64>()
+                .sqrt()),
+            Self::Sinkhorn { cost, config } => {
+                let search = |e: sinkhorn::SinkhornError| ArchiveError::CellSearch {
+                    reason: e.to_string(),
+                };
+                let workspace = match sinkhorn {
+                    Some(w) => w,
+                    None => sinkhorn.insert(Sinkhorn::new(*config).map_err(search)?),
+                };
+                Ok(workspace.transport_cost(a, b, cost).map_err(search)?.cost)
             }
         }
     }

@@ -10,8 +10,9 @@ pub struct ArchiveMetrics {
     pub filled: usize,
     /// All cells.
     pub cells: usize,
-    /// `100 * filled / cells`, in percent.
-    pub coverage: f64,
+    /// `100 * filled / cells`, in percent; `None` for a dominated-novelty population,
+    /// whose places are not regions of the descriptor space.
+    pub coverage: Option<f64>,
     /// Sum over filled cells of `fitness + fitness_offset`, summed in `f64` in cell index
     /// order. The offset is minus the lowest possible fitness (e.g. `2.3431 * 200` for
     /// PointMaze), so that every filled cell adds a non-negative amount.
@@ -54,7 +55,7 @@ impl ArchiveMetrics {
         Self {
             filled,
             cells,
-            coverage,
+            coverage: Some(coverage),
             qd_score,
             max_fitness: best.map(|b| f64::from(b.fitness)),
             mean_fitness: (filled > 0).then(|| sum / filled as f64),
@@ -89,7 +90,7 @@ mod tests {
         let m = ArchiveMetrics::compute(10, &elites, 2.0);
         assert_eq!(m.filled, 4);
         assert_eq!(m.cells, 10);
-        assert_eq!(m.coverage, 40.0);
+        assert_eq!(m.coverage, Some(40.0));
         // (-1 + 2) + (3 + 2) + (3 + 2) + (0.5 + 2)
         assert_eq!(m.qd_score, 13.5);
         assert_eq!(m.max_fitness, Some(3.0));
@@ -106,7 +107,7 @@ mod tests {
             ArchiveMetrics {
                 filled: 0,
                 cells: 5,
-                coverage: 0.0,
+                coverage: Some(0.0),
                 qd_score: 0.0,
                 max_fitness: None,
                 mean_fitness: None,

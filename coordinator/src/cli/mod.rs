@@ -71,6 +71,11 @@ struct ReportArgs {
     /// Compare every run at this generation (default: each run's last committed one).
     #[arg(long, value_name = "G")]
     generation: Option<u64>,
+    /// Keep the runs of the report already in DIR (its generations.csv) that this study
+    /// does not have (same axis labels and seed), and report them together: for a plan
+    /// run in pieces, e.g. with `elites study --runs`, on several machines or databases.
+    #[arg(long)]
+    merge: bool,
 }
 
 #[derive(Debug, Args)]
@@ -103,6 +108,11 @@ struct StudyArgs {
     /// With --resume: take runs over even if their process looks alive.
     #[arg(long)]
     force: bool,
+    /// Only these runs of the plan, by position in run order (0-based): positions and
+    /// half-open ranges, comma-separated, e.g. `0..10,60`. For a plan split over several
+    /// machines or databases (`elites report --merge` gathers their reports).
+    #[arg(long, value_name = "LIST", conflicts_with = "resume")]
+    runs: Option<String>,
 }
 
 #[derive(Debug, Args)]
@@ -357,6 +367,7 @@ async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 workers,
                 listen: a.listen,
                 concurrent: a.concurrent,
+                runs: a.runs,
             })
             .await
         }
@@ -368,6 +379,7 @@ async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 out: a.out,
                 metric: a.metric,
                 generation: a.generation,
+                merge: a.merge,
             })
             .await
         }
@@ -382,4 +394,10 @@ fn workers_beside(workers: Option<usize>, listening: bool) -> usize {
 
 fn default_workers() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// A coverage for people: `12.5%` with `decimals` decimals, `n/a` when it is not defined
+/// (a dominated-novelty population).
+fn percent(coverage: Option<f64>, decimals: usize) -> String {
+    coverage.map_or_else(|| "n/a".to_owned(), |c| format!("{c:.decimals$}%"))
 }

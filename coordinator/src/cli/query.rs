@@ -105,12 +105,12 @@ pub(super) async fn runs(a: RunsArgs) -> anyhow::Result<ExitCode> {
             r.generations_total
         );
         println!(
-            "{:<14} {:<12} {:<14} {:>12} {:>8.2}% {:>12.2} {:>12}  {}/{}",
+            "{:<14} {:<12} {:<14} {:>12} {:>9} {:>12.2} {:>12}  {}/{}",
             r.run_id,
             r.state,
             generation,
             r.evaluations,
-            r.coverage,
+            super::percent(r.coverage, 2),
             r.qd_score,
             r.max_fitness
                 .map_or_else(|| "-".into(), |m| format!("{m:.4}")),

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 
-use crate::report::{Metric, ReportOptions, build_report, load_study};
+use crate::report::{Metric, ReportOptions, build_report, load_study, merge_previous};
 use crate::storage::Store;
 
 /// What `elites report` was asked.
@@ -16,9 +16,10 @@ pub(super) struct ReportRequest {
     pub out: PathBuf,
     pub metric: String,
     pub generation: Option<u64>,
+    pub merge: bool,
 }
 
-/// `elites report --db F --study ID --out DIR [--metric M] [--generation G]`.
+/// `elites report --db F --study ID --out DIR [--metric M] [--generation G] [--merge]`.
 pub(super) async fn execute(request: ReportRequest) -> anyhow::Result<ExitCode> {
     let metric = Metric::parse(&request.metric).context("--metric")?;
     let store = Store::open_existing(&request.db)
@@ -26,7 +27,28 @@ pub(super) async fn execute(request: ReportRequest) -> anyhow::Result<ExitCode> 
         .with_context(|| format!("opening {}", request.db.display()))?;
     let data = load_study(&store, &request.study).await;
     store.close().await;
-    let data = data.with_context(|| format!("reading study {}", request.study))?;
+    let mut data = data.with_context(|| format!("reading study {}", request.study))?;
+    if request.merge {
+        let previous = request.out.join("generations.csv");
+        match std::fs::read_to_string(&previous) {
+            Ok(text) => {
+                let added = merge_previous(&mut data, &text, &previous)
+                    .context("--merge: reading the earlier report")?;
+                eprintln!(
+                    "merged {added} runs of {} that study {} does not have",
+                    previous.display(),
+                    request.study
+                );
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => eprintln!(
+                "--merge: {} does not exist yet, nothing to merge",
+                previous.display()
+            ),
+            Err(e) => {
+                return Err(e).with_context(|| format!("--merge: reading {}", previous.display()));
+            }
+        }
+    }
     let report = build_report(
         &data,
         &ReportOptions {

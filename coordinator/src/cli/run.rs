@@ -127,8 +127,8 @@ fn show(event: Event<'_>, db_name: &str, spinner: &ProgressBar, bar: Option<&Pro
             };
             shown.set_position(r.generation + 1);
             shown.set_message(format!(
-                "cov {:.1}%  qd {:.1}  max {}  {:.0} ev/s",
-                r.metrics.coverage,
+                "cov {}  qd {:.1}  max {}  {:.0} ev/s",
+                super::percent(r.metrics.coverage, 1),
                 r.metrics.qd_score,
                 r.metrics
                     .max_fitness
@@ -139,10 +139,10 @@ fn show(event: Event<'_>, db_name: &str, spinner: &ProgressBar, bar: Option<&Pro
                 && (r.generation + 1).is_multiple_of((r.generations_total / 10).max(1))
             {
                 eprintln!(
-                    "generation {}/{}: coverage {:.1}%, qd score {:.1}, max fitness {}",
+                    "generation {}/{}: coverage {}, qd score {:.1}, max fitness {}",
                     r.generation + 1,
                     r.generations_total,
-                    r.metrics.coverage,
+                    super::percent(r.metrics.coverage, 1),
                     r.metrics.qd_score,
                     r.metrics
                         .max_fitness

@@ -26,6 +26,7 @@ pub(super) struct StudyRequest {
     pub workers: usize,
     pub listen: Option<SocketAddr>,
     pub concurrent: Option<usize>,
+    pub runs: Option<String>,
 }
 
 /// Runs (or resumes) a study to its end; exit code 130 when interrupted.
@@ -38,7 +39,10 @@ pub(super) async fn execute(r: StudyRequest) -> anyhow::Result<ExitCode> {
     }
     let start = match (&r.plan, &r.resume) {
         (Some(path), None) => {
-            let plan = StudyPlan::load(path, &r.set)?;
+            let mut plan = StudyPlan::load(path, &r.set)?;
+            if let Some(spec) = &r.runs {
+                plan.select_runs(spec)?;
+            }
             StudyStart::New {
                 plan: Box::new(plan),
                 plan_path: path.display().to_string(),
@@ -94,8 +98,8 @@ pub(super) async fn execute(r: StudyRequest) -> anyhow::Result<ExitCode> {
             let done = report.generation + 1;
             if done == total || done.is_multiple_of((total / 10).max(1)) {
                 eprintln!(
-                    "run {position}: generation {done}/{total}, coverage {:.1}%, max fitness {}",
-                    report.metrics.coverage,
+                    "run {position}: generation {done}/{total}, coverage {}, max fitness {}",
+                    super::percent(report.metrics.coverage, 1),
                     report
                         .metrics
                         .max_fitness

@@ -741,3 +741,45 @@ fn bad_pole_mass_length_is_refused_by_key() {
         }
     }
 }
+
+#[test]
+fn dominated_novelty_settings_default_by_variant_and_are_checked_by_key() {
+    use crate::config::ArchiveKind;
+    use elites_common::dns::DnsVariant;
+    let c = RunConfig::parse(SMALL, "t", &[]).unwrap();
+    assert_eq!(c.archive.kind, ArchiveKind::Cvt);
+    let p = c.dns.params();
+    assert_eq!((p.population, p.k, p.variant), (200, 5, DnsVariant::Thesis));
+    let dns = |sets: &[&str]| {
+        let sets: Vec<String> = sets.iter().map(|s| (*s).to_owned()).collect();
+        RunConfig::parse(SMALL, "t", &sets)
+    };
+    let c = dns(&["archive.kind=\"dns\"", "dns.variant=\"qdax\""]).unwrap();
+    assert_eq!(c.archive.kind, ArchiveKind::Dns);
+    let p = c.dns.params();
+    assert_eq!((p.population, p.k, p.variant), (200, 15, DnsVariant::Qdax));
+    let p = dns(&["dns.variant=\"qdax\"", "dns.k=3", "dns.population=7"])
+        .unwrap()
+        .dns
+        .params();
+    assert_eq!((p.population, p.k), (7, 3));
+    // The stored form reads back the same (k left out when not given).
+    let c = dns(&["archive.kind=\"dns\""]).unwrap();
+    let text = c.to_toml().unwrap();
+    let table: toml::Table = text.parse().unwrap();
+    assert_eq!(table["archive"]["kind"].as_str(), Some("dns"), "{text}");
+    assert!(
+        !table["dns"].as_table().unwrap().contains_key("k"),
+        "{text}"
+    );
+    assert_eq!(RunConfig::parse(&text, "stored", &[]).unwrap(), c);
+    for (sets, key) in [
+        (&["archive.kind=\"grid\""][..], "archive.kind"),
+        (&["dns.population=0"][..], "dns.population"),
+        (&["dns.k=0"][..], "dns.k"),
+        (&["dns.variant=\"novelty\""][..], "dns.variant"),
+    ] {
+        let err = report(dns(sets).unwrap_err());
+        assert!(err.contains(key), "{sets:?}: {err}");
+    }
+}

@@ -77,7 +77,7 @@ impl Metric {
     /// cell, or an environment without a notion of solved).
     pub fn value(self, record: &GenerationRecord) -> Option<f64> {
         match self {
-            Metric::Coverage => Some(record.coverage),
+            Metric::Coverage => record.coverage,
             Metric::QdScore => Some(record.qd_score),
             Metric::MaxFitness => record.max_fitness,
             Metric::MeanFitness => record.mean_fitness,

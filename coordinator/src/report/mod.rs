@@ -16,6 +16,7 @@ pub mod csv;
 pub mod curves;
 pub mod data;
 pub mod load;
+pub mod merge;
 pub mod metric;
 pub mod pairwise;
 pub mod render;
@@ -33,6 +34,7 @@ use crate::storage::StoreError;
 pub use curves::{CurveSet, Series};
 pub use data::{RunData, StudyData, StudyInfo};
 pub use load::load_study;
+pub use merge::merge_previous;
 pub use metric::Metric;
 pub use pairwise::{EnvDiagram, PairTest};
 pub use tables::{EnvGroup, FinalRow, RuntimeTable};
@@ -73,6 +75,13 @@ pub enum ReportError {
     Io {
         path: PathBuf,
         source: std::io::Error,
+    },
+    /// An earlier report to merge is malformed or does not fit the study.
+    #[error("{}, line {line}: {reason}", path.display())]
+    Merge {
+        path: PathBuf,
+        line: usize,
+        reason: String,
     },
     /// Reading the store failed.
     #[error(transparent)]

@@ -81,11 +81,16 @@ pub fn final_generations(
         .collect()
 }
 
+/// The last columns of `generations.csv` and `final.csv`: what `--merge` needs to report
+/// a run again from them.
+pub const MERGE_COLUMNS: [&str; 3] = ["position", "environment", "finished"];
+
 /// The columns of `generations.csv` and `final.csv` after the axis columns.
 pub fn record_columns() -> Vec<&'static str> {
     let mut columns = vec!["seed", "run_id", "generation"];
     columns.extend(Metric::ALL.map(Metric::name));
     columns.extend(["evaluations", "seconds"]);
+    columns.extend(MERGE_COLUMNS);
     columns
 }
 
@@ -107,6 +112,9 @@ fn record_row(axes: &[String], run: &RunData, record: &GenerationRecord) -> Vec<
     row.extend(Metric::ALL.map(|m| number(m.value(record))));
     row.push(record.evaluations.to_string());
     row.push(number(Some(seconds(record))));
+    row.push(run.position.to_string());
+    row.push(run.env_name.clone());
+    row.push(run.finished.to_string());
     row
 }
 

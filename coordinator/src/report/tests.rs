@@ -12,7 +12,7 @@ fn record(generation: u64, fitness: f64, coverage: f64) -> GenerationRecord {
     GenerationRecord {
         generation,
         filled: generation + 1,
-        coverage,
+        coverage: Some(coverage),
         qd_score: 10.0 * coverage,
         max_fitness: Some(fitness),
         mean_fitness: Some(fitness - 1.0),
@@ -97,6 +97,54 @@ fn study() -> StudyData {
     }
 }
 
+/// A study holding some of a plan's runs, merged with the report of all of them, reports
+/// as the whole plan does; bad files are refused naming the line.
+#[test]
+fn merged_reports_equal_the_whole_study_s_report() {
+    let whole = study();
+    let full = build_report(&whole, &ReportOptions::default()).unwrap();
+    let mut piece = whole.clone();
+    piece.runs.retain(|r| r.position % 3 == 1);
+    piece.info.planned_runs = piece.runs.len();
+    let source = std::path::Path::new("earlier/generations.csv");
+    let added = merge::merge_previous(&mut piece, &full.generations_csv, source).unwrap();
+    assert_eq!(added, whole.runs.len() - 4);
+    assert_eq!(piece.runs.len(), whole.runs.len());
+    assert_eq!(piece.info.planned_runs, whole.runs.len());
+    let merged = build_report(&piece, &ReportOptions::default()).unwrap();
+    assert_eq!(merged.generations_csv, full.generations_csv);
+    assert_eq!(merged.final_csv, full.final_csv);
+    assert_eq!(merged.tests, full.tests);
+    // The study's own runs win over the file's: nothing is added twice.
+    let again = merge::merge_previous(&mut piece, &full.generations_csv, source).unwrap();
+    assert_eq!(again, 0);
+
+    let header_only = full.generations_csv.lines().next().unwrap().to_owned();
+    // The last row belongs to a run the pieces below do not have.
+    let last = full.generations_csv.rfind(",true\r\n").unwrap();
+    let not_a_flag = format!(
+        "{},yes\r\n{}",
+        &full.generations_csv[..last],
+        &full.generations_csv[last + ",true\r\n".len()..]
+    );
+    for (text, says) in [
+        (String::new(), "line 1: the file is empty"),
+        (
+            full.generations_csv.replacen("descriptor", "bd", 1),
+            "line 1: the columns are",
+        ),
+        (format!("{header_only}\r\nx,1\r\n"), "line 2: 2 fields"),
+        (not_a_flag, "finished \"yes\""),
+    ] {
+        let mut piece = whole.clone();
+        piece.runs.truncate(1);
+        let err = merge::merge_previous(&mut piece, &text, source).unwrap_err();
+        let message = err.to_string();
+        assert!(message.contains("earlier/generations.csv"), "{message}");
+        assert!(message.contains(says), "{says}: {message}");
+    }
+}
+
 #[test]
 fn csv_quotes_commas_quotes_newlines_and_edge_spaces() {
     let mut csv = Csv::new(&["a", "b,c"]);
@@ -157,7 +205,10 @@ fn generation_and_final_csvs_have_a_row_per_run_and_generation() {
             "accumulated_projected_coverage",
             "accumulated_projected_qd_score",
             "evaluations",
-            "seconds"
+            "seconds",
+            "position",
+            "environment",
+            "finished"
         ]
     );
     assert_eq!(rows.len(), 1 + 12 * 4);
@@ -167,7 +218,7 @@ fn generation_and_final_csvs_have_a_row_per_run_and_generation() {
     let g: u64 = odd[3].parse().unwrap();
     let want = run.at(g).unwrap();
     assert_eq!(odd[6].parse::<f64>().unwrap(), want.max_fitness.unwrap());
-    assert_eq!(odd[4].parse::<f64>().unwrap(), want.coverage);
+    assert_eq!(Some(odd[4].parse::<f64>().unwrap()), want.coverage);
     assert_eq!(odd[8], if want.solved.unwrap() { "1" } else { "0" });
     let projected = want.projected.as_ref().unwrap();
     assert_eq!(odd[9].parse::<f64>().unwrap(), projected.coverage);

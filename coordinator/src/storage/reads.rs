@@ -376,7 +376,7 @@ pub(super) fn decode_generation(
     Ok(GenerationRecord {
         generation,
         filled: codec::i64_to_u64(int("filled")?, "filled cell count")?,
-        coverage: real("coverage")?,
+        coverage: opt_real("coverage")?,
         qd_score: real("qd_score")?,
         max_fitness: opt_real("max_fitness")?,
         mean_fitness: opt_real("mean_fitness")?,

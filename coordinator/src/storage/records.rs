@@ -151,8 +151,8 @@ pub struct GenerationRecord {
     pub generation: u64,
     /// Number of filled cells after this generation.
     pub filled: u64,
-    /// Fraction of cells filled.
-    pub coverage: f64,
+    /// Percentage of cells filled; `None` for a dominated-novelty population.
+    pub coverage: Option<f64>,
     /// QD score after this generation.
     pub qd_score: f64,
     /// Best fitness in the archive, if any cell is filled.

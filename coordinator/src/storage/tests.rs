@@ -64,7 +64,7 @@ fn generation(generation: u64) -> GenerationRecord {
     GenerationRecord {
         generation,
         filled: generation + 1,
-        coverage: 0.25 * (generation + 1) as f64,
+        coverage: Some(0.25 * (generation + 1) as f64),
         qd_score: -0.0,
         max_fitness: if generation == 0 { None } else { Some(3.5) },
         mean_fitness: Some(0.1 + generation as f64),
@@ -377,7 +377,7 @@ async fn invalid_records_are_refused_before_writing() {
         (generation(0), vec![elite(1, 1.0, 0), elite(1, 2.0, 0)]),
         (
             GenerationRecord {
-                coverage: f64::NAN,
+                coverage: Some(f64::NAN),
                 ..generation(0)
             },
             vec![],
@@ -424,13 +424,6 @@ async fn invalid_records_are_refused_before_writing() {
                 data: vec![1.0; 4],
             },
             ..new_run("b", 1)
-        },
-        NewRun {
-            archive_centroids: Blob2d {
-                dim: 3,
-                data: vec![],
-            },
-            ..new_run("c", 1)
         },
         NewRun {
             generations_total: u64::MAX,
@@ -1348,7 +1341,7 @@ async fn schema1_database_migrates_on_open() {
             .fetch_all(&store.pool)
             .await
             .unwrap();
-    assert_eq!(versions, vec![1, 2, 3, 4, 5]);
+    assert_eq!(versions, vec![1, 2, 3, 4, 5, 6]);
     let id: i64 = sqlx::query_scalar("PRAGMA application_id")
         .fetch_one(&store.pool)
         .await
@@ -1398,6 +1391,139 @@ async fn schema1_database_migrates_on_open() {
         Some(learner_record(0))
     );
     assert_eq!(chunk_spans(&store, "new").await, vec![(0, 0, 4)]);
+}
+
+/// A database of schema 5 (every table filled: a learner run with its state, replay chunk
+/// and accumulated projected cells, in a study) goes through schema 6's rebuild of `runs`
+/// and `generations` with every row and value type kept, and then takes a population run.
+#[tokio::test]
+async fn schema5_database_keeps_every_row_through_the_population_rebuild() {
+    let dir = TempDir::new().unwrap();
+    let path = db_path(&dir);
+    let migrations = TempDir::new().unwrap();
+    for (name, text) in [
+        (
+            "0001_initial.sql",
+            include_str!("../../migrations/0001_initial.sql"),
+        ),
+        (
+            "0002_learner.sql",
+            include_str!("../../migrations/0002_learner.sql"),
+        ),
+        (
+            "0003_claims.sql",
+            include_str!("../../migrations/0003_claims.sql"),
+        ),
+        (
+            "0004_projected.sql",
+            include_str!("../../migrations/0004_projected.sql"),
+        ),
+        (
+            "0005_studies.sql",
+            include_str!("../../migrations/0005_studies.sql"),
+        ),
+    ] {
+        std::fs::write(migrations.path().join(name), text).unwrap();
+    }
+    let schema5 = sqlx::migrate::Migrator::new(migrations.path())
+        .await
+        .unwrap();
+    let mut conn = ours_in_wal_mode(&path).await;
+    schema5.run(&mut conn).await.unwrap();
+    let statements = [
+        "INSERT INTO runs (run_id, state, config_toml, seed, generations_total, spec_hash, \
+         created_at_ms, heartbeat_at_ms, last_generation, evaluations, archive_cells, \
+         archive_dim, archive_centroids, occupancy_dim, occupancy_centroids, owner, \
+         projected_dim, projected_centroids) \
+         VALUES ('r5', 'interrupted', '[run]', -7, 10, 'h', 1000, 2001, 0, 100, 2, 1, \
+         x'0000803f00000040', 1, x'00000000', NULL, 1, x'0000003f')",
+        "INSERT INTO generations (run_id, generation, filled, coverage, qd_score, max_fitness, \
+         mean_fitness, solved, evaluations, archive_digest, rng_state, committed_at_ms, \
+         duration_ms, critic_loss, mean_q, greedy_fitness, replay_size, critic_steps, \
+         policy_failures, projected_coverage, projected_qd_score, \
+         accumulated_projected_coverage, accumulated_projected_qd_score) \
+         VALUES ('r5', 0, 1, 50.0, 1.0, 1.0, 1.0, 1, 100, 'd0', x'00', 2000, 5, 2.0, 3.0, \
+         NULL, 4, 20, 1, 10.0, 2.0, 20.0, 3.0)",
+        "INSERT INTO elites (run_id, cell, fitness, descriptor, genome, reached_goal, \
+         generation, projected) VALUES ('r5', 1, 1.0, x'0000003f', x'0000803f', 1, 0, \
+         x'0000003f')",
+        "INSERT INTO learner_state (run_id, generation, state) VALUES ('r5', 0, x'0102')",
+        "INSERT INTO replay_chunks (run_id, generation, first_row, rows, data) \
+         VALUES ('r5', 0, 0, 1, x'0000803f')",
+        "INSERT INTO accumulated_projected (run_id, cell, fitness, generation) \
+         VALUES ('r5', 0, 1.0, 0)",
+        "INSERT INTO studies (study_id, name, plan_toml, plan_path, cli_sets, created_at_ms) \
+         VALUES ('s5', 'n', 'p', 'p.toml', '[]', 1)",
+        "INSERT INTO study_runs (study_id, position, labels, seed, config_toml, run_id) \
+         VALUES ('s5', 0, '[]', -7, '[run]', 'r5')",
+    ];
+    for statement in statements {
+        sqlx::query(statement).execute(&mut conn).await.unwrap();
+    }
+    conn.close().await.unwrap();
+
+    let store = Store::open_existing(&path).await.unwrap();
+    let violations: Vec<(String,)> = sqlx::query_as("PRAGMA foreign_key_check")
+        .fetch_all(&store.pool)
+        .await
+        .unwrap();
+    assert!(violations.is_empty(), "{violations:?}");
+    // Reals stay reals (1.0 is not turned into the integer 1).
+    let types: (String, String, String) = sqlx::query_as(
+        "SELECT typeof(coverage), typeof(qd_score), typeof(accumulated_projected_qd_score) \
+         FROM generations",
+    )
+    .fetch_one(&store.pool)
+    .await
+    .unwrap();
+    assert_eq!(types, ("real".into(), "real".into(), "real".into()));
+    let summary = store.run_summary("r5").await.unwrap();
+    assert_eq!(summary.seed, (-7i64) as u64);
+    assert_eq!(summary.archive_cells, 2);
+    let latest = summary.latest.unwrap();
+    assert_eq!(latest.coverage, Some(50.0));
+    assert_eq!(latest.qd_score, 1.0);
+    assert_eq!(latest.policy_failures, 1);
+    assert_eq!(latest.learner.as_ref().unwrap().replay_size, 4);
+    assert_eq!(latest.projected.as_ref().unwrap().accumulated_qd_score, 3.0);
+    let loaded = store.load_run("r5").await.unwrap();
+    assert_eq!(loaded.archive_centroids.data, vec![1.0, 2.0]);
+    assert_eq!(loaded.accumulated_projected.len(), 1);
+    assert_eq!(
+        store.elites("r5").await.unwrap()[0].projected,
+        Some(vec![0.5])
+    );
+    assert_eq!(
+        store.learner_state("r5").await.unwrap(),
+        Some((0, vec![1, 2]))
+    );
+    assert_eq!(store.replay_chunks("r5").await.unwrap().len(), 1);
+    assert_eq!(store.run_studies().await.unwrap().len(), 1);
+    // A population run: no centroids, no coverage.
+    let population = NewRun {
+        archive_centroids: Blob2d {
+            dim: 2,
+            data: Vec::new(),
+        },
+        ..new_run("dns", 3)
+    };
+    store.create_run(&population).await.unwrap();
+    store
+        .commit_generation(
+            "dns",
+            &GenerationRecord {
+                coverage: None,
+                ..generation(0)
+            },
+            &[],
+            None,
+        )
+        .await
+        .unwrap();
+    let back = store.run_summary("dns").await.unwrap();
+    assert_eq!(back.archive_cells, 0);
+    assert_eq!(back.latest.unwrap().coverage, None);
+    store.close().await;
 }
 
 #[tokio::test]

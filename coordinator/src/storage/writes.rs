@@ -13,12 +13,8 @@ impl Store {
                 what: "run id is empty".to_owned(),
             });
         }
+        // No rows: a dominated-novelty population, which has no tessellation.
         let cells = codec::check_blob2d(&run.archive_centroids, "archive centroids")?;
-        if cells == 0 {
-            return Err(StoreError::Invalid {
-                what: "archive centroids have no rows".to_owned(),
-            });
-        }
         let cells = codec::u64_to_i64(cells as u64, "archive cell count")?;
         let archive_dim = codec::u64_to_i64(run.archive_centroids.dim as u64, "archive dim")?;
         let occupancy = match &run.occupancy_centroids {
@@ -368,7 +364,9 @@ pub(super) struct EncodedLearnerRecord {
 
 impl EncodedGeneration {
     fn new(record: &GenerationRecord) -> Result<Self, StoreError> {
-        codec::check_not_nan(record.coverage, "coverage")?;
+        if let Some(v) = record.coverage {
+            codec::check_not_nan(v, "coverage")?;
+        }
         codec::check_not_nan(record.qd_score, "QD score")?;
         if let Some(v) = record.max_fitness {
             codec::check_not_nan(v, "max fitness")?;

@@ -59,6 +59,14 @@ pub enum PlanError {
         /// What is wrong.
         problem: String,
     },
+    /// A `--runs` selection is malformed or names no run of the plan.
+    #[error("--runs {spec}: {problem}")]
+    Runs {
+        /// The selection as given.
+        spec: String,
+        /// What is wrong.
+        problem: String,
+    },
     /// A run of the plan is not a valid configuration.
     #[error("plan {path}, {place}")]
     Config {
@@ -464,6 +472,51 @@ pub fn describe(labels: &[(String, String)]) -> String {
         .join(", ")
 }
 
+impl StudyPlan {
+    /// Keeps only the runs at the positions `spec` names (0-based, in run order): a
+    /// comma-separated list of positions `P` and half-open ranges `A..B`, e.g. `0..10,60`.
+    /// The runs kept keep their positions. A position beyond the plan, an empty range or
+    /// an empty selection is refused.
+    pub fn select_runs(&mut self, spec: &str) -> Result<(), PlanError> {
+        let error = |problem: String| PlanError::Runs {
+            spec: spec.to_owned(),
+            problem,
+        };
+        let total = self.runs.len();
+        let number = |text: &str| -> Result<usize, PlanError> {
+            text.trim().parse::<usize>().map_err(|_| {
+                error(format!(
+                    "`{}` is not a run position (a number from 0)",
+                    text.trim()
+                ))
+            })
+        };
+        let mut keep = vec![false; total];
+        for part in spec.split(',') {
+            let (from, to) = match part.split_once("..") {
+                Some((a, b)) => (number(a)?, number(b)?),
+                None => {
+                    let p = number(part)?;
+                    (p, p + 1)
+                }
+            };
+            if from >= to {
+                return Err(error(format!("the range {from}..{to} is empty")));
+            }
+            if to > total {
+                return Err(error(format!(
+                    "the plan has {total} runs (positions 0 to {}), `{}` goes beyond",
+                    total.saturating_sub(1),
+                    part.trim()
+                )));
+            }
+            keep[from..to].fill(true);
+        }
+        self.runs.retain(|r| keep[r.position]);
+        Ok(())
+    }
+}
+
 /// Whether a `KEY=VALUE` override sets the seed.
 fn is_seed(set: &str) -> bool {
     set.split_once('=').is_some_and(|(k, _)| k.trim() == "seed")
@@ -553,6 +606,29 @@ set = { "emitter.iso_sigma" = 0.01 }
         assert_eq!(r.config.emitter.iso_sigma, 0.01);
         assert_eq!(r.config.emitter.batch_size, 8);
         assert!(plan.runs.iter().enumerate().all(|(i, r)| r.position == i));
+    }
+
+    #[test]
+    fn a_selection_keeps_the_named_runs_with_their_positions() {
+        let text = "name = \"s\"\nseeds = { from = 0, to = 5 }\n\
+            [[axis.descriptor]]\nlabel = \"a\"\n[[axis.descriptor]]\nlabel = \"b\"\n";
+        let mut plan = parse(text, &[]).unwrap();
+        assert_eq!(plan.runs.len(), 10);
+        plan.select_runs("1..3, 7,9").unwrap();
+        let kept: Vec<(usize, u64)> = plan.runs.iter().map(|r| (r.position, r.seed)).collect();
+        assert_eq!(kept, vec![(1, 1), (2, 2), (7, 2), (9, 4)]);
+        for (spec, says) in [
+            ("3..3", "empty"),
+            ("8..11", "the plan has 10 runs"),
+            ("10", "the plan has 10 runs"),
+            ("x", "`x` is not a run position"),
+            ("1..", "`` is not a run position"),
+            ("", "`` is not a run position"),
+        ] {
+            let mut plan = parse(text, &[]).unwrap();
+            let message = plan.select_runs(spec).unwrap_err().to_string();
+            assert!(message.contains(says), "{spec}: {message}");
+        }
     }
 
     #[test]
@@ -673,6 +749,18 @@ set = { "emitter.iso_sigma" = 0.01 }
                 "{file}"
             );
         }
+        // DNS against CVT-MAP-Elites: half the runs each, N = 200 and k = 5.
+        let plan = StudyPlan::load(&dir.join("dns.toml"), &[]).unwrap();
+        assert_eq!(plan.runs.len(), 80);
+        let dns: Vec<_> = plan
+            .runs
+            .iter()
+            .filter(|r| r.config.archive.kind == crate::config::ArchiveKind::Dns)
+            .collect();
+        assert_eq!(dns.len(), 40);
+        assert!(dns.iter().all(|r| r.config.dns.params().population == 200
+            && r.config.dns.params().k == 5
+            && r.config.generations == 2000));
     }
 
     #[test]

@@ -103,7 +103,7 @@ mod tests {
             state: "running".into(),
             generation: Some(4),
             generations_total: 10,
-            coverage: 12.5,
+            coverage: Some(12.5),
             qd_score: 100.0,
             max_fitness: Some(-3.0),
             mean_fitness: Some(-7.5),
