@@ -109,6 +109,7 @@ fn split(pga: bool, warm: u64, measured: u64) {
         archive_centroids: prepared.archive_blob(),
         occupancy_centroids: prepared.occupancy_blob(),
         projected_centroids: prepared.projected_blob(),
+        population: None,
     }))
     .expect("create run");
 
@@ -277,6 +278,7 @@ fn whole(pga: bool, workers: usize, generations: u64) {
             archive_centroids: prepared.archive_blob(),
             occupancy_centroids: prepared.occupancy_blob(),
             projected_centroids: prepared.projected_blob(),
+            population: None,
         }))
         .expect("create");
         let engine = Engine::new(EngineOptions {

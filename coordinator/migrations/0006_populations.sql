@@ -1,8 +1,9 @@
 -- elites run database, schema 6: dominated-novelty populations (thesis Section 6.4.1).
 --
 -- A run whose archive is a dominated-novelty population has no tessellation: it stores
--- `archive_cells = 0` and no centroids (its places are numbered like cells in `elites`), and
--- no coverage (NULL), which is not defined for a population. SQLite cannot relax a CHECK in
+-- `archive_cells = 0`, no centroids and its number of places in `population` (NULL for a CVT
+-- archive; the places are numbered like cells in `elites`), and no coverage (NULL), which is
+-- not defined for a population. SQLite cannot relax a CHECK in
 -- place, so `runs` and `generations` are rebuilt with every row kept as it was: each is copied
 -- into a STRICT temporary table of ANY columns (values kept exactly, -0.0 and types included),
 -- dropped, created anew and filled again. Foreign keys of the other tables are deferred to the
@@ -66,6 +67,8 @@ CREATE TABLE runs (
     projected_dim       INTEGER CHECK (projected_dim > 0),
     projected_centroids BLOB
         CHECK (projected_centroids IS NULL OR length(projected_centroids) % (4 * projected_dim) = 0),
+    population          INTEGER CHECK (population > 0),           -- NULL: a CVT archive
+    CHECK ((population IS NULL) = (archive_cells > 0)),
     CHECK ((occupancy_dim IS NULL) = (occupancy_centroids IS NULL)),
     CHECK ((projected_dim IS NULL) = (projected_centroids IS NULL))
 ) STRICT;
@@ -110,7 +113,11 @@ CREATE TABLE generations (
        AND (accumulated_projected_qd_score IS NULL) = (accumulated_projected_coverage IS NULL))
 ) STRICT;
 
-INSERT INTO runs SELECT * FROM runs_before_6;
+INSERT INTO runs (seq, run_id, state, config_toml, seed, generations_total, spec_hash,
+                  created_at_ms, heartbeat_at_ms, last_generation, evaluations, archive_cells,
+                  archive_dim, archive_centroids, occupancy_dim, occupancy_centroids, owner,
+                  projected_dim, projected_centroids)
+    SELECT * FROM runs_before_6;
 INSERT INTO generations SELECT * FROM generations_before_6;
 DROP TABLE runs_before_6;
 DROP TABLE generations_before_6;

@@ -313,7 +313,10 @@ async fn load_elite(db: &Path, run: Option<&str>, cell: u32) -> anyhow::Result<S
     store.close().await;
     let mut stored = loaded?;
     let run_id = &stored.summary.run_id;
-    let cells = stored.summary.archive_cells;
+    let cells = stored
+        .summary
+        .population
+        .unwrap_or(stored.summary.archive_cells);
     if u64::from(cell) >= cells {
         bail!(
             "run {run_id} has {cells} cells (0 to {}); there is no cell {cell}",

@@ -109,7 +109,16 @@ impl PreparedRun {
             archive_centroids: self.archive_blob(),
             occupancy_centroids: self.occupancy_blob(),
             projected_centroids: self.projected_blob(),
+            population: self.population(),
         }
+    }
+
+    /// The places of a dominated-novelty population; `None` for a CVT archive.
+    pub fn population(&self) -> Option<u64> {
+        self.archive
+            .centroids()
+            .is_none()
+            .then_some(self.archive.num_cells() as u64)
     }
 
     /// The occupancy centroids as stored, if any.

@@ -48,10 +48,10 @@ pub fn report_from_summary(summary: &RunSummary, now_ms: i64) -> StatusReport {
         state: state.as_str().to_string(),
         generation: summary.last_generation,
         generations_total: summary.generations_total,
-        // A population (no cells stored) has no coverage.
+        // A population has no coverage.
         coverage: match latest {
             Some(g) => g.coverage,
-            None => (summary.archive_cells > 0).then_some(0.0),
+            None => summary.population.is_none().then_some(0.0),
         },
         qd_score: latest.map_or(0.0, |g| g.qd_score),
         max_fitness: latest.and_then(|g| g.max_fitness),
@@ -62,10 +62,7 @@ pub fn report_from_summary(summary: &RunSummary, now_ms: i64) -> StatusReport {
         evaluations: latest.map_or(0, |g| g.evaluations),
         policy_failures: latest.map_or(0, |g| g.policy_failures),
         filled: latest.map_or(0, |g| g.filled),
-        cells: match (&config, summary.archive_cells) {
-            (Some(c), 0) => c.dns.population as u64,
-            (_, cells) => cells,
-        },
+        cells: summary.population.unwrap_or(summary.archive_cells),
         connected_workers: None,
         environment: config
             .as_ref()
@@ -103,6 +100,7 @@ mod tests {
             heartbeat_at_ms: 0,
             spec_hash: String::new(),
             archive_cells: 4,
+            population: None,
             config_toml: String::new(),
             learner: None,
         };

@@ -85,7 +85,7 @@ static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
 /// Columns of a run summary, joined with the run's latest generation (prefixed `g_`).
 const SUMMARY_SELECT: &str = "SELECT r.run_id, r.state, r.seed, r.generations_total, \
      r.last_generation, r.created_at_ms, r.heartbeat_at_ms, r.spec_hash, \
-     r.archive_cells, r.config_toml, \
+     r.archive_cells, r.population, r.config_toml, \
      g.generation AS g_generation, g.filled AS g_filled, g.coverage AS g_coverage, \
      g.qd_score AS g_qd_score, g.max_fitness AS g_max_fitness, g.mean_fitness AS g_mean_fitness, \
      g.solved AS g_solved, g.evaluations AS g_evaluations, g.archive_digest AS g_archive_digest, \

@@ -66,6 +66,7 @@ async fn create(store: &Store, prepared: &PreparedRun) {
             archive_centroids: prepared.archive_blob(),
             occupancy_centroids: prepared.occupancy_blob(),
             projected_centroids: prepared.projected_blob(),
+            population: None,
         })
         .await
         .unwrap();

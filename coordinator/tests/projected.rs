@@ -97,6 +97,7 @@ async fn create(store: &Store, run: &str, config: &RunConfig) -> GenerationStep 
             archive_centroids: prepared.archive_blob(),
             occupancy_centroids: prepared.occupancy_blob(),
             projected_centroids: prepared.projected_blob(),
+            population: None,
         })
         .await
         .unwrap();

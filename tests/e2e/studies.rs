@@ -244,10 +244,16 @@ pub fn bad_plans_store_nothing() -> anyhow::Result<()> {
 }
 
 /// Overrides that keep a shipped plan's runs small enough for a smoke test: two
-/// generations, and small tessellations (their k-means and, for `occupancy_sinkhorn`,
-/// the archive insertion are what makes the full-size runs slow to start).
-const SMOKE_SETS: [&str; 9] = [
+/// generations of short episodes and small batches, few learner steps, and small
+/// tessellations (their k-means and, for `occupancy_sinkhorn`, the archive insertion are
+/// what makes the full-size runs slow to start). Every other setting is the plan's.
+const SMOKE_SETS: [&str; 14] = [
     "generations=2",
+    "env.episode_length=60",
+    "emitter.batch_size=8",
+    "emitter.initial_batch=8",
+    "pga.critic_steps=10",
+    "pga.pg_steps=5",
     "cvt.max_iter=3",
     "archive.cells=40",
     "archive.cvt_samples=400",

@@ -588,6 +588,7 @@ mod store {
                     },
                     occupancy_centroids: None,
                     projected_centroids: None,
+                    population: None,
                 })
                 .await
                 .unwrap();

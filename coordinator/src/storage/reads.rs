@@ -322,6 +322,11 @@ impl Store {
             spec_hash: row.try_get("spec_hash")?,
             archive_cells: codec::i64_to_u64(row.try_get("archive_cells")?, "archive cells")
                 .map_err(|c| self.corrupt(c))?,
+            population: row
+                .try_get::<Option<i64>, _>("population")?
+                .map(|p| codec::i64_to_u64(p, "population"))
+                .transpose()
+                .map_err(|c| self.corrupt(c))?,
             config_toml: row.try_get("config_toml")?,
             run_id,
         })

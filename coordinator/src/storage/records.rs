@@ -85,13 +85,17 @@ pub struct NewRun {
     pub spec_hash: String,
     /// Creation time, milliseconds since the Unix epoch.
     pub created_at_ms: i64,
-    /// Centroids of the archive's cells; the number of rows is the number of cells.
+    /// Centroids of the archive's cells; the number of rows is the number of cells (none
+    /// for a dominated-novelty population).
     pub archive_centroids: Blob2d,
     /// Centroids used by the occupancy descriptor, when it has any.
     pub occupancy_centroids: Option<Blob2d>,
     /// The reference tessellation of the projected metrics, when the environment has a
     /// reference space.
     pub projected_centroids: Option<Blob2d>,
+    /// The places of a dominated-novelty population (then `archive_centroids` has no rows);
+    /// `None` for a CVT archive.
+    pub population: Option<u64>,
 }
 
 /// The elite currently held by one archive cell.
@@ -263,8 +267,10 @@ pub struct RunSummary {
     pub heartbeat_at_ms: i64,
     /// Hash of the specification the run was created from.
     pub spec_hash: String,
-    /// Number of archive cells.
+    /// Number of archive cells (0 for a dominated-novelty population).
     pub archive_cells: u64,
+    /// The places of a dominated-novelty population; `None` for a CVT archive.
+    pub population: Option<u64>,
     /// The resolved configuration the run was created with (TOML).
     pub config_toml: String,
     /// Learner figures of [`Self::latest`] (a copy of its `learner`), `None` for runs without

@@ -39,6 +39,7 @@ fn new_run(run_id: &str, seed: u64) -> NewRun {
             data: vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
         }),
         projected_centroids: None,
+        population: None,
     }
 }
 
@@ -219,6 +220,7 @@ async fn create_and_reopen_round_trip() {
             heartbeat_at_ms: 1_000,
             spec_hash: "hash-r1".to_owned(),
             archive_cells: run.archive_centroids.rows() as u64,
+            population: None,
             config_toml: run.config_toml.clone(),
             learner: None,
         }
@@ -1479,7 +1481,7 @@ async fn schema5_database_keeps_every_row_through_the_population_rebuild() {
     assert_eq!(types, ("real".into(), "real".into(), "real".into()));
     let summary = store.run_summary("r5").await.unwrap();
     assert_eq!(summary.seed, (-7i64) as u64);
-    assert_eq!(summary.archive_cells, 2);
+    assert_eq!((summary.archive_cells, summary.population), (2, None));
     let latest = summary.latest.unwrap();
     assert_eq!(latest.coverage, Some(50.0));
     assert_eq!(latest.qd_score, 1.0);
@@ -1505,8 +1507,24 @@ async fn schema5_database_keeps_every_row_through_the_population_rebuild() {
             dim: 2,
             data: Vec::new(),
         },
+        population: Some(4),
         ..new_run("dns", 3)
     };
+    // Cells and a population, or neither, are refused.
+    for (rows, places) in [(0, None), (4, Some(4)), (0, Some(0))] {
+        let err = store
+            .create_run(&NewRun {
+                archive_centroids: Blob2d {
+                    dim: 2,
+                    data: vec![0.0; rows],
+                },
+                population: places,
+                ..new_run("bad", 3)
+            })
+            .await
+            .unwrap_err();
+        assert!(matches!(err, StoreError::Invalid { .. }), "{err:?}");
+    }
     store.create_run(&population).await.unwrap();
     store
         .commit_generation(
@@ -1521,7 +1539,7 @@ async fn schema5_database_keeps_every_row_through_the_population_rebuild() {
         .await
         .unwrap();
     let back = store.run_summary("dns").await.unwrap();
-    assert_eq!(back.archive_cells, 0);
+    assert_eq!((back.archive_cells, back.population), (0, Some(4)));
     assert_eq!(back.latest.unwrap().coverage, None);
     store.close().await;
 }

@@ -15,6 +15,19 @@ impl Store {
         }
         // No rows: a dominated-novelty population, which has no tessellation.
         let cells = codec::check_blob2d(&run.archive_centroids, "archive centroids")?;
+        if (cells == 0) != run.population.is_some() || run.population == Some(0) {
+            return Err(StoreError::Invalid {
+                what: format!(
+                    "archive centroids have {cells} rows and the population {:?} places: \
+                     a run has cells or a population of at least one place",
+                    run.population
+                ),
+            });
+        }
+        let population = run
+            .population
+            .map(|p| codec::u64_to_i64(p, "population"))
+            .transpose()?;
         let cells = codec::u64_to_i64(cells as u64, "archive cell count")?;
         let archive_dim = codec::u64_to_i64(run.archive_centroids.dim as u64, "archive dim")?;
         let occupancy = match &run.occupancy_centroids {
@@ -43,8 +56,8 @@ impl Store {
             "INSERT INTO runs (run_id, state, config_toml, seed, generations_total, spec_hash, \
              created_at_ms, heartbeat_at_ms, last_generation, evaluations, archive_cells, \
              archive_dim, archive_centroids, occupancy_dim, occupancy_centroids, owner, \
-             projected_dim, projected_centroids) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, NULL, 0, ?, ?, ?, ?, ?, ?, ?, ?)",
+             projected_dim, projected_centroids, population) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, NULL, 0, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&run.run_id)
         .bind(RunState::Running.as_str())
@@ -62,6 +75,7 @@ impl Store {
         .bind(&*self.owner)
         .bind(projected.as_ref().map(|(dim, _)| *dim))
         .bind(projected.map(|(_, bytes)| bytes))
+        .bind(population)
         .execute(&self.pool)
         .await;
         match inserted {
@@ -115,12 +129,14 @@ impl Store {
 
         // IMMEDIATE takes the write lock up front, so the order check cannot race another writer.
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let row =
-            sqlx::query("SELECT last_generation, archive_cells, owner FROM runs WHERE run_id = ?")
-                .bind(run_id)
-                .fetch_optional(&mut *tx)
-                .await?
-                .ok_or_else(|| self.unknown_run(run_id))?;
+        let row = sqlx::query(
+            "SELECT last_generation, COALESCE(population, archive_cells) AS places, owner \
+                 FROM runs WHERE run_id = ?",
+        )
+        .bind(run_id)
+        .fetch_optional(&mut *tx)
+        .await?
+        .ok_or_else(|| self.unknown_run(run_id))?;
         if row.try_get::<Option<String>, _>("owner")?.as_deref() != Some(&*self.owner) {
             return Err(self.claim_lost(run_id));
         }
@@ -129,7 +145,7 @@ impl Store {
             .map(|g| codec::i64_to_u64(g, "last generation"))
             .transpose()
             .map_err(|c| self.corrupt(c))?;
-        let cells: i64 = row.try_get("archive_cells")?;
+        let cells: i64 = row.try_get("places")?;
         let expected = last.map_or(0, |g| g + 1);
         if record.generation != expected {
             return Err(StoreError::OutOfOrder {
