@@ -37,7 +37,7 @@ fn main() -> std::process::ExitCode {
         }
         _ => {}
     }
-    let tests = vec![
+    let mut tests = vec![
         trial(
             "policy_failures_keep_the_run_going_identically",
             reliability::policy_failures_keep_the_run_going_identically,
@@ -79,24 +79,6 @@ fn main() -> std::process::ExitCode {
             "dns_runs_are_worker_independent_and_resume_bit_for_bit",
             dns_runs_are_worker_independent_and_resume_bit_for_bit,
         ),
-        trial("shipped_plan_point_maze_starts_and_resumes", || {
-            studies::shipped_plan_starts_and_resumes("point_maze.toml", 70)
-        }),
-        trial("shipped_plan_walker2d_starts_and_resumes", || {
-            studies::shipped_plan_starts_and_resumes("walker2d.toml", 70)
-        }),
-        trial("shipped_plan_ant_trap_starts_and_resumes", || {
-            studies::shipped_plan_starts_and_resumes("ant_trap.toml", 70)
-        }),
-        trial("shipped_plan_ant_maze_starts_and_resumes", || {
-            studies::shipped_plan_starts_and_resumes("ant_maze.toml", 70)
-        }),
-        trial("shipped_plan_square_maze_starts_and_resumes", || {
-            studies::shipped_plan_starts_and_resumes("square_maze.toml", 1800)
-        }),
-        trial("shipped_plan_dns_starts_and_resumes", || {
-            studies::shipped_plan_starts_and_resumes("dns.toml", 80)
-        }),
         trial(
             "embedded_and_remote_workers_agree",
             embedded_and_remote_workers_agree,
@@ -153,6 +135,24 @@ fn main() -> std::process::ExitCode {
             forced_resume_stops_the_live_coordinator,
         ),
     ];
+    // One smoke test per plan shipped in studies/, with its number of runs.
+    for (file, runs) in [
+        ("point_maze.toml", 70),
+        ("walker2d.toml", 70),
+        ("ant_trap.toml", 70),
+        ("ant_maze.toml", 70),
+        ("square_maze.toml", 1800),
+        ("dns.toml", 80),
+    ] {
+        let name = format!(
+            "shipped_plan_{}_starts_and_resumes",
+            file.trim_end_matches(".toml")
+        );
+        tests.push(Trial::test(name, move || {
+            studies::shipped_plan_starts_and_resumes(file, runs)
+                .map_err(|e| Failed::from(format!("{e:#}")))
+        }));
+    }
     libtest_mimic::run(&Arguments::from_args(), tests).exit_code()
 }
 

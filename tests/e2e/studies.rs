@@ -248,7 +248,7 @@ pub fn bad_plans_store_nothing() -> anyhow::Result<()> {
 /// tessellations (their k-means and, for `occupancy_sinkhorn`, the archive insertion are
 /// what makes the full-size runs slow to start). Every other setting is the plan's.
 const SMOKE_SETS: [&str; 14] = [
-    "generations=2",
+    "generations=3",
     "env.episode_length=60",
     "emitter.batch_size=8",
     "emitter.initial_batch=8",
@@ -265,8 +265,8 @@ const SMOKE_SETS: [&str; 14] = [
 ];
 
 /// A plan shipped in `studies/` (`file`, with `runs` runs) starts its first and last
-/// runs, is interrupted (SIGINT) once one of them has committed a generation, and resumes
-/// to the end.
+/// runs one at a time, is interrupted (SIGINT) once the first has committed a generation,
+/// and resumes to the end.
 pub fn shipped_plan_starts_and_resumes(file: &str, runs_in_plan: usize) -> anyhow::Result<()> {
     let plan = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../studies")
@@ -284,7 +284,7 @@ pub fn shipped_plan_starts_and_resumes(file: &str, runs_in_plan: usize) -> anyho
         "--workers",
         "2",
         "--concurrent",
-        "2",
+        "1",
         "--runs",
         &selection,
     ];
@@ -299,27 +299,31 @@ pub fn shipped_plan_starts_and_resumes(file: &str, runs_in_plan: usize) -> anyho
             break;
         }
         if let Some(code) = coordinator.exited()? {
-            ensure!(code == Some(0), "{file}: {}", coordinator.stderr());
-            break;
+            bail!(
+                "{file}: the study ended ({code:?}) before it was interrupted:\n{}",
+                coordinator.stderr()
+            );
         }
         ensure!(
             start.elapsed() < Duration::from_secs(300),
             "{file}: no generation committed:\n{}",
             coordinator.stderr()
         );
-        std::thread::sleep(Duration::from_millis(50));
+        std::thread::sleep(Duration::from_millis(20));
     }
-    if coordinator.exited()?.is_none() {
-        coordinator.signal("INT")?;
-        let code = coordinator.wait(Duration::from_secs(300))?;
-        ensure!(
-            matches!(code, Some(0) | Some(130)),
-            "{file}: interrupted study exited {code:?}:\n{}",
-            coordinator.stderr()
-        );
-    }
+    coordinator.signal("INT")?;
+    let code = coordinator.wait(Duration::from_secs(300))?;
+    ensure!(
+        code == Some(130),
+        "{file}: interrupted study exited {code:?}:\n{}",
+        coordinator.stderr()
+    );
     let listed = studies(&db, &sb.path(""))?;
     ensure!(listed.len() == 1 && listed[0]["runs"] == 2, "{listed:?}");
+    ensure!(
+        listed[0]["finished"].as_u64().is_some_and(|f| f < 2),
+        "{file}: the study finished before the interrupt: {listed:?}"
+    );
     let id = listed[0]["study_id"].as_str().context("no id")?.to_owned();
     let out = elites(
         &[
@@ -341,7 +345,7 @@ pub fn shipped_plan_starts_and_resumes(file: &str, runs_in_plan: usize) -> anyho
         "{file}: {listed:?}"
     );
     for r in runs(&db, &sb.path(""))? {
-        ensure!(r["generation"] == 1, "{file}: {r}");
+        ensure!(r["generation"] == 2, "{file}: {r}");
     }
     Ok(())
 }
