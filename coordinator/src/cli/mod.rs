@@ -76,6 +76,10 @@ struct ReportArgs {
     /// run in pieces, e.g. with `elites study --runs`, on several machines or databases.
     #[arg(long)]
     merge: bool,
+    /// Leave out the runs that have not finished (by default they are reported at their
+    /// last committed generation).
+    #[arg(long)]
+    finished_only: bool,
 }
 
 #[derive(Debug, Args)]
@@ -304,8 +308,11 @@ fn init_logging(command: &Command) {
         | Command::Report(_) => "warn",
         _ => "info",
     };
+    // sqlx warns of every statement slower than a second with its whole text (a schema
+    // migration of a large database, a big commit): noise, not a problem of the user's.
+    let default = format!("{default},sqlx::query=error");
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&default));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -380,6 +387,7 @@ async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 metric: a.metric,
                 generation: a.generation,
                 merge: a.merge,
+                finished_only: a.finished_only,
             })
             .await
         }

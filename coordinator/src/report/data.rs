@@ -101,6 +101,8 @@ pub struct StudyData {
     /// Planned runs with no committed generation yet (not created, or created and not
     /// past generation 0); they are left out of every table.
     pub not_started: usize,
+    /// Unfinished runs left out on request ([`StudyData::keep_finished`]).
+    pub left_out_unfinished: usize,
 }
 
 impl StudyData {
@@ -115,6 +117,15 @@ impl StudyData {
             }
         }
         axes
+    }
+
+    /// Leaves out the runs that have not finished; returns how many were left out.
+    pub fn keep_finished(&mut self) -> usize {
+        let before = self.runs.len();
+        self.runs.retain(|r| r.finished);
+        let dropped = before - self.runs.len();
+        self.left_out_unfinished += dropped;
+        dropped
     }
 
     /// Runs that have not finished (reported at their last committed generation),

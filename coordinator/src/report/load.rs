@@ -59,6 +59,7 @@ pub async fn load_study(store: &Store, study_id: &str) -> Result<StudyData, Repo
         },
         runs,
         not_started,
+        left_out_unfinished: 0,
     })
 }
 

@@ -122,6 +122,8 @@ pub struct Report {
     pub unfinished: usize,
     /// Planned runs without a committed generation (left out).
     pub not_started: usize,
+    /// Unfinished runs left out on request (`--finished-only`).
+    pub left_out_unfinished: usize,
     /// The distinct seeds.
     pub seeds: Vec<u64>,
     /// The reported generation of each run, smallest and largest.
@@ -167,6 +169,7 @@ pub fn build_report(data: &StudyData, options: &ReportOptions) -> Result<Report,
         runs: data.runs.len(),
         unfinished: data.unfinished(),
         not_started: data.not_started,
+        left_out_unfinished: data.left_out_unfinished,
         seeds: data.seeds(),
         final_range: (
             finals.iter().copied().min().unwrap_or(0),
@@ -238,8 +241,13 @@ impl Report {
             format!("study: {} ({})", self.study.name, self.study.study_id),
             format!(
                 "runs: {} planned, {} reported, {} unfinished (reported at their last \
-                 committed generation), {} without a committed generation (left out)",
-                self.study.planned_runs, self.runs, self.unfinished, self.not_started
+                 committed generation), {} without a committed generation (left out), {} \
+                 unfinished left out (--finished-only)",
+                self.study.planned_runs,
+                self.runs,
+                self.unfinished - self.not_started,
+                self.not_started,
+                self.left_out_unfinished
             ),
             format!("seeds: {} ({seeds})", self.seeds.len()),
             format!("generations: {}", self.generation_note()),

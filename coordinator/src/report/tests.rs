@@ -94,6 +94,7 @@ fn study() -> StudyData {
         },
         runs,
         not_started: 0,
+        left_out_unfinished: 0,
     }
 }
 
@@ -143,6 +144,22 @@ fn merged_reports_equal_the_whole_study_s_report() {
         assert!(message.contains("earlier/generations.csv"), "{message}");
         assert!(message.contains(says), "{says}: {message}");
     }
+}
+
+#[test]
+fn unfinished_runs_can_be_left_out() {
+    let mut data = study();
+    data.runs[1].finished = false;
+    data.runs[5].finished = false;
+    assert_eq!(data.unfinished(), 2);
+    assert_eq!(data.keep_finished(), 2);
+    assert_eq!((data.runs.len(), data.unfinished()), (10, 0));
+    let report = build_report(&data, &ReportOptions::default()).unwrap();
+    assert!(
+        report.summary_lines()[1].contains("2 unfinished left out"),
+        "{:?}",
+        report.summary_lines()
+    );
 }
 
 #[test]
@@ -374,7 +391,7 @@ fn final_and_runtime_tables_summarise_each_descriptor() {
     assert_eq!(rows[3][0], C);
 
     let md = render::markdown(&report);
-    assert!(md.contains("3 unfinished"));
+    assert!(md.contains("1 unfinished (reported"), "{md}");
     assert!(md.contains("2 without a committed generation"));
     // Thesis columns: Table 6.3 and A.3 for PointMaze; A.4's Random BD row.
     assert!(md.contains("thesis 6.3 point_maze"));
@@ -677,7 +694,7 @@ mod store {
         assert_eq!(runtime.len(), 3);
 
         let md = std::fs::read_to_string(out.join("report.md")).unwrap();
-        assert!(md.contains("tiny study") && md.contains("2 unfinished"));
+        assert!(md.contains("tiny study") && md.contains("1 unfinished (reported"));
         assert!(md.contains("(cd_point_maze.svg)"));
         let html = std::fs::read_to_string(out.join("index.html")).unwrap();
         assert_eq!(html.matches("<svg").count(), 8);
