@@ -81,6 +81,27 @@ impl Avx512 {
     }
 }
 
+/// Proof that the CPU has AVX2 and FMA: the only way to get one is a successful run-time
+/// detection, [`Avx2::detect`]. The kernels written with AVX2 intrinsics take one, so
+/// safe code cannot reach them on a CPU without these instructions.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Avx2 {
+    _detected: (),
+}
+
+impl Avx2 {
+    /// A token if the CPU has AVX2 and FMA (never off x86-64).
+    #[inline(always)]
+    pub(crate) fn detect() -> Option<Self> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return Some(Avx2 { _detected: () });
+        }
+        None
+    }
+}
+
 #[cfg(test)]
 thread_local! {
     /// The widest level [`Isa::detect`] reports on this thread (unit tests only).

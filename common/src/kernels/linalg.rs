@@ -18,6 +18,7 @@
 //! - `zmm.rs`: the AVX-512 intrinsics kernels (whole tiles; outputs of at most 8 columns,
 //!   with lanes over rows; whole 16-column blocks, streaming the rows past a block of `b`
 //!   held in registers), reached only with a successful run-time detection;
+//! - `ymm.rs`: the same three kernels with AVX2 intrinsics (8 lanes, 16 registers);
 //! - `column_sums.rs`, `copy.rs`: [`column_sums`], [`copy_rows`] and [`copy_rows_exact`].
 
 mod column_sums;
@@ -25,6 +26,9 @@ mod copy;
 mod product;
 mod tile;
 mod tiling;
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod ymm;
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 mod zmm;

@@ -1,10 +1,13 @@
 //! [`Product`], the description of one small product, its bounds check, and the entry
 //! points [`product`] and [`product_on`], which pick the kernel for the SIMD level.
 
+use super::tile::Intrinsics;
 use super::tiling::rows_of_tiles;
-#[cfg(target_arch = "x86_64")]
-use super::zmm;
 use super::{NR, padded};
+#[cfg(target_arch = "x86_64")]
+use super::{ymm, zmm};
+#[cfg(target_arch = "x86_64")]
+use crate::kernels::dispatch::Avx2;
 use crate::kernels::dispatch::{Isa, multiversion};
 use crate::kernels::gemm::Op;
 
@@ -156,9 +159,11 @@ pub fn product_on(isa: Isa, p: &Product<'_>, c: &mut [f32], ldc: usize) {
 
 multiversion! {
     // Register tiles of `MR` rows x `NB` column blocks of `NR`, at most `BUDGET` blocks
-    // in all: 16 zmm accumulators on AVX-512 (8 x 2 blocks; of 32 registers), 8 ymm on
-    // AVX (4 x 1; of 16) and 8 xmm on SSE2 (2 x 1; of 16), leaving room for the `b` row
-    // and the broadcasts; short products (few rows) trade rows for column blocks.
+    // in all: 16 zmm accumulators on AVX-512 (8 x 2 blocks; of 32 registers), 12 ymm on
+    // AVX2 (6 x 1 or 3 x 2 blocks of two registers; of 16), 8 ymm on AVX (4 x 1) and 8
+    // xmm on SSE2 (2 x 1; of 16), leaving room for the `b` row and the broadcasts; short
+    // products (few rows) trade rows for column blocks. Narrow outputs and whole column
+    // blocks with `a` row-wise go to the intrinsics kernels of their own shape.
     fn product_kernel(p: &Product<'_>, c: &mut [f32], ldc: usize) {
         // One column block: 16 rows per tile (16 accumulators), half the tiles.
         avx512(cpu) => if p.op_a == Op::N && p.n <= zmm::NARROW {
@@ -166,12 +171,33 @@ multiversion! {
         } else if p.op_a == Op::N && p.k >= 1 && p.n.is_multiple_of(NR) {
             zmm::stream(cpu, p, c, ldc)
         } else if p.n <= NR {
-            rows_of_tiles::<16, 16>(Some(cpu), p, c, ldc)
+            rows_of_tiles::<16, 16>(Some(Intrinsics::Zmm(cpu)), p, c, ldc)
         } else {
-            rows_of_tiles::<8, 16>(Some(cpu), p, c, ldc)
+            rows_of_tiles::<8, 16>(Some(Intrinsics::Zmm(cpu)), p, c, ldc)
         },
-        avx2 => rows_of_tiles::<4, 4>(None, p, c, ldc),
+        avx2 => avx2_kernel(p, c, ldc),
         avx => rows_of_tiles::<4, 4>(None, p, c, ldc),
         base => rows_of_tiles::<2, 2>(None, p, c, ldc),
     }
+}
+
+/// The AVX2 variant of `product_kernel` (inlined into it): the AVX2 intrinsics kernels,
+/// reached with the token of a detection (cached by the standard library, so a load
+/// and a branch).
+#[inline(always)]
+fn avx2_kernel(p: &Product<'_>, c: &mut [f32], ldc: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(cpu) = Avx2::detect() {
+        if p.op_a == Op::N && p.n <= ymm::NARROW {
+            ymm::narrow(cpu, p, c, ldc)
+        } else if p.op_a == Op::N && p.k >= 1 && p.n.is_multiple_of(NR) {
+            ymm::stream(cpu, p, c, ldc)
+        } else if p.n <= NR {
+            rows_of_tiles::<6, 6>(Some(Intrinsics::Ymm(cpu)), p, c, ldc)
+        } else {
+            rows_of_tiles::<3, 6>(Some(Intrinsics::Ymm(cpu)), p, c, ldc)
+        }
+        return;
+    }
+    rows_of_tiles::<4, 4>(None, p, c, ldc)
 }

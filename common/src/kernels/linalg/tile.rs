@@ -1,13 +1,24 @@
 //! One register tile of a small product in portable code (fixed-size arrays that LLVM
 //! vectorises at every SIMD level): its initial value, the inner loop over `a` read
 //! row-wise or column-wise, and the stores with the fused ReLU and mask. Whole tiles go
-//! to the AVX-512 kernel instead when the caller holds the detection token.
+//! to the AVX-512 or AVX2 intrinsics kernel instead when the caller holds the detection
+//! token ([`Intrinsics`]).
 
-#[cfg(target_arch = "x86_64")]
-use super::zmm;
 use super::{NR, Product, lanes, relu};
-use crate::kernels::dispatch::Avx512;
+#[cfg(target_arch = "x86_64")]
+use super::{ymm, zmm};
+use crate::kernels::dispatch::{Avx2, Avx512};
 use crate::kernels::gemm::Op;
+
+/// The intrinsics kernel that whole tiles go to, with the detection token it needs.
+#[derive(Debug, Clone, Copy)]
+#[allow(dead_code)] // Off x86-64 no token can be made.
+pub(super) enum Intrinsics {
+    /// `zmm::tile` (AVX-512F and FMA).
+    Zmm(Avx512),
+    /// `ymm::tile` (AVX2 and FMA).
+    Ymm(Avx2),
+}
 
 /// `0, 1, .., 15`, read through [`std::hint::black_box`] by [`k_loop_cols`].
 const LANE_INDEX: [usize; 16] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15];
@@ -20,7 +31,7 @@ type Tile<const MR: usize, const NB: usize> = [[[f32; NR]; NB]; MR];
 /// of `b` over these columns, into row `m`.
 #[inline(always)]
 pub(super) fn tile<const MR: usize, const NB: usize, const S: usize>(
-    avx512: Option<Avx512>,
+    whole: Option<Intrinsics>,
     p: &Product<'_>,
     i0: usize,
     rows: usize,
@@ -29,15 +40,18 @@ pub(super) fn tile<const MR: usize, const NB: usize, const S: usize>(
     ldc: usize,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if let Some(cpu) = avx512
+    if let Some(kernel) = whole
         && rows == MR
         && j0 + NB * NR <= p.n
     {
-        zmm::tile::<MR, NB, S>(cpu, p, i0, j0, c, ldc);
+        match kernel {
+            Intrinsics::Zmm(cpu) => zmm::tile::<MR, NB, S>(cpu, p, i0, j0, c, ldc),
+            Intrinsics::Ymm(cpu) => ymm::tile::<MR, NB, S>(cpu, p, i0, j0, c, ldc),
+        }
         return;
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = avx512;
+    let _ = whole;
     let mut acc: Tile<MR, NB> = match (p.bias, p.init) {
         (Some(bias), _) => [blocks::<NB>(&bias[j0..j0 + NB * NR]); MR],
         (None, Some(init)) => init_part(init, i0, rows, j0, p.n, ldc),

@@ -2,17 +2,16 @@
 //! rows (then of 8, 4, 2 or 1 for the rest), each row of tiles in groups of up to 4
 //! column blocks of [`NR`].
 
-use super::tile::tile;
+use super::tile::{Intrinsics, tile};
 use super::{NR, Product, padded};
-use crate::kernels::dispatch::Avx512;
 use crate::kernels::gemm::Op;
 
 /// All output rows in tiles of `MR` rows, then the leftover rows in tiles of 4, 2, 1;
 /// `BUDGET` is the number of `NR`-wide accumulator rows a tile may hold; with an
-/// [`Avx512`] token, whole tiles run on the AVX-512 intrinsics kernel.
+/// [`Intrinsics`] kernel, whole tiles run on it.
 #[inline(always)]
 pub(super) fn rows_of_tiles<const MR: usize, const BUDGET: usize>(
-    avx512: Option<Avx512>,
+    whole: Option<Intrinsics>,
     p: &Product<'_>,
     c: &mut [f32],
     ldc: usize,
@@ -20,7 +19,7 @@ pub(super) fn rows_of_tiles<const MR: usize, const BUDGET: usize>(
     let m = p.m;
     let mut i0 = 0;
     while i0 + MR <= m {
-        tile_row_sums::<MR, BUDGET>(avx512, p, i0, MR, c, ldc);
+        tile_row_sums::<MR, BUDGET>(whole, p, i0, MR, c, ldc);
         i0 += MR;
     }
     if i0 == m {
@@ -29,36 +28,36 @@ pub(super) fn rows_of_tiles<const MR: usize, const BUDGET: usize>(
     // A transposed `a` padded to at least `i0 + MR` columns: one full tile whose extra
     // rows read padding and are not stored (unless most of it would be padding).
     if p.op_a == Op::T && i0 + MR <= p.lda && (MR <= 8 || 2 * (m - i0) > MR) {
-        tile_row_sums::<MR, BUDGET>(avx512, p, i0, m - i0, c, ldc);
+        tile_row_sums::<MR, BUDGET>(whole, p, i0, m - i0, c, ldc);
         return;
     }
     if MR > 8 {
         while i0 + 8 <= m {
-            tile_row_sums::<8, BUDGET>(avx512, p, i0, 8, c, ldc);
+            tile_row_sums::<8, BUDGET>(whole, p, i0, 8, c, ldc);
             i0 += 8;
         }
         if i0 == m {
             return;
         }
         if p.op_a == Op::T && i0 + 8 <= p.lda {
-            tile_row_sums::<8, BUDGET>(avx512, p, i0, m - i0, c, ldc);
+            tile_row_sums::<8, BUDGET>(whole, p, i0, m - i0, c, ldc);
             return;
         }
     }
     if MR > 4 {
         while i0 + 4 <= m {
-            tile_row_sums::<4, BUDGET>(avx512, p, i0, 4, c, ldc);
+            tile_row_sums::<4, BUDGET>(whole, p, i0, 4, c, ldc);
             i0 += 4;
         }
     }
     if MR > 2 {
         while i0 + 2 <= m {
-            tile_row_sums::<2, BUDGET>(avx512, p, i0, 2, c, ldc);
+            tile_row_sums::<2, BUDGET>(whole, p, i0, 2, c, ldc);
             i0 += 2;
         }
     }
     while i0 < m {
-        tile_row_sums::<1, BUDGET>(avx512, p, i0, 1, c, ldc);
+        tile_row_sums::<1, BUDGET>(whole, p, i0, 1, c, ldc);
         i0 += 1;
     }
 }
@@ -67,7 +66,7 @@ pub(super) fn rows_of_tiles<const MR: usize, const BUDGET: usize>(
 /// of tiles.
 #[inline(always)]
 fn tile_row_sums<const MR: usize, const BUDGET: usize>(
-    avx512: Option<Avx512>,
+    whole: Option<Intrinsics>,
     p: &Product<'_>,
     i0: usize,
     rows: usize,
@@ -75,9 +74,9 @@ fn tile_row_sums<const MR: usize, const BUDGET: usize>(
     ldc: usize,
 ) {
     if p.sums && i0 == 0 {
-        tile_row::<MR, BUDGET, 1>(avx512, p, i0, rows, c, ldc);
+        tile_row::<MR, BUDGET, 1>(whole, p, i0, rows, c, ldc);
     } else {
-        tile_row::<MR, BUDGET, 0>(avx512, p, i0, rows, c, ldc);
+        tile_row::<MR, BUDGET, 0>(whole, p, i0, rows, c, ldc);
     }
 }
 
@@ -86,7 +85,7 @@ fn tile_row_sums<const MR: usize, const BUDGET: usize>(
 /// of `b` into row `m`.
 #[inline(always)]
 fn tile_row<const MR: usize, const BUDGET: usize, const S: usize>(
-    avx512: Option<Avx512>,
+    whole: Option<Intrinsics>,
     p: &Product<'_>,
     i0: usize,
     rows: usize,
@@ -97,18 +96,18 @@ fn tile_row<const MR: usize, const BUDGET: usize, const S: usize>(
     let mut j = 0;
     if BUDGET / MR >= 4 {
         while j + 4 <= blocks {
-            tile::<MR, 4, S>(avx512, p, i0, rows, j * NR, c, ldc);
+            tile::<MR, 4, S>(whole, p, i0, rows, j * NR, c, ldc);
             j += 4;
         }
     }
     if BUDGET / MR >= 2 {
         while j + 2 <= blocks {
-            tile::<MR, 2, S>(avx512, p, i0, rows, j * NR, c, ldc);
+            tile::<MR, 2, S>(whole, p, i0, rows, j * NR, c, ldc);
             j += 2;
         }
     }
     while j < blocks {
-        tile::<MR, 1, S>(avx512, p, i0, rows, j * NR, c, ldc);
+        tile::<MR, 1, S>(whole, p, i0, rows, j * NR, c, ldc);
         j += 1;
     }
 }
