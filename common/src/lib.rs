@@ -6,8 +6,8 @@
 //! Modules are grouped by role: [`kernels`] (SIMD dispatch, products, element-wise
 //! functions; the crate's intrinsics), [`distance`] (OT, Sinkhorn, DTW, signatures),
 //! [`qd`] (CVT, archive, metrics, emitters, descriptors), [`rl`] (policy, networks, TD3,
-//! replay), [`env`](mod@env) (environments), [`analysis`] (MDS and the separation test
-//! of policy populations); evaluation (rollouts, traces, result checks) and the shared
+//! replay), [`env`](mod@env) (environments), [`analysis`] (behavioural distances of
+//! populations, MDS, separation, farthest point sampling, robustness); evaluation (rollouts, traces, result checks) and the shared
 //! vocabulary (ids, leases, seeds) stay at the root. Every older module is also
 //! re-exported at the root under its old flat path (e.g. `elites_common::archive`).
 

@@ -30,6 +30,9 @@ pub enum Stream {
     ProjectedCvt = 8,
     /// Tie breaks of a dominated-novelty population's competition.
     Survival = 9,
+    /// Draws of the population analyses (`elites analyze`): farthest-point-sampling
+    /// starts, random subsets.
+    Analysis = 10,
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mixer with good avalanche.

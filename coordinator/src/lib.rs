@@ -1,5 +1,6 @@
 //! The elites coordinator: run engine, lease handling, SQLite storage, gRPC services and CLI.
 
+pub mod analyze;
 pub mod blocking;
 pub mod cli;
 pub mod config;

@@ -95,4 +95,59 @@ pub enum AnalysisError {
         /// What the option must satisfy.
         reason: &'static str,
     },
+    /// A required input is empty.
+    #[error("the {what} is empty")]
+    Empty {
+        /// What is empty.
+        what: &'static str,
+    },
+    /// An index is past the end.
+    #[error("{what} {index} is out of range: there are {len}")]
+    IndexOutOfRange {
+        /// What the index is.
+        what: &'static str,
+        /// The index.
+        index: usize,
+        /// How many there are.
+        len: usize,
+    },
+    /// A row of a point set has another length than the first.
+    #[error("row {row} has {len} values, row 0 has {expected}")]
+    RaggedRows {
+        /// The row.
+        row: usize,
+        /// Its length.
+        len: usize,
+        /// The first row's length.
+        expected: usize,
+    },
+    /// A value of an input is NaN or infinite.
+    #[error("{what} at row {row}, column {col} is not finite: {value}")]
+    NonFinite {
+        /// What the value is.
+        what: &'static str,
+        /// Its row.
+        row: usize,
+        /// Its column.
+        col: usize,
+        /// The value.
+        value: f64,
+    },
+    /// A request does not fit what the analysis needs.
+    #[error("{name}: {problem}")]
+    Parameter {
+        /// The setting or input.
+        name: &'static str,
+        /// What is wrong with it.
+        problem: String,
+    },
+    /// Episodes that cannot be aggregated or compared.
+    #[error("{0}")]
+    Episode(String),
+    /// A distance kernel refused its inputs.
+    #[error("{0}")]
+    Distance(String),
+    /// A policy could not be evaluated.
+    #[error("{0}")]
+    Evaluation(String),
 }

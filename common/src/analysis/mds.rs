@@ -27,20 +27,19 @@
 //! [`MdsInit::Classical`] starts a single run from [`classical_mds`] instead.
 
 mod classical;
-mod matrix;
 mod stress;
 
 use nalgebra::DMatrix;
 use rand::Rng;
 use rayon::prelude::*;
 
+pub use super::matrix::SYMMETRY_TOLERANCE;
 pub use classical::classical_mds;
-pub use matrix::SYMMETRY_TOLERANCE;
 pub use stress::{Stress, StressBand, stress};
 
+use super::matrix::DistanceMatrix;
 use crate::analysis::AnalysisError;
 use crate::seed;
-use matrix::Dissimilarities;
 use stress::{distance, raw_stress};
 
 /// A zero embedding distance is replaced by this in the Guttman transform
@@ -139,8 +138,8 @@ impl Mds {
 /// One point is embedded at the origin with zero stress.
 pub fn mds(d: &DMatrix<f64>, options: &MdsOptions) -> Result<Mds, AnalysisError> {
     check_options(options)?;
-    let d = Dissimilarities::new(d)?;
-    let (n, k) = (d.n, options.n_components);
+    let d = DistanceMatrix::from_dmatrix(d)?;
+    let (n, k) = (d.len(), options.n_components);
     if n == 1 {
         return Ok(finish(&d, vec![0.0; k], k, 0, 0));
     }
@@ -218,8 +217,8 @@ fn random_start(seed: u64, r: usize, len: usize) -> Vec<f64> {
 }
 
 /// SMACOF from the row-major `n × k` configuration `x` (module doc, steps 2 and 3).
-fn smacof_single(d: &Dissimilarities, mut x: Vec<f64>, k: usize, options: &MdsOptions) -> Run {
-    let n = d.n;
+fn smacof_single(d: &DistanceMatrix, mut x: Vec<f64>, k: usize, options: &MdsOptions) -> Run {
+    let n = d.len();
     let inv_n = 1.0 / n as f64;
     let mut dist = vec![0.0; n * n];
     let mut next = vec![0.0; n * k];
@@ -283,10 +282,10 @@ fn distances(x: &[f64], n: usize, k: usize, dist: &mut [f64]) {
 }
 
 /// The result for the final configuration `x`, its stress recomputed.
-fn finish(d: &Dissimilarities, x: Vec<f64>, k: usize, iterations: usize, best_init: usize) -> Mds {
+fn finish(d: &DistanceMatrix, x: Vec<f64>, k: usize, iterations: usize, best_init: usize) -> Mds {
     let s = Stress::from_raw(raw_stress(d, &x, k), d);
     Mds {
-        embedding: DMatrix::from_row_slice(d.n, k, &x),
+        embedding: DMatrix::from_row_slice(d.len(), k, &x),
         stress: s.raw,
         normalized_stress: s.normalized,
         stress1: s.stress1,

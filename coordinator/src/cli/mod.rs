@@ -2,6 +2,7 @@
 //! report. Clap definitions and printing only; the work is the library's (a
 //! [`crate::session::Session`] for run, serve and resume).
 
+mod analyze;
 mod query;
 mod report;
 mod rollout;
@@ -51,6 +52,9 @@ enum Command {
     /// Writes a study's report into a directory: CSV tables, Mann–Whitney U tests,
     /// critical-difference diagrams and curves (SVG), report.md and index.html.
     Report(ReportArgs),
+    /// Analyses a population of policies: behavioural distances, MDS, farthest point
+    /// sampling, robustness, the separation test, and statistics of any table.
+    Analyze(analyze::AnalyzeArgs),
 }
 
 #[derive(Debug, Args)]
@@ -305,7 +309,8 @@ fn init_logging(command: &Command) {
         | Command::Rollout(_)
         | Command::Study(_)
         | Command::Studies(_)
-        | Command::Report(_) => "warn",
+        | Command::Report(_)
+        | Command::Analyze(_) => "warn",
         _ => "info",
     };
     // sqlx warns of every statement slower than a second with its whole text (a schema
@@ -391,6 +396,7 @@ async fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             })
             .await
         }
+        Command::Analyze(a) => analyze::analyze(a).await,
     }
 }
 

@@ -21,7 +21,7 @@ fn plot_error(what: &str, e: impl std::fmt::Display) -> ReportError {
 }
 
 /// A range padded so that it is never empty.
-fn padded(lo: f64, hi: f64) -> (f64, f64) {
+pub(crate) fn padded(lo: f64, hi: f64) -> (f64, f64) {
     if !(lo.is_finite() && hi.is_finite()) {
         return (0.0, 1.0);
     }
@@ -33,7 +33,7 @@ fn padded(lo: f64, hi: f64) -> (f64, f64) {
 }
 
 /// The colour of series `i`.
-fn colour(i: usize) -> PaletteColor<Palette99> {
+pub(crate) fn colour(i: usize) -> PaletteColor<Palette99> {
     Palette99::pick(i)
 }
 

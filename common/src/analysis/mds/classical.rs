@@ -2,8 +2,8 @@
 
 use nalgebra::{DMatrix, SymmetricEigen};
 
-use super::matrix::Dissimilarities;
 use crate::analysis::AnalysisError;
+use crate::analysis::matrix::DistanceMatrix;
 
 /// Classical MDS of `d` in `n_components` dimensions (`n × n_components`, one row per
 /// point).
@@ -16,16 +16,16 @@ use crate::analysis::AnalysisError;
 /// magnitude) is positive. A Euclidean `d` of points in `n_components` dimensions is
 /// reproduced exactly, up to rounding and a rigid motion.
 pub fn classical_mds(d: &DMatrix<f64>, n_components: usize) -> Result<DMatrix<f64>, AnalysisError> {
-    let d = Dissimilarities::new(d)?;
+    let d = DistanceMatrix::from_dmatrix(d)?;
     classical(&d, n_components)
 }
 
 /// [`classical_mds`] of a checked matrix.
 pub(super) fn classical(
-    d: &Dissimilarities,
+    d: &DistanceMatrix,
     n_components: usize,
 ) -> Result<DMatrix<f64>, AnalysisError> {
-    let n = d.n;
+    let n = d.len();
     if n_components == 0 || n_components > n {
         return Err(AnalysisError::BadParameter {
             name: "n_components",

@@ -4,8 +4,8 @@ use std::fmt;
 
 use nalgebra::DMatrix;
 
-use super::matrix::Dissimilarities;
 use crate::analysis::AnalysisError;
+use crate::analysis::matrix::DistanceMatrix;
 
 /// How well an embedding reproduces a dissimilarity matrix.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,7 +21,7 @@ pub struct Stress {
 
 impl Stress {
     /// The normalised stress and Stress-1 of raw stress `raw` against `d`.
-    pub(super) fn from_raw(raw: f64, d: &Dissimilarities) -> Self {
+    pub(super) fn from_raw(raw: f64, d: &DistanceMatrix) -> Self {
         let denominator = d.sum_squares();
         let normalized = if denominator > 0.0 {
             raw / denominator
@@ -38,16 +38,16 @@ impl Stress {
 
 /// The stress of `embedding` (one row per point) against the dissimilarities `d`.
 pub fn stress(d: &DMatrix<f64>, embedding: &DMatrix<f64>) -> Result<Stress, AnalysisError> {
-    let d = Dissimilarities::new(d)?;
-    if embedding.nrows() != d.n {
+    let d = DistanceMatrix::from_dmatrix(d)?;
+    if embedding.nrows() != d.len() {
         return Err(AnalysisError::EmbeddingShape {
             rows: embedding.nrows(),
-            points: d.n,
+            points: d.len(),
         });
     }
     let k = embedding.ncols();
-    let mut x = vec![0.0; d.n * k];
-    for i in 0..d.n {
+    let mut x = vec![0.0; d.len() * k];
+    for i in 0..d.len() {
         for c in 0..k {
             let value = embedding[(i, c)];
             if !value.is_finite() {
@@ -64,10 +64,10 @@ pub fn stress(d: &DMatrix<f64>, embedding: &DMatrix<f64>) -> Result<Stress, Anal
 }
 
 /// `Σ_{i<j} (‖x_i − x_j‖ − d_ij)²` of the row-major `n × k` configuration `x`.
-pub(super) fn raw_stress(d: &Dissimilarities, x: &[f64], k: usize) -> f64 {
+pub(super) fn raw_stress(d: &DistanceMatrix, x: &[f64], k: usize) -> f64 {
     let mut s = 0.0;
-    for i in 0..d.n {
-        for j in i + 1..d.n {
+    for i in 0..d.len() {
+        for j in i + 1..d.len() {
             let r = distance(x, k, i, j) - d.get(i, j);
             s += r * r;
         }

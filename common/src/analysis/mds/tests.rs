@@ -179,7 +179,7 @@ fn four_starts_are_usually_and_thirty_two_always_as_good() {
 fn one_run_follows_the_scikit_learn_loop() {
     let case = &fixture().cases[2];
     assert_eq!(case.kind, "random_sym");
-    let d = Dissimilarities::new(&matrix(&case.d)).unwrap();
+    let d = DistanceMatrix::from_dmatrix(&matrix(&case.d)).unwrap();
     let start = random_start(0, 0, case.n * 2);
     assert_eq!(start[0], 0.4596698574348945);
     let run = smacof_single(&d, start, 2, &MdsOptions::default());
@@ -227,7 +227,7 @@ fn the_best_run_has_the_lowest_stress() {
     let best = mds(&d, &options).unwrap();
     for r in 0..options.n_init {
         let x = random_start(options.seed, r, case.n * 2);
-        let checked = Dissimilarities::new(&d).unwrap();
+        let checked = DistanceMatrix::from_dmatrix(&d).unwrap();
         let run = smacof_single(&checked, x, 2, &options);
         assert!(best.stress <= run.stress, "run {r}");
         if r == best.best_init {
