@@ -3,6 +3,7 @@
 //!
 //! Run with `cargo test -p elites-tests` (part of `cargo test --workspace`).
 
+mod analysis;
 mod harness;
 mod prober;
 mod reliability;
@@ -75,6 +76,10 @@ fn main() -> std::process::ExitCode {
             studies::study_runs_match_their_solo_runs_after_a_kill_and_resume,
         ),
         trial("bad_plans_store_nothing", studies::bad_plans_store_nothing),
+        trial(
+            "every_analysis_of_a_cart_pole_population_with_one_and_two_threads",
+            analysis::every_analysis_of_a_cart_pole_population_with_one_and_two_threads,
+        ),
         trial(
             "dns_runs_are_worker_independent_and_resume_bit_for_bit",
             dns_runs_are_worker_independent_and_resume_bit_for_bit,

@@ -275,3 +275,126 @@ pub(super) fn npy_numbers(npy: npyz::NpyFile<&[u8]>) -> anyhow::Result<Vec<f64>>
         (c, s) => bail!("has element type {c:?} of {s} bytes; expected float32/64 or int32/64"),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use npyz::WriterBuilder;
+    use std::io::Write;
+
+    fn npy(shape: &[u64], data: &[f64]) -> Vec<u8> {
+        let mut bytes = Vec::new();
+        let mut w = npyz::WriteOptions::<f64>::new()
+            .default_dtype()
+            .shape(shape)
+            .writer(&mut bytes)
+            .begin_nd()
+            .unwrap();
+        w.extend(data.iter().copied()).unwrap();
+        w.finish().unwrap();
+        bytes
+    }
+
+    fn npz(path: &Path, arrays: &[(&str, Vec<u8>)], method: zip::CompressionMethod) {
+        let mut z = zip::ZipWriter::new(std::fs::File::create(path).unwrap());
+        let options = zip::write::SimpleFileOptions::default().compression_method(method);
+        for (name, bytes) in arrays {
+            z.start_file(format!("{name}.npy"), options).unwrap();
+            z.write_all(bytes).unwrap();
+        }
+        z.finish().unwrap();
+    }
+
+    #[test]
+    fn npz_recordings_of_one_or_several_padded_episodes_read_back() {
+        let dir = tempfile::tempdir().unwrap();
+        // One episode: 3 steps, states of 2 values, actions of 1.
+        let one = dir.path().join("one.npz");
+        let obs: Vec<f64> = (0..8).map(f64::from).collect();
+        npz(
+            &one,
+            &[
+                ("observations", npy(&[4, 2], &obs)),
+                ("actions", npy(&[3, 1], &[0.5, -0.5, 1.0])),
+            ],
+            zip::CompressionMethod::Stored,
+        );
+        let f = read(&one).unwrap();
+        assert_eq!(f.episodes.len(), 1);
+        let e = &f.episodes[0];
+        assert_eq!((e.len(), e.obs_dim, e.action_dim), (3, 2, 1));
+        assert_eq!(e.observations, vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
+        assert_eq!(e.final_observation, vec![6.0, 7.0]);
+        // Two padded episodes of 3 and 2 steps, deflated as savez_compressed writes them.
+        let two = dir.path().join("two.npz");
+        let obs: Vec<f64> = (0..16).map(f64::from).collect();
+        let act: Vec<f64> = (0..6).map(f64::from).collect();
+        npz(
+            &two,
+            &[
+                ("observations", npy(&[2, 4, 2], &obs)),
+                ("actions", npy(&[2, 3, 1], &act)),
+                ("lengths", npy(&[2], &[3.0, 2.0])),
+            ],
+            zip::CompressionMethod::Deflated,
+        );
+        let f = read(&two).unwrap();
+        assert_eq!(f.episodes.len(), 2);
+        assert_eq!(f.episodes[1].len(), 2);
+        assert_eq!(f.episodes[1].observations, vec![8.0, 9.0, 10.0, 11.0]);
+        assert_eq!(f.episodes[1].final_observation, vec![12.0, 13.0]);
+        assert_eq!(f.episodes[1].actions, vec![3.0, 4.0]);
+        // Bad lengths and a missing array are explained.
+        let bad = dir.path().join("bad.npz");
+        npz(
+            &bad,
+            &[
+                ("observations", npy(&[2, 4, 2], &obs)),
+                ("actions", npy(&[2, 3, 1], &act)),
+                ("lengths", npy(&[2], &[3.0, 7.0])),
+            ],
+            zip::CompressionMethod::Stored,
+        );
+        let e = format!("{:#}", read(&bad).unwrap_err());
+        assert!(e.contains("lengths"), "{e}");
+        let missing = dir.path().join("missing.npz");
+        npz(
+            &missing,
+            &[("observations", npy(&[4, 2], &obs[..8]))],
+            zip::CompressionMethod::Stored,
+        );
+        let e = format!("{:#}", read(&missing).unwrap_err());
+        assert!(e.contains("`actions`"), "{e}");
+    }
+
+    #[test]
+    fn json_recordings_take_every_documented_shape() {
+        let dir = tempfile::tempdir().unwrap();
+        let episode = r#"{"observations": [[0, 1], [2, 3], [4, 5]], "actions": [[1], [-1]], "rewards": [1, 1]}"#;
+        for (name, text, count, label) in [
+            ("one.json", episode.to_owned(), 1, None),
+            ("many.json", format!("[{episode}, {episode}]"), 2, None),
+            (
+                "labelled.json",
+                format!(r#"{{"label": "PPO 0", "episodes": [{episode}]}}"#),
+                1,
+                Some("PPO 0"),
+            ),
+        ] {
+            let path = dir.path().join(name);
+            std::fs::write(&path, text).unwrap();
+            let f = read(&path).unwrap();
+            assert_eq!(f.episodes.len(), count, "{name}");
+            assert_eq!(f.label.as_deref(), label);
+            assert_eq!(f.episodes[0].final_observation, vec![4.0, 5.0]);
+        }
+        let ragged = dir.path().join("ragged.json");
+        std::fs::write(
+            &ragged,
+            r#"{"observations": [[0, 1], [2]], "actions": [[1]]}"#,
+        )
+        .unwrap();
+        let e = format!("{:#}", read(&ragged).unwrap_err());
+        assert!(e.contains("row 1"), "{e}");
+    }
+}
