@@ -59,6 +59,11 @@ pub enum MdsInit {
     Random,
     /// One run from the classical (Torgerson) solution; `n_init` and `seed` are unused.
     Classical,
+    /// The `n_init` random runs and one more (index `n_init`) from the classical solution;
+    /// the lowest stress of all is kept. Never worse than either alone, and less often
+    /// caught in a poor local minimum than four random starts (what `elites analyze`
+    /// uses).
+    RandomAndClassical,
 }
 
 /// Options of [`mds`]; the defaults are scikit-learn 1.9's `MDS` with `init='random'`.
@@ -143,34 +148,43 @@ pub fn mds(d: &DMatrix<f64>, options: &MdsOptions) -> Result<Mds, AnalysisError>
     if n == 1 {
         return Ok(finish(&d, vec![0.0; k], k, 0, 0));
     }
-    let best = match options.init {
-        MdsInit::Classical => {
-            let init = classical::classical(&d, k.min(n))?;
-            let mut x = vec![0.0; n * k];
-            for i in 0..n {
-                for c in 0..init.ncols() {
-                    x[i * k + c] = init[(i, c)];
-                }
+    let classical_start = || -> Result<Vec<f64>, AnalysisError> {
+        let init = classical::classical(&d, k.min(n))?;
+        let mut x = vec![0.0; n * k];
+        for i in 0..n {
+            for c in 0..init.ncols() {
+                x[i * k + c] = init[(i, c)];
             }
-            smacof_single(&d, x, k, options)
         }
-        MdsInit::Random => {
-            let runs: Vec<Run> = (0..options.n_init)
-                .into_par_iter()
-                .map(|r| Run {
+        Ok(x)
+    };
+    let random_runs = |classical: Option<Vec<f64>>| -> Result<Run, AnalysisError> {
+        let runs: Vec<Run> = (0..options.n_init + usize::from(classical.is_some()))
+            .into_par_iter()
+            .map(|r| {
+                let start = match &classical {
+                    Some(x) if r == options.n_init => x.clone(),
+                    _ => random_start(options.seed, r, n * k),
+                };
+                Run {
                     init: r,
-                    ..smacof_single(&d, random_start(options.seed, r, n * k), k, options)
-                })
-                .collect();
-            // In run order, so ties keep the lowest index.
-            runs.into_iter()
-                .reduce(|best, run| if run.stress < best.stress { run } else { best })
-                .ok_or(AnalysisError::BadParameter {
-                    name: "n_init",
-                    value: options.n_init.to_string(),
-                    reason: "must be at least 1",
-                })?
-        }
+                    ..smacof_single(&d, start, k, options)
+                }
+            })
+            .collect();
+        // In run order, so ties keep the lowest index.
+        runs.into_iter()
+            .reduce(|best, run| if run.stress < best.stress { run } else { best })
+            .ok_or(AnalysisError::BadParameter {
+                name: "n_init",
+                value: options.n_init.to_string(),
+                reason: "must be at least 1",
+            })
+    };
+    let best = match options.init {
+        MdsInit::Classical => smacof_single(&d, classical_start()?, k, options),
+        MdsInit::Random => random_runs(None)?,
+        MdsInit::RandomAndClassical => random_runs(Some(classical_start()?))?,
     };
     Ok(finish(&d, best.x, k, best.iterations, best.init))
 }

@@ -5,7 +5,7 @@ use super::io::{output_dir, read_rows, write_csv_rows, write_json, write_text};
 use super::plots;
 use anyhow::{Context, bail};
 use elites_common::analysis::matrix::DistanceMatrix;
-use elites_common::analysis::mds::{Mds, MdsOptions, mds};
+use elites_common::analysis::mds::{Mds, MdsInit, MdsOptions, mds};
 use nalgebra::DMatrix;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -36,6 +36,7 @@ struct StressFile {
     max_iter: usize,
     eps: f64,
     seed: u64,
+    init: &'static str,
     best_init: usize,
     iterations: usize,
 }
@@ -86,6 +87,11 @@ pub async fn run(request: MdsRequest) -> anyhow::Result<String> {
         max_iter: o.max_iter,
         eps: o.eps,
         seed: o.seed,
+        init: match o.init {
+            MdsInit::Random => "random",
+            MdsInit::Classical => "classical",
+            MdsInit::RandomAndClassical => "both",
+        },
         best_init: result.best_init,
         iterations: result.iterations,
     };

@@ -4,6 +4,7 @@
 
 use crate::report::svg::{colour, padded};
 use anyhow::anyhow;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 const WIDTH: u32 = 900;
@@ -22,6 +23,48 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     padded(lo, hi)
 }
 
+/// The chart type of the scatter, line and distribution plots.
+type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A titled chart over `x × y` with a labelled mesh.
+fn cartesian<'a, 'b>(
+    root: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    title: &str,
+    (x, y): ((f64, f64), (f64, f64)),
+    (x_desc, y_desc): (&str, &str),
+) -> anyhow::Result<Chart<'a, 'b>> {
+    let err = failed(title);
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)
+        .map_err(|e| err(&e))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .draw()
+        .map_err(|e| err(&e))?;
+    Ok(chart)
+}
+
+/// Draws the legend of `chart`'s labelled series at `position`.
+fn legend<'a, 'b: 'a>(
+    chart: &mut Chart<'a, 'b>,
+    position: SeriesLabelPosition,
+    title: &str,
+) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| failed(title)(&e))
+}
+
 /// A scatter plot of `points`, point `i` coloured by `labels[groups[i]]`, with a legend.
 pub fn scatter(
     title: &str,
@@ -37,19 +80,7 @@ pub fn scatter(
         root.fill(&WHITE).map_err(|e| err(&e))?;
         let (x_lo, x_hi) = range(points.iter().map(|p| p[0]));
         let (y_lo, y_hi) = range(points.iter().map(|p| p[1]));
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
-            .build_cartesian_2d(x_lo..x_hi, y_lo..y_hi)
-            .map_err(|e| err(&e))?;
-        chart
-            .configure_mesh()
-            .x_desc(axes.0)
-            .y_desc(axes.1)
-            .draw()
-            .map_err(|e| err(&e))?;
+        let mut chart = cartesian(&root, title, ((x_lo, x_hi), (y_lo, y_hi)), axes)?;
         for (g, label) in labels.iter().enumerate() {
             let c = colour(g);
             let mine = points
@@ -64,13 +95,7 @@ pub fn scatter(
                 .legend(move |(x, y)| Circle::new((x + 10, y), 5, c.filled()));
         }
         if !labels.is_empty() {
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .draw()
-                .map_err(|e| err(&e))?;
+            legend(&mut chart, SeriesLabelPosition::UpperRight, title)?;
         }
         root.present().map_err(|e| err(&e))?;
     }
@@ -215,19 +240,7 @@ pub fn lines(
         root.fill(&WHITE).map_err(|e| err(&e))?;
         let (x_lo, x_hi) = range(x.iter().copied());
         let (y_lo, y_hi) = range(series.iter().flat_map(|(_, ys)| ys.iter().copied()));
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
-            .build_cartesian_2d(x_lo..x_hi, y_lo..y_hi)
-            .map_err(|e| err(&e))?;
-        chart
-            .configure_mesh()
-            .x_desc(axes.0)
-            .y_desc(axes.1)
-            .draw()
-            .map_err(|e| err(&e))?;
+        let mut chart = cartesian(&root, title, ((x_lo, x_hi), (y_lo, y_hi)), axes)?;
         for (i, (label, ys)) in series.iter().enumerate() {
             let c = colour(i);
             let points: Vec<(f64, f64)> = x
@@ -244,13 +257,7 @@ pub fn lines(
                     PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
                 });
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| err(&e))?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight, title)?;
         root.present().map_err(|e| err(&e))?;
     }
     Ok(out)
@@ -278,19 +285,7 @@ pub fn distribution_with_marks(
     {
         let root = SVGBackend::with_string(&mut out, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(&e))?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(70)
-            .build_cartesian_2d(lo..hi, 0.0..top)
-            .map_err(|e| err(&e))?;
-        chart
-            .configure_mesh()
-            .x_desc(x_desc)
-            .y_desc("count")
-            .draw()
-            .map_err(|e| err(&e))?;
+        let mut chart = cartesian(&root, title, ((lo, hi), (0.0, top)), (x_desc, "count"))?;
         let base = RGBColor(70, 110, 200);
         chart
             .draw_series(counts.iter().enumerate().map(|(b, &c)| {
@@ -315,13 +310,7 @@ pub fn distribution_with_marks(
                     PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
                 });
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| err(&e))?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft, title)?;
         root.present().map_err(|e| err(&e))?;
     }
     Ok(out)

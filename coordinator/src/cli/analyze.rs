@@ -11,7 +11,7 @@ use crate::analyze::separation::{self, SeparationRequest};
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand};
 use elites_common::analysis::behaviour::BehaviourMetric;
-use elites_common::analysis::mds::MdsOptions;
+use elites_common::analysis::mds::{MdsInit, MdsOptions};
 use elites_common::analysis::robustness::RobustnessOptions;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -194,9 +194,21 @@ struct MdsArgs {
     /// Seed of the random starts.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Starts: `random` (the --n-init random ones, as scikit-learn), `classical` (one run
+    /// from classical MDS) or `both` (the random ones and the classical one).
+    #[arg(long, default_value = "both", value_parser = ["random", "classical", "both"])]
+    init: String,
     /// Output directory (created if missing).
     #[arg(long)]
     out: PathBuf,
+}
+
+fn mds_init(name: &str) -> MdsInit {
+    match name {
+        "random" => MdsInit::Random,
+        "classical" => MdsInit::Classical,
+        _ => MdsInit::RandomAndClassical,
+    }
 }
 
 #[derive(Debug, Args)]
@@ -285,6 +297,7 @@ pub(super) async fn analyze(a: AnalyzeArgs) -> anyhow::Result<ExitCode> {
                     max_iter: m.max_iter,
                     eps: m.eps,
                     seed: m.seed,
+                    init: mds_init(&m.init),
                     ..MdsOptions::default()
                 },
                 out: m.out,
@@ -342,6 +355,7 @@ pub(super) async fn analyze(a: AnalyzeArgs) -> anyhow::Result<ExitCode> {
                 mds: MdsOptions {
                     n_init: s.n_init,
                     seed: s.seed,
+                    init: MdsInit::RandomAndClassical,
                     ..MdsOptions::default()
                 },
                 out: s.out,

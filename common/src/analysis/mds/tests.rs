@@ -173,6 +173,41 @@ fn four_starts_are_usually_and_thirty_two_always_as_good() {
     }
 }
 
+/// With the classical start beside the four random ones, every seed lands within the
+/// tolerance of scikit-learn's four starts (what `elites analyze mds` runs).
+#[test]
+fn four_random_starts_and_the_classical_one_are_as_good_for_every_seed() {
+    for case in fixture().cases {
+        let d = matrix(&case.d);
+        let bound = case.n_init_4.normalised_stress + 1e-3;
+        let worse: Vec<u64> = (0..60)
+            .filter(|&seed| {
+                let options = MdsOptions {
+                    seed,
+                    init: MdsInit::RandomAndClassical,
+                    ..MdsOptions::default()
+                };
+                let m = mds(&d, &options).unwrap();
+                let random = mds(
+                    &d,
+                    &MdsOptions {
+                        init: MdsInit::Random,
+                        ..options
+                    },
+                )
+                .unwrap();
+                assert!(m.normalized_stress <= random.normalized_stress);
+                m.normalized_stress > bound
+            })
+            .collect();
+        assert!(
+            worse.is_empty(),
+            "{}: seeds {worse:?} above {bound}",
+            case.kind
+        );
+    }
+}
+
 /// One run from a fixed start gives what a line-by-line pure-Python transcription of
 /// scikit-learn 1.9's `_smacof_single` (metric, `eps=1e-6`) gives from the same start.
 #[test]
