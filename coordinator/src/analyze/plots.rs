@@ -148,7 +148,7 @@ pub fn heat_map(
     {
         let root = SVGBackend::with_string(&mut out, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(&e))?;
-        let (plot, bar) = root.split_horizontally(WIDTH - 130);
+        let (plot, bar) = root.split_horizontally(WIDTH - 140);
         let tick = |ticks: &[f64], k: usize| ticks.get(k).copied().unwrap_or(k as f64);
         let mut chart = ChartBuilder::on(&plot)
             .caption(title, ("sans-serif", 22))
@@ -203,13 +203,25 @@ pub fn heat_map(
             .margin_top(50)
             .margin_bottom(57)
             .margin_right(12)
-            .y_label_area_size(70)
+            .y_label_area_size(80)
             .build_cartesian_2d(0.0..1.0, lo..lo + span)
             .map_err(|e| err(&e))?;
         scale
             .configure_mesh()
             .disable_mesh()
             .disable_x_axis()
+            .y_labels(6)
+            .y_label_style(("sans-serif", 13))
+            .axis_desc_style(("sans-serif", 14))
+            .y_label_formatter(&|v| {
+                if span >= 100.0 {
+                    format!("{v:.0}")
+                } else if span >= 1.0 {
+                    format!("{v:.2}")
+                } else {
+                    format!("{v:.4}")
+                }
+            })
             .y_desc(scale_desc)
             .draw()
             .map_err(|e| err(&e))?;
