@@ -374,12 +374,7 @@ pub fn distance(
             BehaviourMetric::Snapshots(_) | BehaviourMetric::Last | BehaviourMetric::Signature(_),
             Sample::Vector(x),
             Sample::Vector(y),
-        ) if x.len() == y.len() => Ok(x
-            .iter()
-            .zip(y)
-            .map(|(p, q)| (p - q) * (p - q))
-            .sum::<f64>()
-            .sqrt()),
+        ) if x.len() == y.len() => Ok(super::fps::euclidean(x, y)),
         (
             BehaviourMetric::Ot,
             Sample::Cloud { data: x, dim },

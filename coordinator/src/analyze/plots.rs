@@ -102,6 +102,20 @@ pub fn scatter(
     Ok(out)
 }
 
+/// The label of the cell under axis position `at` of an axis of `len` cells: its value in
+/// `ticks` (its index where `ticks` is short), at most four decimals; empty past the end.
+fn tick(ticks: &[f64], len: usize, at: f64) -> String {
+    let k = at.floor() as usize;
+    if k >= len {
+        return String::new();
+    }
+    let value = ticks.get(k).copied().unwrap_or(k as f64);
+    format!("{value:.4}")
+        .trim_end_matches('0')
+        .trim_end_matches('.')
+        .to_owned()
+}
+
 /// Viridis at `t` in `[0, 1]`: linear between nine of its colours, dark blue to yellow
 /// (perceptually ordered, readable in grey and by most colour-blind readers).
 fn ramp(t: f64) -> RGBColor {
@@ -149,7 +163,6 @@ pub fn heat_map(
         let root = SVGBackend::with_string(&mut out, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(&e))?;
         let (plot, bar) = root.split_horizontally(WIDTH - 140);
-        let tick = |ticks: &[f64], k: usize| ticks.get(k).copied().unwrap_or(k as f64);
         let mut chart = ChartBuilder::on(&plot)
             .caption(title, ("sans-serif", 22))
             .margin(12)
@@ -162,28 +175,8 @@ pub fn heat_map(
             .disable_mesh()
             .x_labels(cols.min(10) + 1)
             .y_labels(rows.min(10) + 1)
-            .x_label_formatter(&|x| {
-                let k = x.floor() as usize;
-                if k < cols {
-                    format!("{:.4}", tick(x_ticks, k))
-                        .trim_end_matches('0')
-                        .trim_end_matches('.')
-                        .to_owned()
-                } else {
-                    String::new()
-                }
-            })
-            .y_label_formatter(&|y| {
-                let k = y.floor() as usize;
-                if k < rows {
-                    format!("{:.4}", tick(y_ticks, k))
-                        .trim_end_matches('0')
-                        .trim_end_matches('.')
-                        .to_owned()
-                } else {
-                    String::new()
-                }
-            })
+            .x_label_formatter(&|x| tick(x_ticks, cols, *x))
+            .y_label_formatter(&|y| tick(y_ticks, rows, *y))
             .x_desc(x_desc)
             .y_desc(y_desc)
             .draw()

@@ -165,19 +165,7 @@ impl Population {
 
     /// The distinct labels in order of first appearance, and each member's label index.
     pub fn groups(&self) -> (Vec<String>, Vec<usize>) {
-        let mut labels: Vec<String> = Vec::new();
-        let index = self
-            .members
-            .iter()
-            .map(|m| match labels.iter().position(|l| *l == m.label) {
-                Some(i) => i,
-                None => {
-                    labels.push(m.label.clone());
-                    labels.len() - 1
-                }
-            })
-            .collect();
-        (labels, index)
+        super::mds::group(self.members.iter().map(|m| m.label.clone()).collect())
     }
 }
 
